@@ -1,0 +1,26 @@
+"""Shared test fixtures: where the real third-party data lives, and skip markers when it is absent."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+#: Real data (EuRoC snippet, Middlebury, calibration sets, Oxford affine); never copied into the repository.
+SHARED_DATA = Path(os.environ.get("VISION_SUBMAPS_DATA", REPO_ROOT.parent / "shared" / "data"))
+
+
+def shared_data(*parts: str) -> Path:
+    """Path inside the shared data folder, or skip the calling test with a reason when it is absent."""
+    path = SHARED_DATA.joinpath(*parts)
+    if not path.exists():
+        pytest.skip(f"real data not available: {path} (set VISION_SUBMAPS_DATA)")
+    return path
+
+
+@pytest.fixture(scope="session")
+def euroc_micro() -> Path:
+    """The 95-frame EuRoC V1_01 snippet (raw, unrectified stereo)."""
+    return shared_data("sequences", "euroc_v101_micro")

@@ -1,0 +1,155 @@
+"""Sequence readers: layout detection, pairing, ground truth, rectified copies and bad input."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from vision_submaps.errors import InputError, OutputError, SequenceError
+from vision_submaps.formats import write_tum
+from vision_submaps.geometry import se3, so3_exp
+from vision_submaps.rig import StereoRig, row_misalignment_px
+from vision_submaps.sequence import SequenceWriter, open_sequence
+
+from .conftest import shared_data
+
+
+def textured(seed: int, size: tuple[int, int] = (160, 120)) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    img = rng.integers(0, 255, (size[1] // 8, size[0] // 8), dtype=np.uint8)
+    return cv2.resize(img, size, interpolation=cv2.INTER_NEAREST)
+
+
+def make_project_sequence(root: Path, n: int = 5, with_gt: bool = True) -> Path:
+    rig = StereoRig.rectified(160, 120, 100.0, 0.1)
+    with SequenceWriter(root, rig, name="tiny", rate_hz=10.0) as w:
+        for k in range(n):
+            w.add(0.1 * k, textured(k), textured(k + 100))
+        if with_gt:
+            (w.root / "groundtruth").mkdir()
+            poses = [se3(so3_exp([0, 0.01 * k, 0]), [0.05 * k, 0, 0]) for k in range(n)]
+            write_tum(w.root / "groundtruth" / "poses.tum", [0.1 * k for k in range(n)], poses)
+    return root
+
+
+def test_project_layout_round_trip(tmp_path: Path) -> None:
+    seq = open_sequence(make_project_sequence(tmp_path / "seq"))
+    assert seq.layout == "vision_submaps" and len(seq) == 5
+    assert seq.rate_hz == pytest.approx(10.0)
+    frames = list(seq)
+    assert [f.index for f in frames] == list(range(5))
+    assert np.array_equal(frames[3].left, textured(3)) and np.array_equal(frames[3].right, textured(103))
+    assert seq.groundtruth is not None
+    assert np.allclose(seq.groundtruth.T_world_cam[4][:3, 3], [0.2, 0, 0])
+
+
+def test_writer_refuses_existing_folder(tmp_path: Path) -> None:
+    make_project_sequence(tmp_path / "seq")
+    with pytest.raises(OutputError, match="exists"):
+        SequenceWriter(tmp_path / "seq", StereoRig.rectified(160, 120, 100.0, 0.1))
+
+
+def test_missing_and_unknown(tmp_path: Path) -> None:
+    with pytest.raises(SequenceError, match="not found"):
+        open_sequence(tmp_path / "nope")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(SequenceError, match="unknown sequence layout.*EuRoC.*KITTI.*vision_submaps"):
+        open_sequence(tmp_path / "empty")
+
+
+def test_missing_listed_images_are_counted_and_skipped(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    root = make_project_sequence(tmp_path / "seq")
+    (root / "left" / "000001.png").unlink()
+    (root / "right" / "000003.png").unlink()
+    seq = open_sequence(root)
+    assert len(seq) == 3
+    assert "2 listed image file(s) do not exist" in caplog.text
+    for p in list((root / "left").iterdir()):
+        p.unlink()
+    with pytest.raises(SequenceError, match="no stereo pairs"):
+        open_sequence(root)
+
+
+def test_size_mismatch_and_corrupt_image(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    root = make_project_sequence(tmp_path / "seq")
+    cv2.imwrite(str(root / "right" / "000002.png"), textured(1, (80, 60)))
+    seq = open_sequence(root)
+    with pytest.raises(SequenceError, match=r"000002.png: size 80x60 differs from the left image's 160x120"):
+        list(seq)
+    (root / "left" / "000004.png").write_bytes(b"not a png")
+    cv2.imwrite(str(root / "right" / "000002.png"), textured(102))
+    with pytest.raises(InputError, match=r"000004.png: unreadable or corrupt image"):
+        list(open_sequence(root))
+    frames = list(open_sequence(root, skip_unreadable=True))
+    assert [f.index for f in frames] == [0, 1, 2, 3]
+    assert "000004.png" in caplog.text
+
+
+def test_euroc_pairs_by_timestamp(tmp_path: Path, euroc_micro: Path) -> None:
+    seq = open_sequence(euroc_micro)
+    assert seq.layout == "euroc" and len(seq) == 95
+    assert seq.image_size == (752, 480)
+    assert seq.rate_hz == pytest.approx(20.0, rel=1e-3)
+    assert seq.rig.baseline_m == pytest.approx(0.110, abs=1e-3)
+    assert seq.groundtruth is not None
+    assert any("without a left partner" in n for n in seq.skipped)  # cam1 lists 4 stamps with no cam0 image
+    # A right image removed from a copy is reported and its left partner skipped, never mis-paired.
+    copy = tmp_path / "euroc"
+    shutil.copytree(euroc_micro / "mav0" / "cam0", copy / "mav0" / "cam0")
+    shutil.copytree(euroc_micro / "mav0" / "cam1", copy / "mav0" / "cam1")
+    lines = (copy / "mav0" / "cam1" / "data.csv").read_text().splitlines()
+    del lines[5]
+    (copy / "mav0" / "cam1" / "data.csv").write_text("\n".join(lines) + "\n")
+    seq2 = open_sequence(copy)
+    assert len(seq2) == 94
+    assert all(f.left_path.name == f.right_path.name for f in seq2.frames)
+    assert seq2.groundtruth is None
+
+
+def test_rectified_copy_of_euroc(tmp_path: Path) -> None:
+    """`rectify` of the real EuRoC frames: row misalignment well below 0.5 px (several px before)."""
+    from vision_submaps.cli.sequences import rectify
+
+    src = shared_data("sequences", "euroc_v101_micro")
+    out = tmp_path / "rect"
+    rectify(src, out, overwrite=False, skip_unreadable=False)
+    seq = open_sequence(out)
+    assert seq.layout == "vision_submaps" and len(seq) == 95 and seq.rig.is_rectified
+    assert seq.rig.baseline_m == pytest.approx(0.110, abs=1e-3)
+    frame = next(iter(seq))
+    raw = open_sequence(src)
+    raw_left = cv2.imread(str(raw.frames[0].left_path), cv2.IMREAD_GRAYSCALE)
+    raw_right = cv2.imread(str(raw.frames[0].right_path), cv2.IMREAD_GRAYSCALE)
+    assert row_misalignment_px(raw_left, raw_right)[0] > 2.0
+    assert row_misalignment_px(frame.left, frame.right)[0] < 0.5
+    # Ground truth is re-expressed for the rectified camera: the same centres, rotated axes.
+    assert raw.groundtruth is not None and seq.groundtruth is not None
+    t_raw, T_raw = raw.groundtruth.timestamps_s, raw.groundtruth.T_world_cam
+    assert np.allclose(seq.groundtruth.T_world_cam[:, :3, 3], T_raw[:, :3, 3], atol=1e-6)
+    R_rect_cam = seq.groundtruth.T_world_cam[0, :3, :3].T @ T_raw[0, :3, :3]
+    assert np.allclose(R_rect_cam, raw.rig.R1, atol=1e-6)
+    assert len(t_raw) == len(seq.groundtruth.timestamps_s)
+
+
+def test_kitti_layout(tmp_path: Path) -> None:
+    root = tmp_path / "00"
+    (root / "image_0").mkdir(parents=True)
+    (root / "image_1").mkdir()
+    for k in range(3):
+        cv2.imwrite(str(root / "image_0" / f"{k:06d}.png"), textured(k))
+        cv2.imwrite(str(root / "image_1" / f"{k:06d}.png"), textured(k + 5))
+    (root / "times.txt").write_text("0.0\n0.1\n0.2\n")
+    P = "100 0 80 {} 0 100 60 0 0 0 1 0"
+    (root / "calib.txt").write_text(f"P0: {P.format(0)}\nP1: {P.format(-54)}\n")
+    rows = np.tile(np.eye(4)[:3].reshape(1, 12), (3, 1))
+    rows[:, 11] = [0, 1, 2]
+    np.savetxt(root / "poses.txt", rows)
+    seq = open_sequence(root)
+    assert seq.layout == "kitti" and len(seq) == 3 and seq.rig.baseline_m == pytest.approx(0.54)
+    assert seq.groundtruth is not None and seq.groundtruth.T_world_cam[2, 2, 3] == 2.0

@@ -1,0 +1,5 @@
+"""``python -m vision_submaps`` runs the command-line interface."""
+
+from .cli import main
+
+main()

@@ -1,0 +1,14 @@
+"""Command-line interface ``vision-submaps``: a thin layer over the library; each command lives in its module."""
+
+from __future__ import annotations
+
+from . import sequences as _sequences  # noqa: F401  (registers info, rectify)
+from .app import app
+
+
+def main() -> None:
+    """Console entry point."""
+    app()
+
+
+__all__ = ["app", "main"]

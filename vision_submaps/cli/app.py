@@ -1,0 +1,74 @@
+"""The typer application shared by every command module, and the one place that turns errors into exit codes."""
+
+from __future__ import annotations
+
+import functools
+import logging
+import sys
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+import typer
+from rich.console import Console
+
+from ..errors import VisionSubmapsError
+
+app = typer.Typer(
+    name="vision-submaps",
+    help="Stereo region landmarks, EKF-SLAM and spectral new-area detection for hybrid metric-topological maps.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+console = Console(stderr=False)
+err_console = Console(stderr=True)
+
+_state = {"debug": False}
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+@app.callback()
+def _root(
+    debug: bool = typer.Option(False, "--debug", help="Show full tracebacks and debug logging."),
+    verbose: bool = typer.Option(False, "--verbose", "-v", help="Show info-level log messages."),
+) -> None:
+    """Stereo region landmarks, EKF-SLAM and spectral new-area detection for hybrid metric-topological maps."""
+    _state["debug"] = debug
+    level = logging.DEBUG if debug else (logging.INFO if verbose else logging.WARNING)
+    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s", force=True)
+
+
+def handle_errors(func: F) -> F:
+    """Decorate a command so that project errors become one line on stderr and exit code 1.
+
+    Unexpected exceptions also give one line (with the exception type) unless ``--debug`` was given, in which
+    case the traceback is shown.
+    """
+
+    @functools.wraps(func)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return func(*args, **kwargs)
+        except typer.Exit:
+            raise
+        except VisionSubmapsError as exc:
+            if _state["debug"]:
+                raise
+            err_console.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
+            sys.exit(1)
+        except KeyboardInterrupt:
+            err_console.print("[bold red]interrupted[/]")
+            sys.exit(130)
+        except Exception as exc:  # noqa: BLE001 - the CLI boundary is where unknown errors are reported
+            if _state["debug"]:
+                raise
+            err_console.print(
+                f"[bold red]error:[/] {type(exc).__name__}: {exc} (run with --debug for the traceback)",
+                highlight=False,
+                soft_wrap=True,
+            )
+            sys.exit(1)
+
+    return wrapper  # type: ignore[return-value]

@@ -1,0 +1,86 @@
+"""``info`` and ``rectify``: look at a stereo sequence and write a rectified copy in the project's layout."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import typer
+from rich.table import Table
+from tqdm import tqdm
+
+from ..formats import write_tum
+from ..geometry import se3_inverse
+from ..sequence import SequenceWriter, open_sequence
+from .app import app, console, handle_errors
+
+
+@app.command("info")
+@handle_errors
+def info(
+    path: Path = typer.Argument(
+        ..., help="Sequence folder (EuRoC/ASL, KITTI odometry or vision_submaps layout)."
+    ),
+) -> None:
+    """Describe a stereo sequence: layout, pairs, resolution, rate, rig and ground truth."""
+    seq = open_sequence(path)
+    rig = seq.rig
+    table = Table(title=f"{seq.name} ({seq.path})", show_header=False)
+    table.add_row("layout", seq.layout)
+    table.add_row("stereo pairs", str(len(seq)))
+    table.add_row("resolution", f"{rig.image_size[0]}x{rig.image_size[1]}")
+    rate = seq.rate_hz
+    table.add_row("rate", "n/a" if math.isnan(rate) else f"{rate:.2f} Hz")
+    t0, t1 = seq.frames[0].timestamp_s, seq.frames[-1].timestamp_s
+    table.add_row("duration", f"{t1 - t0:.3f} s")
+    table.add_row(
+        "rig", "rectified input" if rig.is_rectified else f"raw (rectified on the fly), {rig.source}"
+    )
+    table.add_row("rectified baseline", f"{rig.baseline_m:.4f} m")
+    table.add_row("rectified focal length", f"{rig.focal_px:.2f} px")
+    table.add_row("rectified principal point", f"({rig.cx_px:.2f}, {rig.cy_px:.2f}) px")
+    gt = seq.groundtruth
+    table.add_row("ground truth", f"found: {len(gt.timestamps_s)} poses ({gt.source})" if gt else "not found")
+    for note in seq.skipped:
+        table.add_row("note", note)
+    console.print(table)
+
+
+@app.command("rectify")
+@handle_errors
+def rectify(
+    path: Path = typer.Argument(..., help="Input sequence folder."),
+    out: Path = typer.Option(..., "--out", help="Output folder (project layout)."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace the output folder if it exists."),
+    skip_unreadable: bool = typer.Option(
+        False, "--skip-unreadable", help="Skip unreadable images with a warning."
+    ),
+) -> None:
+    """Write a rectified copy of a sequence in the project's layout, with its rectified rig file."""
+    seq = open_sequence(path, skip_unreadable=skip_unreadable)
+    rect_rig = seq.rectified_rig
+    writer = SequenceWriter(
+        out,
+        rect_rig,
+        name=f"{seq.name}-rectified",
+        rate_hz=seq.rate_hz,
+        overwrite=overwrite,
+        extra_meta={"source": str(seq.path.resolve()), "source_layout": seq.layout},
+    )
+    for frame in tqdm(seq, total=len(seq), desc="rectify", unit="pair"):
+        writer.add(frame.timestamp_s, frame.left, frame.right)
+    if seq.groundtruth is not None:
+        # Ground truth is for the raw left camera; the rectified camera is rotated by R1 relative to it.
+        T_cam_rect = se3_inverse(seq.rig.T_rectleft_left)
+        gt = seq.groundtruth
+        (writer.root / "groundtruth").mkdir()
+        write_tum(
+            writer.root / "groundtruth" / "poses.tum",
+            gt.timestamps_s,
+            (T @ T_cam_rect for T in gt.T_world_cam),
+        )
+    out_dir = writer.close()
+    console.print(
+        f"wrote {len(writer.rows)} rectified pairs to {out_dir} "
+        f"(baseline {rect_rig.baseline_m:.4f} m, f {rect_rig.focal_px:.2f} px)"
+    )

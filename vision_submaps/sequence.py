@@ -1,0 +1,508 @@
+"""Stereo sequence readers behind one entry point, :func:`open_sequence`, which detects the layout.
+
+Supported layouts (see ``sequences/README.md``): EuRoC/ASL, KITTI odometry, and the project's own layout.
+Frames are streamed one pair at a time (memory does not grow with the sequence length); left and right images
+are paired by timestamp, and a frame without its partner is reported once and skipped, never mis-paired. Raw
+rigs are rectified on the fly, so every :class:`StereoFrame` holds a rectified pair described by
+``Sequence.rectified_rig``.
+
+Ground truth, when present, is exposed as :attr:`Sequence.groundtruth` for evaluation and tests. The pipeline
+never reads it.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import yaml
+from numpy.typing import NDArray
+
+from .errors import InputError, SequenceError
+from .formats import read_csv, read_image, read_tum
+from .geometry import quat_xyzw_to_matrix, se3
+from .rig import StereoRig, read_euroc_rig, read_kitti_rig, read_rig
+
+log = logging.getLogger(__name__)
+
+LAYOUTS = ("euroc", "kitti", "vision_submaps")
+_LAYOUT_HELP = (
+    "EuRoC/ASL (mav0/cam0/data.csv, mav0/cam1/data.csv), KITTI odometry (image_0/, image_1/, times.txt, calib.txt), "
+    "vision_submaps (sequence.yaml, rig.yaml, frames.csv)"
+)
+
+
+@dataclass(frozen=True)
+class GroundTruth:
+    """Ground-truth poses of the left camera (for evaluation only).
+
+    Attributes:
+        timestamps_s: (M,) seconds, on the sequence's clock.
+        T_world_cam: (M, 4, 4) left-camera poses (raw left camera frame) in the ground truth's world frame.
+        source: the file they came from.
+    """
+
+    timestamps_s: NDArray[np.float64]
+    T_world_cam: NDArray[np.float64]
+    source: Path
+
+
+@dataclass(frozen=True)
+class FrameRef:
+    """Where one stereo pair lives on disk (no pixels loaded)."""
+
+    index: int  # position in the sequence after pairing, 0-based
+    timestamp_s: float  # seconds
+    left_path: Path
+    right_path: Path
+
+
+@dataclass(frozen=True)
+class StereoFrame:
+    """One rectified stereo pair.
+
+    Attributes:
+        index: 0-based frame index in the sequence.
+        timestamp_s: seconds.
+        left: (H, W) uint8 rectified left image.
+        right: (H, W) uint8 rectified right image.
+        left_path: source file of the left image.
+        right_path: source file of the right image.
+    """
+
+    index: int
+    timestamp_s: float
+    left: NDArray[np.uint8]
+    right: NDArray[np.uint8]
+    left_path: Path
+    right_path: Path
+
+
+@dataclass
+class Sequence:
+    """A stereo sequence on disk: its rig, its frame list and (optionally) ground truth.
+
+    Iterating yields :class:`StereoFrame` objects with rectified grey images, loaded lazily.
+
+    Attributes:
+        path: the sequence folder.
+        layout: one of :data:`LAYOUTS`.
+        rig: the calibration of the raw images.
+        frames: the paired frames, in time order.
+        groundtruth: left-camera poses, or None.
+        skipped: human-readable notes on frames dropped while pairing (missing partner or file).
+        name: a short name for reports.
+        skip_unreadable: when True an unreadable image is skipped with a warning instead of raising.
+    """
+
+    path: Path
+    layout: str
+    rig: StereoRig
+    frames: list[FrameRef]
+    groundtruth: GroundTruth | None = None
+    skipped: list[str] = field(default_factory=list)
+    name: str = ""
+    skip_unreadable: bool = False
+
+    def __len__(self) -> int:
+        return len(self.frames)
+
+    @property
+    def rectified_rig(self) -> StereoRig:
+        """The rig of the rectified frames this sequence yields."""
+        return self.rig.rectified_rig()
+
+    @property
+    def image_size(self) -> tuple[int, int]:
+        """(width, height) in pixels."""
+        return self.rig.image_size
+
+    @property
+    def rate_hz(self) -> float:
+        """Median frame rate from the timestamps (nan with fewer than two frames)."""
+        if len(self.frames) < 2:
+            return math.nan
+        dt = np.diff([f.timestamp_s for f in self.frames])
+        return float(1.0 / np.median(dt))
+
+    def load(self, ref: FrameRef) -> StereoFrame:
+        """Read and rectify one pair.
+
+        Raises:
+            InputError: an image is missing or unreadable.
+            SequenceError: the two images differ in size or do not match the rig.
+        """
+        left = read_image(ref.left_path)
+        right = read_image(ref.right_path)
+        if left.shape != right.shape:
+            raise SequenceError(
+                ref.right_path,
+                f"size {right.shape[1]}x{right.shape[0]} differs from the left image's {left.shape[1]}x{left.shape[0]} "
+                f"({ref.left_path.name})",
+            )
+        w, h = self.rig.image_size
+        if left.shape[1] != w or left.shape[0] != h:
+            raise SequenceError(
+                ref.left_path,
+                f"image is {left.shape[1]}x{left.shape[0]} but the rig ({self.rig.source}) is {w}x{h}",
+            )
+        left_r, right_r = self.rig.rectify_pair(left, right)
+        return StereoFrame(ref.index, ref.timestamp_s, left_r, right_r, ref.left_path, ref.right_path)
+
+    def __iter__(self) -> Iterator[StereoFrame]:
+        for ref in self.frames:
+            try:
+                yield self.load(ref)
+            except InputError as exc:
+                if not self.skip_unreadable:
+                    raise
+                log.warning("skipping frame %d: %s", ref.index, exc)
+
+    def iter_from(self, start: int) -> Iterator[StereoFrame]:
+        """Frames from index ``start`` on (used to resume an interrupted run)."""
+        for ref in self.frames[start:]:
+            try:
+                yield self.load(ref)
+            except InputError as exc:
+                if not self.skip_unreadable:
+                    raise
+                log.warning("skipping frame %d: %s", ref.index, exc)
+
+
+# ---------------------------------------------------------------------- layout detection
+
+
+def detect_layout(path: Path) -> str:
+    """The layout of a sequence folder, or raise :class:`SequenceError` listing the supported ones."""
+    if not path.exists():
+        raise SequenceError(path, "folder not found")
+    if not path.is_dir():
+        raise SequenceError(path, "not a folder")
+    if (path / "sequence.yaml").is_file():
+        return "vision_submaps"
+    if (path / "mav0" / "cam0").is_dir() or (path / "cam0" / "data.csv").is_file():
+        return "euroc"
+    if (path / "image_0").is_dir() and (path / "times.txt").is_file():
+        return "kitti"
+    raise SequenceError(path, f"unknown sequence layout; supported: {_LAYOUT_HELP}")
+
+
+def open_sequence(path: str | Path, skip_unreadable: bool = False) -> Sequence:
+    """Open a stereo sequence, detecting its layout.
+
+    Args:
+        path: the sequence folder (for EuRoC, the folder holding ``mav0``, or ``mav0`` itself).
+        skip_unreadable: skip unreadable images with a warning instead of failing on them.
+
+    Raises:
+        SequenceError: unknown layout, no usable frames, or inconsistent files.
+        CalibrationError: the calibration is malformed.
+    """
+    path = Path(path)
+    layout = detect_layout(path)
+    reader = {"euroc": _open_euroc, "kitti": _open_kitti, "vision_submaps": _open_project}[layout]
+    seq = reader(path)
+    seq.skip_unreadable = skip_unreadable
+    if not seq.frames:
+        raise SequenceError(path, "no stereo pairs found" + (f" ({seq.skipped[0]})" if seq.skipped else ""))
+    for note in seq.skipped:
+        log.warning("%s", note)
+    return seq
+
+
+def _pair_by_timestamp(
+    path: Path, left: dict[int, Path], right: dict[int, Path], scale_s: float
+) -> tuple[list[FrameRef], list[str]]:
+    """Pair left/right images with equal integer timestamps; report unpaired and missing files."""
+    notes = []
+    only_left = sorted(set(left) - set(right))
+    only_right = sorted(set(right) - set(left))
+    if only_left:
+        notes.append(
+            f"{path}: {len(only_left)} left image(s) without a right partner skipped (first at t={only_left[0]})"
+        )
+    if only_right:
+        notes.append(
+            f"{path}: {len(only_right)} right image(s) without a left partner skipped (first at t={only_right[0]})"
+        )
+    frames: list[FrameRef] = []
+    missing: list[Path] = []
+    for stamp in sorted(set(left) & set(right)):
+        lp, rp = left[stamp], right[stamp]
+        absent = [p for p in (lp, rp) if not p.is_file()]
+        if absent:
+            missing.extend(absent)
+            continue
+        frames.append(FrameRef(len(frames), stamp * scale_s, lp, rp))
+    if missing:
+        notes.append(
+            f"{path}: {len(missing)} listed image file(s) do not exist and were skipped (first: {missing[0]})"
+        )
+    return frames, notes
+
+
+# ---------------------------------------------------------------------- EuRoC / ASL
+
+
+def _read_euroc_list(csv_path: Path) -> dict[int, Path]:
+    if not csv_path.is_file():
+        raise SequenceError(csv_path, "camera list data.csv not found")
+    out: dict[int, Path] = {}
+    for k, line in enumerate(csv_path.read_text(errors="replace").splitlines(), start=1):
+        line = line.strip()
+        if not line or line.startswith("#"):
+            continue
+        parts = [p.strip() for p in line.split(",")]
+        if len(parts) < 2:
+            raise SequenceError(csv_path, f"line {k}: expected 'timestamp [ns],filename'")
+        try:
+            stamp = int(parts[0])
+        except ValueError:
+            raise SequenceError(
+                csv_path, f"line {k}: timestamp '{parts[0]}' is not an integer (ns)"
+            ) from None
+        out[stamp] = csv_path.parent / "data" / parts[1]
+    return out
+
+
+def _read_euroc_groundtruth(mav0: Path, root: Path, T_body_cam0: NDArray[np.float64]) -> GroundTruth | None:
+    """Body poses of ``state_groundtruth_estimate0`` turned into left-camera poses, or a left-camera file.
+
+    Besides the standard EuRoC ground truth, a ``groundtruth*/*.txt|csv`` file in the sequence root with rows
+    ``timestamp_ns, px, py, pz, qw, qx, qy, qz`` of the left camera is accepted (ORB-SLAM3's EuRoC files).
+    """
+    body_csv = mav0 / "state_groundtruth_estimate0" / "data.csv"
+    files: list[tuple[Path, bool]] = []
+    if body_csv.is_file():
+        files.append((body_csv, True))
+    files += [
+        (p, False)
+        for d in sorted(root.glob("groundtruth*"))
+        if d.is_dir()
+        for p in sorted(d.iterdir())
+        if p.suffix in (".txt", ".csv")
+    ]
+    for p, is_body in files:
+        try:
+            data = np.loadtxt(p, delimiter=",", comments="#", ndmin=2, usecols=range(8))
+        except ValueError as exc:
+            raise SequenceError(
+                p, f"ground truth is not 'timestamp_ns, p xyz, q wxyz' rows ({exc})"
+            ) from None
+        if data.size == 0:
+            continue
+        poses = np.stack([se3(quat_xyzw_to_matrix([r[5], r[6], r[7], r[4]]), r[1:4]) for r in data])
+        if is_body:
+            poses = poses @ T_body_cam0
+        return GroundTruth(data[:, 0] * 1e-9, poses, p)
+    return None
+
+
+def _open_euroc(path: Path) -> Sequence:
+    mav0 = path / "mav0" if (path / "mav0").is_dir() else path
+    cams = [mav0 / "cam0", mav0 / "cam1"]
+    for cam in cams:
+        if not (cam / "sensor.yaml").is_file():
+            raise SequenceError(cam, "sensor.yaml not found (needed for the calibration)")
+    rig = read_euroc_rig(cams[0] / "sensor.yaml", cams[1] / "sensor.yaml")
+    frames, notes = _pair_by_timestamp(
+        path, _read_euroc_list(cams[0] / "data.csv"), _read_euroc_list(cams[1] / "data.csv"), 1e-9
+    )
+    data = yaml.safe_load(
+        "\n".join(l for l in (cams[0] / "sensor.yaml").read_text().splitlines() if not l.startswith("%"))
+    )
+    T_BS = np.asarray(data["T_BS"]["data"], dtype=np.float64).reshape(4, 4)
+    gt = _read_euroc_groundtruth(mav0, path if mav0 != path else path.parent, T_BS)
+    return Sequence(path, "euroc", rig, frames, gt, notes, name=path.name)
+
+
+# ---------------------------------------------------------------------- KITTI odometry
+
+
+def _open_kitti(path: Path) -> Sequence:
+    times_path = path / "times.txt"
+    try:
+        times = np.loadtxt(times_path, ndmin=1)
+    except ValueError:
+        raise SequenceError(times_path, "expected one timestamp in seconds per line") from None
+    left = sorted((path / "image_0").glob("*.png"))
+    right_dir = path / "image_1"
+    if not right_dir.is_dir():
+        raise SequenceError(right_dir, "right image folder image_1 not found")
+    notes = []
+    if len(left) != len(times):
+        notes.append(
+            f"{times_path}: {len(times)} timestamps but {len(left)} left images; using the first {min(len(left), len(times))}"
+        )
+    frames: list[FrameRef] = []
+    missing = 0
+    for lp, t in zip(left, times, strict=False):
+        rp = right_dir / lp.name
+        if not rp.is_file():
+            missing += 1
+            continue
+        frames.append(FrameRef(len(frames), float(t), lp, rp))
+    if missing:
+        notes.append(f"{right_dir}: {missing} left image(s) without a right partner skipped")
+    if not frames:
+        raise SequenceError(path, "no stereo pairs in image_0/ and image_1/")
+    first = read_image(frames[0].left_path)
+    rig = read_kitti_rig(path / "calib.txt", (first.shape[1], first.shape[0]))
+    gt = None
+    for cand in (path / "poses.txt", path.parent.parent / "poses" / f"{path.name}.txt"):
+        if cand.is_file():
+            try:
+                rows = np.loadtxt(cand, ndmin=2)
+            except ValueError:
+                raise SequenceError(cand, "poses must be 12 numbers per line (row-major 3x4)") from None
+            if rows.shape[1] != 12:
+                raise SequenceError(cand, f"poses must be 12 numbers per line, got {rows.shape[1]}")
+            n = min(len(rows), len(times))
+            poses = np.tile(np.eye(4), (n, 1, 1))
+            poses[:, :3, :] = rows[:n].reshape(n, 3, 4)
+            gt = GroundTruth(np.asarray(times, dtype=np.float64)[:n], poses, cand)
+            break
+    return Sequence(path, "kitti", rig, frames, gt, notes, name=path.name)
+
+
+# ---------------------------------------------------------------------- project layout
+
+
+def read_sequence_yaml(path: Path) -> dict[str, object]:
+    """Read and check ``sequence.yaml`` of the project layout."""
+    try:
+        meta = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise SequenceError(path, f"not valid YAML ({exc})") from None
+    if not isinstance(meta, dict) or meta.get("layout") != "vision_submaps":
+        raise SequenceError(path, "expected a mapping with 'layout: vision_submaps'")
+    return meta
+
+
+def _open_project(path: Path) -> Sequence:
+    meta = read_sequence_yaml(path / "sequence.yaml")
+    rig = read_rig(path / str(meta.get("rig", "rig.yaml")))
+    rows = read_csv(path / "frames.csv", required=("frame", "timestamp_s", "left", "right"))
+    frames: list[FrameRef] = []
+    missing: list[Path] = []
+    for k, row in enumerate(rows, start=2):
+        try:
+            t = float(row["timestamp_s"])
+        except ValueError:
+            raise SequenceError(
+                path / "frames.csv", f"line {k}: timestamp_s '{row['timestamp_s']}' is not a number"
+            ) from None
+        lp, rp = path / row["left"], path / row["right"]
+        if not lp.is_file() or not rp.is_file():
+            missing.append(lp if not lp.is_file() else rp)
+            continue
+        frames.append(FrameRef(len(frames), t, lp, rp))
+    notes = []
+    if missing:
+        notes.append(
+            f"{path / 'frames.csv'}: {len(missing)} listed image file(s) do not exist and were skipped (first: {missing[0]})"
+        )
+    stamps = [f.timestamp_s for f in frames]
+    if any(b <= a for a, b in zip(stamps, stamps[1:], strict=False)):
+        raise SequenceError(path / "frames.csv", "timestamps are not strictly increasing")
+    gt = None
+    gt_path = path / "groundtruth" / "poses.tum"
+    if gt_path.is_file():
+        gt_times, gt_poses = read_tum(gt_path)
+        gt = GroundTruth(gt_times, gt_poses, gt_path)
+    return Sequence(path, "vision_submaps", rig, frames, gt, notes, name=str(meta.get("name", path.name)))
+
+
+# ---------------------------------------------------------------------- writing the project layout
+
+
+class SequenceWriter:
+    """Write a sequence in the project's layout; the folder appears only when :meth:`close` succeeds.
+
+    Frames are written into ``<out>.partial`` and the folder is renamed at the end, so an interrupted write
+    never leaves a folder that looks complete.
+
+    Example:
+        >>> with SequenceWriter(out, rig, name="copy") as w:  # doctest: +SKIP
+        ...     for frame in seq:
+        ...         w.add(frame.timestamp_s, frame.left, frame.right)
+    """
+
+    def __init__(
+        self,
+        out_dir: str | Path,
+        rig: StereoRig,
+        name: str = "",
+        rate_hz: float | None = None,
+        overwrite: bool = False,
+        extra_meta: dict[str, object] | None = None,
+    ) -> None:
+        from .errors import OutputError
+
+        self.out_dir = Path(out_dir)
+        if self.out_dir.exists() and not overwrite:
+            raise OutputError(self.out_dir, "output folder exists (use --overwrite to replace it)")
+        self.tmp_dir = self.out_dir.with_name(self.out_dir.name + ".partial")
+        if self.tmp_dir.exists():
+            import shutil
+
+            shutil.rmtree(self.tmp_dir)
+        (self.tmp_dir / "left").mkdir(parents=True)
+        (self.tmp_dir / "right").mkdir()
+        self.rig = rig
+        self.name = name or self.out_dir.name
+        self.rate_hz = rate_hz
+        self.extra_meta = extra_meta or {}
+        self.rows: list[tuple[int, str, str, str]] = []
+
+    @property
+    def root(self) -> Path:
+        """The folder being written (files for ``groundtruth/`` may be added here before :meth:`close`)."""
+        return self.tmp_dir
+
+    def add(self, timestamp_s: float, left: NDArray[np.uint8], right: NDArray[np.uint8]) -> int:
+        """Append one stereo pair; returns its frame index."""
+        from .formats import write_image
+
+        k = len(self.rows)
+        name = f"{k:06d}.png"
+        write_image(self.tmp_dir / "left" / name, left)
+        write_image(self.tmp_dir / "right" / name, right)
+        self.rows.append((k, f"{timestamp_s:.9f}", f"left/{name}", f"right/{name}"))
+        return k
+
+    def close(self) -> Path:
+        """Write ``frames.csv``, ``rig.yaml`` and ``sequence.yaml`` and move the folder into place."""
+        import shutil
+
+        from .formats import write_csv
+        from .rig import write_rig
+
+        write_csv(self.tmp_dir / "frames.csv", ("frame", "timestamp_s", "left", "right"), self.rows)
+        write_rig(self.tmp_dir / "rig.yaml", self.rig)
+        meta: dict[str, object] = {
+            "layout": "vision_submaps",
+            "name": self.name,
+            "rig": "rig.yaml",
+            "rectified": bool(self.rig.is_rectified),
+            "n_frames": len(self.rows),
+        }
+        if self.rate_hz is not None:
+            meta["rate_hz"] = float(self.rate_hz)
+        meta.update(self.extra_meta)
+        (self.tmp_dir / "sequence.yaml").write_text(yaml.safe_dump(meta, sort_keys=False))
+        if self.out_dir.exists():
+            shutil.rmtree(self.out_dir)
+        self.tmp_dir.rename(self.out_dir)
+        return self.out_dir
+
+    def __enter__(self) -> SequenceWriter:
+        return self
+
+    def __exit__(self, exc_type: object, exc: object, tb: object) -> None:
+        if exc_type is None:
+            self.close()
