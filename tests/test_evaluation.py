@@ -1,0 +1,104 @@
+"""Evaluation maths: transition matching, trajectory alignment and errors, partition scores, bad input."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vision_submaps.errors import InputError
+from vision_submaps.evaluation import (
+    EvaluationConfig,
+    match_transitions,
+    partition_scores,
+    read_results,
+    read_truth,
+    split_consistency,
+    trajectory_errors,
+    umeyama_alignment,
+)
+from vision_submaps.geometry import se3, so3_exp
+
+
+def test_transition_matching_in_metres() -> None:
+    travelled = np.arange(200) * 0.05  # 5 cm per frame
+    out = match_transitions(
+        np.array([48, 120, 190]), np.array([40, 100]), travelled, EvaluationConfig(tolerance_m=1.0)
+    )
+    # 48 is 0.4 m late for 40 (match); 120 is 1.0 m late for 100 (match at the tolerance); 190 is a false split.
+    assert [e["detected_frame"] for e in out["per_transition"]] == [48, 120]
+    assert out["per_transition"][0]["error_m"] == pytest.approx(0.4)
+    assert out["per_transition"][1]["error_frames"] == 20
+    assert out["false_splits"] == [190] and out["missed"] == []
+    assert out["precision"] == pytest.approx(2 / 3) and out["recall"] == 1.0
+    assert out["f1"] == pytest.approx(0.8)
+    assert out["median_abs_error_m"] == pytest.approx(0.7)
+
+
+def test_transition_matching_is_one_to_one_and_handles_empty() -> None:
+    travelled = np.arange(100) * 0.1
+    out = match_transitions(np.array([50, 51]), np.array([50]), travelled)
+    assert out["per_transition"][0]["detected_frame"] == 50 and out["false_splits"] == [51]
+    none = match_transitions(np.array([], dtype=np.int64), np.array([], dtype=np.int64), travelled)
+    assert none["f1"] == 1.0 and none["precision"] == 1.0
+    missed = match_transitions(np.array([], dtype=np.int64), np.array([30]), travelled)
+    assert missed["f1"] == 0.0 and missed["missed"] == [30]
+    frames = match_transitions(np.array([33]), np.array([30]), None, EvaluationConfig(tolerance_frames=5))
+    assert frames["recall"] == 1.0 and frames["per_transition"][0]["error_m"] is None
+    with pytest.raises(InputError, match="tolerance in frames"):
+        match_transitions(np.array([33]), np.array([30]), None)
+
+
+def test_umeyama_and_trajectory_errors() -> None:
+    rng = np.random.default_rng(0)
+    true = np.stack(
+        [se3(so3_exp([0, 0.02 * k, 0]), [0.05 * k, 0.01 * np.sin(k / 5), 0.02 * k]) for k in range(100)]
+    )
+    T_off = se3(so3_exp([0.1, -0.3, 0.2]), [1.0, -2.0, 0.5])
+    est = np.stack([T_off @ T for T in true])
+    A = umeyama_alignment(est[:, :3, 3], true[:, :3, 3])
+    assert np.allclose(A, np.linalg.inv(T_off), atol=1e-9)
+    err = trajectory_errors(est, true, delta=10)
+    assert err["ate_rmse_m"] < 1e-9 and err["rpe_trans_rmse_m"] < 1e-9
+    noisy = est.copy()
+    noisy[:, :3, 3] += rng.normal(0, 0.01, (100, 3))
+    err = trajectory_errors(noisy, true)
+    assert 0.012 < err["ate_rmse_m"] < 0.022  # sqrt(3) * 1 cm, minus what the alignment absorbs
+
+
+def test_partition_scores() -> None:
+    true_pos = np.array([[0, 0, 0], [0.1, 0, 0], [5, 0, 0], [5.1, 0, 0]], dtype=float)
+    areas = np.array(["room", "room", "corridor", "corridor"])
+    est = true_pos + 0.02
+    perfect = partition_scores(est, np.array([0, 0, 1, 1]), true_pos, areas, 0.3)
+    assert perfect["ari"] == pytest.approx(1.0) and perfect["nmi"] == pytest.approx(1.0)
+    mixed = partition_scores(np.vstack([est, [[20, 0, 0]]]), np.array([0, 1, 0, 1, 0]), true_pos, areas, 0.3)
+    assert mixed["ari"] < 0.1 and mixed["n_unmatched"] == 1
+
+
+def test_annotation_file_and_bad_results(tmp_path: Path) -> None:
+    ann = tmp_path / "areas.csv"
+    ann.write_text("frame,area\n0,lab\n40,lab\n41,corridor\n90,office\n")
+    truth = read_truth(ann)
+    assert truth.transitions == [(41, "lab", "corridor"), (90, "corridor", "office")]
+    assert truth.positions_m is None
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(InputError, match="frames.csv not found"):
+        read_results(tmp_path / "empty")
+    with pytest.raises(InputError, match="not found"):
+        read_truth(tmp_path / "missing_sequence")
+
+
+def test_split_consistency_spread() -> None:
+    def rep(name: str, frame: int, pos: list[float]) -> dict[str, object]:
+        return {
+            "results": name,
+            "transitions": {
+                "per_transition": [{"detected_frame": frame, "from_area": "room", "to_area": "corridor"}]
+            },
+            "split_positions_m": [{"frame": frame, "position_m": pos}],
+        }
+
+    out = split_consistency([rep("a", 10, [1.0, 2.0, 1.2]), rep("b", 30, [1.3, 2.4, 1.2])])
+    assert out["room->corridor"]["spread_m"] == pytest.approx(0.5)
