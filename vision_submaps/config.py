@@ -46,10 +46,10 @@ def _convert(value: Any, annotation: Any, where: str) -> Any:
             value = yaml.safe_load(value)
         if not isinstance(value, (list, tuple)):
             raise ConfigError(f"{where}: expected a list, got {value!r}")
-        args: tuple[Any, ...] = typing.get_args(annotation)
-        if origin is tuple and args and args[-1] is not Ellipsis:
-            return tuple(_convert(v, a, where) for v, a in zip(value, args, strict=True))
-        inner = args[0] if args else Any
+        items: tuple[Any, ...] = typing.get_args(annotation)
+        if origin is tuple and items and items[-1] is not Ellipsis:
+            return tuple(_convert(v, a, where) for v, a in zip(value, items, strict=True))
+        inner = items[0] if items else Any
         return origin(_convert(v, inner, where) for v in value)
     if annotation is bool:
         if isinstance(value, bool):
