@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from . import generate as _generate  # noqa: F401  (registers generate)
 from . import sequences as _sequences  # noqa: F401  (registers info, rectify)
 from .app import app
 

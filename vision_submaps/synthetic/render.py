@@ -1,0 +1,545 @@
+"""Renderer of the synthetic indoor worlds: planar textured quads, homography warping and a z-buffer.
+
+Every surface of a world (wall, floor, ceiling, furniture face) is a planar rectangle carrying a texture.
+Wall decorations are painted into the wall textures; furniture is a textured box. For a rectangle with
+texture origin ``O``, unit axes ``U`` (right) and ``V`` (down) and ``s`` texels per metre, a texel centre
+``(a, b)`` sits at the world point ``O + U (a + 0.5) / s + V (b + 0.5) / s``. In a camera with rotation
+``R``, translation ``t`` and intrinsics ``K`` the texture-to-image map is the homography
+
+    H = K [R U, R V, R O + t] diag-ish(1/s ...)                                     (pinhole projection)
+
+which ``cv2.warpPerspective`` applies exactly (bilinear, sub-pixel). Because the map is projective, the
+inverse depth of a plane is affine in pixel coordinates, ``1/z = g . (x, y, 1)`` with
+``g = K^-T n / (n . p0)`` for the plane ``n . p = n . p0`` in camera coordinates; a per-pixel inverse-depth
+buffer resolves visibility between rectangles. Large rectangles are cut into tiles so each tile can pick
+its own mip level (``cv2.pyrDown`` pyramid, with the level-L texel ``a`` at level-0 texel ``2^L a``) and
+avoid aliasing when minified; rectangles are clipped against the near plane before projecting.
+
+The renderer is deterministic: textures come from the world seed, image noise from ``(seed, frame)``.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import ConfigError
+from ..geometry import se3_inverse
+from . import textures
+from .world import SIDES, CameraConfig, Decoration, World, furniture_box, wall_frame
+
+log = logging.getLogger(__name__)
+
+Array = NDArray[np.float64]
+
+#: Bumped whenever rendering changes pixels, so cached sequences are re-rendered.
+RENDER_VERSION = 1
+
+
+@dataclass(frozen=True)
+class RenderConfig:
+    """Appearance and quality settings of the renderer."""
+
+    colour: bool = False  # render BGR images; False renders 8-bit grey (what the pipeline uses)
+    wall_texels_per_m: float = 200.0  # texture resolution of walls and furniture, texels per metre
+    floor_texels_per_m: float = 100.0  # texture resolution of floors, texels per metre
+    ceiling_texels_per_m: float = 60.0  # texture resolution of ceilings, texels per metre
+    tile_m: float = 1.25  # largest tile side (walls: width); each tile chooses its own mip level, metres
+    near_m: float = 0.05  # near clipping plane, metres
+    noise_sigma_dn: float = 1.2  # std of the additive Gaussian image noise, digital numbers (0-255)
+    vignetting: float = 0.12  # relative brightness loss in the image corners (0 = none)
+    right_gain: float = 0.985  # brightness of the right camera relative to the left one
+    background_dn: int = 110  # value of pixels that see no surface (there should be none in closed worlds)
+    skirting_m: float = 0.08  # height of the dark skirting board along the bottom of walls, metres
+
+
+@dataclass
+class _Texture:
+    levels: list[NDArray[np.uint8]]  # mip pyramid, level 0 first; (H, W, C) with the last channel alpha
+    texels_per_m: float
+    has_holes: bool
+
+
+@dataclass
+class Scene:
+    """A world turned into renderable tiles and texture pyramids (build once with :func:`build_scene`).
+
+    Attributes:
+        world: the world it was built from.
+        config: the render settings it was built with.
+        corners_w: (N, 4, 3) float64 tile corners in the world frame, metres (order: top-left, top-right,
+            bottom-right, bottom-left in texture space).
+        origin_w, u_w, v_w: (N, 3) float64 texture origin and unit texture axes of each tile's rectangle.
+        normal_w: (N, 3) float64 front-face unit normal; a tile is seen only from the side it points to.
+        tex_index: (N,) int texture of each tile.
+        uv_bounds: (N, 4) float64 tile extent (u0, u1, v0, v1) in texture metres.
+        uxv_w: (N, 3) float64 ``u x v`` of each tile (minus its front normal).
+    """
+
+    world: World
+    config: RenderConfig
+    textures: list[_Texture]
+    corners_w: Array
+    origin_w: Array
+    u_w: Array
+    v_w: Array
+    normal_w: Array
+    tex_index: NDArray[np.int64]
+    uv_bounds: Array
+    uxv_w: Array
+    _grids: dict[tuple[int, int], tuple[NDArray[np.float32], NDArray[np.float32]]] = field(
+        default_factory=dict, repr=False
+    )
+
+
+# -------------------------------------------------------------------------------------------- scene building
+
+
+class _Builder:
+    def __init__(self, cfg: RenderConfig) -> None:
+        self.cfg = cfg
+        self.textures: list[_Texture] = []
+        self.tiles: list[
+            tuple[Array, Array, Array, Array, Array, int, tuple[float, float, float, float]]
+        ] = []
+
+    def add_texture(self, bgra: NDArray[np.uint8], texels_per_m: float) -> int:
+        if self.cfg.colour:
+            img = bgra
+        else:
+            grey = cv2.cvtColor(np.ascontiguousarray(bgra[..., :3]), cv2.COLOR_BGR2GRAY)
+            img = np.dstack([grey, bgra[..., 3]])
+        levels = [np.ascontiguousarray(img)]
+        while min(levels[-1].shape[:2]) >= 16:
+            levels.append(cv2.pyrDown(levels[-1]))
+        self.textures.append(_Texture(levels, texels_per_m, bool(np.any(bgra[..., 3] < 255))))
+        return len(self.textures) - 1
+
+    def add_rect(
+        self,
+        origin: Array,
+        u: Array,
+        normal: Array,
+        size_m: tuple[float, float],
+        tex: int,
+        pad_m: float = 1e-6,
+        inner_pad_m: float = 0.001,
+    ) -> None:
+        """Add a rectangle ``origin + [0, w] u + [0, h] v`` (v = u x normal) cut into tiles.
+
+        Tiles grow by ``pad_m`` at the rectangle's edges and by ``inner_pad_m`` between each other, so that
+        rounding never leaves a pixel uncovered where two surfaces or tiles meet.
+        """
+        u = u / np.linalg.norm(u)
+        normal = normal / np.linalg.norm(normal)
+        v = np.cross(u, normal)
+        w, h = size_m
+        tile = self.cfg.tile_m
+        # Vertical surfaces are seen at a similar distance from top to bottom: one tile row up to 3 m high.
+        tile_v = max(tile, 3.0) if abs(normal[2]) < 0.5 else tile
+        nu, nv = max(1, int(np.ceil(w / tile - 1e-9))), max(1, int(np.ceil(h / tile_v - 1e-9)))
+        for i in range(nu):
+            for j in range(nv):
+                u0 = i * w / nu - (pad_m if i == 0 else inner_pad_m)
+                u1 = (i + 1) * w / nu + (pad_m if i == nu - 1 else inner_pad_m)
+                v0 = j * h / nv - (pad_m if j == 0 else inner_pad_m)
+                v1 = (j + 1) * h / nv + (pad_m if j == nv - 1 else inner_pad_m)
+                corners = np.array(
+                    [origin + a * u + b * v for a, b in ((u0, v0), (u1, v0), (u1, v1), (u0, v1))]
+                )
+                self.tiles.append((corners, origin.copy(), u, v, normal, tex, (u0, u1, v0, v1)))
+
+
+def _rgba(img: NDArray[np.uint8], alpha: NDArray[np.uint8] | None = None) -> NDArray[np.uint8]:
+    a = np.full(img.shape[:2], 255, np.uint8) if alpha is None else alpha
+    return np.dstack([img, a])
+
+
+def _paste(
+    dst: NDArray[np.uint8], src: NDArray[np.uint8], x0: int, y0: int, alpha: NDArray[np.uint8] | None = None
+) -> None:
+    """Alpha-blend ``src`` (h, w, 3) into the BGR channels of ``dst`` (H, W, 3 or 4) at column x0, row y0."""
+    h, w = src.shape[:2]
+    H, W = dst.shape[:2]
+    xa, ya, xb, yb = max(0, x0), max(0, y0), min(W, x0 + w), min(H, y0 + h)
+    if xb <= xa or yb <= ya:
+        return
+    s = src[ya - y0 : yb - y0, xa - x0 : xb - x0].astype(np.float64)
+    region = dst[ya:yb, xa:xb, :3].astype(np.float64)
+    a = 1.0 if alpha is None else alpha[ya - y0 : yb - y0, xa - x0 : xb - x0, None].astype(np.float64) / 255.0
+    dst[ya:yb, xa:xb, :3] = np.clip(a * s + (1 - a) * region, 0, 255).astype(np.uint8)
+
+
+def decoration_art(
+    deco: Decoration, width_px: int, height_px: int
+) -> tuple[NDArray[np.uint8], NDArray[np.uint8] | None]:
+    """Artwork (BGR (h, w, 3), optional alpha (h, w)) of a wall decoration, or a furniture front."""
+    rng = np.random.default_rng(deco.seed)
+    if deco.kind == "picture":
+        return textures.framed_photo(width_px, height_px, deco.image or "astronaut", deco.colour, rng), None
+    if deco.kind == "poster":
+        return textures.poster(width_px, height_px, deco.colour, rng), None
+    if deco.kind == "blob":
+        return textures.blob(width_px, height_px, deco.colour, rng)
+    if deco.kind == "clock":
+        return textures.clock(width_px, height_px, deco.colour, rng)
+    if deco.kind == "window":
+        return textures.window(width_px, height_px, deco.colour, rng), None
+    if deco.kind == "whiteboard":
+        return textures.whiteboard(width_px, height_px, deco.colour, rng), None
+    if deco.kind == "shelf":
+        return textures.bookshelf(width_px, height_px, deco.colour, rng), None
+    if deco.kind in ("cabinet", "desk"):
+        return textures.cabinet(width_px, height_px, deco.colour, rng), None
+    raise ConfigError(f"no artwork for decoration kind {deco.kind!r}")
+
+
+def _wall_texture(world: World, area_i: int, side: str, cfg: RenderConfig) -> NDArray[np.uint8]:
+    area = world.areas[area_i]
+    wf = wall_frame(area, side)
+    s = cfg.wall_texels_per_m
+    W, H = int(round(wf.length_m * s)), int(round(wf.height_m * s))
+    rng = np.random.default_rng([world.seed, area_i, SIDES.index(side), 1])
+    img = textures.surface(area.wall.texture, W, H, area.wall.colour, rng, s)  # BGR; alpha added at the end
+    sk = int(round(cfg.skirting_m * s))
+    dark = tuple(int(0.45 * c) for c in area.wall.colour)
+    img[H - sk :, :, :3] = textures.bgr((dark[0], dark[1], dark[2]))
+    img[H - sk : H - sk + 2, :, :3] = np.clip(
+        img[H - sk : H - sk + 2, :, :3].astype(int) + 40, 0, 255
+    ).astype(np.uint8)
+    casing = (90, 70, 55) if np.mean(area.wall.colour) > 120 else (225, 220, 210)
+    for at, width, height in world.openings(area.name, side):
+        u = wf.u_of(at)
+        x0, x1 = int(round((u - width / 2) * s)), int(round((u + width / 2) * s))
+        y_top = int(round((wf.height_m - height) * s))
+        textures.door_frame(img, x0, x1, y_top, int(round(0.07 * s)), casing)
+    # Light switches beside doors and power sockets along the skirting: small fittings every real wall has.
+    free = np.ones(W, bool)
+    for at, width, _ in world.openings(area.name, side):
+        u = wf.u_of(at)
+        x0, x1 = int(round((u - width / 2 - 0.25) * s)), int(round((u + width / 2 + 0.25) * s))
+        free[max(0, x0) : max(0, x1)] = False
+        xs = int(round((u + width / 2 + 0.18) * s))
+        if xs < W - 0.1 * s:
+            textures.wall_plate(img, xs, int(round((wf.height_m - 1.1) * s)), int(0.085 * s), "switch")
+    for deco in world.decorations:
+        if deco.area == area.name and deco.side == side and deco.is_furniture:
+            u = wf.u_of(deco.at_m)
+            free[
+                max(0, int((u - deco.size_m[0] / 2 - 0.1) * s)) : max(
+                    0, int((u + deco.size_m[0] / 2 + 0.1) * s)
+                )
+            ] = False
+    step = rng.uniform(2.2, 3.2)
+    for u in np.arange(rng.uniform(0.6, 1.6), wf.length_m - 0.4, step):
+        xs = int(round(u * s))
+        if free[min(W - 1, xs)]:
+            textures.wall_plate(img, xs, int(round((wf.height_m - 0.3) * s)), int(0.08 * s), "socket")
+    for deco in world.decorations:
+        if deco.area != area.name or deco.side != side or deco.is_furniture:
+            continue
+        w, h = deco.size_m
+        u = wf.u_of(deco.at_m)
+        pw, ph = max(4, int(round(w * s))), max(4, int(round(h * s)))
+        art, alpha = decoration_art(deco, pw, ph)
+        x0 = int(round((u - w / 2) * s))
+        y0 = int(round((wf.height_m - deco.z_m - h / 2) * s))
+        # A soft shadow below and right of the item makes it stand off the wall a little.
+        shadow = np.zeros((ph, pw, 3), np.uint8)
+        sh_alpha = np.full((ph, pw), 60, np.uint8) if alpha is None else (alpha // 4)
+        _paste(img, shadow, x0 + max(1, pw // 60), y0 + max(2, ph // 40), sh_alpha)
+        _paste(img, art, x0, y0, alpha)
+    alpha = np.full((H, W), 255, np.uint8)
+    for at, width, height in world.openings(area.name, side):
+        u = wf.u_of(at)
+        x0, x1 = int(round((u - width / 2) * s)), int(round((u + width / 2) * s))
+        y_top = int(round((wf.height_m - height) * s))
+        alpha[y_top:, x0:x1] = 0
+    return _rgba(img, alpha)
+
+
+def build_scene(world: World, cfg: RenderConfig | None = None) -> Scene:
+    """Draw every texture of ``world`` and cut its surfaces into tiles.
+
+    Args:
+        world: the loaded world.
+        cfg: render settings (default :class:`RenderConfig`).
+
+    Returns:
+        A :class:`Scene` to pass to :func:`render_view` or :func:`render_stereo_pair`.
+    """
+    cfg = cfg or RenderConfig()
+    b = _Builder(cfg)
+    up = np.array([0.0, 0.0, 1.0])
+    for ai, area in enumerate(world.areas):
+        x0, y0, x1, y1 = area.box_m
+        for side in SIDES:
+            wf = wall_frame(area, side)
+            tex = b.add_texture(_wall_texture(world, ai, side, cfg), cfg.wall_texels_per_m)
+            b.add_rect(wf.origin, wf.u_axis, wf.inward, (wf.length_m, wf.height_m), tex)
+        s = cfg.floor_texels_per_m
+        rng = np.random.default_rng([world.seed, ai, 9])
+        W, H = int(round((x1 - x0) * s)), int(round((y1 - y0) * s))
+        floor = textures.surface(area.floor.texture, W, H, area.floor.colour, rng, s)
+        tex = b.add_texture(_rgba(floor), s)
+        b.add_rect(np.array([x0, y1, 0.0]), np.array([1.0, 0, 0]), up, (x1 - x0, y1 - y0), tex)
+        s = cfg.ceiling_texels_per_m
+        W, H = int(round((x1 - x0) * s)), int(round((y1 - y0) * s))
+        ceil = textures.surface(area.ceiling.texture, W, H, area.ceiling.colour, rng, s)
+        tex = b.add_texture(_rgba(ceil), s)
+        b.add_rect(np.array([x0, y0, area.height_m]), np.array([1.0, 0, 0]), -up, (x1 - x0, y1 - y0), tex)
+    s = cfg.wall_texels_per_m
+    for deco in world.decorations:
+        if not deco.is_furniture:
+            continue
+        corners, hh = furniture_box(world, deco)
+        h = float(hh[0])
+        w, d, _ = deco.size_m
+        fl, fr, br, bl = (np.array([c[0], c[1], h]) for c in corners)
+        ua = (fr - fl) / np.linalg.norm(fr - fl)
+        n_in = (fl - bl) / np.linalg.norm(fl - bl)
+        rng = np.random.default_rng(deco.seed + 1)
+        art, _ = decoration_art(deco, int(round(w * s)), int(round(h * s)))
+        b.add_rect(fl, ua, n_in, (w, h), b.add_texture(_rgba(art), s))
+        side_col = tuple(int(0.85 * c) for c in deco.colour)
+        side_col3 = (side_col[0], side_col[1], side_col[2])
+        for origin, u, n in ((bl, n_in, -ua), (fr, -n_in, ua)):
+            img = textures.plaster(int(round(d * s)), int(round(h * s)), side_col3, rng, s)
+            b.add_rect(origin, u, n, (d, h), b.add_texture(_rgba(img), s))
+        top = textures.plaster(int(round(w * s)), int(round(d * s)), deco.colour, rng, s)
+        # Top face: u along the wall, v (= u x up) points from the front edge towards the wall.
+        b.add_rect(fl, ua, up, (w, d), b.add_texture(_rgba(top), s))
+    tiles = b.tiles
+    return Scene(
+        world=world,
+        config=cfg,
+        textures=b.textures,
+        corners_w=np.array([t[0] for t in tiles]),
+        origin_w=np.array([t[1] for t in tiles]),
+        u_w=np.array([t[2] for t in tiles]),
+        v_w=np.array([t[3] for t in tiles]),
+        normal_w=np.array([t[4] for t in tiles]),
+        tex_index=np.array([t[5] for t in tiles], dtype=np.int64),
+        uv_bounds=np.array([t[6] for t in tiles]),
+        uxv_w=np.cross(np.array([t[2] for t in tiles]), np.array([t[3] for t in tiles])),
+    )
+
+
+# ------------------------------------------------------------------------------------------------- rendering
+
+
+def _clip_near(poly: Array, near: float) -> Array:
+    """Sutherland-Hodgman clip of a polygon (M, 3) in camera coordinates against z >= near."""
+    out = []
+    n = len(poly)
+    for i in range(n):
+        a, b = poly[i], poly[(i + 1) % n]
+        ina, inb = a[2] >= near, b[2] >= near
+        if ina:
+            out.append(a)
+        if ina != inb:
+            t = (near - a[2]) / (b[2] - a[2])
+            out.append(a + t * (b - a))
+    return np.array(out).reshape(-1, 3)
+
+
+def project_points(points_w: Array, T_world_cam: Array, cam: CameraConfig) -> tuple[Array, Array]:
+    """Project world points into a camera.
+
+    Args:
+        points_w: (N, 3) world points, metres.
+        T_world_cam: (4, 4) camera pose (OpenCV camera axes).
+        cam: intrinsics (``focal_px``, principal point).
+
+    Returns:
+        ``(uv, z)``: (N, 2) float64 pixel coordinates (pixel centres at integers) and (N,) float64 depth along
+        the optical axis in metres; points with ``z <= 0`` are behind the camera and their ``uv`` is meaningless.
+    """
+    P = np.asarray(points_w, np.float64).reshape(-1, 3)
+    T_cam_world = se3_inverse(T_world_cam)
+    Pc = P @ T_cam_world[:3, :3].T + T_cam_world[:3, 3]
+    z = Pc[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        uv = np.stack([cam.focal_px * Pc[:, 0] / z + cam.cx, cam.focal_px * Pc[:, 1] / z + cam.cy], axis=1)
+    return uv, z
+
+
+def render_view(
+    scene: Scene, T_world_cam: Array, cam: CameraConfig
+) -> tuple[NDArray[np.uint8], NDArray[np.float32]]:
+    """Render one noiseless view.
+
+    Args:
+        scene: built with :func:`build_scene`.
+        T_world_cam: (4, 4) float64 camera pose, OpenCV axes.
+        cam: intrinsics and image size.
+
+    Returns:
+        ``(image, depth)``: image (H, W) uint8 grey or (H, W, 3) BGR uint8 (``scene.config.colour``), and depth
+        (H, W) float32 along the optical axis in metres (``inf`` where no surface is seen).
+    """
+    cfg = scene.config
+    W, H = cam.width, cam.height
+    K = cam.K
+    f = cam.focal_px
+    T_cw = se3_inverse(np.asarray(T_world_cam, np.float64))
+    R, t = T_cw[:3, :3], T_cw[:3, 3]
+    centre_w = np.asarray(T_world_cam, np.float64)[:3, 3]
+    nch = 3 if cfg.colour else 1
+    img = np.full((H, W, nch), cfg.background_dn, np.uint8)
+    invz = np.zeros((H, W), np.float32)
+
+    # Vectorised culling: back faces, tiles behind the near plane, tiles entirely outside a frustum side.
+    cc = scene.corners_w @ R.T + t  # (N, 4, 3) camera coordinates
+    front = np.einsum("ij,ij->i", scene.normal_w, centre_w - scene.corners_w[:, 0]) > 1e-9
+    z = cc[..., 2]
+    x, y = cc[..., 0], cc[..., 1]
+    near = cfg.near_m
+    keep = front & np.any(z >= near, axis=1)
+    keep &= ~np.all(f * x + (cam.cx + 0.5) * z < 0, axis=1)
+    keep &= ~np.all(f * x - (W - 0.5 - cam.cx) * z > 0, axis=1)
+    keep &= ~np.all(f * y + (cam.cy + 0.5) * z < 0, axis=1)
+    keep &= ~np.all(f * y - (H - 0.5 - cam.cy) * z > 0, axis=1)
+    idx = np.nonzero(keep)[0]
+    # Front to back, so that fewer pixels are written twice.
+    idx = idx[np.argsort(np.linalg.norm(cc[idx].mean(axis=1), axis=1))]
+
+    grid = scene._grids.get((W, H))
+    if grid is None:
+        gy, gx = np.mgrid[0:H, 0:W].astype(np.float32)
+        grid = (gx, gy)
+        scene._grids[(W, H)] = grid
+    gx, gy = grid
+    Kinv = np.linalg.inv(K)
+
+    for i in idx:
+        poly = _clip_near(cc[i], near)
+        if len(poly) < 3:
+            continue
+        px = np.stack([f * poly[:, 0] / poly[:, 2] + cam.cx, f * poly[:, 1] / poly[:, 2] + cam.cy], axis=1)
+        x0 = max(0, int(np.floor(px[:, 0].min())) - 1)
+        y0 = max(0, int(np.floor(px[:, 1].min())) - 1)
+        x1 = min(W, int(np.ceil(px[:, 0].max())) + 2)
+        y1 = min(H, int(np.ceil(px[:, 1].max())) + 2)
+        if x1 <= x0 or y1 <= y0:
+            continue
+        bw, bh = x1 - x0, y1 - y0
+        # Inverse depth is affine over the tile, so its largest value is at a vertex: skip tiles entirely
+        # behind what is already drawn (front-to-back order makes this catch most hidden tiles).
+        if float(np.max(1.0 / poly[:, 2])) < float(invz[y0:y1, x0:x1].min()):
+            continue
+        tex = scene.textures[int(scene.tex_index[i])]
+        Oc = R @ scene.origin_w[i] + t
+        Uc = R @ scene.u_w[i]
+        Vc = R @ scene.v_w[i]
+        nc = R @ scene.uxv_w[i]
+        A = np.column_stack([Uc, Vc, Oc])
+        d = float(nc @ Oc)
+        if abs(d) < 1e-12:
+            continue  # the plane passes through the camera centre: seen edge-on
+        # Mip level from the texel footprint at the tile centre: s * r / (f * sqrt(cos)) texels per pixel.
+        pc = cc[i].mean(axis=0)
+        r = float(np.linalg.norm(pc))
+        cosang = max(abs(float(nc @ pc)) / max(r, 1e-9), 0.05)
+        texels_per_px = tex.texels_per_m * r / (f * np.sqrt(cosang))
+        level = int(np.clip(np.floor(np.log2(max(texels_per_px, 1e-9)) + 0.3), 0, len(tex.levels) - 1))
+        src = tex.levels[level]
+        s = tex.texels_per_m
+        k = float(2**level)
+        M = np.array([[k / s, 0.0, 0.5 / s], [0.0, k / s, 0.5 / s], [0.0, 0.0, 1.0]])
+        Hm = K @ A @ M
+        Hm = np.array([[1.0, 0, -x0], [0, 1.0, -y0], [0, 0, 1.0]]) @ Hm
+        warped = cv2.warpPerspective(
+            src, Hm, (bw, bh), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+        )
+        if warped.ndim == 2:
+            warped = warped[..., None]
+        # Coverage is decided per pixel centre in texture space (not by rasterising the projected polygon), so
+        # surfaces meeting along an edge leave no cracks and never stick out past each other. With
+        # P = A^-1 K^-1, P (x, y, 1) = (u, v, 1) / z for the plane point seen at pixel (x, y): the third
+        # component is the inverse depth, and the bounds test needs no division.
+        # float32 per pixel is ample: texture coordinates need ~0.1 mm, inverse depth ~1e-4 relative.
+        P = (np.linalg.inv(A) @ Kinv).astype(np.float32)
+        bx, by = gx[y0:y1, x0:x1], gy[y0:y1, x0:x1]
+        iz = P[2, 0] * bx + P[2, 1] * by + P[2, 2]
+        un = P[0, 0] * bx + P[0, 1] * by + P[0, 2]
+        vn = P[1, 0] * bx + P[1, 1] * by + P[1, 2]
+        u0, u1, v0, v1 = (np.float32(v) for v in scene.uv_bounds[i])
+        zb = invz[y0:y1, x0:x1]
+        m = iz > zb
+        m &= un >= u0 * iz
+        m &= un <= u1 * iz
+        m &= vn >= v0 * iz
+        m &= vn <= v1 * iz
+        if tex.has_holes:
+            m &= warped[..., -1] >= 128
+        np.copyto(img[y0:y1, x0:x1], warped[..., :nch], where=m[..., None])
+        np.copyto(zb, iz, where=m)
+    with np.errstate(divide="ignore"):
+        depth = np.where(invz > 0, 1.0 / invz, np.inf).astype(np.float32)
+    out = img[..., 0] if nch == 1 else img
+    return out, depth
+
+
+def _vignette(scene: Scene, W: int, H: int) -> NDArray[np.float32]:
+    key = (-W, -H)
+    v = scene._grids.get(key)
+    if v is None:
+        yy, xx = np.mgrid[0:H, 0:W].astype(np.float64)
+        rr = ((xx - (W - 1) / 2) ** 2 + (yy - (H - 1) / 2) ** 2) / (((W - 1) / 2) ** 2 + ((H - 1) / 2) ** 2)
+        v = ((1.0 - scene.config.vignetting * rr).astype(np.float32), np.zeros(0, np.float32))
+        scene._grids[key] = v
+    return v[0]
+
+
+def _photometric(
+    img: NDArray[np.uint8], gain: float, scene: Scene, rng: np.random.Generator
+) -> NDArray[np.uint8]:
+    """Apply exposure gain, vignetting and Gaussian noise; returns uint8 of the same shape."""
+    H, W = img.shape[:2]
+    vig = _vignette(scene, W, H) * np.float32(gain)
+    if img.ndim == 3:
+        vig = vig[..., None]
+    noise = rng.standard_normal(img.shape, dtype=np.float32) * np.float32(scene.config.noise_sigma_dn)
+    out = img.astype(np.float32) * vig + noise
+    return np.clip(np.rint(out), 0, 255).astype(np.uint8)
+
+
+def render_stereo_pair(
+    scene: Scene,
+    T_world_leftcam: Array,
+    cam: CameraConfig | None = None,
+    gain: float = 1.0,
+    seed: int = 0,
+    noise: bool = True,
+) -> tuple[NDArray[np.uint8], NDArray[np.uint8], NDArray[np.float32]]:
+    """Render a rectified stereo pair from the left camera's pose.
+
+    The right camera sits ``cam.baseline_m`` along the left camera's +x axis with the same orientation and
+    intrinsics, so a point at depth Z appears with disparity ``focal_px * baseline_m / Z`` pixels.
+
+    Args:
+        scene: built with :func:`build_scene`.
+        T_world_leftcam: (4, 4) float64 pose of the left camera (OpenCV axes).
+        cam: the stereo camera (default :class:`~vision_submaps.synthetic.world.CameraConfig`).
+        gain: exposure gain applied to both images (1 = as textured).
+        seed: seed of the image noise (use a different one per frame).
+        noise: False gives noiseless images without vignetting (for exact tests).
+
+    Returns:
+        ``(left, right, depth)``: left and right images (H, W) uint8 grey or (H, W, 3) BGR, and the left
+        camera's depth (H, W) float32 along its optical axis, metres (``inf`` where nothing is seen).
+    """
+    cam = cam or CameraConfig()
+    T_wl = np.asarray(T_world_leftcam, np.float64)
+    left, depth = render_view(scene, T_wl, cam)
+    right, _ = render_view(scene, T_wl @ cam.T_left_right, cam)
+    if noise:
+        rng = np.random.default_rng([seed, 1234])
+        left = _photometric(left, gain, scene, rng)
+        right = _photometric(right, gain * scene.config.right_gain, scene, rng)
+    return left, right, depth
