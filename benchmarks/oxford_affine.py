@@ -1,0 +1,251 @@
+"""Oxford affine-covariant regions benchmark (Mikolajczyk et al., IJCV 2005): repeatability and matching score.
+
+Protocol (as in the reference repeatability code and VLBenchmarks' homography consistency model):
+
+* regions of image 1 are mapped into image K with the homography linearised at their centres (``Σ' = J Σ J^T``)
+  and those of image K back into image 1; only regions whose ellipse lies inside both images are kept;
+* a pair (a in image 1, b in image K mapped back) is a correspondence when its overlap error
+  ``1 - |A ∩ B| / |A ∪ B|`` is at most 40 %, computed after scaling both ellipse shapes (about their own
+  centres) so that region a has radius 30 px;
+* correspondences are made one-to-one greedily by decreasing overlap; repeatability = #correspondences /
+  min(#regions 1, #regions K);
+* matching score: descriptors are matched one-to-one greedily by distance; a descriptor match counts when it
+  is also the geometric one-to-one correspondence; score = #correct matches / min(#regions 1, #regions K).
+
+Usage::
+
+    python benchmarks/oxford_affine.py [--data DIR] [--scenes graf,wall,boat,bikes,leuven] [--variants ...]
+
+Prints one table per measure (rows: scene and image pair, columns: detector variants).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import replace
+from pathlib import Path
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from vision_submaps.descriptors import DescriptorConfig, RegionDescriptor
+from vision_submaps.regions import (
+    EllipseRegions,
+    RegionConfig,
+    as_grey_u8,
+    detect_regions,
+    ellipse_axes,
+    ellipse_iou,
+    plain_mser_regions,
+)
+
+DEFAULT_DATA = Path(
+    os.environ.get("VISION_SUBMAPS_DATA", Path(__file__).resolve().parents[2] / "shared" / "data")
+)
+SCENES = ("graf", "wall", "boat", "bikes", "leuven")
+MAX_OVERLAP_ERROR = 0.4
+NORMALISED_RADIUS_PX = 30.0
+
+
+def read_homography(path: Path) -> NDArray[np.float64]:
+    """3x3 homography (image 1 pixels -> image K pixels) from an Oxford ``H1toKp`` text file."""
+    h = np.loadtxt(path, dtype=np.float64)
+    if h.shape != (3, 3) or not np.all(np.isfinite(h)):
+        raise ValueError(f"{path}: expected a finite 3x3 matrix, got shape {h.shape}")
+    return h / h[2, 2]
+
+
+def warp_ellipses(
+    center: NDArray[np.float64], shape: NDArray[np.float64], h: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Map ellipses through a homography linearised at each centre: (N, 2), (N, 2, 2) -> same shapes."""
+    xh = np.c_[center, np.ones(len(center))] @ h.T
+    w = xh[:, 2]
+    c2 = xh[:, :2] / w[:, None]
+    # Jacobian of x' = (h0 x) / (h2 x): (h_ij - x'_i h_2j) / w.
+    jac = (h[None, :2, :2] - c2[:, :, None] * h[None, 2:3, :2]) / w[:, None, None]
+    return c2, jac @ shape @ np.transpose(jac, (0, 2, 1))
+
+
+def inside_image(
+    center: NDArray[np.float64], shape: NDArray[np.float64], size_wh: tuple[int, int]
+) -> NDArray[np.bool_]:
+    """(N,) True where the ellipse's bounding box lies inside an image of size (width, height)."""
+    hw, hh = np.sqrt(shape[:, 0, 0]), np.sqrt(shape[:, 1, 1])
+    w, h = size_wh
+    return (
+        (center[:, 0] - hw >= 0)
+        & (center[:, 0] + hw <= w - 1)
+        & (center[:, 1] - hh >= 0)
+        & (center[:, 1] + hh <= h - 1)
+    )
+
+
+def greedy_one_to_one(
+    i: NDArray[np.intp], j: NDArray[np.intp], order_key: NDArray[np.float64]
+) -> NDArray[np.bool_]:
+    """Greedy bipartite matching: visit pairs by increasing ``order_key``; keep a pair if both ends are free."""
+    used_i: set[int] = set()
+    used_j: set[int] = set()
+    keep = np.zeros(i.shape[0], dtype=bool)
+    for k in np.argsort(order_key, kind="stable").tolist():
+        a, b = int(i[k]), int(j[k])
+        if a not in used_i and b not in used_j:
+            used_i.add(a)
+            used_j.add(b)
+            keep[k] = True
+    return keep
+
+
+def evaluate_pair(
+    ra: EllipseRegions,
+    rb: EllipseRegions,
+    h_ab: NDArray[np.float64],
+    desc_a: NDArray[np.float32] | None = None,
+    desc_b: NDArray[np.float32] | None = None,
+) -> dict[str, float]:
+    """Repeatability (and matching score if descriptors are given) of regions ``ra`` (image 1) and ``rb``.
+
+    Returns:
+        dict with n_a, n_b (regions in the common part), correspondences, repeatability, and (with
+        descriptors) correct_matches, matching_score.
+    """
+    size_a, size_b = ra.image_size, rb.image_size
+    ca_in_b, sa_in_b = warp_ellipses(ra.center_px, ra.shape_px2, h_ab)
+    cb_in_a, sb_in_a = warp_ellipses(
+        rb.center_px, rb.shape_px2, np.asarray(np.linalg.inv(h_ab), dtype=np.float64)
+    )
+    keep_a = inside_image(ra.center_px, ra.shape_px2, size_a) & inside_image(ca_in_b, sa_in_b, size_b)
+    keep_b = inside_image(rb.center_px, rb.shape_px2, size_b) & inside_image(cb_in_a, sb_in_a, size_a)
+    ia_all, ib_all = np.nonzero(keep_a)[0], np.nonzero(keep_b)[0]
+    ca, sa = ra.center_px[ia_all], ra.shape_px2[ia_all]
+    cb, sb = cb_in_a[ib_all], sb_in_a[ib_all]
+    n_a, n_b = len(ia_all), len(ib_all)
+    out: dict[str, float] = {"n_a": n_a, "n_b": n_b}
+    if n_a == 0 or n_b == 0:
+        out.update(correspondences=0, repeatability=0.0, correct_matches=0, matching_score=0.0)
+        return out
+    rad_a = np.sqrt(np.prod(ellipse_axes(sa)[0], axis=1))  # radius of the equal-area circle
+    rad_b = np.sqrt(np.prod(ellipse_axes(sb)[0], axis=1))
+    # Candidate pairs: centres within 4 radii of region a, area ratio above 1 - max overlap error.
+    d2 = np.sum((ca[:, None, :] - cb[None, :, :]) ** 2, axis=2)
+    ar = np.minimum(rad_a[:, None], rad_b[None, :]) ** 2 / np.maximum(rad_a[:, None], rad_b[None, :]) ** 2
+    pa, pb = np.nonzero((d2 < (4.0 * rad_a[:, None]) ** 2) & (ar > 1.0 - MAX_OVERLAP_ERROR))
+    scale2 = (NORMALISED_RADIUS_PX / rad_a[pa]) ** 2
+    iou = ellipse_iou(ca[pa], sa[pa] * scale2[:, None, None], cb[pb], sb[pb] * scale2[:, None, None], 400)
+    good = iou >= 1.0 - MAX_OVERLAP_ERROR
+    pa, pb, iou = pa[good], pb[good], iou[good]
+    one = greedy_one_to_one(pa, pb, -iou)
+    n_corr = int(one.sum())
+    out.update(correspondences=n_corr, repeatability=n_corr / min(n_a, n_b))
+    if desc_a is not None and desc_b is not None:
+        geo = {(int(a), int(b)) for a, b in zip(pa[one], pb[one], strict=True)}
+        da, db = desc_a[ia_all].astype(np.float64), desc_b[ib_all].astype(np.float64)
+        dist = np.sqrt(np.maximum(2.0 - 2.0 * da @ db.T, 0.0))
+        k = min(10, n_b)
+        nn = np.argpartition(dist, k - 1, axis=1)[:, :k]
+        mi = np.repeat(np.arange(n_a), k)
+        mj = nn.ravel()
+        sel = greedy_one_to_one(mi, mj, dist[mi, mj])
+        correct = sum((int(a), int(b)) in geo for a, b in zip(mi[sel], mj[sel], strict=True))
+        out.update(correct_matches=correct, matching_score=correct / min(n_a, n_b))
+    return out
+
+
+Detector = Callable[[NDArray[np.uint8]], EllipseRegions]
+
+
+def variants() -> dict[str, tuple[Detector, DescriptorConfig]]:
+    """The detector/descriptor variants compared in docs/frontend.md."""
+    default = RegionConfig()
+    upright, oriented = DescriptorConfig(upright=True), DescriptorConfig(upright=False)
+    return {
+        "plain_mser": (plain_mser_regions, upright),
+        "default": (lambda g: detect_regions(g, default), upright),
+        "default_oriented": (lambda g: detect_regions(g, default), oriented),
+        "no_nms": (lambda g: detect_regions(g, replace(default, nms_iou=1.0)), upright),
+        "nms_0.6": (lambda g: detect_regions(g, replace(default, nms_iou=0.6)), upright),
+        "keep_largest": (lambda g: detect_regions(g, replace(default, nms_keep="largest")), upright),
+    }
+
+
+def run(
+    data: Path, scenes: list[str], names: list[str]
+) -> dict[str, dict[tuple[str, int], dict[str, float]]]:
+    """Evaluate the named variants on scenes x pairs 1->2..6; results[variant][(scene, k)] = measures."""
+    all_variants = variants()
+    results: dict[str, dict[tuple[str, int], dict[str, float]]] = {n: {} for n in names}
+    for scene in scenes:
+        folder = data / scene
+        imgs = [as_grey_u8(cv2.imread(str(folder / f"img{k}.png"), cv2.IMREAD_COLOR)) for k in range(1, 7)]
+        for name in names:
+            detector, dcfg = all_variants[name]
+            describer = RegionDescriptor(dcfg)
+            t0 = time.perf_counter()
+            regs = [detector(g) for g in imgs]
+            descs = [describer.describe(g, r.center_px, r.shape_px2) for g, r in zip(imgs, regs, strict=True)]
+            t_ms = 1e3 * (time.perf_counter() - t0) / 6
+            for k in range(2, 7):
+                h = read_homography(folder / f"H1to{k}p")
+                res = evaluate_pair(regs[0], regs[k - 1], h, descs[0], descs[k - 1])
+                res["ms_per_image"] = t_ms
+                res["regions_img1"] = len(regs[0])
+                results[name][(scene, k)] = res
+    return results
+
+
+def print_tables(results: dict[str, dict[tuple[str, int], dict[str, float]]]) -> None:
+    names = list(results)
+    keys = list(next(iter(results.values())).keys())
+    for measure, fmt in (
+        ("repeatability", "{:6.1f}"),
+        ("matching_score", "{:6.1f}"),
+        ("correspondences", "{:6.0f}"),
+    ):
+        print(f"\n{measure} ({'%' if measure != 'correspondences' else 'count'})")
+        print("| scene | pair | " + " | ".join(names) + " |")
+        print("|---|---|" + "---|" * len(names))
+        for scene, k in keys:
+            vals = []
+            for n in names:
+                v = results[n][(scene, k)][measure]
+                vals.append(fmt.format(100 * v if measure != "correspondences" else v))
+            print(f"| {scene} | 1→{k} | " + " | ".join(vals) + " |")
+        means = []
+        for n in names:
+            v = float(np.mean([results[n][key][measure] for key in keys]))
+            means.append(fmt.format(100 * v if measure != "correspondences" else v))
+        print("| mean | | " + " | ".join(means) + " |")
+    print("\nregions in img1 / ms per image (detect + describe)")
+    scenes = sorted({s for s, _ in keys}, key=[s for s, _ in keys].index)
+    for n in names:
+        row = [f"{scene}: {results[n][(scene, 2)]['regions_img1']:.0f} / {results[n][(scene, 2)]['ms_per_image']:.0f} ms"
+               for scene in scenes]  # fmt: skip
+        print(f"{n}: " + ", ".join(row))
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--data", type=Path, default=DEFAULT_DATA / "region_benchmarks_oxford_affine")
+    parser.add_argument("--scenes", default=",".join(SCENES))
+    parser.add_argument("--variants", default="plain_mser,default,default_oriented")
+    args = parser.parse_args(argv)
+    if not args.data.is_dir():
+        print(f"data folder not found: {args.data}", file=sys.stderr)
+        return 1
+    names = args.variants.split(",")
+    unknown = set(names) - set(variants())
+    if unknown:
+        print(f"unknown variants {sorted(unknown)}; known: {sorted(variants())}", file=sys.stderr)
+        return 1
+    print_tables(run(args.data, args.scenes.split(","), names))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

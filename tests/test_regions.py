@@ -1,0 +1,139 @@
+"""Region detection: ellipse geometry, recovery of drawn ellipses, overlap, nested suppression, bad input."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from vision_submaps.errors import ConfigError, InputError
+from vision_submaps.regions import (
+    RegionConfig,
+    detect_regions,
+    ellipse_axes,
+    ellipse_from_axes,
+    ellipse_iou,
+    plain_mser_regions,
+    suppress_nested,
+    unit_disk_samples,
+)
+
+
+def drawn_ellipses(seed: int = 0, n: int = 12):
+    """A 480x640 image of well-separated filled ellipses with known centre, axes and angle."""
+    rng = np.random.default_rng(seed)
+    img = np.full((480, 640), 128, np.uint8)
+    truth = []
+    for k in range(n):
+        cx, cy = 80 + (k % 4) * 160, 80 + (k // 4) * 160
+        a, b = rng.uniform(18, 40), rng.uniform(8, 17)
+        ang = rng.uniform(-80, 80)
+        grey = 30 if k % 2 else 230
+        # Sub-pixel drawing (shift=4) so that the true centre is not on the pixel grid.
+        c = (cx + rng.uniform(-0.5, 0.5), cy + rng.uniform(-0.5, 0.5))
+        cv2.ellipse(img, (round(c[0] * 16), round(c[1] * 16)), (round(a * 16), round(b * 16)), ang, 0, 360, grey,
+                    -1, cv2.LINE_AA, shift=4)  # fmt: skip
+        truth.append((c[0], c[1], a, b, ang))
+    return img, np.asarray(truth)
+
+
+def test_axes_roundtrip() -> None:
+    rng = np.random.default_rng(1)
+    major, minor = rng.uniform(5, 30, 40), rng.uniform(1, 5, 40)
+    angle = rng.uniform(-89.9, 90, 40)
+    axes, ang = ellipse_axes(ellipse_from_axes(major, minor, angle))
+    np.testing.assert_allclose(axes[:, 0], major, rtol=1e-12)
+    np.testing.assert_allclose(axes[:, 1], minor, rtol=1e-12)
+    np.testing.assert_allclose(ang, angle, atol=1e-9)
+
+
+def test_drawn_ellipses_are_recovered() -> None:
+    img, truth = drawn_ellipses()
+    reg = detect_regions(img)
+    axes, ang = reg.axes_px, reg.angle_deg
+    signs = []
+    for cx, cy, a, b, th in truth:
+        k = int(np.argmin(np.linalg.norm(reg.center_px - [cx, cy], axis=1)))
+        signs.append(np.sign(reg.contrast[k]))
+        assert np.linalg.norm(reg.center_px[k] - [cx, cy]) < 0.3  # cv2.ellipse draws a polygon
+        # The anti-aliased rim is one pixel wide; the highest-contrast member of the nest hugs the edge.
+        assert abs(axes[k, 0] - a) < 0.6
+        assert abs(axes[k, 1] - b) < 0.6
+        assert abs(((ang[k] - th) + 90) % 180 - 90) < 2.0
+    # One region per ellipse: the nested MSER chain of each blob is suppressed to one member.
+    assert len(reg) == len(truth)
+    inside_grey = img[np.round(truth[:, 1]).astype(int), np.round(truth[:, 0]).astype(int)]
+    np.testing.assert_array_equal(signs, np.where(inside_grey > 128, 1, -1))
+
+
+def test_plain_mser_keeps_nested_duplicates() -> None:
+    img, truth = drawn_ellipses()
+    assert len(plain_mser_regions(img)) > len(truth)
+
+
+def test_ellipse_iou_matches_rasterised_overlap() -> None:
+    rng = np.random.default_rng(2)
+    yy, xx = np.mgrid[0:120:0.15, 0:120:0.15]
+    for _ in range(5):
+        c = rng.uniform(50, 70, (2, 2))
+        s = ellipse_from_axes(rng.uniform(10, 25, 2), rng.uniform(5, 10, 2), rng.uniform(-90, 90, 2))
+        masks = []
+        for k in range(2):
+            d = np.stack([xx - c[k, 0], yy - c[k, 1]], axis=-1)
+            masks.append(np.einsum("...i,ij,...j", d, np.linalg.inv(s[k]), d) <= 1.0)
+        truth = (masks[0] & masks[1]).sum() / (masks[0] | masks[1]).sum()
+        est = ellipse_iou(c[:1], s[:1], c[1:], s[1:], 400)[0]
+        assert abs(est - truth) < 0.02
+    same = ellipse_iou(c[:1], s[:1], c[:1], s[:1])
+    np.testing.assert_allclose(same, 1.0)
+
+
+def test_unit_disk_samples_are_uniform() -> None:
+    u = unit_disk_samples(1000)
+    r = np.linalg.norm(u, axis=1)
+    assert r.max() <= 1.0
+    assert abs(np.mean(r <= np.sqrt(0.5)) - 0.5) < 0.01  # half of the area lies inside radius 1/sqrt(2)
+
+
+def test_suppress_nested_keeps_one_per_nest() -> None:
+    c = np.array([[50.0, 50.0], [50.2, 50.1], [50.0, 50.0], [120.0, 40.0]])
+    s = ellipse_from_axes(np.array([10.0, 10.3, 20.0, 10.0]), np.array([6.0, 6.1, 12.0, 6.0]), np.zeros(4))
+    kept = suppress_nested(c, s, np.array([1.0, 2.0, 3.0, 0.5]), iou_max=0.8)
+    # 0 and 1 are near-identical (1 scores higher); 2 is a larger member of the nest, 3 is elsewhere.
+    assert sorted(kept.tolist()) == [1, 2, 3]
+
+
+def test_flat_black_and_bad_images() -> None:
+    assert len(detect_regions(np.zeros((100, 120), np.uint8))) == 0
+    assert len(detect_regions(np.full((100, 120), 77, np.uint8))) == 0
+    with pytest.raises(InputError, match="shape"):
+        detect_regions(np.zeros((100,), np.uint8))
+    with pytest.raises(InputError):
+        detect_regions(np.zeros((4, 4), np.uint8))
+
+
+def test_other_image_types_match_uint8() -> None:
+    img, _ = drawn_ellipses()
+    ref = detect_regions(img)
+    for other in (
+        img.astype(np.float32) / 255.0,
+        img.astype(np.uint16) * 257,
+        cv2.cvtColor(img, cv2.COLOR_GRAY2BGR),
+    ):
+        np.testing.assert_allclose(detect_regions(other).center_px, ref.center_px)
+
+
+def test_graph_detector_finds_the_ellipses() -> None:
+    img, truth = drawn_ellipses()
+    reg = detect_regions(img, RegionConfig(detector="graph"))
+    for cx, cy, *_ in truth:
+        assert np.min(np.linalg.norm(reg.center_px - [cx, cy], axis=1)) < 1.0
+
+
+def test_config_validation() -> None:
+    with pytest.raises(ConfigError):
+        RegionConfig(detector="sift")
+    with pytest.raises(ConfigError):
+        RegionConfig(nms_iou=0.0)
+    with pytest.raises(ConfigError):
+        RegionConfig(nms_keep="random")
