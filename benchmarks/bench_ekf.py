@@ -1,0 +1,133 @@
+"""EKF update time against the number of landmarks (target: <= 5 ms per frame at 200 landmarks).
+
+For each map size a filter is filled with landmarks seen from the origin, then a frame's batch update with
+``--obs`` associated observations is timed: the joint terms (``P H^T`` and ``S``) and the update itself
+(Cholesky, gain, covariance downdate). The time of the whole per-frame map stage on a simulated sequence
+(``LocalMapper.process``, with odometry and association) is printed too when ``--mapper`` is given.
+
+Usage:
+    python benchmarks/bench_ekf.py [--obs 50] [--repeats 50] [--threads 1] [--mapper]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from vision_submaps.ekf import StereoCamera, StereoEkf, observe
+from vision_submaps.types import StereoLandmarks
+
+CAM = StereoCamera(focal_px=400.0, cx_px=319.5, cy_px=239.5, baseline_m=0.12, width_px=640, height_px=480)
+
+
+def _filled_filter(n_landmarks: int, rng: np.random.Generator) -> StereoEkf:
+    ekf = StereoEkf(pose_cov=np.diag([1e-5] * 3 + [1e-4] * 3))
+    pts = np.column_stack(
+        [rng.uniform(-2, 2, n_landmarks), rng.uniform(-1.5, 1.5, n_landmarks), rng.uniform(2, 6, n_landmarks)]
+    )
+    ekf.augment(CAM, observe(CAM, np.eye(3), np.zeros(3), pts)[0], 0.25 * np.eye(3))
+    ekf.predict(np.eye(3), np.array([0.0, 0.0, 0.05]), np.diag([1e-5] * 3 + [1e-4] * 3))
+    return ekf
+
+
+def bench_update(n_landmarks: int, n_obs: int, repeats: int, seed: int = 0) -> tuple[float, float]:
+    """Median milliseconds of (joint terms, update) for one batch of ``n_obs`` observations."""
+    rng = np.random.default_rng(seed)
+    t_joint, t_update = [], []
+    meas_cov = 0.25 * np.eye(3)
+    for _ in range(repeats):
+        ekf = _filled_filter(n_landmarks, rng)
+        slots = np.sort(rng.choice(n_landmarks, size=min(n_obs, n_landmarks), replace=False))
+        z_hat, Hp, Hm, _ = ekf.observe(CAM, slots)
+        nu = rng.normal(0.0, 0.5, z_hat.shape)
+        t0 = time.perf_counter()
+        PHt, S = ekf.joint_terms(slots, Hp, Hm, meas_cov)
+        t1 = time.perf_counter()
+        ekf.update(slots, nu, PHt, S)
+        t2 = time.perf_counter()
+        t_joint.append(t1 - t0)
+        t_update.append(t2 - t1)
+    return 1e3 * float(np.median(t_joint)), 1e3 * float(np.median(t_update))
+
+
+def bench_mapper(n_frames: int = 120, seed: int = 0) -> dict[str, float]:
+    """Median per-step times of ``LocalMapper.process`` on random points around a forward-moving camera."""
+    from vision_submaps.ekf import triangulate_stereo
+    from vision_submaps.geometry import so3_exp
+    from vision_submaps.mapping import LocalMapper, MapperConfig
+
+    rng = np.random.default_rng(seed)
+    world = np.column_stack(
+        [rng.uniform(-4, 4, 3000), rng.uniform(-1.5, 1.5, 3000), rng.uniform(0, 20, 3000)]
+    )
+    desc = rng.normal(size=(len(world), 128))
+    desc /= np.linalg.norm(desc, axis=1, keepdims=True)
+    mapper = LocalMapper(CAM, MapperConfig(pixel_sigma_px=0.5))
+    times: dict[str, list[float]] = {}
+    for i in range(n_frames):
+        R = so3_exp([0.0, 0.1 * np.sin(0.05 * i), 0.0])
+        p = np.array([0.0, 0.0, 0.05 * i])
+        z, _, _, c = observe(CAM, R, p, world)
+        vis = (
+            (c[:, 2] > 0.5)
+            & (c[:, 2] < 8)
+            & (z[:, 0] > 2)
+            & (z[:, 0] < 637)
+            & (z[:, 1] > 2)
+            & (z[:, 1] < 477)
+        )
+        idx = np.flatnonzero(vis & (rng.uniform(size=len(world)) < 0.6))
+        zz = z[idx] + rng.normal(0, 0.5, (len(idx), 3))
+        d = desc[idx] + rng.normal(0, 0.025, (len(idx), 128))
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        X, J = triangulate_stereo(CAM, zz)
+        n = len(idx)
+        lm = StereoLandmarks(
+            center_px=zz[:, :2],
+            shape_px2=np.tile(np.eye(2) * 25.0, (n, 1, 1)),
+            major_px=np.full(n, 5.0),
+            minor_px=np.full(n, 5.0),
+            angle_deg=np.zeros(n),
+            disparity_px=zz[:, 0] - zz[:, 2],
+            right_center_px=zz[:, [2, 1]],
+            point_cam_m=X,
+            point_cov_m2=0.25 * J @ J.transpose(0, 2, 1),
+            descriptor=d.astype(np.float32),
+            quality=np.ones(n),
+        )
+        out = mapper.process(i, 0.1 * i, lm)
+        if i >= 10:  # skip the start-up, when the map is still filling
+            for name in ("odometry_ms", "predict_ms", "associate_ms", "update_ms", "manage_ms", "total_ms"):
+                times.setdefault(name, []).append(getattr(out.times, name))
+            times.setdefault("n_landmarks", []).append(out.n_landmarks)
+            times.setdefault("n_matched", []).append(out.n_matched)
+    return {k: float(np.median(v)) for k, v in times.items()}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--obs", type=int, default=50, help="associated observations per update")
+    parser.add_argument("--repeats", type=int, default=50, help="timed updates per map size")
+    parser.add_argument("--threads", type=int, default=1, help="BLAS threads")
+    parser.add_argument("--mapper", action="store_true", help="also time the whole map stage per frame")
+    args = parser.parse_args()
+    with threadpool_limits(args.threads):
+        print(
+            f"EKF batch update, {args.obs} stereo observations ({3 * args.obs} rows), {args.threads} BLAS thread(s)"
+        )
+        print(f"{'landmarks':>9} {'state':>6} {'joint ms':>9} {'update ms':>10} {'total ms':>9}")
+        for n in (50, 100, 200, 400):
+            tj, tu = bench_update(n, args.obs, args.repeats)
+            print(f"{n:>9d} {6 + 3 * n:>6d} {tj:>9.2f} {tu:>10.2f} {tj + tu:>9.2f}")
+        if args.mapper:
+            stats = bench_mapper()
+            print("LocalMapper.process medians: " + ", ".join(f"{k} {v:.1f}" for k, v in stats.items()))
+
+
+if __name__ == "__main__":
+    main()

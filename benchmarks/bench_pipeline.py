@@ -1,0 +1,55 @@
+"""End-to-end throughput of ``run``: frames per second and time per stage on a synthetic world (640x480).
+
+    python benchmarks/bench_pipeline.py [--world office_corridor] [--trajectory room_to_corridor] [--frames 300]
+    python benchmarks/bench_pipeline.py --sequence PATH      # any supported sequence (e.g. EuRoC)
+
+Prints the median and mean ms per frame of each stage (front end, map, area detection) and the frames/s of
+the whole run (including image reading and rectification).
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from vision_submaps.formats import read_csv
+from vision_submaps.runner import run_sequence
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--world", default="office_corridor")
+    ap.add_argument("--trajectory", default="room_to_corridor")
+    ap.add_argument("--sequence", type=Path, default=None)
+    ap.add_argument("--frames", type=int, default=300)
+    args = ap.parse_args()
+    if args.sequence is None:
+        from vision_submaps.synthetic.generate import cached_sequence
+
+        seq = cached_sequence(args.world, args.trajectory)
+    else:
+        seq = args.sequence
+    with tempfile.TemporaryDirectory() as tmp:
+        t0, c0 = time.perf_counter(), time.process_time()
+        summary = run_sequence(seq, Path(tmp) / "run", max_frames=args.frames, plots=False)
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        rows = read_csv(Path(tmp) / "run" / "frames.csv")
+    n = summary.n_frames
+    print(
+        f"{seq}: {n} frames, {n / wall:.1f} frames/s wall ({1e3 * wall / n:.0f} ms/frame), "
+        f"{1e3 * cpu / n:.0f} ms CPU/frame"
+    )
+    print(f"{'stage':<14}{'median ms':>10}{'mean ms':>10}{'p95 ms':>10}")
+    for col in ("t_frontend_ms", "t_map_ms", "t_areas_ms", "t_total_ms"):
+        v = np.array([float(r[col]) for r in rows])
+        print(f"{col[2:-3]:<14}{np.median(v):>10.1f}{np.mean(v):>10.1f}{np.percentile(v, 95):>10.1f}")
+    landmarks = np.array([float(r["n_stereo"]) for r in rows])
+    print(f"stereo landmarks per frame: median {np.median(landmarks):.0f}")
+
+
+if __name__ == "__main__":
+    main()

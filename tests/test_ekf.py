@@ -1,0 +1,284 @@
+"""Tests of the EKF maths: analytic Jacobians against central differences, covariance health, consistency."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import numpy as np
+import pytest
+from scipy.stats import chi2
+from threadpoolctl import threadpool_limits
+
+from vision_submaps.ekf import (
+    StereoCamera,
+    StereoEkf,
+    change_frame_jacobians,
+    compose_pose,
+    inverse_observe,
+    observe,
+    project_stereo,
+    triangulate_stereo,
+)
+from vision_submaps.errors import ConfigError, VisionSubmapsError
+from vision_submaps.geometry import so3_exp, so3_log
+
+
+@pytest.fixture(autouse=True)
+def _single_blas_thread() -> Iterator[None]:
+    """Small dense algebra is faster and deterministic with one BLAS thread."""
+    with threadpool_limits(1):
+        yield
+
+
+CAM = StereoCamera(focal_px=450.0, cx_px=320.5, cy_px=240.5, baseline_m=0.12, width_px=640, height_px=480)
+EPS = 1e-6
+
+
+def _random_pose(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    return so3_exp(rng.normal(0, 0.5, 3)), rng.normal(0, 1.0, 3)
+
+
+def _perturb(R: np.ndarray, p: np.ndarray, dx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The error-state retraction of the module: R exp([δθ]x), p + δp."""
+    return R @ so3_exp(dx[:3]), p + dx[3:]
+
+
+def _points_in_front(rng: np.random.Generator, R: np.ndarray, p: np.ndarray, n: int) -> np.ndarray:
+    c = np.column_stack([rng.uniform(-2, 2, n), rng.uniform(-1.5, 1.5, n), rng.uniform(1.5, 8, n)])
+    return c @ R.T + p
+
+
+# -- Jacobians ---------------------------------------------------------------------------------------------
+
+
+def test_observation_jacobians_match_central_differences() -> None:
+    rng = np.random.default_rng(0)
+    R, p = _random_pose(rng)
+    m = _points_in_front(rng, R, p, 20)
+    z, H_pose, H_point, _ = observe(CAM, R, p, m)
+    for k in range(6):
+        d = np.zeros(6)
+        d[k] = EPS
+        Rp, pp = _perturb(R, p, d)
+        Rm, pm = _perturb(R, p, -d)
+        num = (observe(CAM, Rp, pp, m)[0] - observe(CAM, Rm, pm, m)[0]) / (2 * EPS)
+        np.testing.assert_allclose(H_pose[:, :, k], num, rtol=1e-5, atol=1e-4)
+    for k in range(3):
+        d = np.zeros(3)
+        d[k] = EPS
+        num = (observe(CAM, R, p, m + d)[0] - observe(CAM, R, p, m - d)[0]) / (2 * EPS)
+        np.testing.assert_allclose(H_point[:, :, k], num, rtol=1e-5, atol=1e-4)
+    # Stereo geometry: v shared, disparity f b / z.
+    c = (m - p) @ R
+    np.testing.assert_allclose(z[:, 0] - z[:, 2], CAM.focal_px * CAM.baseline_m / c[:, 2], rtol=1e-12)
+
+
+def test_inverse_observation_is_inverse_and_jacobians_match() -> None:
+    rng = np.random.default_rng(1)
+    R, p = _random_pose(rng)
+    m = _points_in_front(rng, R, p, 15)
+    z = observe(CAM, R, p, m)[0]
+    m_back, J_pose, J_z = inverse_observe(CAM, R, p, z)
+    np.testing.assert_allclose(m_back, m, atol=1e-9)
+    for k in range(6):
+        d = np.zeros(6)
+        d[k] = EPS
+        Rp, pp = _perturb(R, p, d)
+        Rm, pm = _perturb(R, p, -d)
+        num = (inverse_observe(CAM, Rp, pp, z)[0] - inverse_observe(CAM, Rm, pm, z)[0]) / (2 * EPS)
+        np.testing.assert_allclose(J_pose[:, :, k], num, rtol=1e-5, atol=1e-6)
+    for k in range(3):
+        d = np.zeros(3)
+        d[k] = 1e-4
+        num = (inverse_observe(CAM, R, p, z + d)[0] - inverse_observe(CAM, R, p, z - d)[0]) / 2e-4
+        np.testing.assert_allclose(J_z[:, :, k], num, rtol=1e-5, atol=1e-8)
+    c, Jc = triangulate_stereo(CAM, z)
+    zz, Jp = project_stereo(CAM, c)
+    np.testing.assert_allclose(zz, z, atol=1e-9)
+    np.testing.assert_allclose(Jp @ Jc, np.broadcast_to(np.eye(3), Jc.shape), atol=1e-9)
+
+
+def test_pose_composition_jacobians_match_central_differences() -> None:
+    rng = np.random.default_rng(2)
+    R, p = _random_pose(rng)
+    dR, dt = _random_pose(rng)
+    R_new, p_new, F, G = compose_pose(R, p, dR, dt)
+
+    def err(Ra: np.ndarray, pa: np.ndarray) -> np.ndarray:
+        return np.concatenate([so3_log(R_new.T @ Ra), pa - p_new])
+
+    for k in range(6):
+        d = np.zeros(6)
+        d[k] = EPS
+        plus = err(*compose_pose(*_perturb(R, p, d), dR, dt)[:2])
+        minus = err(*compose_pose(*_perturb(R, p, -d), dR, dt)[:2])
+        np.testing.assert_allclose(F[:, k], (plus - minus) / (2 * EPS), atol=1e-6)
+        plus = err(*compose_pose(R, p, *_perturb(dR, dt, d))[:2])
+        minus = err(*compose_pose(R, p, *_perturb(dR, dt, -d))[:2])
+        np.testing.assert_allclose(G[:, k], (plus - minus) / (2 * EPS), atol=1e-6)
+
+
+def test_change_of_frame_jacobians_match_central_differences() -> None:
+    rng = np.random.default_rng(3)
+    R, p = _random_pose(rng)
+    m = rng.normal(0, 3, (5, 3))
+
+    def f(Ra: np.ndarray, pa: np.ndarray, ma: np.ndarray) -> np.ndarray:
+        return (ma - pa) @ Ra
+
+    J_theta, J_p, J_m = change_frame_jacobians(R, f(R, p, m))
+    for k in range(3):
+        d = np.zeros(6)
+        d[k] = EPS
+        num = (f(*_perturb(R, p, d), m) - f(*_perturb(R, p, -d), m)) / (2 * EPS)
+        np.testing.assert_allclose(J_theta[:, :, k], num, atol=1e-6)
+        e = np.zeros(3)
+        e[k] = EPS
+        np.testing.assert_allclose(J_p[:, k], (f(R, p + e, m) - f(R, p - e, m))[0] / (2 * EPS), atol=1e-6)
+        np.testing.assert_allclose(J_m[:, k], (f(R, p, m + e) - f(R, p, m - e))[0] / (2 * EPS), atol=1e-6)
+
+
+# -- the filter ----------------------------------------------------------------------------------------------
+
+
+def _assert_spd(P: np.ndarray) -> None:
+    assert np.all(np.isfinite(P))
+    np.testing.assert_allclose(P, P.T, atol=1e-12 * max(1.0, np.abs(P).max()))
+    if not np.any(P[:6]):
+        P = P[6:, 6:]  # the anchor frame of a local map: the pose is exact, the landmarks must be PD
+    if P.size:
+        np.linalg.cholesky(P)  # raises LinAlgError unless positive definite
+
+
+def test_joint_terms_equal_dense_formulas() -> None:
+    rng = np.random.default_rng(4)
+    ekf = StereoEkf(pose_cov=np.diag([1e-4] * 3 + [1e-3] * 3))
+    pts = _points_in_front(rng, np.eye(3), np.zeros(3), 12)
+    ekf.augment(CAM, observe(CAM, np.eye(3), np.zeros(3), pts)[0], np.eye(3))
+    slots = np.array([1, 4, 7, 10])
+    _, Hp, Hm, _ = ekf.observe(CAM, slots)
+    R_meas = 0.7 * np.eye(3)
+    PHt, S = ekf.joint_terms(slots, Hp, Hm, R_meas)
+    H = np.zeros((12, ekf.P.shape[0]))
+    for k, s in enumerate(slots):
+        H[3 * k : 3 * k + 3, :6] = Hp[k]
+        H[3 * k : 3 * k + 3, 6 + 3 * s : 9 + 3 * s] = Hm[k]
+    np.testing.assert_allclose(PHt, ekf.P @ H.T, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(S, H @ ekf.P @ H.T + np.kron(np.eye(4), R_meas), rtol=1e-10, atol=1e-10)
+    blocks = ekf.innovation_cov_blocks(slots, Hp, Hm, R_meas)
+    for k in range(4):
+        np.testing.assert_allclose(blocks[k], S[3 * k : 3 * k + 3, 3 * k : 3 * k + 3], rtol=1e-10, atol=1e-10)
+
+
+def _simulate_filter_run(seed: int, n_frames: int, check_every_step: bool) -> list[float]:
+    """Drive the filter with ground-truth association; return the pose NEES of every frame.
+
+    Points are scattered around a circular trajectory; odometry is the true relative pose plus noise drawn
+    from its stated covariance; observations have Gaussian pixel noise of the stated covariance.
+    """
+    rng = np.random.default_rng(seed)
+    sigma_px = 0.8
+    meas_cov = sigma_px**2 * np.eye(3)
+    world = np.column_stack([rng.uniform(-8, 8, 600), rng.uniform(-1.5, 1.5, 600), rng.uniform(-8, 8, 600)])
+    yaw_rate = 2 * np.pi / 200
+
+    # Camera pose in the world (= map frame at frame 0): circle of radius 3 m in the x-z plane.
+    def gt_pose(k: int) -> tuple[np.ndarray, np.ndarray]:
+        a = yaw_rate * k
+        return so3_exp([0.0, a, 0.0]), np.array([3 * np.sin(a), 0.0, 3 * (1 - np.cos(a)) - 3.0])
+
+    R0, p0 = gt_pose(0)
+    world_map = (world - p0) @ R0  # map frame = first camera
+    ekf = StereoEkf()
+    ids: list[int] = []
+    nees: list[float] = []
+    rel_cov = np.diag([2e-6] * 3 + [4e-6] * 3)
+    for k in range(n_frames):
+        Rk, pk = gt_pose(k)
+        Rm, pm = R0.T @ Rk, R0.T @ (pk - p0)
+        if k > 0:
+            Rq, pq = gt_pose(k - 1)
+            dR, dt = Rq.T @ Rk, Rq.T @ (pk - pq)
+            noise = rng.multivariate_normal(np.zeros(6), rel_cov)
+            ekf.predict(dR @ so3_exp(noise[:3]), dt + noise[3:], rel_cov)
+            if check_every_step:
+                _assert_spd(ekf.P)
+        z_true, _, _, c = observe(CAM, Rm, pm, world_map)
+        visible = (
+            (c[:, 2] > 0.5)
+            & (c[:, 2] < 5)
+            & (np.abs(z_true[:, 0] - 320) < 310)
+            & (np.abs(z_true[:, 1] - 240) < 230)
+        )
+        z = z_true + rng.normal(0, sigma_px, z_true.shape)
+        in_map = np.zeros(len(world), dtype=bool)
+        in_map[ids] = True
+        obs_known = np.flatnonzero(visible & in_map)[:60]
+        if len(obs_known):
+            slots = np.array([ids.index(i) for i in obs_known])
+            z_hat, Hp, Hm, _ = ekf.observe(CAM, slots)
+            PHt, S = ekf.joint_terms(slots, Hp, Hm, meas_cov)
+            ekf.update(slots, z[obs_known] - z_hat, PHt, S)
+            if check_every_step:
+                _assert_spd(ekf.P)
+        new = np.flatnonzero(visible & ~in_map)[:15]
+        if len(new) and ekf.n_landmarks < 120:
+            ekf.augment(CAM, z[new], meas_cov)
+            ids.extend(int(i) for i in new)
+            if check_every_step:
+                _assert_spd(ekf.P)
+        # Remove landmarks that fell out of view, to exercise removal.
+        _, _, _, c_all = ekf.observe(CAM, np.arange(ekf.n_landmarks))
+        gone = np.flatnonzero(c_all[:, 2] < 0.5)
+        if len(gone):
+            ekf.remove(gone)
+            ids = [i for j, i in enumerate(ids) if j not in set(gone.tolist())]
+            if check_every_step:
+                _assert_spd(ekf.P)
+        if k > 0:
+            e = np.concatenate([so3_log(ekf.R.T @ Rm), pm - ekf.p])
+            nees.append(float(e @ np.linalg.solve(ekf.pose_cov, e)))
+    return nees
+
+
+def test_covariance_stays_spd_on_long_run() -> None:
+    nees = _simulate_filter_run(seed=10, n_frames=300, check_every_step=True)
+    assert len(nees) == 299
+    assert np.all(np.isfinite(nees))
+
+
+def test_pose_nees_within_95_percent_bounds() -> None:
+    runs = 12
+    per_run = [
+        np.mean(_simulate_filter_run(seed=100 + r, n_frames=60, check_every_step=False)) for r in range(runs)
+    ]
+    anees = float(np.mean(per_run))
+    lo, hi = chi2.ppf([0.025, 0.975], 6 * runs) / runs
+    assert lo <= anees <= hi, f"average NEES {anees:.2f} outside [{lo:.2f}, {hi:.2f}]"
+
+
+def test_reanchor_expresses_landmarks_in_camera_frame() -> None:
+    rng = np.random.default_rng(5)
+    R, p = _random_pose(rng)
+    ekf = StereoEkf(R, p, pose_cov=np.diag([1e-4] * 3 + [1e-3] * 3))
+    m = _points_in_front(rng, R, p, 6)
+    ekf.augment(CAM, observe(CAM, R, p, m)[0], np.eye(3))
+    new = ekf.reanchor(np.array([0, 2, 5]))
+    np.testing.assert_allclose(new.landmarks, (m[[0, 2, 5]] - p) @ R, atol=1e-9)
+    np.testing.assert_allclose(new.pose_cov, np.zeros((6, 6)))
+    # The carried landmarks' covariance equals the pixel-only covariance of a fresh triangulation from the
+    # same camera (the camera pose uncertainty cancels in the camera frame).
+    fresh = StereoEkf()
+    fresh.augment(CAM, observe(CAM, R, p, m[[0, 2, 5]])[0], np.eye(3))
+    np.testing.assert_allclose(new.P[6:, 6:], fresh.P[6:, 6:], rtol=1e-7, atol=1e-12)
+
+
+def test_bad_inputs_raise_project_errors() -> None:
+    with pytest.raises(ConfigError):
+        StereoCamera(focal_px=0.0, cx_px=1.0, cy_px=1.0, baseline_m=0.1, width_px=10, height_px=10)
+    ekf = StereoEkf()
+    with pytest.raises(VisionSubmapsError):
+        ekf.predict(np.eye(3), np.zeros(3), np.full((6, 6), np.nan))
+    with pytest.raises(VisionSubmapsError):
+        ekf.augment(CAM, np.array([[300.0, 200.0, 300.0]]), np.eye(3))  # zero disparity
+    assert ekf.is_finite() and ekf.n_landmarks == 0

@@ -1,0 +1,121 @@
+"""The whole pipeline on a short rendered sequence: outputs, trajectory accuracy, bad input, resume, CLI."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from vision_submaps.cli import app
+from vision_submaps.errors import ConfigError, OutputError
+from vision_submaps.evaluation import evaluate_results
+from vision_submaps.formats import read_csv, read_ply, read_tum
+from vision_submaps.pipeline import PipelineConfig
+from vision_submaps.results import FRAME_COLUMNS
+from vision_submaps.runner import run_sequence
+from vision_submaps.synthetic.generate import render_sequence
+
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def short_sequence(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The room → corridor world at 5 fps (every 4th frame), its first 70 frames (~10 m of travel)."""
+    out = tmp_path_factory.mktemp("seq") / "office"
+    return render_sequence("office_corridor", "room_to_corridor", out, frames=70, stride=4, workers=1)
+
+
+@pytest.fixture(scope="module")
+def short_run(short_sequence: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("run") / "results"
+    run_sequence(short_sequence, out, PipelineConfig(checkpoint_every=25))
+    return out
+
+
+def test_outputs_and_columns(short_run: Path) -> None:
+    rows = read_csv(short_run / "frames.csv")
+    assert len(rows) == 70
+    assert list(rows[0]) == list(FRAME_COLUMNS)
+    assert all(int(r["n_stereo"]) > 0 for r in rows)
+    assert sum(int(r["predicted_only"]) for r in rows) == 0
+    t, T = read_tum(short_run / "trajectory.tum")
+    assert len(t) == 70 and np.allclose(T[0], np.eye(4), atol=1e-9)  # world = first camera
+    assert np.allclose(t, [float(r["timestamp_s"]) for r in rows])
+    ply = read_ply(short_run / "landmarks.ply")
+    assert len(ply["x"]) > 50 and set(ply) >= {"x", "y", "z", "landmark_id", "local_map"}
+    maps = json.loads((short_run / "local_maps.json").read_text())
+    assert maps["local_maps"][0]["id"] == 0 and maps["local_maps"][0]["first_frame"] == 0
+    assert set(np.concatenate([m["landmark_ids"] for m in maps["local_maps"]]).tolist()) == set(
+        ply["landmark_id"].tolist()
+    )
+    run = json.loads((short_run / "run.json").read_text())
+    assert run["state"] == "finished" and run["frames_done"] == 70 and "config" in run and "version" in run
+    for name in ("ncut_lambda2.png", "map_topdown.png"):
+        assert (short_run / "plots" / name).stat().st_size > 10_000
+    assert not (short_run / "checkpoint.pkl").exists()
+
+
+def test_trajectory_accuracy(short_run: Path, short_sequence: Path) -> None:
+    """ATE RMSE ≤ 1 % of the distance travelled on the rendered world (exact ground truth)."""
+    rep = evaluate_results(short_run, short_sequence)
+    traj = rep["trajectory"]
+    assert traj["travelled_m"] > 8.0
+    assert traj["ate_percent_of_travel"] < 1.0
+
+
+def test_refuses_existing_results_and_bad_config(
+    short_sequence: Path, short_run: Path, tmp_path: Path
+) -> None:
+    with pytest.raises(OutputError, match="exists"):
+        run_sequence(short_sequence, short_run, max_frames=2)
+    with pytest.raises(OutputError, match="nothing to resume"):
+        run_sequence(short_sequence, tmp_path / "fresh", resume=True)
+    result = runner.invoke(
+        app, ["run", str(short_sequence), "--out", str(tmp_path / "r"), "--set", "areas.nope=1"]
+    )
+    assert result.exit_code == 1 and "unknown configuration key 'areas.nope'" in result.output
+    with pytest.raises(ConfigError, match="unknown method"):
+        from vision_submaps.pipeline import make_detector
+
+        make_detector(PipelineConfig(method="nope"))
+
+
+def test_interrupted_run_resumes_to_the_same_output(
+    short_sequence: Path, short_run: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / "interrupted"
+
+    def stop_at_40(done: int, total: int, fps: float) -> None:
+        if done == 40:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_sequence(short_sequence, out, PipelineConfig(checkpoint_every=25), progress=stop_at_40)
+    assert json.loads((out / "run.json").read_text())["state"] == "interrupted"
+    assert len(read_csv(out / "frames.csv")) == 40  # nothing already processed is lost
+    run_sequence(short_sequence, out, resume=True)
+    a = read_csv(out / "frames.csv")
+    b = read_csv(short_run / "frames.csv")
+    keys = [c for c in FRAME_COLUMNS if not c.startswith("t_")]  # timings differ, nothing else may
+    assert [[r[k] for k in keys] for r in a] == [[r[k] for k in keys] for r in b]
+    assert (out / "trajectory.tum").read_text() == (short_run / "trajectory.tum").read_text()
+
+
+def test_cli_run_and_evaluate(short_sequence: Path, tmp_path: Path) -> None:
+    out = tmp_path / "cli"
+    result = runner.invoke(
+        app, ["run", str(short_sequence), "--out", str(out), "--max-frames", "12", "--detector", "paper"]
+    )
+    assert result.exit_code == 0, result.output
+    assert "12 frames" in result.output
+    assert json.loads((out / "run.json").read_text())["config"]["areas"]["detector"] == "paper"
+    result = runner.invoke(app, ["evaluate", str(out), "--truth", str(short_sequence)])
+    assert result.exit_code == 0, result.output
+    assert (out / "evaluation.json").is_file() and "ATE" in result.output
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    result = runner.invoke(app, ["evaluate", str(empty), "--truth", str(short_sequence)])
+    assert result.exit_code == 1 and "frames.csv not found" in result.output

@@ -1,0 +1,666 @@
+"""New-area detection: validate the spectral bisection of the covisibility graph (paper Sec. III-C).
+
+Every ``partition_every`` frames the covisibility graph of the active local map (Eq. 3) is split in two by
+normalized spectral clustering (:mod:`vision_submaps.spectral`). A detector then decides whether the split
+marks the robot's entry into a new area. Two detectors are registered (:func:`make_area_detector`):
+
+``paper``
+    Exactly Eq. (8): the split is accepted when ``Ncut <= ncut_max`` and ``λ2 <= lambda2_max`` (0.3 and
+    0.25), with only the guards the maths needs (a minimum graph size, a minimum cluster size).
+
+``persistent`` (also registered as ``default``)
+    The spectral bisection and Eq. (8) stay at the core; a split must also be supported by evidence that a
+    camera has *moved into* the new cluster's region. With perfect data association the paper's rule alone
+    splits inside single rooms (a forward-moving camera sees one wall at a time, so walls separate as
+    cleanly as doorways) and 0.6-0.9 m before a doorway (the next area's landmarks seen through the door
+    form their own cluster). The persistent detector therefore requires, all at once:
+
+    1. *View dominance*: of the landmarks matched in the last ``view_window`` frames, at least
+       ``view_min_new`` belong to the new cluster (the one holding most of the current view) — the old
+       area is out of sight.
+    2. *Geometric separation*: the two clusters' landmarks are separated by a plane (normal along the
+       difference of the clusters' median positions, offset chosen to minimise the misclassified landmarks);
+       at most ``separation_max_overlap`` of the landmarks lie on the wrong side.
+    3. *Crossing*: the camera now lies at least ``cross_margin_m`` on the new side of that plane and, since
+       the local map began, was at least ``cross_margin_m`` on the old side — it has passed from one cluster's
+       region into the other's. A static camera can never satisfy this.
+    4. *Passage*: where the camera path crossed the plane, the mapped landmarks within ``passage_radius_m``
+       and within ``passage_depth_m`` of the crossing point along the direction of motion surround the
+       crossing point in the plane across the motion (largest angular gap below 180°): the camera went
+       through an opening in a surface (a door, an arch, a corridor mouth), not across open floor.
+    5. *Adaptive Ncut* (the paper's future work): once ``adaptive_min_history`` partitions of this map
+       are known, the cut's Ncut must also be at most ``adaptive_ratio`` times the median Ncut of the recent
+       partitions of the same map, so that the threshold follows how cohesive the environment's graph is.
+    6. *Persistence*: 1-5 hold for ``persist_runs`` consecutive partitions with the same cut (Jaccard
+       overlap of the new cluster at least ``persist_overlap``).
+
+After an accepted split the cluster holding the current view becomes the new local map and the other one is
+closed. Nodes excluded from the bisection (zero degree or tiny components, label -1) go with the new map
+when they were matched within the view window, else with the closed one. The graph restarts on the new
+map's landmarks and, by default (``keep_counts=True``), keeps their ``n_i`` and ``a_ij``: those counts are
+true co-observation statistics of landmarks that stay in the map, and keeping them means the next split is
+judged on the map's whole history instead of only on the frames after the transition. Set
+``keep_counts=False`` to start the new map's statistics from zero.
+
+Inputs are plain arrays (no other stage is imported); outputs are :class:`AreaDecision` records.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from abc import ABC, abstractmethod
+from collections import deque
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field, fields, replace
+from typing import Any, ClassVar
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .covisibility import CovisibilityGraph, SimilarityMatrix
+from .errors import ConfigError, VisionSubmapsError
+from .spectral import Bisection, SpectralConfig, bisect, ncut_value
+
+logger = logging.getLogger(__name__)
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class AreaConfig:
+    """Parameters of new-area detection (paper values are the defaults of Eq. (8))."""
+
+    detector: str = "default"  # "paper" (Eq. 8 only) or "persistent"; "default" is "persistent"
+    ncut_max: float = 0.3  # Eq. (8) Ncut_min: largest accepted normalized cut
+    lambda2_max: float = 0.25  # Eq. (8) eigv2_min: largest accepted second generalized eigenvalue
+    partition_every: int = 1  # frames between two partitions of the graph
+    min_graph_nodes: int = 30  # landmarks; smaller graphs are not partitioned
+    min_cluster_size: int = 10  # landmarks; both sides of an accepted split have at least this many
+    keep_counts: bool = True  # after a split, keep n_i and a_ij of the landmarks carried into the new map
+    max_graph_nodes: int = 5000  # landmarks; beyond this the least recently matched nodes are dropped
+    max_track_frames: int = 6000  # frames of camera track kept for the crossing test
+    view_window: int = 3  # frames whose matched landmarks form "the current view"
+    view_min_new: float = 0.85  # least fraction of the current view in the new cluster
+    separation_max_overlap: float = 0.15  # largest fraction of landmarks on the wrong side of the plane
+    cross_margin_m: float = 0.2  # metres the camera must be past the plane (and was before it)
+    passage_radius_m: float = 1.25  # metres around the crossing point searched for the opening's landmarks
+    passage_depth_m: float = 0.6  # metres along the motion within which those landmarks must lie
+    passage_min_landmarks: int = 4  # least number of landmarks around the opening
+    passage_planarity_m: float = (
+        math.inf
+    )  # metres, RMS distance of the opening's landmarks to a plane (inf: off)
+    evidence_ncut_max: float = 0.45  # persistent detector: largest Ncut when the geometric evidence holds
+    evidence_lambda2_max: float = 0.45  # persistent detector: largest λ2 when the geometric evidence holds
+    adaptive: bool = False  # persistent detector: also require the adaptive Ncut test (see module doc)
+    adaptive_ratio: float = 0.6  # Ncut must be <= this times the median Ncut of recent partitions
+    adaptive_min_history: int = 30  # partitions of the map needed before the adaptive test applies
+    adaptive_window: int = 300  # partitions kept for the running median
+    max_depth: int = 3  # persistent detector: levels of recursive bisection of the current view's cluster
+    persist_runs: int = 3  # consecutive partitions that must agree before a split is accepted
+    persist_overlap: float = 0.6  # Jaccard overlap of the new cluster between consecutive partitions
+    spectral: SpectralConfig = field(default_factory=SpectralConfig)  # solver parameters
+
+    def __post_init__(self) -> None:
+        if self.detector not in _REGISTRY_NAMES:
+            raise ConfigError(
+                f"unknown area detector {self.detector!r}; expected one of {sorted(_REGISTRY_NAMES)}"
+            )
+        positive_ints = (
+            "partition_every",
+            "min_graph_nodes",
+            "min_cluster_size",
+            "max_graph_nodes",
+            "max_track_frames",
+            "view_window",
+            "passage_min_landmarks",
+            "persist_runs",
+            "max_depth",
+            "adaptive_window",
+        )
+        for name in positive_ints:
+            if int(getattr(self, name)) < 1:
+                raise ConfigError(f"area config: {name} must be >= 1, got {getattr(self, name)}")
+        for name in ("view_min_new", "separation_max_overlap", "persist_overlap"):
+            if not 0.0 <= float(getattr(self, name)) <= 1.0:
+                raise ConfigError(f"area config: {name} must be in [0, 1], got {getattr(self, name)}")
+        for name in (
+            "ncut_max",
+            "lambda2_max",
+            "cross_margin_m",
+            "passage_radius_m",
+            "passage_depth_m",
+            "adaptive_ratio",
+            "evidence_ncut_max",
+            "evidence_lambda2_max",
+        ):
+            if not float(getattr(self, name)) > 0.0:
+                raise ConfigError(f"area config: {name} must be > 0, got {getattr(self, name)}")
+
+    @staticmethod
+    def from_dict(values: Mapping[str, Any]) -> AreaConfig:
+        """Build a config from a mapping (e.g. a YAML section); unknown keys raise ConfigError naming them."""
+        known = {f.name for f in fields(AreaConfig)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ConfigError(f"unknown area config key(s): {', '.join(unknown)}")
+        kwargs = dict(values)
+        if isinstance(kwargs.get("spectral"), Mapping):
+            sknown = {f.name for f in fields(SpectralConfig)}
+            sunknown = sorted(set(kwargs["spectral"]) - sknown)
+            if sunknown:
+                raise ConfigError(f"unknown area.spectral config key(s): {', '.join(sunknown)}")
+            kwargs["spectral"] = SpectralConfig(**kwargs["spectral"])
+        return AreaConfig(**kwargs)
+
+
+@dataclass(frozen=True)
+class AreaDecision:
+    """The outcome of one frame of new-area detection.
+
+    Attributes:
+        frame: frame index.
+        n_nodes: landmarks in the covisibility graph at this frame (before a split restarts it).
+        ncut: Ncut of this frame's bisection (Eqs. 4-6); NaN when no partition ran or none was possible.
+        lambda2: second generalized eigenvalue (Eq. 2); NaN when not computed.
+        split: True when a new area was detected at this frame.
+        new_map_ids: (k,) int64 landmarks that form the new local map (empty unless ``split``).
+        closed_map_ids: (c,) int64 landmarks of the closed local map (empty unless ``split``).
+        reason: why the split was accepted or rejected (short, machine-greppable words).
+    """
+
+    frame: int
+    n_nodes: int
+    ncut: float
+    lambda2: float
+    split: bool
+    new_map_ids: NDArray[np.int64]
+    closed_map_ids: NDArray[np.int64]
+    reason: str
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """A bisection with its sides resolved into old/new clusters and their geometry (for validation).
+
+    Attributes:
+        frame: frame index.
+        bisection: the spectral result over ``sim`` rows.
+        sim: the similarity matrix the bisection ran on.
+        new_side: 0 or 1, the side holding most of the current view.
+        view_fraction_new: fraction of the current view's landmarks (with a side) on the new side.
+        new_ids: (k,) int64, landmarks of the new map (new side plus recently matched excluded nodes).
+        closed_ids: (c,) int64, the others.
+        points_old: (a, 3) world positions of the old side's landmarks with a known position, metres.
+        points_new: (b, 3) the same for the new side.
+        ncut: Ncut of the split new cluster | rest on the whole graph (Eqs. 4-6).
+        lambda2: second eigenvalue of the (sub)graph whose bisection produced the new cluster (Eq. 2).
+        level: 0 for the bisection of the whole graph, k for the k-th recursive bisection of the view's side.
+    """
+
+    frame: int
+    bisection: Bisection
+    sim: SimilarityMatrix
+    new_side: int
+    view_fraction_new: float
+    new_ids: NDArray[np.int64]
+    closed_ids: NDArray[np.int64]
+    points_old: Array
+    points_new: Array
+    ncut: float
+    lambda2: float
+    level: int
+
+
+def _empty_ids() -> NDArray[np.int64]:
+    return np.zeros((0,), dtype=np.int64)
+
+
+class AreaDetector(ABC):
+    """Covisibility graph + spectral bisection + a validation rule (implemented by subclasses).
+
+    Call :meth:`update` once per frame, in frame order. When the pipeline switches the active local map by
+    itself (re-entering a closed map), call :meth:`restart` with the landmarks of the map now active.
+    """
+
+    name: ClassVar[str] = ""
+
+    def __init__(self, config: AreaConfig | None = None) -> None:
+        self.config = config or AreaConfig()
+        self._spectral = replace(self.config.spectral, min_cluster_size=self.config.min_cluster_size)
+        self.graph = CovisibilityGraph()
+        self._recent: deque[NDArray[np.int64]] = deque(maxlen=self.config.view_window)
+        self._track_frames: deque[int] = deque(maxlen=self.config.max_track_frames)
+        self._track_pos: deque[Array] = deque(maxlen=self.config.max_track_frames)
+        self._last_fiedler: dict[int, float] = {}
+        self._frames_since_partition = 0
+        self._reset_validation()
+
+    # ------------------------------------------------------------------------------------------ public
+    def restart(self, frame: int, landmark_ids: ArrayLike, keep_counts: bool | None = None) -> None:
+        """Restart on a new active local map: the graph keeps only ``landmark_ids`` and validation resets.
+
+        Args:
+            frame: frame index of the switch.
+            landmark_ids: (k,) int64 landmarks of the local map now active.
+            keep_counts: keep the counts of the kept landmarks; None uses ``config.keep_counts``.
+        """
+        keep = self.config.keep_counts if keep_counts is None else keep_counts
+        self.graph.restart(np.asarray(landmark_ids, dtype=np.int64), keep_counts=keep)
+        self._track_frames.clear()
+        self._track_pos.clear()
+        self._last_fiedler.clear()
+        self._reset_validation()
+        logger.debug("frame %d: covisibility graph restarted on %d landmarks", frame, len(self.graph))
+
+    def update(
+        self,
+        frame: int,
+        matched_ids: ArrayLike,
+        map_ids: ArrayLike,
+        map_points_world: ArrayLike,
+        cam_position_world: ArrayLike,
+        removed_ids: ArrayLike | None = None,
+    ) -> AreaDecision:
+        """Add one frame and decide whether the robot entered a new area.
+
+        Args:
+            frame: frame index (increasing).
+            matched_ids: (m,) int64 ids of the landmarks matched in this frame.
+            map_ids: (M,) int64 ids of the active map's landmarks (a superset is fine; graph nodes missing from
+                it are dropped from the graph at the next partition).
+            map_points_world: (M, 3) float64 their positions in the world frame, metres.
+            cam_position_world: (3,) camera centre in the world frame, metres.
+            removed_ids: optional (r,) int64 landmarks removed from the map since the previous frame.
+
+        Returns:
+            The frame's :class:`AreaDecision`.
+        """
+        cfg = self.config
+        matched = np.unique(np.asarray(matched_ids, dtype=np.int64).reshape(-1))
+        ids_m = np.asarray(map_ids, dtype=np.int64).reshape(-1)
+        pts_m = np.asarray(map_points_world, dtype=np.float64)
+        cam = np.asarray(cam_position_world, dtype=np.float64).reshape(-1)
+        if pts_m.shape != (ids_m.shape[0], 3):
+            raise VisionSubmapsError(
+                f"frame {frame}: map_points_world must be ({ids_m.shape[0]}, 3), got {pts_m.shape}"
+            )
+        if cam.shape != (3,) or not np.all(np.isfinite(cam)):
+            raise VisionSubmapsError(f"frame {frame}: cam_position_world must be a finite 3-vector")
+        if removed_ids is not None:
+            self.graph.remove_nodes(np.asarray(removed_ids, dtype=np.int64))
+        self.graph.add_frame(frame, matched)
+        self._recent.append(matched)
+        self._track_frames.append(int(frame))
+        self._track_pos.append(cam.copy())
+        n_nodes = len(self.graph)
+        self._frames_since_partition += 1
+        if self._frames_since_partition < cfg.partition_every:
+            return AreaDecision(
+                frame, n_nodes, math.nan, math.nan, False, _empty_ids(), _empty_ids(), "skipped"
+            )
+        self._frames_since_partition = 0
+
+        order = np.argsort(ids_m, kind="stable")
+        ids_sorted = ids_m[order]
+        self._prune(ids_sorted, frame)
+        n_nodes = len(self.graph)
+        if n_nodes < cfg.min_graph_nodes:
+            return AreaDecision(
+                frame, n_nodes, math.nan, math.nan, False, _empty_ids(), _empty_ids(), "small_graph"
+            )
+        sim = self.graph.similarity()
+        v0 = np.array([self._last_fiedler.get(int(i), 0.0) for i in sim.ids]) if self._last_fiedler else None
+        bis = bisect(sim.W, self._spectral, v0=v0, check=False)
+        if np.any(bis.fiedler != 0.0):
+            self._last_fiedler = dict(zip(sim.ids.tolist(), bis.fiedler.tolist(), strict=True))
+        if not bis.split:
+            self._on_no_candidate()
+            return AreaDecision(
+                frame, n_nodes, bis.ncut, bis.lambda2, False, _empty_ids(), _empty_ids(), "no_bisection"
+            )
+        accept, reason, cand = False, "", None
+        for cand in self._candidates(frame, sim, bis, ids_sorted, pts_m[order]):
+            accept, reason = self._validate(cand, cam)
+            if accept:
+                break
+        if not accept or cand is None:
+            self._end_of_partition()
+            return AreaDecision(
+                frame, n_nodes, bis.ncut, bis.lambda2, False, _empty_ids(), _empty_ids(), reason
+            )
+        logger.info(
+            "frame %d: new area (Ncut %.3f, lambda2 %.4f, level %d, %d landmarks carried, %d closed)",
+            frame,
+            cand.ncut,
+            cand.lambda2,
+            cand.level,
+            cand.new_ids.size,
+            cand.closed_ids.size,
+        )
+        self.restart(frame, cand.new_ids)
+        self._track_frames.append(int(frame))
+        self._track_pos.append(cam.copy())
+        return AreaDecision(
+            frame, n_nodes, cand.ncut, cand.lambda2, True, cand.new_ids, cand.closed_ids, reason
+        )
+
+    # ------------------------------------------------------------------------------------- internals
+    def _prune(self, ids_sorted: NDArray[np.int64], frame: int) -> None:
+        """Drop graph nodes that left the map, and the least recently seen beyond ``max_graph_nodes``."""
+        nodes = self.graph.node_ids()
+        if ids_sorted.size:
+            pos = np.clip(np.searchsorted(ids_sorted, nodes), 0, ids_sorted.size - 1)
+            gone = nodes[ids_sorted[pos] != nodes]
+        else:
+            gone = nodes
+        if gone.size:
+            self.graph.remove_nodes(gone)
+        excess = len(self.graph) - self.config.max_graph_nodes
+        if excess > 0:
+            sim = self.graph.similarity()
+            oldest = sim.ids[np.argsort(sim.last_seen, kind="stable")[:excess]]
+            self.graph.remove_nodes(oldest)
+            logger.debug("frame %d: dropped %d least recently seen graph nodes", frame, excess)
+
+    def _candidates(
+        self,
+        frame: int,
+        sim: SimilarityMatrix,
+        bis: Bisection,
+        ids_sorted: NDArray[np.int64],
+        pts_sorted: Array,
+    ) -> Iterator[Candidate]:
+        """Candidate splits, from the whole graph's bisection down the recursive bisections of the view's side.
+
+        Level 0 is the bisection of the whole graph. While ``level < max_depth`` and the current view's side
+        is large enough, that side is bisected again and its own view side becomes the next candidate's new
+        cluster (against all the other nodes). The paper detector uses level 0 only (``max_depth`` 1).
+        """
+        cfg = self.config
+        view = np.unique(np.concatenate(list(self._recent))) if self._recent else _empty_ids()
+        in_view = np.isin(sim.ids, view)
+        pos = np.clip(np.searchsorted(ids_sorted, sim.ids), 0, max(ids_sorted.size - 1, 0))
+        known = ids_sorted[pos] == sim.ids if ids_sorted.size else np.zeros(sim.ids.size, dtype=bool)
+        pts = np.full((sim.ids.size, 3), np.nan)
+        pts[known] = pts_sorted[pos[known]]
+        recent_excluded = (bis.labels < 0) & (sim.last_seen > frame - cfg.view_window)
+        members = np.flatnonzero(bis.labels >= 0)  # nodes of the (sub)graph bisected at this level
+        sub = bis
+        labels_full = bis.labels.astype(np.int8)
+        depth = self._max_depth()
+        for level in range(depth):
+            if level > 0:
+                if members.size < 2 * cfg.min_cluster_size:
+                    return
+                Wsub = sim.W[members][:, members]
+                sub = bisect(Wsub, self._spectral, check=False)
+                if not sub.split:
+                    return
+            sub_labels = sub.labels
+            n0 = int(np.sum(in_view[members] & (sub_labels == 0)))
+            n1 = int(np.sum(in_view[members] & (sub_labels == 1)))
+            new_side = 1 if n1 > n0 else 0
+            if level > 0:
+                # New cluster: the view side of this sub-bisection; old: every other node of the graph.
+                labels_full = np.where(bis.labels >= 0, 0, -1).astype(np.int8)
+                labels_full[members[sub_labels == new_side]] = 1
+                ncut, _, _, _ = ncut_value(sim.W, labels_full)
+                new_lab = 1
+            else:
+                ncut = bis.ncut
+                new_lab = new_side
+            in_new = labels_full == new_lab
+            in_old = (labels_full >= 0) & ~in_new
+            v_new = int(np.sum(in_view & in_new))
+            v_old = int(np.sum(in_view & in_old))
+            frac = v_new / (v_new + v_old) if v_new + v_old > 0 else 0.0
+            new_mask = in_new | recent_excluded
+            yield Candidate(
+                frame=frame,
+                bisection=sub,
+                sim=sim,
+                new_side=new_lab,
+                view_fraction_new=frac,
+                new_ids=sim.ids[new_mask],
+                closed_ids=sim.ids[~new_mask],
+                points_old=pts[known & in_old],
+                points_new=pts[known & in_new],
+                ncut=float(ncut),
+                lambda2=float(sub.lambda2),
+                level=level,
+            )
+            members = members[sub_labels == new_side]
+
+    def _max_depth(self) -> int:
+        return 1
+
+    def _end_of_partition(self) -> None:
+        """Called after a partition whose candidates were all rejected."""
+        return None
+
+    def _reset_validation(self) -> None:
+        """Forget validation state (after a split or restart)."""
+        return None
+
+    def _on_no_candidate(self) -> None:
+        """Called when a partition produced no admissible bisection."""
+        return None
+
+    def _eq8(self, cand: Candidate) -> bool:
+        return bool(cand.ncut <= self.config.ncut_max and cand.lambda2 <= self.config.lambda2_max)
+
+    @abstractmethod
+    def _validate(self, cand: Candidate, cam: Array) -> tuple[bool, str]:
+        """Whether the candidate split is a new area, and a short reason."""
+
+
+class PaperAreaDetector(AreaDetector):
+    """The paper's rule, Eq. (8): accept when ``Ncut <= ncut_max`` and ``λ2 <= lambda2_max``."""
+
+    name = "paper"
+
+    def _validate(self, cand: Candidate, cam: Array) -> tuple[bool, str]:
+        if self._eq8(cand):
+            return True, "eq8"
+        return False, "eq8_failed"
+
+
+class PersistentAreaDetector(AreaDetector):
+    """Eq. (8) plus view dominance, geometric separation, crossing, passage, adaptive Ncut and persistence."""
+
+    name = "persistent"
+
+    def _reset_validation(self) -> None:
+        self._streak = 0
+        self._streak_ids: NDArray[np.int64] = _empty_ids()
+        self._passed = False
+        self._ncut_history: deque[float] = deque(maxlen=self.config.adaptive_window)
+
+    def _max_depth(self) -> int:
+        return self.config.max_depth
+
+    def _on_no_candidate(self) -> None:
+        self._streak = 0
+
+    def _end_of_partition(self) -> None:
+        if not self._passed:
+            self._streak = 0
+        self._passed = False
+
+    def _validate(self, cand: Candidate, cam: Array) -> tuple[bool, str]:
+        cfg = self.config
+        history = np.asarray(self._ncut_history, dtype=np.float64)
+        if cand.level == 0 and math.isfinite(cand.ncut):
+            self._ncut_history.append(float(cand.ncut))
+        reason = self._evidence(cand, cam, history)
+        if reason:
+            return False, f"L{cand.level}:{reason}"
+        if self._passed:
+            return False, f"L{cand.level}:persisting_{self._streak}"  # one streak step per partition
+        self._passed = True
+        new_ids = np.asarray(cand.new_ids)
+        if self._streak > 0:
+            inter = np.intersect1d(new_ids, self._streak_ids, assume_unique=True).size
+            union = np.union1d(new_ids, self._streak_ids).size
+            same = union > 0 and inter / union >= cfg.persist_overlap
+            self._streak = self._streak + 1 if same else 1
+        else:
+            self._streak = 1
+        self._streak_ids = new_ids
+        if self._streak < cfg.persist_runs:
+            return False, f"L{cand.level}:persisting_{self._streak}"
+        return True, f"L{cand.level}:eq8+evidence"
+
+    def _evidence(self, cand: Candidate, cam: Array, history: Array) -> str:
+        """Empty string when every evidence test passes, else the name of the first failed test."""
+        cfg = self.config
+        if not (cand.ncut <= cfg.evidence_ncut_max and cand.lambda2 <= cfg.evidence_lambda2_max):
+            return "graph_failed"
+        if (
+            cfg.adaptive
+            and history.size >= cfg.adaptive_min_history
+            and cand.ncut > cfg.adaptive_ratio * float(np.median(history))
+        ):
+            return "adaptive_failed"
+        if cand.view_fraction_new < cfg.view_min_new:
+            return "view_not_dominated"
+        P_old, P_new = cand.points_old, cand.points_new
+        if P_old.shape[0] < cfg.min_cluster_size or P_new.shape[0] < cfg.min_cluster_size:
+            return "no_geometry"
+        plane = separating_plane(P_old, P_new)
+        if plane is None:
+            return "not_separated"
+        normal, offset, overlap = plane
+        if overlap > cfg.separation_max_overlap:
+            return "not_separated"
+        s_cam = float(cam @ normal - offset)
+        if s_cam < cfg.cross_margin_m:
+            return "camera_not_past_plane"
+        track = np.asarray(self._track_pos, dtype=np.float64)
+        s_track = track @ normal - offset
+        before = np.flatnonzero(s_track <= -cfg.cross_margin_m)
+        if before.size == 0:
+            return "no_crossing"
+        k = int(before[-1])
+        after = k + int(np.argmax(s_track[k:] >= 0.0))
+        if s_track[after] < 0.0:
+            return "no_crossing"
+        a, b = track[after - 1], track[after]
+        sa, sb = s_track[after - 1], s_track[after]
+        x_c = a + (b - a) * (0.0 - sa) / (sb - sa) if sb != sa else b
+        j0, j1 = max(0, after - 5), min(track.shape[0] - 1, after + 5)
+        motion = track[j1] - track[j0]
+        if float(np.linalg.norm(motion)) < 1e-6:
+            return "no_crossing"
+        P = np.concatenate([P_old, P_new])
+        if not passage_encloses(
+            P, x_c, motion, cfg.passage_radius_m, cfg.passage_depth_m, cfg.passage_min_landmarks
+        ):
+            return "no_passage"
+        return ""
+
+
+def separating_plane(P_old: Array, P_new: Array) -> tuple[Array, float, float] | None:
+    """Plane separating two landmark clusters (normal along the difference of their medians).
+
+    Args:
+        P_old: (a, 3) positions of one cluster, metres.
+        P_new: (b, 3) positions of the other, metres.
+
+    Returns:
+        ``(normal (3,), offset, overlap)`` with ``normal . x = offset`` the plane, ``normal`` pointing into the
+        new cluster, and ``overlap`` the fraction of all landmarks on the wrong side at the threshold that
+        minimises it; the plane lies midway between the last landmark projected below that threshold and
+        the first above it. None when the medians coincide.
+    """
+    d = np.median(P_new, axis=0) - np.median(P_old, axis=0)
+    nd = float(np.linalg.norm(d))
+    if nd < 1e-6:
+        return None
+    n = d / nd
+    s = np.concatenate([P_old @ n, P_new @ n])
+    is_new = np.concatenate([np.zeros(P_old.shape[0], dtype=bool), np.ones(P_new.shape[0], dtype=bool)])
+    order = np.argsort(s, kind="stable")
+    s_sorted, new_sorted = s[order], is_new[order]
+    # Threshold after the first k sorted values: errors = new ones among them + old ones after them.
+    new_before = np.concatenate([[0], np.cumsum(new_sorted)])
+    old_after = np.concatenate([[0], np.cumsum(~new_sorted)])
+    old_after = old_after[-1] - old_after
+    errors = new_before + old_after
+    k = int(np.argmin(errors))
+    lo = s_sorted[k - 1] if k > 0 else s_sorted[0] - 1.0
+    hi = s_sorted[k] if k < s_sorted.size else s_sorted[-1] + 1.0
+    return n, float(0.5 * (lo + hi)), float(errors[k]) / s.size
+
+
+def passage_encloses(
+    points: Array,
+    x_c: Array,
+    motion: Array,
+    radius_m: float,
+    depth_m: float,
+    min_landmarks: int,
+    planarity_m: float = math.inf,
+) -> bool:
+    """Whether landmarks around a crossing point form the frame of an opening the camera went through.
+
+    The landmarks within ``radius_m`` of ``x_c`` and within ``depth_m`` of it along the motion are fitted with
+    projected onto the plane orthogonal to the motion; they frame an opening when they number at least
+    ``min_landmarks`` and ``x_c`` lies inside their convex hull in that plane (largest angular gap between
+    them, seen from ``x_c``, below 180°): a single wall beside the path does not enclose the crossing point.
+    With a finite ``planarity_m`` they must also be planar (RMS distance to their principal plane at most
+    ``planarity_m``, plane normal within 60° of the motion) and the projection uses that plane; this rejects
+    corridor side walls but also openings whose frame continues into walls along the path, so it is off
+    by default.
+
+    Args:
+        points: (N, 3) landmark positions, metres.
+        x_c: (3,) crossing point of the camera path, metres.
+        motion: (3,) direction of motion at the crossing (any length).
+        radius_m: search radius, metres.
+        depth_m: largest distance along the motion, metres.
+        min_landmarks: least number of landmarks.
+        planarity_m: largest RMS distance of those landmarks to their plane, metres (inf: no test).
+    """
+    t = motion / np.linalg.norm(motion)
+    rel = points - x_c
+    along = rel @ t
+    near = (np.linalg.norm(rel, axis=1) <= radius_m) & (np.abs(along) <= depth_m)
+    if int(near.sum()) < max(min_landmarks, 3):
+        return False
+    q = rel[near]
+    if math.isfinite(planarity_m):
+        centred = q - q.mean(axis=0)
+        _, sv, Vt = np.linalg.svd(centred, full_matrices=False)
+        rms = float(sv[-1]) / math.sqrt(q.shape[0])
+        if rms > planarity_m or abs(float(Vt[-1] @ t)) < 0.5:
+            return False
+        e1, e2 = Vt[0], Vt[1]
+    else:
+        helper = np.array([0.0, 0.0, 1.0]) if abs(t[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+        e1 = np.cross(t, helper)
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(t, e1)
+    ang = np.sort(np.arctan2(q @ e2, q @ e1))
+    gaps = np.diff(np.concatenate([ang, [ang[0] + 2.0 * math.pi]]))
+    return bool(gaps.max() < math.pi)
+
+
+_REGISTRY: dict[str, type[AreaDetector]] = {
+    "paper": PaperAreaDetector,
+    "persistent": PersistentAreaDetector,
+    "default": PersistentAreaDetector,
+}
+_REGISTRY_NAMES = frozenset(_REGISTRY)
+
+
+def detector_names() -> tuple[str, ...]:
+    """Names accepted by ``AreaConfig.detector``."""
+    return tuple(sorted(_REGISTRY))
+
+
+def make_area_detector(config: AreaConfig | None = None) -> AreaDetector:
+    """The detector named by ``config.detector`` ("paper", "persistent" or "default")."""
+    cfg = config or AreaConfig()
+    return _REGISTRY[cfg.detector](cfg)

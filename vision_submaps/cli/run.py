@@ -1,0 +1,294 @@
+"""``run``, ``evaluate``, ``compare`` and ``demo``: process sequences, score them, compare methods."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+from rich.table import Table
+from tqdm import tqdm
+
+from ..config import load_config
+from ..evaluation import EvaluationConfig
+from ..pipeline import PipelineConfig
+from ..runner import RunSummary, run_sequence
+from .app import app, console, handle_errors
+
+
+def _run_with_bar(
+    sequence: Path,
+    out: Path,
+    cfg: PipelineConfig | None,
+    overwrite: bool,
+    resume: bool,
+    max_frames: int | None,
+    desc: str = "run",
+    rerun: Path | None = None,
+) -> RunSummary:
+    bar = tqdm(total=0, desc=desc, unit="frame")
+
+    def progress(done: int, total: int, fps: float) -> None:
+        if bar.total != total:
+            bar.reset(total=total)
+        bar.n = done
+        bar.set_postfix(fps=f"{fps:.1f}")
+        bar.refresh()
+
+    try:
+        return run_sequence(
+            sequence,
+            out,
+            cfg,
+            overwrite=overwrite,
+            resume=resume,
+            max_frames=max_frames,
+            progress=progress,
+            rerun_path=rerun,
+        )
+    finally:
+        bar.close()
+
+
+def _print_summary(s: RunSummary) -> None:
+    console.print(
+        f"{s.state}: {s.n_frames} frames at {s.fps:.1f} frames/s, {s.n_local_maps} local map(s), "
+        f"{s.n_area_changes} area change(s) -> {s.out_dir} (plots in {s.out_dir / 'plots'})"
+    )
+
+
+@app.command("run")
+@handle_errors
+def run(
+    sequence: Path = typer.Argument(
+        ..., help="Sequence folder (EuRoC/ASL, KITTI odometry or vision_submaps layout)."
+    ),
+    out: Path = typer.Option(..., "--out", help="Results folder."),
+    config: Path = typer.Option(
+        None, "--config", help="YAML file with sections stereo, mapping, areas, revisit."
+    ),
+    set_: list[str] = typer.Option(
+        [], "--set", help="Override a setting, e.g. --set areas.detector=paper (repeatable)."
+    ),
+    detector: str = typer.Option(
+        None, "--detector", help="Area detector: default, paper, persistent, fixed_size, frame_spectral."
+    ),
+    max_frames: int = typer.Option(None, "--max-frames", help="Process at most this many frames."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace the results folder if it exists."),
+    resume: bool = typer.Option(
+        False, "--resume", help="Continue an interrupted run from its last checkpoint."
+    ),
+    rerun: Path = typer.Option(
+        None, "--rerun", help="Also record the run for the Rerun viewer (FILE.rrd; needs the viewer extra)."
+    ),
+) -> None:
+    """Process a stereo sequence: trajectory, landmark map, local maps and area-change frames."""
+    overrides = list(set_)
+    if detector:
+        overrides.append(
+            f"method={detector}"
+            if detector in ("fixed_size", "frame_spectral")
+            else f"areas.detector={detector}"
+        )
+    cfg = None if resume else load_config(PipelineConfig, config, overrides)
+    _print_summary(_run_with_bar(sequence, out, cfg, overwrite, resume, max_frames, rerun=rerun))
+
+
+def _print_evaluation(rep: dict[str, object]) -> None:
+    tr = rep["transitions"]
+    assert isinstance(tr, dict)
+    table = Table(title=f"area changes of {rep['results']}")
+    for col in ("true frame", "from → to", "detected frame", "error (frames)", "error (m)"):
+        table.add_column(col)
+    for e in tr["per_transition"]:
+        table.add_row(
+            str(e["true_frame"]),
+            f"{e.get('from_area', '')} → {e.get('to_area', '')}",
+            "missed" if e["detected_frame"] is None else str(e["detected_frame"]),
+            "" if e["error_frames"] is None else str(e["error_frames"]),
+            "" if e["error_m"] is None else f"{e['error_m']:+.2f}",
+        )
+    console.print(table)
+    summary = Table(show_header=False)
+    summary.add_row("precision / recall / F1", f"{tr['precision']:.2f} / {tr['recall']:.2f} / {tr['f1']:.2f}")
+    summary.add_row("false splits (frames)", ", ".join(map(str, tr["false_splits"])) or "none")
+    summary.add_row("missed transitions (frames)", ", ".join(map(str, tr["missed"])) or "none")
+    if tr.get("median_abs_error_m") is not None:
+        summary.add_row("median |error|", f"{tr['median_abs_error_m']:.2f} m")
+    part = rep.get("partition")
+    if isinstance(part, dict) and part.get("ari") is not None:
+        summary.add_row(
+            "landmark partition ARI / NMI",
+            f"{part['ari']:.3f} / {part['nmi']:.3f} ({part['n_scored']} landmarks)",
+        )
+    traj = rep.get("trajectory")
+    if isinstance(traj, dict):
+        summary.add_row(
+            "trajectory ATE RMSE",
+            f"{traj['ate_rmse_m'] * 100:.1f} cm ({traj['ate_percent_of_travel']:.2f} % of {traj['travelled_m']:.1f} m)",
+        )
+        summary.add_row(
+            f"RPE over {traj['rpe_delta_frames']} frames",
+            f"{traj['rpe_trans_rmse_m'] * 100:.1f} cm, {traj['rpe_rot_rmse_deg']:.2f}°",
+        )
+    console.print(summary)
+
+
+@app.command("evaluate")
+@handle_errors
+def evaluate(
+    results: list[Path] = typer.Argument(
+        ..., help="Results folder(s) of `run` (several: also split consistency)."
+    ),
+    truth: list[Path] = typer.Option(
+        ...,
+        "--truth",
+        help="Sequence with groundtruth/, or an annotation CSV (one per results folder, or one for all).",
+    ),
+    tolerance_m: float = typer.Option(1.0, "--tolerance-m", help="Match tolerance in metres travelled."),
+    tolerance_frames: int = typer.Option(
+        None, "--tolerance-frames", help="Match tolerance in frames (instead of metres)."
+    ),
+) -> None:
+    """Score detected area changes (and trajectory, landmark partition) against ground truth."""
+    from ..evaluation import evaluate_results, split_consistency
+    from ..formats import write_json
+
+    if len(truth) not in (1, len(results)):
+        raise typer.BadParameter("give one --truth for all results folders or one per folder")
+    cfg = EvaluationConfig(tolerance_m=tolerance_m, tolerance_frames=tolerance_frames)
+    reports = []
+    for k, res in enumerate(results):
+        rep = evaluate_results(res, truth[k if len(truth) > 1 else 0], cfg)
+        write_json(Path(res) / "evaluation.json", rep)
+        _print_evaluation(rep)
+        console.print(f"written {Path(res) / 'evaluation.json'}")
+        reports.append(rep)
+    if len(reports) > 1:
+        cons = split_consistency(reports)
+        table = Table(title="where each transition was detected (world frame of the truth)")
+        for col in ("transition", "runs detected", "spread (m)"):
+            table.add_column(col)
+        for key, v in cons.items():
+            table.add_row(
+                key,
+                f"{v['n_detected']}/{len(v['runs'])}",
+                "" if v["spread_m"] is None else f"{v['spread_m']:.2f}",
+            )
+        console.print(table)
+        for res in results:
+            write_json(Path(res) / "consistency.json", cons)
+
+
+def _summary_table(summary: dict[str, dict[str, object]], title: str) -> Table:
+    table = Table(title=title)
+    for col in (
+        "method",
+        "F1",
+        "precision",
+        "recall",
+        "mean |error| m",
+        "mean |error| frames",
+        "false splits",
+        "missed",
+        "consistency m",
+        "loop re-entered",
+    ):
+        table.add_column(col, justify="right" if col != "method" else "left")
+
+    def f(v: object, fmt: str) -> str:
+        return "n/a" if v is None else format(v, fmt)
+
+    for method, s in summary.items():
+        loop = s["loops_reentered"]
+        table.add_row(
+            method,
+            f(s["f1"], ".2f"),
+            f(s["precision"], ".2f"),
+            f(s["recall"], ".2f"),
+            f(s["mean_abs_error_m"], ".2f"),
+            f(s["mean_abs_error_frames"], ".1f"),
+            str(s["false_splits"]),
+            str(s["missed"]),
+            f(s["consistency_m"], ".2f"),
+            "n/a" if loop is None else ("yes" if loop else "no"),
+        )
+    return table
+
+
+@app.command("compare")
+@handle_errors
+def compare_cmd(
+    out: Path = typer.Option(Path("compare_results"), "--out", help="Folder for the runs and compare.json."),
+    case: list[str] = typer.Option(
+        [], "--case", help="WORLD/TRAJECTORY to include (repeatable; default: every shipped case)."
+    ),
+    method: list[str] = typer.Option(
+        [],
+        "--method",
+        help="Method to include (repeatable; default: default, paper, fixed_size, frame_spectral).",
+    ),
+    set_: list[str] = typer.Option([], "--set", help="Override a setting for every method (repeatable)."),
+) -> None:
+    """Compare the area detectors and the baselines on the synthetic worlds (one table)."""
+    from ..experiments import METHODS, compare
+    from ..synthetic.generate import list_cases
+
+    cases = (
+        [tuple(c.split("/", 1)) for c in case] if case else [(c.world, c.trajectory) for c in list_cases()]
+    )
+    for c in cases:
+        if len(c) != 2:
+            raise typer.BadParameter(f"--case must be WORLD/TRAJECTORY, got {'/'.join(c)}")
+    methods = list(method) or list(METHODS)
+
+    def on_run(r: object) -> None:
+        rep = r.report["transitions"]  # type: ignore[attr-defined]
+        console.print(
+            f"{r.world}/{r.trajectory} {r.method}: F1 {rep['f1']:.2f}, false splits {len(rep['false_splits'])}"
+        )  # type: ignore[attr-defined]
+
+    _, summary = compare([(str(a), str(b)) for a, b in cases], methods, out, set_, on_run)
+    console.print(
+        _summary_table(summary, f"area-change detection on {len(cases)} synthetic cases (tolerance 1.0 m)")
+    )
+    console.print(f"written {out / 'compare.json'}")
+
+
+@app.command("demo")
+@handle_errors
+def demo(
+    out: Path = typer.Option(Path("demo_results"), "--out", help="Results folder of the demo run."),
+    world: str = typer.Option(None, "--world", help="Synthetic world (default: office_corridor)."),
+    trajectory: str = typer.Option(
+        None, "--trajectory", help="Trajectory of the world (default: room_to_corridor)."
+    ),
+) -> None:
+    """Render the default synthetic world (cached), run the pipeline on it, evaluate it and show the plots."""
+    from ..evaluation import evaluate_results
+    from ..experiments import DEMO_CASE, method_config
+    from ..formats import write_json
+    from ..synthetic.generate import cached_sequence
+
+    w, t = world or DEMO_CASE[0], trajectory or DEMO_CASE[1]
+    console.print(f"[bold]1/3[/] synthetic world {w}/{t} (rendered once, then cached)")
+    bar = tqdm(total=0, desc="render", unit="pair")
+
+    def render_progress(done: int, total: int) -> None:
+        if bar.total != total:
+            bar.reset(total=total)
+        bar.n = done
+        bar.refresh()
+
+    try:
+        seq = cached_sequence(w, t, progress=render_progress)
+    finally:
+        bar.close()
+    console.print(f"    sequence: {seq}")
+    console.print("[bold]2/3[/] run")
+    summary = _run_with_bar(seq, out, method_config("default"), overwrite=True, resume=False, max_frames=None)
+    _print_summary(summary)
+    console.print("[bold]3/3[/] evaluate against the ground truth")
+    rep = evaluate_results(out, seq)
+    write_json(out / "evaluation.json", rep)
+    _print_evaluation(rep)
+    console.print(f"plots: {', '.join(str(p) for p in sorted((out / 'plots').glob('*.png')))}")

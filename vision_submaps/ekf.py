@@ -1,0 +1,534 @@
+"""EKF-SLAM maths for a rectified stereo camera: state, prediction, stereo update, augmentation, removal.
+
+No I/O and no data association here (see :mod:`vision_submaps.mapping`); every function is plain numpy.
+
+State and error parametrisation (written once, used everywhere in this module):
+    * The nominal state is the camera pose in the local map ``T_map_cam = (R, p)`` (``R`` (3, 3),
+      ``p`` (3,) metres) and ``n`` point landmarks ``m_i`` (3,) in the map frame, metres.
+    * The error state is ``δx = [δθ, δp, δm_1, ..., δm_n]`` (6 + 3n,) with a *right* (camera-frame) rotation
+      error and additive position errors::
+
+          R = R̂ exp([δθ]x),   p = p̂ + δp,   m_i = m̂_i + δm_i.
+
+      The covariance ``P`` (6 + 3n, 6 + 3n) is the covariance of ``δx``; pose blocks are ordered
+      ``(δθ [rad], δp [m])``.
+    * The map frame is the pose of the first camera of the local map, so the first pose is exact
+      (zero covariance) and the gauge is fixed.
+
+Observation model (rectified stereo, shared focal length ``f``, principal point ``(cx, cy)``, baseline ``b``)::
+
+    c = R^T (m - p)                                  point in the left camera frame
+    z = h(c) = [f c_x / c_z + cx,  f c_y / c_z + cy,  f (c_x - b) / c_z + cx]     (u_left, v, u_right) px
+
+Its Jacobians, with ``c`` the predicted camera point::
+
+    ∂c/∂δθ = [c]x,   ∂c/∂δp = -R^T,   ∂c/∂m = R^T.
+
+The error-state reset after an update (``δθ`` folded into ``R̂``) is taken as identity: its first-order
+correction ``I - ½[δθ]x`` is below the filter's linearisation error for the per-frame corrections seen here.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.linalg
+from numpy.typing import NDArray
+
+from .errors import ConfigError, VisionSubmapsError
+from .geometry import se3, skew, so3_exp
+
+logger = logging.getLogger(__name__)
+
+Array = NDArray[np.float64]
+
+#: Size of the pose block of the error state (δθ, δp).
+POSE_DIM = 6
+
+
+@dataclass(frozen=True)
+class StereoCamera:
+    """A rectified stereo rig as the filter sees it: one pinhole model and a horizontal baseline."""
+
+    focal_px: float  # focal length of the rectified left and right images, pixels
+    cx_px: float  # principal point x of the rectified images, pixels
+    cy_px: float  # principal point y of the rectified images, pixels
+    baseline_m: float  # distance between the rectified optical centres (right camera at +x), metres
+    width_px: int  # image width, pixels (visibility test)
+    height_px: int  # image height, pixels (visibility test)
+
+    def __post_init__(self) -> None:
+        values = (self.focal_px, self.cx_px, self.cy_px, self.baseline_m)
+        if not all(np.isfinite(v) for v in values):
+            raise ConfigError(f"StereoCamera: non-finite parameter in {values}")
+        if self.focal_px <= 0 or self.baseline_m <= 0:
+            raise ConfigError(
+                f"StereoCamera: focal_px={self.focal_px} and baseline_m={self.baseline_m} must be > 0"
+            )
+        if self.width_px <= 0 or self.height_px <= 0:
+            raise ConfigError(f"StereoCamera: image size {self.width_px}x{self.height_px} must be positive")
+
+    @classmethod
+    def from_rig(cls, rig: Any) -> StereoCamera:
+        """The rectified camera of a :class:`vision_submaps.rig.StereoRig` (uses its rectified properties)."""
+        width, height = rig.image_size
+        return cls(
+            focal_px=float(rig.focal_px),
+            cx_px=float(rig.cx_px),
+            cy_px=float(rig.cy_px),
+            baseline_m=float(rig.baseline_m),
+            width_px=int(width),
+            height_px=int(height),
+        )
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Observation model and its inverse
+# ----------------------------------------------------------------------------------------------------------
+
+
+def project_stereo(camera: StereoCamera, points_cam: Array) -> tuple[Array, Array]:
+    """Stereo pixels of points in the left camera frame, and the Jacobian w.r.t. the point.
+
+    Args:
+        camera: the rectified rig.
+        points_cam: (N, 3) points in the left camera frame, metres (``z > 0`` for a meaningful result).
+
+    Returns:
+        z: (N, 3) ``(u_left, v, u_right)`` pixels.
+        J: (N, 3, 3) ``∂z/∂c``.
+    """
+    c = np.asarray(points_cam, dtype=np.float64).reshape(-1, 3)
+    f, b = camera.focal_px, camera.baseline_m
+    inv_z = 1.0 / c[:, 2]
+    x, y = c[:, 0], c[:, 1]
+    z = np.empty_like(c)
+    z[:, 0] = f * x * inv_z + camera.cx_px
+    z[:, 1] = f * y * inv_z + camera.cy_px
+    z[:, 2] = f * (x - b) * inv_z + camera.cx_px
+    J = np.zeros((c.shape[0], 3, 3))
+    fz = f * inv_z
+    J[:, 0, 0] = fz
+    J[:, 0, 2] = -fz * x * inv_z
+    J[:, 1, 1] = fz
+    J[:, 1, 2] = -fz * y * inv_z
+    J[:, 2, 0] = fz
+    J[:, 2, 2] = -fz * (x - b) * inv_z
+    return z, J
+
+
+def observe(
+    camera: StereoCamera, R_map_cam: Array, p_map_cam: Array, points_map: Array
+) -> tuple[Array, Array, Array, Array]:
+    """Predicted stereo measurements of map points and their Jacobians w.r.t. the error state.
+
+    Args:
+        camera: the rectified rig.
+        R_map_cam: (3, 3) camera orientation in the map.
+        p_map_cam: (3,) camera centre in the map, metres.
+        points_map: (N, 3) landmark positions in the map frame, metres.
+
+    Returns:
+        z: (N, 3) predicted ``(u_left, v, u_right)``, pixels.
+        H_pose: (N, 3, 6) ``∂z/∂(δθ, δp)``.
+        H_point: (N, 3, 3) ``∂z/∂m``.
+        points_cam: (N, 3) the points in the left camera frame, metres.
+    """
+    R = np.asarray(R_map_cam, dtype=np.float64)
+    m = np.asarray(points_map, dtype=np.float64).reshape(-1, 3)
+    c = (m - np.asarray(p_map_cam, dtype=np.float64).reshape(1, 3)) @ R  # rows are R^T (m - p)
+    z, Jc = project_stereo(camera, c)
+    # ∂c/∂δθ = [c]x for every point, built without a Python loop.
+    Cx = np.zeros((c.shape[0], 3, 3))
+    Cx[:, 0, 1], Cx[:, 0, 2] = -c[:, 2], c[:, 1]
+    Cx[:, 1, 0], Cx[:, 1, 2] = c[:, 2], -c[:, 0]
+    Cx[:, 2, 0], Cx[:, 2, 1] = -c[:, 1], c[:, 0]
+    H_point = Jc @ R.T  # (N,3,3) @ R^T
+    H_pose = np.concatenate([Jc @ Cx, -H_point], axis=2)
+    return z, H_pose, H_point, c
+
+
+def triangulate_stereo(camera: StereoCamera, z: Array) -> tuple[Array, Array]:
+    """Points in the left camera frame from stereo pixels, and the Jacobian w.r.t. the pixels.
+
+    Args:
+        camera: the rectified rig.
+        z: (N, 3) ``(u_left, v, u_right)`` pixels with disparity ``u_left - u_right > 0``.
+
+    Returns:
+        points_cam: (N, 3) metres.
+        J: (N, 3, 3) ``∂c/∂z``.
+    """
+    z = np.asarray(z, dtype=np.float64).reshape(-1, 3)
+    f, b = camera.focal_px, camera.baseline_m
+    du = z[:, 0] - camera.cx_px
+    dv = z[:, 1] - camera.cy_px
+    d = z[:, 0] - z[:, 2]
+    bd = b / d
+    c = np.stack([du * bd, dv * bd, f * bd], axis=1)
+    bd2 = bd / d
+    J = np.zeros((z.shape[0], 3, 3))
+    J[:, 0, 0] = bd - du * bd2
+    J[:, 0, 2] = du * bd2
+    J[:, 1, 0] = -dv * bd2
+    J[:, 1, 1] = bd
+    J[:, 1, 2] = dv * bd2
+    J[:, 2, 0] = -f * bd2
+    J[:, 2, 2] = f * bd2
+    return c, J
+
+
+def inverse_observe(
+    camera: StereoCamera, R_map_cam: Array, p_map_cam: Array, z: Array
+) -> tuple[Array, Array, Array]:
+    """Map points from stereo pixels seen at pose ``(R, p)``, with Jacobians w.r.t. pose and pixels.
+
+    ``m = R c(z) + p`` so ``∂m/∂δθ = -R [c]x``, ``∂m/∂δp = I``, ``∂m/∂z = R ∂c/∂z``.
+
+    Returns:
+        points_map: (N, 3) metres.
+        J_pose: (N, 3, 6) ``∂m/∂(δθ, δp)``.
+        J_z: (N, 3, 3) ``∂m/∂z``.
+    """
+    R = np.asarray(R_map_cam, dtype=np.float64)
+    c, Jz_cam = triangulate_stereo(camera, z)
+    m = c @ R.T + np.asarray(p_map_cam, dtype=np.float64).reshape(1, 3)
+    n = c.shape[0]
+    J_pose = np.zeros((n, 3, 6))
+    for k in range(n):
+        J_pose[k, :, :3] = -R @ skew(c[k])
+    J_pose[:, :, 3:] = np.eye(3)
+    J_z = R @ Jz_cam  # broadcast (3,3) @ (N,3,3)
+    return m, J_pose, J_z
+
+
+def compose_pose(R: Array, p: Array, dR: Array, dt: Array) -> tuple[Array, Array, Array, Array]:
+    """Pose composition ``T_map_new = T_map_old · T_old_new`` and its error-state Jacobians.
+
+    With the relative-pose error ``dR = dR̂ exp([δφ]x)``, ``dt = dt̂ + δt`` the new pose error is, to first
+    order, ``[δθ', δp'] = F [δθ, δp] + G [δφ, δt]`` with::
+
+        F = [[dR^T, 0], [-R [dt]x, I]],   G = [[I, 0], [0, R]].
+
+    Returns:
+        R_new: (3, 3), p_new: (3,), F: (6, 6), G: (6, 6).
+    """
+    R = np.asarray(R, dtype=np.float64)
+    dR = np.asarray(dR, dtype=np.float64)
+    dt = np.asarray(dt, dtype=np.float64).reshape(3)
+    R_new = R @ dR
+    p_new = np.asarray(p, dtype=np.float64).reshape(3) + R @ dt
+    F = np.eye(6)
+    F[:3, :3] = dR.T
+    F[3:, :3] = -R @ skew(dt)
+    G = np.eye(6)
+    G[3:, 3:] = R
+    return R_new, p_new, F, G
+
+
+def change_frame_jacobians(R: Array, points_cam: Array) -> tuple[Array, Array, Array]:
+    """Jacobians of ``m' = R^T (m - p)`` (a map point re-expressed in the camera frame).
+
+    Returns:
+        J_theta: (N, 3, 3) ``∂m'/∂δθ = [m']x``; J_p: (3, 3) ``-R^T``; J_m: (3, 3) ``R^T``.
+    """
+    c = np.asarray(points_cam, dtype=np.float64).reshape(-1, 3)
+    J_theta = np.stack([skew(ci) for ci in c]) if len(c) else np.zeros((0, 3, 3))
+    return J_theta, -np.asarray(R).T, np.asarray(R).T
+
+
+# ----------------------------------------------------------------------------------------------------------
+# The filter
+# ----------------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class UpdateResult:
+    """What one batched update did."""
+
+    nis: float  # normalised innovation squared of the whole batch, dimensionless (χ² with 3k dof)
+    n_obs: int  # number of stereo observations k used
+
+
+class StereoEkf:
+    """EKF over the camera pose and 3D point landmarks of one local map (see the module docstring).
+
+    Landmarks are addressed by *slot* ``0..n-1`` (their order in the state); the mapper keeps the map from
+    slots to landmark ids. Removal compacts the slots (the order of the kept landmarks is preserved).
+
+    Args:
+        R_map_cam: (3, 3) initial camera orientation (identity for a fresh local map).
+        p_map_cam: (3,) initial camera centre, metres.
+        pose_cov: (6, 6) initial pose covariance (zeros for a fresh local map).
+    """
+
+    def __init__(
+        self,
+        R_map_cam: Array | None = None,
+        p_map_cam: Array | None = None,
+        pose_cov: Array | None = None,
+    ) -> None:
+        self.R: Array = np.eye(3) if R_map_cam is None else np.array(R_map_cam, dtype=np.float64)
+        self.p: Array = np.zeros(3) if p_map_cam is None else np.array(p_map_cam, dtype=np.float64).reshape(3)
+        self.landmarks: Array = np.zeros((0, 3))
+        self.P: Array = (
+            np.zeros((POSE_DIM, POSE_DIM)) if pose_cov is None else np.array(pose_cov, dtype=np.float64)
+        )
+        if self.P.shape != (POSE_DIM, POSE_DIM):
+            raise VisionSubmapsError(f"StereoEkf: pose covariance must be 6x6, got {self.P.shape}")
+
+    # -- accessors ---------------------------------------------------------------------------------------
+
+    @property
+    def n_landmarks(self) -> int:
+        """Number of landmarks in the state."""
+        return int(self.landmarks.shape[0])
+
+    @property
+    def T_map_cam(self) -> Array:
+        """(4, 4) current camera pose in the map."""
+        return se3(self.R, self.p)
+
+    @property
+    def pose_cov(self) -> Array:
+        """(6, 6) covariance of ``(δθ, δp)``."""
+        return self.P[:POSE_DIM, :POSE_DIM].copy()
+
+    def landmark_cov(self, slots: NDArray[np.intp]) -> Array:
+        """(k, 3, 3) marginal covariances of the landmarks in ``slots``."""
+        idx = _state_index(np.asarray(slots, dtype=np.intp))
+        return np.stack([self.P[np.ix_(i, i)] for i in idx]) if len(idx) else np.zeros((0, 3, 3))
+
+    @classmethod
+    def from_state(cls, R: Array, p: Array, landmarks: Array, P: Array) -> StereoEkf:
+        """A filter from a stored nominal state and full covariance (6 + 3n square)."""
+        ekf = cls(R, p)
+        ekf.landmarks = np.array(landmarks, dtype=np.float64).reshape(-1, 3)
+        P = np.array(P, dtype=np.float64)
+        if P.shape != (POSE_DIM + 3 * ekf.n_landmarks,) * 2:
+            raise VisionSubmapsError(
+                f"StereoEkf.from_state: covariance {P.shape} does not match {ekf.n_landmarks} landmarks"
+            )
+        ekf.P = P
+        return ekf
+
+    def is_finite(self) -> bool:
+        """True when the whole state and covariance are finite."""
+        return bool(
+            np.all(np.isfinite(self.R))
+            and np.all(np.isfinite(self.p))
+            and np.all(np.isfinite(self.landmarks))
+            and np.all(np.isfinite(self.P))
+        )
+
+    # -- prediction --------------------------------------------------------------------------------------
+
+    def predict(self, dR: Array, dt: Array, rel_cov: Array) -> None:
+        """Move the camera by the relative pose ``T_old_new = (dR, dt)`` with error covariance ``rel_cov``.
+
+        ``rel_cov`` (6, 6) is the covariance of the relative-pose error ``(δφ, δt)`` of :func:`compose_pose`.
+        Only the pose rows/columns of ``P`` change: ``P_xx ← F P_xx F^T + G Q G^T``, ``P_xm ← F P_xm``.
+        """
+        rel_cov = np.asarray(rel_cov, dtype=np.float64)
+        if rel_cov.shape != (6, 6) or not np.all(np.isfinite(rel_cov)):
+            raise VisionSubmapsError(
+                "StereoEkf.predict: relative-pose covariance must be a finite 6x6 matrix"
+            )
+        R_new, p_new, F, G = compose_pose(self.R, self.p, dR, dt)
+        P = self.P
+        P[:POSE_DIM, POSE_DIM:] = F @ P[:POSE_DIM, POSE_DIM:]
+        P[POSE_DIM:, :POSE_DIM] = P[:POSE_DIM, POSE_DIM:].T
+        Pxx = F @ P[:POSE_DIM, :POSE_DIM] @ F.T + G @ rel_cov @ G.T
+        P[:POSE_DIM, :POSE_DIM] = 0.5 * (Pxx + Pxx.T)
+        self.R, self.p = _orthonormalise(R_new), p_new
+
+    def inflate_pose(self, extra_cov: Array) -> None:
+        """Add ``extra_cov`` (6, 6) to the pose covariance (recovery after a lost or doubtful prediction)."""
+        self.P[:POSE_DIM, :POSE_DIM] += np.asarray(extra_cov, dtype=np.float64)
+
+    # -- observations ------------------------------------------------------------------------------------
+
+    def observe(self, camera: StereoCamera, slots: NDArray[np.intp]) -> tuple[Array, Array, Array, Array]:
+        """Predicted measurements of the landmarks in ``slots``: see :func:`observe`."""
+        return observe(camera, self.R, self.p, self.landmarks[np.asarray(slots, dtype=np.intp)])
+
+    def innovation_cov_blocks(
+        self, slots: NDArray[np.intp], H_pose: Array, H_point: Array, meas_cov: Array
+    ) -> Array:
+        """Per-landmark innovation covariances ``S_i = H_i P H_i^T + R`` (k, 3, 3) without the cross terms."""
+        slots = np.asarray(slots, dtype=np.intp)
+        P = self.P
+        Pxx = P[:POSE_DIM, :POSE_DIM]
+        cols = POSE_DIM + 3 * slots[:, None] + np.arange(3)[None, :]  # (k, 3)
+        Pxm = P[:POSE_DIM][:, cols].transpose(1, 0, 2)  # (k, 6, 3)
+        Pmm = P[cols[:, :, None], cols[:, None, :]]  # (k, 3, 3)
+        HpT = H_pose.transpose(0, 2, 1)
+        HmT = H_point.transpose(0, 2, 1)
+        cross = H_pose @ Pxm @ HmT
+        S = H_pose @ Pxx @ HpT + cross + cross.transpose(0, 2, 1) + H_point @ Pmm @ HmT + meas_cov
+        return S
+
+    def joint_terms(
+        self, slots: NDArray[np.intp], H_pose: Array, H_point: Array, meas_cov: Array
+    ) -> tuple[Array, Array]:
+        """``P H^T`` (6 + 3n, 3k) and the joint innovation covariance ``S`` (3k, 3k) of a batch.
+
+        ``H`` is never formed: each observation touches only the pose and its own landmark, so
+        ``P H^T = P[:, pose] H_pose^T + P[:, m_i] H_point_i^T`` (one gather of ``3k`` columns).
+        """
+        slots = np.asarray(slots, dtype=np.intp)
+        k = slots.shape[0]
+        P = self.P
+        N = P.shape[0]
+        cols = (POSE_DIM + 3 * slots[:, None] + np.arange(3)[None, :]).reshape(-1)
+        Hp = H_pose.reshape(3 * k, POSE_DIM)
+        PHt = P[:, :POSE_DIM] @ Hp.T  # (N, 3k)
+        Pm = P[:, cols].reshape(N, k, 3)
+        PHt += np.einsum("nkj,kij->nki", Pm, H_point).reshape(N, 3 * k)
+        rows_m = PHt[cols].reshape(k, 3, 3 * k)
+        S = Hp @ PHt[:POSE_DIM] + np.einsum("kij,kjc->kic", H_point, rows_m).reshape(3 * k, 3 * k)
+        S = 0.5 * (S + S.T)
+        S += np.kron(np.eye(k), meas_cov)
+        return PHt, S
+
+    def update(self, slots: NDArray[np.intp], innovation: Array, PHt: Array, S: Array) -> UpdateResult:
+        """Batched EKF update ``δx = P H^T S^-1 ν``, ``P ← P - P H^T S^-1 H P``.
+
+        Args:
+            slots: (k,) landmark slots observed (only used for the size check).
+            innovation: (k, 3) ``z - ẑ``, pixels.
+            PHt: (6 + 3n, 3k) from :meth:`joint_terms`.
+            S: (3k, 3k) from :meth:`joint_terms`.
+
+        Raises:
+            VisionSubmapsError: when ``S`` is not positive definite or the result is not finite (the
+                state is left unchanged).
+        """
+        k = int(np.asarray(slots).shape[0])
+        if k == 0:
+            return UpdateResult(nis=0.0, n_obs=0)
+        nu = np.asarray(innovation, dtype=np.float64).reshape(3 * k)
+        try:
+            L = np.linalg.cholesky(S)
+        except np.linalg.LinAlgError as exc:
+            raise VisionSubmapsError(
+                "StereoEkf.update: innovation covariance is not positive definite"
+            ) from exc
+        # L^-1 explicitly (3k x 3k, cheap) turns the (3k x N) triangular solve into one GEMM, which is about
+        # twice as fast; S = H P H^T + R is well conditioned because R is added.
+        L_inv = scipy.linalg.solve_triangular(L, np.eye(3 * k), lower=True, check_finite=False)
+        W = L_inv @ PHt.T  # (3k, N) = L^-1 H P
+        y = L_inv @ nu
+        dx = W.T @ y
+        # W^T W is computed by SYRK (numpy detects the A^T A pattern), hence exactly symmetric, and subtracted
+        # in place: P stays exactly symmetric without a separate symmetrisation and without N x N temporaries
+        # beyond one product.
+        WtW = W.T @ W
+        if not (np.all(np.isfinite(dx)) and np.all(np.isfinite(WtW))):
+            raise VisionSubmapsError("StereoEkf.update: non-finite correction")
+        np.subtract(self.P, WtW, out=self.P)
+        self.R = _orthonormalise(self.R @ so3_exp(dx[:3]))
+        self.p = self.p + dx[3:6]
+        self.landmarks = self.landmarks + dx[POSE_DIM:].reshape(-1, 3)
+        return UpdateResult(nis=float(y @ y), n_obs=k)
+
+    # -- map management ----------------------------------------------------------------------------------
+
+    def augment(self, camera: StereoCamera, z: Array, meas_cov: Array) -> NDArray[np.intp]:
+        """Add landmarks initialised from stereo pixels ``z`` (k, 3) seen from the current pose.
+
+        The new blocks are ``P_mm = J_x P_xx J_x^T + J_z R J_z^T`` and ``P_m· = J_x P_x·`` with
+        ``J_x = ∂m/∂(δθ, δp)``, ``J_z = ∂m/∂z`` from :func:`inverse_observe` (full cross-covariance).
+
+        Returns:
+            (k,) the slots of the new landmarks.
+        """
+        z = np.asarray(z, dtype=np.float64).reshape(-1, 3)
+        k = z.shape[0]
+        n0 = self.n_landmarks
+        if k == 0:
+            return np.zeros(0, dtype=np.intp)
+        if not np.all(np.isfinite(z)) or np.any(z[:, 0] - z[:, 2] <= 0):
+            raise VisionSubmapsError("StereoEkf.augment: non-finite pixels or non-positive disparity")
+        m, Jx, Jz = inverse_observe(camera, self.R, self.p, z)
+        if not np.all(np.isfinite(m)):
+            raise VisionSubmapsError(
+                "StereoEkf.augment: non-finite landmark initialisation (zero disparity?)"
+            )
+        N = self.P.shape[0]
+        Jx_flat = Jx.reshape(3 * k, POSE_DIM)
+        cross = Jx_flat @ self.P[:POSE_DIM, :]  # (3k, N)
+        Pnn = Jx_flat @ self.P[:POSE_DIM, :POSE_DIM] @ Jx_flat.T
+        meas = Jz @ meas_cov @ Jz.transpose(0, 2, 1)
+        for i in range(k):  # block-diagonal pixel term, one 3x3 block per new landmark
+            Pnn[3 * i : 3 * i + 3, 3 * i : 3 * i + 3] += meas[i]
+        P_new = np.empty((N + 3 * k, N + 3 * k))
+        P_new[:N, :N] = self.P
+        P_new[N:, :N] = cross
+        P_new[:N, N:] = cross.T
+        P_new[N:, N:] = 0.5 * (Pnn + Pnn.T)
+        self.P = P_new
+        self.landmarks = np.vstack([self.landmarks, m])
+        return np.arange(n0, n0 + k, dtype=np.intp)
+
+    def remove(self, slots: NDArray[np.intp]) -> None:
+        """Delete the landmarks in ``slots`` (marginalisation: drop their rows and columns)."""
+        slots = np.unique(np.asarray(slots, dtype=np.intp))
+        if slots.size == 0:
+            return
+        keep_lm = np.ones(self.n_landmarks, dtype=bool)
+        keep_lm[slots] = False
+        keep = np.concatenate([np.ones(POSE_DIM, dtype=bool), np.repeat(keep_lm, 3)])
+        self.P = self.P[np.ix_(keep, keep)]
+        self.landmarks = self.landmarks[keep_lm]
+
+    def reanchor(self, slots: NDArray[np.intp]) -> StereoEkf:
+        """A new filter whose map frame is the current camera, holding the landmarks in ``slots``.
+
+        Landmarks are re-expressed as ``m' = R^T (m - p)``; their joint covariance is
+        ``J P_sub J^T`` with ``J = ∂m'/∂(δθ, δp, m)`` (:func:`change_frame_jacobians`) applied to the joint
+        covariance of the pose and those landmarks. The new camera pose is the identity with zero covariance
+        and zero cross-covariance (it *is* the new frame).
+        """
+        slots = np.asarray(slots, dtype=np.intp)
+        k = slots.shape[0]
+        m_new = (self.landmarks[slots] - self.p) @ self.R
+        idx = np.concatenate([np.arange(POSE_DIM), _state_index(slots).reshape(-1)]).astype(np.intp)
+        P_sub = self.P[np.ix_(idx, idx)]
+        J_theta, J_p, J_m = change_frame_jacobians(self.R, m_new)
+        J = np.zeros((3 * k, POSE_DIM + 3 * k))
+        for i in range(k):
+            J[3 * i : 3 * i + 3, :3] = J_theta[i]
+            J[3 * i : 3 * i + 3, 3:6] = J_p
+            J[3 * i : 3 * i + 3, POSE_DIM + 3 * i : POSE_DIM + 3 * i + 3] = J_m
+        P_mm = J @ P_sub @ J.T
+        P_new = np.zeros((POSE_DIM + 3 * k, POSE_DIM + 3 * k))
+        P_new[POSE_DIM:, POSE_DIM:] = 0.5 * (P_mm + P_mm.T)
+        return StereoEkf.from_state(np.eye(3), np.zeros(3), m_new, P_new)
+
+    def set_pose(self, R_map_cam: Array, p_map_cam: Array, pose_cov: Array, clear_cross: bool = True) -> None:
+        """Overwrite the camera pose and its covariance (relocalisation); cross-covariances are zeroed."""
+        self.R = _orthonormalise(np.asarray(R_map_cam, dtype=np.float64))
+        self.p = np.asarray(p_map_cam, dtype=np.float64).reshape(3).copy()
+        if clear_cross:
+            self.P[:POSE_DIM, POSE_DIM:] = 0.0
+            self.P[POSE_DIM:, :POSE_DIM] = 0.0
+        self.P[:POSE_DIM, :POSE_DIM] = 0.5 * (pose_cov + np.asarray(pose_cov).T)
+
+
+def _state_index(slots: NDArray[np.intp]) -> NDArray[np.intp]:
+    """(k, 3) error-state indices of landmark slots."""
+    return (POSE_DIM + 3 * slots[:, None] + np.arange(3)[None, :]).astype(np.intp)
+
+
+def _orthonormalise(R: Array) -> Array:
+    """The nearest rotation (SVD) — removes the round-off drift of repeated multiplications."""
+    U, _, Vt = np.linalg.svd(R)
+    Rn = U @ Vt
+    if np.linalg.det(Rn) < 0:
+        U[:, -1] *= -1
+        Rn = U @ Vt
+    return Rn

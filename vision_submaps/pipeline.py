@@ -1,0 +1,271 @@
+"""The pipeline: the one place where the stages are composed, frame by frame.
+
+    frames → regions/descriptors/stereo (:mod:`stereo`) → EKF local map (:mod:`mapping`)
+           → covisibility graph + area detector (:mod:`areas`) → local maps and topological map
+
+Per frame: the front end gives the pair's stereo landmarks; the mapper predicts (visual odometry), associates
+them with the active local map and updates the EKF, returning the ids of the map landmarks matched in this
+frame; those ids drive the covisibility graph. Before the graph is consulted, the revisit check asks whether
+the current view belongs to a closed local map (descriptor recognition with a rigid 3D check); if so, the
+robot re-enters that map. Otherwise the area detector decides whether the spectral bisection marks a new
+area; on a split the mapper closes its map and opens a new one whose frame is the current camera pose,
+carrying over the landmarks of the new cluster.
+
+Landmark ids are unique across local maps. A landmark carried into a new map belongs to the new map; the
+closed map keeps the others. All poses written out are the rectified left camera in one world frame: the first
+camera pose.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .areas import AreaConfig, AreaDecision, make_area_detector
+from .baselines import BASELINES, BaselineConfig, make_baseline
+from .ekf import StereoCamera as MapCamera
+from .errors import ConfigError, VisionSubmapsError
+from .geometry import se3_inverse, transform_points
+from .mapping import LocalMapper, LocalMapState, MapperConfig
+from .rig import StereoRig
+from .stereo import StereoConfig, StereoFrontend
+from .topology import TopologicalMap, TopologyConfig
+from .types import StereoLandmarks
+
+log = logging.getLogger(__name__)
+
+Array = NDArray[np.float64]
+IdArray = NDArray[np.int64]
+
+
+@dataclass(frozen=True)
+class PipelineConfig:
+    """All settings of a run, one section per stage (a YAML file with these sections, see ``docs/config.md``)."""
+
+    stereo: StereoConfig = field(default_factory=StereoConfig)  # front end: regions, descriptors, stereo
+    mapping: MapperConfig = field(default_factory=MapperConfig)  # EKF local map and data association
+    areas: AreaConfig = field(default_factory=AreaConfig)  # covisibility graph and new-area detector
+    revisit: TopologyConfig = field(
+        default_factory=TopologyConfig
+    )  # recognising and re-entering closed local maps
+    baselines: BaselineConfig = field(default_factory=BaselineConfig)  # fixed_size / frame_spectral baselines
+    method: str = (
+        "spectral"  # "spectral" (areas.detector decides), or a baseline: "fixed_size", "frame_spectral"
+    )
+    checkpoint_every: int = 100  # frames between two checkpoints of the state (for --resume); 0 disables
+
+
+def make_detector(cfg: PipelineConfig) -> Any:
+    """The area detector of a configuration: a spectral detector (``areas``) or a baseline."""
+    if cfg.method in BASELINES:
+        return make_baseline(cfg.method, cfg.areas, cfg.baselines)
+    if cfg.method != "spectral":
+        raise ConfigError(
+            f"unknown method {cfg.method!r}; expected 'spectral' or one of {', '.join(BASELINES)}"
+        )
+    return make_area_detector(cfg.areas)
+
+
+@dataclass(frozen=True)
+class FrameRecord:
+    """What the pipeline reports for one frame (one row of ``frames.csv`` plus the pose).
+
+    Attributes:
+        frame: frame index.
+        timestamp_s: seconds.
+        T_world_cam: (4, 4) rectified left camera in the world (the first camera).
+        row: the ``frames.csv`` values keyed by column name.
+        decision: the area detector's decision (None when the frame re-entered a map instead).
+        landmarks: the frame's stereo landmarks (front-end output).
+        matched_mask: (N,) bool, which of ``landmarks`` were associated with the local map.
+    """
+
+    frame: int
+    timestamp_s: float
+    T_world_cam: Array
+    row: dict[str, Any]
+    decision: AreaDecision | None
+    landmarks: StereoLandmarks
+    matched_mask: NDArray[np.bool_]
+
+
+class Pipeline:
+    """Stateful per-frame processing of a rectified stereo sequence.
+
+    Args:
+        rig: the rig of the rectified frames (``Sequence.rectified_rig``).
+        cfg: the configuration.
+    """
+
+    def __init__(self, rig: StereoRig, cfg: PipelineConfig | None = None) -> None:
+        self.cfg = cfg or PipelineConfig()
+        self.rig = rig
+        self.frontend: StereoFrontend | None = StereoFrontend(rig, self.cfg.stereo)
+        self.mapper = LocalMapper(MapCamera.from_rig(rig), self.cfg.mapping)
+        self.detector = make_detector(self.cfg)
+        self.topology = TopologicalMap(self.cfg.revisit)
+        self.closed: dict[int, LocalMapState] = {}
+        self.frames_done = 0
+
+    # -- checkpoints: the front end holds threads and torch modules and is rebuilt, everything else pickles
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["frontend"] = None
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self.frontend = StereoFrontend(self.rig, self.cfg.stereo)
+
+    def close(self) -> None:
+        """Release the front end's worker thread."""
+        if self.frontend is not None:
+            self.frontend.close()
+
+    # -- per frame
+    def process(
+        self, frame_index: int, timestamp_s: float, left: NDArray[np.uint8], right: NDArray[np.uint8]
+    ) -> FrameRecord:
+        """Run every stage on one rectified pair."""
+        if self.frontend is None:
+            self.frontend = StereoFrontend(self.rig, self.cfg.stereo)
+        t0 = time.perf_counter()
+        fe = self.frontend.process(left, right)
+        t1 = time.perf_counter()
+        mf = self.mapper.process(frame_index, timestamp_s, fe.landmarks)
+        t2 = time.perf_counter()
+        lm = self.mapper.landmarks()
+        pts_world = (
+            transform_points(self.mapper.T_world_map, lm.position_map_m) if len(lm.ids) else np.zeros((0, 3))
+        )
+        self.topology.observe(frame_index, mf.new_ids)
+        decision = self.detector.update(
+            frame_index, mf.matched_ids, lm.ids, pts_world, mf.T_world_cam[:3, 3], mf.removed_ids
+        )
+        event = ""
+        if decision.split:
+            event = self._transition(
+                frame_index, decision, lm.ids, lm.descriptor, pts_world, mf.matched_ids, mf.T_world_cam
+            )
+        t3 = time.perf_counter()
+        T_world_cam = self.mapper.T_world_map @ self.mapper.T_map_cam if event else mf.T_world_cam
+        self.frames_done = frame_index + 1
+        row = {
+            "frame": frame_index,
+            "timestamp_s": f"{timestamp_s:.9f}",
+            "n_regions": len(fe.regions_left),
+            "n_stereo": len(fe.landmarks),
+            "n_landmarks": self.mapper.n_landmarks,
+            "n_matched": mf.n_matched,
+            "n_new": len(mf.new_ids),
+            "n_removed": len(mf.removed_ids),
+            "vo_ok": mf.vo_ok,
+            "predicted_only": mf.predicted_only,
+            "recovered": mf.recovered,
+            "n_graph_nodes": decision.n_nodes,
+            "ncut": decision.ncut,
+            "lambda2": decision.lambda2,
+            "new_area": bool(event),
+            "event": event or decision.reason,
+            "local_map": self.mapper.map_id,
+            "t_frontend_ms": 1e3 * (t1 - t0),
+            "t_map_ms": 1e3 * (t2 - t1),
+            "t_areas_ms": 1e3 * (t3 - t2),
+            "t_total_ms": 1e3 * (t3 - t0),
+        }
+        matched_mask = np.zeros(len(fe.landmarks), dtype=bool)
+        matched_mask[mf.matched_obs_index] = True
+        return FrameRecord(frame_index, timestamp_s, T_world_cam, row, decision, fe.landmarks, matched_mask)
+
+    def _transition(
+        self,
+        frame_index: int,
+        decision: AreaDecision,
+        ids: IdArray,
+        descriptors: NDArray[np.float32],
+        pts_world: Array,
+        matched_ids: IdArray,
+        T_world_cam: Array,
+    ) -> str:
+        """Close the active map; enter a revisited closed map if the view is recognised, else a new one."""
+        carry = np.intersect1d(decision.new_map_ids, ids)
+        leaving = ~np.isin(ids, carry)
+        now = np.isin(ids, matched_ids)
+        old_id = self.mapper.map_id
+        ev = self.topology.transition(
+            frame_index,
+            ids[leaving],
+            descriptors[leaving],
+            pts_world[leaving],
+            carry,
+            descriptors[now],
+            pts_world[now],
+            T_world_cam,
+        )
+        if ev.kind == "revisit" and ev.revisit is not None and ev.active_map_id in self.closed:
+            state = self.closed.pop(ev.active_map_id)
+            # The active map's frame in the stored map's frame, through the drift-corrected world.
+            T_stored_current = (
+                se3_inverse(state.T_world_map) @ ev.revisit.T_stored_now @ self.mapper.T_world_map
+            )
+            self.closed[old_id] = self.mapper.switch_to_map(state, T_stored_current)
+            kind = "reenter"
+        else:
+            self.closed[old_id] = self.mapper.start_new_map(carry)
+            kind = "split"
+        if self.mapper.map_id != self.topology.active.id:
+            raise VisionSubmapsError(
+                f"frame {frame_index}: local map ids disagree (mapper {self.mapper.map_id}, topology {self.topology.active.id})"
+            )
+        self.detector.restart(frame_index, self.mapper.landmark_ids())
+        log.info(
+            "frame %d: %s, local map %d -> %d (%d landmarks carried)",
+            frame_index,
+            kind,
+            old_id,
+            self.mapper.map_id,
+            len(carry),
+        )
+        return kind
+
+    # -- results
+    def landmarks_world(self) -> tuple[Array, IdArray, IdArray]:
+        """Every landmark of every local map in the world frame: positions (N, 3), ids (N,), local map (N,).
+
+        A landmark that several maps hold (carried over at a split) is reported with the map it was last in.
+        """
+        active = self.mapper.landmarks()
+        sources: list[tuple[int, Array, IdArray, Array]] = [
+            (self.mapper.map_id, self.mapper.T_world_map, active.ids, active.position_map_m)
+        ]
+        for map_id, state in self.closed.items():
+            sources.append((map_id, state.T_world_map, state.ids, state.landmarks_m))
+        pts, ids, maps = [], [], []
+        seen: set[int] = set()
+        for map_id, T, lid, P in sources:
+            keep = np.array([int(i) not in seen for i in lid], dtype=bool)
+            seen.update(int(i) for i in lid)
+            if np.any(keep):
+                pts.append(transform_points(T, P[keep]))
+                ids.append(lid[keep])
+                maps.append(np.full(int(keep.sum()), map_id, dtype=np.int64))
+        if not pts:
+            return np.zeros((0, 3)), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+        return np.vstack(pts), np.concatenate(ids), np.concatenate(maps)
+
+    def local_maps_json(self) -> dict[str, Any]:
+        """``local_maps.json``: local maps (id, first/last frame, landmark ids, T_world_map) and the edges."""
+        data = self.topology.to_dict()
+        _, ids, maps = self.landmarks_world()
+        for entry in data["local_maps"]:
+            mine = np.sort(ids[maps == entry["id"]])
+            entry["landmark_ids"] = mine.tolist()
+            entry["n_landmarks"] = int(mine.size)
+            if entry["id"] == self.mapper.map_id:
+                entry["T_world_map"] = self.mapper.T_world_map.tolist()
+        return data

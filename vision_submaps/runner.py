@@ -1,0 +1,268 @@
+"""Run the pipeline over a whole sequence and write the results folder (see :mod:`vision_submaps.results`).
+
+Results are written as the run goes (``frames.csv`` and ``trajectory.tum`` row by row); the landmark map,
+the local maps and ``run.json`` are refreshed at every checkpoint and at the end, also when the run is
+interrupted. ``resume=True`` continues from the last checkpoint: the pipeline state is restored from
+``checkpoint.pkl``, the streams are cut back to it and the remaining frames are processed, giving the same
+output as an uninterrupted run. The pipeline never reads ground truth.
+"""
+
+from __future__ import annotations
+
+import logging
+import pickle
+import platform
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import __version__
+from .config import to_dict
+from .errors import OutputError
+from .formats import format_tum_line, read_json, write_json, write_ply
+from .pipeline import FrameRecord, Pipeline, PipelineConfig
+from .plots import plot_cut_series, plot_similarity, plot_topdown
+from .results import ResultsWriter
+from .sequence import Sequence, open_sequence
+
+log = logging.getLogger(__name__)
+
+ProgressFn = Callable[[int, int, float], None]  # (frames done, total, frames per second)
+
+
+@dataclass(frozen=True)
+class RunSummary:
+    """Totals of a run (also in ``run.json``)."""
+
+    out_dir: Path
+    n_frames: int
+    n_local_maps: int
+    n_area_changes: int
+    fps: float
+    state: str
+
+
+class _Series:
+    """The per-frame values the plots need, kept small (a few floats per frame)."""
+
+    def __init__(self) -> None:
+        self.frames: list[int] = []
+        self.ncut: list[float] = []
+        self.lambda2: list[float] = []
+        self.positions: list[np.ndarray] = []
+        self.maps: list[int] = []
+        self.events: list[int] = []
+
+    def add(self, rec: FrameRecord) -> None:
+        self.frames.append(rec.frame)
+        self.ncut.append(float(rec.row["ncut"]))
+        self.lambda2.append(float(rec.row["lambda2"]))
+        self.positions.append(rec.T_world_cam[:3, 3].copy())
+        self.maps.append(int(rec.row["local_map"]))
+        if rec.row["new_area"]:
+            self.events.append(rec.frame)
+
+
+def _write_maps(pipe: Pipeline, out: Path) -> None:
+    pts, ids, maps = pipe.landmarks_world()
+    write_ply(out / "landmarks.ply", pts, scalars={"landmark_id": ids, "local_map": maps})
+    write_json(out / "local_maps.json", pipe.local_maps_json())
+
+
+def _write_plots(pipe: Pipeline, series: _Series, out: Path, cfg: PipelineConfig) -> list[Path]:
+    plots = out / "plots"
+    plots.mkdir(exist_ok=True)
+    written = []
+    frames = np.array(series.frames, dtype=np.int64)
+    written.append(
+        plot_cut_series(
+            plots / "ncut_lambda2.png",
+            frames,
+            np.array(series.ncut),
+            np.array(series.lambda2),
+            cfg.areas.ncut_max,
+            cfg.areas.lambda2_max,
+            np.array(series.events, dtype=np.int64),
+        )
+    )
+    pts, _, maps = pipe.landmarks_world()
+    traj = np.array(series.positions).reshape(-1, 3)
+    ev_idx = np.searchsorted(frames, np.array(series.events, dtype=np.int64))
+    written.append(
+        plot_topdown(
+            plots / "map_topdown.png", pts, maps, traj, np.array(series.maps, dtype=np.int64), ev_idx
+        )
+    )
+    sim = pipe.detector.graph.similarity()
+    if len(sim.ids):
+        labels = None
+        last = pipe.detector.last_bisection if hasattr(pipe.detector, "last_bisection") else None
+        if last is not None and len(last.labels) == len(sim.ids):
+            labels = np.asarray(last.labels, dtype=np.int64)
+        W = sim.W.toarray() if hasattr(sim.W, "toarray") else np.asarray(sim.W)
+        written.append(
+            plot_similarity(
+                plots / "similarity.png", W, labels, f"similarity matrix of local map {pipe.mapper.map_id}"
+            )
+        )
+    return written
+
+
+def _run_json(out: Path, seq: Sequence, cfg: PipelineConfig, extra: dict[str, Any]) -> None:
+    data = {
+        "package": "vision_submaps",
+        "version": __version__,
+        "python": platform.python_version(),
+        "input": str(seq.path.resolve()),
+        "layout": seq.layout,
+        "rig": seq.rectified_rig.summary(),
+        "config": to_dict(cfg),
+    }
+    data.update(extra)
+    write_json(out / "run.json", data)
+
+
+def run_sequence(
+    sequence: str | Path | Sequence,
+    out_dir: str | Path,
+    cfg: PipelineConfig | None = None,
+    overwrite: bool = False,
+    resume: bool = False,
+    max_frames: int | None = None,
+    progress: ProgressFn | None = None,
+    plots: bool = True,
+    rerun_path: str | Path | None = None,
+) -> RunSummary:
+    """Process a sequence and write the results folder.
+
+    Args:
+        sequence: a sequence folder (any supported layout) or an opened :class:`Sequence`.
+        out_dir: the results folder.
+        cfg: the configuration (defaults when None; on resume the checkpoint's configuration is used).
+        overwrite: replace an existing results folder.
+        resume: continue an interrupted run from its last checkpoint.
+        max_frames: process at most this many frames.
+        progress: called after every frame with (done, total, frames per second).
+        plots: write the plots at the end.
+        rerun_path: also record the run for the Rerun viewer into this ``.rrd`` file (needs the ``viewer`` extra).
+
+    Raises:
+        OutputError: the folder exists (without overwrite/resume), or there is nothing to resume.
+    """
+    seq = sequence if isinstance(sequence, Sequence) else open_sequence(sequence)
+    out = Path(out_dir)
+    total = len(seq) if max_frames is None else min(len(seq), max_frames)
+    ckpt = out / "checkpoint.pkl"
+    if resume:
+        if not ckpt.is_file():
+            raise OutputError(out, "nothing to resume: no checkpoint.pkl (run without --resume)")
+        with ckpt.open("rb") as f:
+            saved = pickle.load(f)
+        pipe: Pipeline = saved["pipeline"]
+        series: _Series = saved["series"]
+        cfg = pipe.cfg
+        start = pipe.frames_done
+        writer = ResultsWriter(out, resume_from=len(series.frames))
+        log.info("resuming %s at frame %d", out, start)
+    else:
+        cfg = cfg or PipelineConfig()
+        writer = ResultsWriter(out, overwrite=overwrite)
+        pipe = Pipeline(seq.rectified_rig, cfg)
+        series = _Series()
+        start = 0
+    recorder = None
+    if rerun_path is not None:
+        from .viewer import RerunRecorder
+
+        recorder = RerunRecorder(rerun_path)
+    K_rect = seq.rectified_rig.K_rect
+    state = "running"
+    _run_json(out, seq, cfg, {"state": state, "frames_total": total})
+    t_start = time.perf_counter()
+    n_done_here = 0
+    try:
+        for frame in seq.iter_from(start):
+            if frame.index >= total:
+                break
+            rec = pipe.process(frame.index, frame.timestamp_s, frame.left, frame.right)
+            writer.add_frame(rec.row, format_tum_line(frame.timestamp_s, rec.T_world_cam))
+            series.add(rec)
+            if recorder is not None:
+                lm = rec.landmarks
+                recorder.log_frame(
+                    frame.index,
+                    frame.timestamp_s,
+                    frame.left,
+                    (lm.center_px, lm.major_px, lm.minor_px, lm.angle_deg),
+                    rec.matched_mask,
+                    rec.T_world_cam,
+                    int(rec.row["local_map"]),
+                    float(rec.row["ncut"]),
+                    float(rec.row["lambda2"]),
+                    bool(rec.row["new_area"]),
+                    K_rect,
+                )
+                if rec.row["new_area"] or (frame.index + 1) % 20 == 0:
+                    pts, ids, maps = pipe.landmarks_world()
+                    recorder.log_landmarks(frame.index, pts, maps, ids)
+            n_done_here += 1
+            elapsed = time.perf_counter() - t_start
+            if progress is not None:
+                progress(frame.index + 1, total, n_done_here / elapsed if elapsed > 0 else 0.0)
+            if (
+                cfg.checkpoint_every
+                and (frame.index + 1) % cfg.checkpoint_every == 0
+                and frame.index + 1 < total
+            ):
+                _write_maps(pipe, out)
+                tmp = ckpt.with_suffix(".tmp")
+                with tmp.open("wb") as f:
+                    pickle.dump({"pipeline": pipe, "series": series}, f, protocol=pickle.HIGHEST_PROTOCOL)
+                tmp.replace(ckpt)
+        state = "finished"
+    except KeyboardInterrupt:
+        state = "interrupted"
+        raise
+    finally:
+        writer.close()
+        elapsed = time.perf_counter() - t_start
+        fps = n_done_here / elapsed if elapsed > 0 else 0.0
+        _write_maps(pipe, out)
+        if state == "finished":
+            if plots and series.frames:
+                _write_plots(pipe, series, out, cfg)
+            if ckpt.is_file():
+                ckpt.unlink()
+        elif state == "running":
+            state = "failed"
+        n_maps = len(set(series.maps))
+        _run_json(
+            out,
+            seq,
+            cfg,
+            {
+                "state": state,
+                "frames_total": total,
+                "frames_done": len(series.frames),
+                "local_maps": n_maps,
+                "area_changes": len(series.events),
+                "area_change_frames": series.events,
+                "fps": fps,
+                "wall_time_s": elapsed,
+            },
+        )
+        pipe.close()
+        if recorder is not None:
+            pts, ids, maps = pipe.landmarks_world()
+            recorder.log_landmarks(pipe.frames_done, pts, maps, ids)
+            recorder.close()
+    return RunSummary(out, len(series.frames), n_maps, len(series.events), fps, state)
+
+
+def read_run(results: str | Path) -> dict[str, Any]:
+    """``run.json`` of a results folder."""
+    return dict(read_json(Path(results) / "run.json"))
