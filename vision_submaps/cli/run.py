@@ -230,7 +230,7 @@ def compare_cmd(
     set_: list[str] = typer.Option([], "--set", help="Override a setting for every method (repeatable)."),
 ) -> None:
     """Compare the area detectors and the baselines on the synthetic worlds (one table)."""
-    from ..experiments import METHODS, compare
+    from ..experiments import METHODS, CaseRun, compare
     from ..synthetic.generate import list_cases
 
     cases = (
@@ -241,11 +241,11 @@ def compare_cmd(
             raise typer.BadParameter(f"--case must be WORLD/TRAJECTORY, got {'/'.join(c)}")
     methods = list(method) or list(METHODS)
 
-    def on_run(r: object) -> None:
-        rep = r.report["transitions"]  # type: ignore[attr-defined]
+    def on_run(r: CaseRun) -> None:
+        rep = r.report["transitions"]
         console.print(
             f"{r.world}/{r.trajectory} {r.method}: F1 {rep['f1']:.2f}, false splits {len(rep['false_splits'])}"
-        )  # type: ignore[attr-defined]
+        )
 
     _, summary = compare([(str(a), str(b)) for a, b in cases], methods, out, set_, on_run)
     console.print(
