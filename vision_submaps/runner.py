@@ -136,6 +136,7 @@ def run_sequence(
     progress: ProgressFn | None = None,
     plots: bool = True,
     rerun_path: str | Path | None = None,
+    skip_unreadable: bool = False,
 ) -> RunSummary:
     """Process a sequence and write the results folder.
 
@@ -148,12 +149,17 @@ def run_sequence(
         max_frames: process at most this many frames.
         progress: called after every frame with (done, total, frames per second).
         plots: write the plots at the end.
+        skip_unreadable: skip unreadable images with a warning instead of failing (when ``sequence`` is a path).
         rerun_path: also record the run for the Rerun viewer into this ``.rrd`` file (needs the ``viewer`` extra).
 
     Raises:
         OutputError: the folder exists (without overwrite/resume), or there is nothing to resume.
     """
-    seq = sequence if isinstance(sequence, Sequence) else open_sequence(sequence)
+    seq = (
+        sequence
+        if isinstance(sequence, Sequence)
+        else open_sequence(sequence, skip_unreadable=skip_unreadable)
+    )
     out = Path(out_dir)
     total = len(seq) if max_frames is None else min(len(seq), max_frames)
     ckpt = out / "checkpoint.pkl"

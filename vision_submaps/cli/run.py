@@ -24,6 +24,7 @@ def _run_with_bar(
     max_frames: int | None,
     desc: str = "run",
     rerun: Path | None = None,
+    skip_unreadable: bool = False,
 ) -> RunSummary:
     bar = tqdm(total=0, desc=desc, unit="frame")
 
@@ -44,6 +45,7 @@ def _run_with_bar(
             max_frames=max_frames,
             progress=progress,
             rerun_path=rerun,
+            skip_unreadable=skip_unreadable,
         )
     finally:
         bar.close()
@@ -77,6 +79,9 @@ def run(
     resume: bool = typer.Option(
         False, "--resume", help="Continue an interrupted run from its last checkpoint."
     ),
+    skip_unreadable: bool = typer.Option(
+        False, "--skip-unreadable", help="Skip unreadable images with a warning."
+    ),
     rerun: Path = typer.Option(
         None, "--rerun", help="Also record the run for the Rerun viewer (FILE.rrd; needs the viewer extra)."
     ),
@@ -90,7 +95,11 @@ def run(
             else f"areas.detector={detector}"
         )
     cfg = None if resume else load_config(PipelineConfig, config, overrides)
-    _print_summary(_run_with_bar(sequence, out, cfg, overwrite, resume, max_frames, rerun=rerun))
+    _print_summary(
+        _run_with_bar(
+            sequence, out, cfg, overwrite, resume, max_frames, rerun=rerun, skip_unreadable=skip_unreadable
+        )
+    )
 
 
 def _print_evaluation(rep: dict[str, object]) -> None:
@@ -271,18 +280,19 @@ def demo(
 
     w, t = world or DEMO_CASE[0], trajectory or DEMO_CASE[1]
     console.print(f"[bold]1/3[/] synthetic world {w}/{t} (rendered once, then cached)")
-    bar = tqdm(total=0, desc="render", unit="pair")
+    bars: list[tqdm] = []  # created on the first progress call: a cached world renders nothing
 
     def render_progress(done: int, total: int) -> None:
-        if bar.total != total:
-            bar.reset(total=total)
-        bar.n = done
-        bar.refresh()
+        if not bars:
+            bars.append(tqdm(total=total, desc="render", unit="pair"))
+        bars[0].n = done
+        bars[0].refresh()
 
     try:
         seq = cached_sequence(w, t, progress=render_progress)
     finally:
-        bar.close()
+        for b in bars:
+            b.close()
     console.print(f"    sequence: {seq}")
     console.print("[bold]2/3[/] run")
     summary = _run_with_bar(seq, out, method_config("default"), overwrite=True, resume=False, max_frames=None)
