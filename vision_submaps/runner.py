@@ -14,7 +14,7 @@ import pickle
 import platform
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -99,16 +99,18 @@ def _write_plots(pipe: Pipeline, series: _Series, out: Path, cfg: PipelineConfig
     )
     sim = pipe.detector.graph.similarity()
     if len(sim.ids):
-        labels = None
-        last = pipe.detector.last_bisection if hasattr(pipe.detector, "last_bisection") else None
-        if last is not None and len(last.labels) == len(sim.ids):
-            labels = np.asarray(last.labels, dtype=np.int64)
-        W = sim.W.toarray() if hasattr(sim.W, "toarray") else np.asarray(sim.W)
-        written.append(
-            plot_similarity(
-                plots / "similarity.png", W, labels, f"similarity matrix of local map {pipe.mapper.map_id}"
-            )
-        )
+        # Rows in landmark-id order, i.e. order of creation: the matrix is then band diagonal as in Fig. 2,
+        # and each cluster of the spectral bisection of the final graph is shown as a block.
+        from .spectral import bisect
+
+        order = np.argsort(sim.ids)
+        W = sim.W.toarray()[np.ix_(order, order)]
+        bis = bisect(W, replace(cfg.areas.spectral, min_cluster_size=cfg.areas.min_cluster_size))
+        labels = np.asarray(bis.labels, dtype=np.int64) if bis.split else None
+        title = f"similarity matrix of local map {pipe.mapper.map_id} ({len(order)} landmarks)"
+        if bis.split:
+            title += f"\nbisection: Ncut {bis.ncut:.3f}, λ2 {bis.lambda2:.3f}"
+        written.append(plot_similarity(plots / "similarity.png", W, labels, title))
     return written
 
 
