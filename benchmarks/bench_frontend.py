@@ -2,10 +2,11 @@
 
 Usage::
 
-    python benchmarks/bench_frontend.py [--data DIR] [--repeats 20] [--what speed,middlebury,variants]
+    python benchmarks/bench_frontend.py [--data DIR] [--repeats 20] [--what speed,middlebury,variants] [--sequence DIR]
 
-* speed: ms per step (detect left, detect right, describe, match, triangulate) on rectified EuRoC V1_01
-  frames cropped to 640x480, median over the repeats after two warm-up runs;
+* speed: ms per step (detect left, detect right, describe, match, triangulate; CPU and wall time) on
+  rectified EuRoC V1_01 frames cropped to 640x480 or on a sequence (``--sequence DIR``, e.g. a cached
+  synthetic world), two threads and serial, median over the repeats after two warm-up runs;
 * middlebury: at the matched region centres, |disparity - truth| for the NCC and centroid refinements, and
   OpenCV StereoSGBM's error at the same points;
 * variants: detector variants on EuRoC (regions per frame, frame-to-frame repeatability of the static
@@ -21,6 +22,7 @@ import sys
 import time
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -28,7 +30,8 @@ import torch
 
 from vision_submaps.regions import detect_regions
 from vision_submaps.rig import read_euroc_rig
-from vision_submaps.stereo import StereoCamera, StereoConfig, StereoFrontend, match_regions
+from vision_submaps.sequence import open_sequence
+from vision_submaps.stereo import StereoCamera, StereoConfig, StereoFrontend
 
 DEFAULT_DATA = Path(
     os.environ.get("VISION_SUBMAPS_DATA", Path(__file__).resolve().parents[2] / "shared" / "data")
@@ -53,66 +56,52 @@ def euroc_640(data: Path, n: int) -> tuple[StereoCamera, list[tuple[np.ndarray, 
     return cam, pairs
 
 
-def bench_speed(data: Path, repeats: int, cfg: StereoConfig) -> None:
-    cam, pairs = euroc_640(data, 5)
-    steps = [
-        "detect_left",
-        "detect_right",
-        "describe",
-        "detect_describe_wall",
-        "match",
-        "triangulate",
-        "total",
-    ]
-    times: dict[str, list[float]] = {s: [] for s in steps}
+def sequence_pairs(path: Path, n: int, stride: int) -> tuple[Any, list[tuple[np.ndarray, np.ndarray]]]:
+    """Every ``stride``-th rectified pair (at most n) of a sequence in the project layout, and its rig."""
+    seq = open_sequence(path)
+    pairs = []
+    for frame in seq:
+        if frame.index % stride == 0:
+            pairs.append((frame.left, frame.right))
+        if len(pairs) >= n:
+            break
+    return seq.rectified_rig, pairs
+
+
+def bench_speed(data: Path, repeats: int, cfg: StereoConfig, sequence: Path | None = None) -> None:
+    if sequence is None:
+        cam, pairs = euroc_640(data, 5)
+        what = "EuRoC V1_01 rectified, cropped to 640x480"
+    else:
+        cam, pairs = sequence_pairs(sequence, 10, 40)
+        what = f"{sequence.name}, {pairs[0][0].shape[1]}x{pairs[0][0].shape[0]}, every 40th frame"
+    steps = ["detect_left", "detect_right", "describe", "detect_wall", "describe_wall", "match", "triangulate",
+             "total", "cpu_total"]  # fmt: skip
+    rows: dict[str, dict[str, float]] = {}
     counts = []
-    with StereoFrontend(cam, cfg) as fe:
-        for k in range(2):
-            fe.process(*pairs[k])
-        for k in range(repeats):
-            res = fe.process(*pairs[k % len(pairs)])
-            for s in steps:
-                times[s].append(res.timings_ms[s])
-            counts.append((len(res.regions_left), len(res.regions_right), len(res.landmarks)))
-    print(f"\nspeed: EuRoC V1_01 rectified, 640x480, {repeats} runs, torch threads {torch.get_num_threads()}, "
-          f"parallel detection {cfg.parallel_detect}")  # fmt: skip
-    print("| step | median ms | p90 ms |")
+    for mode, par in (("two threads", True), ("serial", False)):
+        times: dict[str, list[float]] = {s: [] for s in steps}
+        with StereoFrontend(cam, replace(cfg, parallel_detect=par)) as fe:
+            for k in range(2):
+                fe.process(*pairs[k % len(pairs)])
+            for k in range(repeats):
+                res = fe.process(*pairs[k % len(pairs)])
+                for s in steps:
+                    times[s].append(res.timings_ms[s])
+                counts.append((len(res.regions_left), len(res.regions_right), len(res.landmarks),
+                               res.timings_ms["described_left"], res.timings_ms["described_right"]))  # fmt: skip
+        rows[mode] = {s: statistics.median(v) for s, v in times.items()}
+    print(f"\nspeed: {what}, {repeats} runs, torch threads {torch.get_num_threads()}; median ms")
+    print("(detect_*, describe: CPU time of the thread that ran the step; *_wall, match, triangulate, total: wall;"
+          " cpu_total: process CPU time per pair)")  # fmt: skip
+    print("| step | two threads | serial |")
     print("|---|---|---|")
     for s in steps:
-        v = sorted(times[s])
-        print(f"| {s} | {statistics.median(v):.1f} | {v[int(0.9 * (len(v) - 1))]:.1f} |")
-    # CPU time of each step in this thread (serial), less sensitive to other processes on the machine.
-    cpu: dict[str, list[float]] = {
-        s: [] for s in ("detect_left", "detect_right", "describe", "match", "triangulate")
-    }
-    with StereoFrontend(cam, replace(cfg, parallel_detect=False)) as fe:
-        for k in range(repeats):
-            left, right = pairs[k % len(pairs)]
-            t0 = time.thread_time()
-            rl = detect_regions(left, cfg.regions)
-            t1 = time.thread_time()
-            rr = detect_regions(right, cfg.regions)
-            t2 = time.thread_time()
-            dl = fe.describer.describe(left, rl.center_px, rl.shape_px2)
-            dr = fe.describer.describe(right, rr.center_px, rr.shape_px2)
-            t3 = time.thread_time()
-            m = match_regions(left, right, rl, rr, dl, dr, cfg)
-            t4 = time.thread_time()
-            fe.landmarks_from_matches(rl, rr, dl, m)
-            t5 = time.thread_time()
-            for key, dt in zip(cpu, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4), strict=True):
-                cpu[key].append(1e3 * dt)
-    print("| step (serial, CPU time of the thread) | median ms |")
-    print("|---|---|")
-    for key, vals in cpu.items():
-        print(f"| {key} | {statistics.median(vals):.1f} |")
-    print(f"| sum | {sum(statistics.median(v) for v in cpu.values()):.1f} |")
+        print(f"| {s} | {rows['two threads'][s]:.1f} | {rows['serial'][s]:.1f} |")
     print(f"load average during the run: {os.getloadavg()[0]:.1f} (2 cores)")
     c = np.asarray(counts)
-    print(
-        f"regions left/right {c[:, 0].mean():.0f}/{c[:, 1].mean():.0f}, landmarks {c[:, 2].mean():.0f} per pair"
-    )
-    print("(with parallel detection the two images are detected and described in two threads at once)")
+    print(f"regions left/right {c[:, 0].mean():.0f}/{c[:, 1].mean():.0f} (described {c[:, 3].mean():.0f}/"
+          f"{c[:, 4].mean():.0f}), landmarks {c[:, 2].mean():.0f} per pair")  # fmt: skip
 
 
 def middlebury(data: Path, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
@@ -235,15 +224,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--data", type=Path, default=DEFAULT_DATA)
     parser.add_argument("--repeats", type=int, default=20)
     parser.add_argument("--what", default="speed,middlebury,variants")
-    parser.add_argument("--serial", action="store_true", help="detect left and right in one thread")
+    parser.add_argument("--sequence", type=Path, default=None, help="speed on this sequence instead of EuRoC")
     args = parser.parse_args(argv)
     if not args.data.is_dir():
         print(f"data folder not found: {args.data}", file=sys.stderr)
         return 1
-    cfg = StereoConfig(parallel_detect=not args.serial)
+    cfg = StereoConfig()
     what = args.what.split(",")
     if "speed" in what:
-        bench_speed(args.data, args.repeats, cfg)
+        bench_speed(args.data, args.repeats, cfg, args.sequence)
     if "middlebury" in what:
         bench_middlebury(args.data, cfg)
     if "variants" in what:

@@ -168,8 +168,15 @@ def variants() -> dict[str, tuple[Detector, DescriptorConfig]]:
         "plain_mser": (plain_mser_regions, upright),
         "default": (lambda g: detect_regions(g, default), upright),
         "default_oriented": (lambda g: detect_regions(g, default), oriented),
+        "min_area_60": (lambda g: detect_regions(g, replace(default, min_area_px=60)), upright),
+        "no_nms_min_area_60": (
+            lambda g: detect_regions(g, replace(default, min_area_px=60, nms_iou=1.0)),
+            upright,
+        ),
         "no_nms": (lambda g: detect_regions(g, replace(default, nms_iou=1.0)), upright),
         "nms_0.6": (lambda g: detect_regions(g, replace(default, nms_iou=0.6)), upright),
+        "nms_0.9": (lambda g: detect_regions(g, replace(default, nms_iou=0.9)), upright),
+        "nms_0.95": (lambda g: detect_regions(g, replace(default, nms_iou=0.95)), upright),
         "keep_largest": (lambda g: detect_regions(g, replace(default, nms_keep="largest")), upright),
     }
 

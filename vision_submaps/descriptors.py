@@ -3,8 +3,9 @@
 Each ellipse ``Σ`` becomes a local affine frame (LAF) ``[A | c]`` with ``A A^T = s² Σ``: ``A`` maps the unit
 square of a patch onto the measurement region, ``s`` times the detected ellipse (the region alone is too
 uniform to describe: an extremal region is by construction flat inside, its boundary and surround carry the
-information). Patches are resampled from a Gaussian pyramid (``kornia.feature.extract_patches_from_pyramid``),
-optionally rotated to their dominant gradient orientation (``kornia.feature.LAFOrienter``), and described by
+information). Patches are resampled from a Gaussian pyramid (``cv2.pyrDown``), all of them in one ``cv2.remap``
+call over an atlas of the pyramid levels, with the level choice of ``kornia.feature.extract_patches_from_pyramid``
+(:func:`affine_patches`), optionally rotated to their dominant gradient orientation (``kornia.feature.LAFOrienter``), and described by
 ``kornia.feature.SIFTDescriptor`` with RootSIFT normalisation (L1-normalise, element-wise square root, so that
 the descriptors have unit L2 norm and Euclidean distance approximates the Hellinger kernel).
 
@@ -17,9 +18,10 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 import torch
-from kornia.feature import LAFOrienter, SIFTDescriptor, extract_patches_from_pyramid
+from kornia.feature import LAFOrienter, SIFTDescriptor
 from numpy.typing import NDArray
 
 from .errors import ConfigError, InputError
@@ -51,6 +53,90 @@ class DescriptorConfig:
             raise ConfigError(f"DescriptorConfig.patch_size must be >= 8, got {self.patch_size}")
         if self.num_threads < 0 or self.batch_size < 1:
             raise ConfigError("DescriptorConfig: num_threads must be >= 0 and batch_size >= 1")
+
+
+def pyramid_atlas(image: NDArray[np.uint8], min_side_px: int) -> tuple[NDArray[np.uint8], NDArray[np.int64]]:
+    """Gaussian pyramid of ``image`` (``cv2.pyrDown``) stacked into one image, for single-call resampling.
+
+    Level ``L`` holds the image blurred and subsampled ``L`` times; a level-0 pixel position ``x`` is at
+    ``x / 2^L`` in level ``L`` (``cv2.pyrDown`` keeps the even pixels). Levels are built while their shorter
+    side stays at least ``min_side_px``. Level ``L`` occupies rows ``offset[L] .. offset[L] + h_L - 1`` and
+    columns ``0 .. w_L - 1`` of the atlas.
+
+    Args:
+        image: (H, W) uint8 grey image.
+        min_side_px: smallest shorter side of a level, pixels.
+
+    Returns:
+        ``(atlas, levels)``: (H_atlas, W) uint8 atlas, and (L, 3) int64 rows ``(row offset, w_L, h_L)``.
+    """
+    levels = [image]
+    while min(levels[-1].shape) // 2 >= max(min_side_px, 3):
+        levels.append(cv2.pyrDown(levels[-1]))
+    h, w = image.shape
+    atlas = np.zeros((sum(lv.shape[0] for lv in levels), w), dtype=np.uint8)
+    info = np.zeros((len(levels), 3), dtype=np.int64)
+    row = 0
+    for k, lv in enumerate(levels):
+        atlas[row : row + lv.shape[0], : lv.shape[1]] = lv
+        info[k] = (row, lv.shape[1], lv.shape[0])
+        row += lv.shape[0]
+    return atlas, info
+
+
+def affine_patches(image: NDArray[np.uint8], laf: NDArray[np.float64], patch_size: int) -> NDArray[np.uint8]:
+    """Affine-normalised square patches of local affine frames, resampled by one ``cv2.remap`` call.
+
+    Cell ``(i, j)`` of a ``P x P`` patch samples the image at ``c + A (u_j, u_i)`` with
+    ``u_k = (2 k + 1) / P - 1`` (the convention of ``kornia.feature.extract_patches_from_pyramid``), so the cells
+    tile the square ``c + A [-1, 1]²``. To limit aliasing, a frame of scale ``s = sqrt|det A|`` is read from
+    pyramid level ``floor(log2(2 s / P))`` (cell spacing 1–2 level pixels), clamped to the levels that exist;
+    cells outside the image read the nearest border pixel of their level (bilinear interpolation).
+
+    Args:
+        image: (H, W) uint8 grey image.
+        laf: (N, 2, 3) local affine frames ``[A | c]``, pixels.
+        patch_size: side ``P`` of the patches, pixels.
+
+    Returns:
+        (N, P, P) uint8 patches.
+    """
+    n, ps = laf.shape[0], patch_size
+    if n == 0:
+        return np.zeros((0, ps, ps), dtype=np.uint8)
+    atlas, levels = pyramid_atlas(image, ps)
+    scale = np.sqrt(np.abs(laf[:, 0, 0] * laf[:, 1, 1] - laf[:, 0, 1] * laf[:, 1, 0]))
+    with np.errstate(divide="ignore"):
+        lev = np.floor(np.log2(np.maximum(2.0 * scale / ps, 1e-12)))
+    lev = np.clip(lev, 0, levels.shape[0] - 1).astype(np.int64)
+    u = (2.0 * np.arange(ps, dtype=np.float64) + 1.0) / ps - 1.0
+    # Level-0 positions of every cell: (N, P, P) for x and y (rows along the frame's second axis).
+    x = (
+        laf[:, 0, 2, None, None]
+        + laf[:, 0, 0, None, None] * u[None, None, :]
+        + laf[:, 0, 1, None, None] * u[None, :, None]
+    )
+    y = (
+        laf[:, 1, 2, None, None]
+        + laf[:, 1, 0, None, None] * u[None, None, :]
+        + laf[:, 1, 1, None, None] * u[None, :, None]
+    )
+    inv = (0.5 ** lev.astype(np.float64))[:, None, None]
+    w_l = (levels[lev, 1] - 1).astype(np.float64)[:, None, None]
+    h_l = (levels[lev, 2] - 1).astype(np.float64)[:, None, None]
+    map_x = np.clip(x * inv, 0.0, w_l)
+    map_y = np.clip(y * inv, 0.0, h_l) + levels[lev, 0].astype(np.float64)[:, None, None]
+    map_x = map_x.reshape(n * ps, ps).astype(np.float32)
+    map_y = map_y.reshape(n * ps, ps).astype(np.float32)
+    # cv2.remap maps have fewer than 2^15 rows: one call per chunk of patches.
+    rows = (32767 // ps) * ps
+    patches = np.empty((n * ps, ps), dtype=np.uint8)
+    for r0 in range(0, n * ps, rows):
+        r1 = min(n * ps, r0 + rows)
+        patches[r0:r1] = cv2.remap(
+            atlas, map_x[r0:r1], map_y[r0:r1], interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+        )
+    return patches.reshape(n, ps, ps)
 
 
 class RegionDescriptor:
@@ -120,15 +206,16 @@ class RegionDescriptor:
         laf_np = self.lafs(center, shape)
         out = np.empty((n, DESCRIPTOR_DIM), dtype=np.float32)
         with torch.inference_mode():
-            # uint8 -> float32 in [0, 1]: SIFT is invariant to the scale, the pyramid needs floats.
-            timg = torch.from_numpy(img).to(self.device, torch.float32).div_(255.0)[None, None]
+            if self._orienter is not None:
+                # uint8 -> float32 in [0, 1] for kornia's orientation estimate (SIFT is invariant to the scale).
+                timg = torch.from_numpy(img).to(self.device, torch.float32).div_(255.0)[None, None]
+                laf_t = torch.from_numpy(laf_np).to(self.device, torch.float32)[None]
+                laf_np = self._orienter(laf_t, timg)[0].to("cpu", torch.float64).numpy()
             for start in range(0, n, self.cfg.batch_size):
                 stop = min(n, start + self.cfg.batch_size)
-                laf = torch.from_numpy(laf_np[start:stop]).to(self.device, torch.float32)[None]
-                if self._orienter is not None:
-                    laf = self._orienter(laf, timg)
-                patches = extract_patches_from_pyramid(timg, laf, PS=self.cfg.patch_size)
-                desc = self._sift(patches[0])  # (n, 1, PS, PS) -> (n, 128)
+                patches = affine_patches(img, laf_np[start:stop], self.cfg.patch_size)
+                tp = torch.from_numpy(patches).to(self.device, torch.float32).div_(255.0)[:, None]
+                desc = self._sift(tp)  # (n, 1, PS, PS) -> (n, 128)
                 out[start:stop] = desc.to("cpu", torch.float32).numpy()
         bad = ~np.isfinite(out).all(axis=1)
         out[bad] = 0.0

@@ -23,14 +23,12 @@ Ellipse convention (shared with :class:`vision_submaps.types.StereoLandmarks`): 
 
 from __future__ import annotations
 
-import itertools
 import logging
 from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
 from .errors import ConfigError, InputError
 
@@ -290,20 +288,24 @@ def _moments_from_point_lists(
     """Centroid, ellipse matrix, area and mean grey of each point list, vectorised with reduceat."""
     lens = np.fromiter((len(r) for r in regions), dtype=np.int64, count=len(regions))
     pts = np.concatenate(regions).reshape(-1, 2)
-    # Integer sums are exact and faster than float64 ones; the moments are formed in float64 afterwards.
-    x = pts[:, 0].astype(np.int64)
-    y = pts[:, 1].astype(np.int64)
+    # Exact integer sums: the per-pixel products fit int32 (coordinates < 46341), the sums are int64.
+    x = np.ascontiguousarray(pts[:, 0], dtype=np.int32)
+    y = np.ascontiguousarray(pts[:, 1], dtype=np.int32)
     starts = np.concatenate([[0], np.cumsum(lens)[:-1]])
     n = lens.astype(np.float64)
-    mx, my = np.add.reduceat(x, starts) / n, np.add.reduceat(y, starts) / n
+
+    def sums(v: NDArray[np.int32]) -> NDArray[np.float64]:
+        return np.add.reduceat(v, starts, dtype=np.int64).astype(np.float64)
+
+    mx, my = sums(x) / n, sums(y) / n
     # Centred second moments; the 1/12 term is the variance of a uniform pixel footprint (unit square).
-    cxx = np.add.reduceat(x * x, starts) / n - mx * mx + 1.0 / 12.0
-    cyy = np.add.reduceat(y * y, starts) / n - my * my + 1.0 / 12.0
-    cxy = np.add.reduceat(x * y, starts) / n - mx * my
+    cxx = sums(x * x) / n - mx * mx + 1.0 / 12.0
+    cyy = sums(y * y) / n - my * my + 1.0 / 12.0
+    cxy = sums(x * y) / n - mx * my
     shape = np.empty((len(lens), 2, 2))
     shape[:, 0, 0], shape[:, 1, 1] = 4.0 * cxx, 4.0 * cyy
     shape[:, 0, 1] = shape[:, 1, 0] = 4.0 * cxy
-    grey_sum = np.add.reduceat(grey[pts[:, 1], pts[:, 0]].astype(np.int64), starts)
+    grey_sum = np.add.reduceat(np.take(grey.ravel(), y * grey.shape[1] + x), starts, dtype=np.int64)
     return np.stack([mx, my], axis=1), shape, n, grey_sum / n
 
 
@@ -394,17 +396,24 @@ def suppress_nested(
         return order.astype(np.intp)
     area = np.sqrt(np.maximum(shape_px2[:, 0, 0] * shape_px2[:, 1, 1] - shape_px2[:, 0, 1] ** 2, 0.0))
     major = ellipse_axes(shape_px2)[0][:, 0]
-    # Candidate pairs: a region's neighbours within twice its major axis cover every overlapping pair from
-    # the side of the larger region (centres of overlapping ellipses are closer than major_a + major_b).
-    tree = cKDTree(center_px)
-    lists = tree.query_ball_point(center_px, r=2.0 * major)
-    counts = np.fromiter((len(x) for x in lists), dtype=np.intp, count=n)
-    ii = np.repeat(np.arange(n, dtype=np.intp), counts)
-    jj = np.fromiter(itertools.chain.from_iterable(lists), dtype=np.intp, count=int(counts.sum()))
-    d2 = np.sum((center_px[ii] - center_px[jj]) ** 2, axis=1)
-    ratio = np.minimum(area[ii], area[jj]) / np.maximum(np.maximum(area[ii], area[jj]), 1e-12)
-    cand = (ii < jj) & (d2 < (major[ii] + major[jj]) ** 2) & (ratio > iou_max)
-    ii, jj = ii[cand], jj[cand]
+    # Candidate pairs (i < j): IoU <= small/large area, so the log areas differ by less than -log(iou_max),
+    # and the centres of overlapping ellipses are closer than major_i + major_j. Regions sorted by log area
+    # make the first condition a band, scanned by offset k between sorted positions.
+    log_area = np.log(np.maximum(area, 1e-300))
+    by_area = np.argsort(log_area, kind="stable")
+    la = log_area[by_area]
+    max_gap = -np.log(iou_max)
+    pi_list, pj_list = [], []
+    for k in range(1, n):
+        band = la[k:] - la[:-k] < max_gap
+        if not band.any():
+            break
+        i_s, j_s = by_area[:-k][band], by_area[k:][band]
+        near = np.sum((center_px[i_s] - center_px[j_s]) ** 2, axis=1) < (major[i_s] + major[j_s]) ** 2
+        pi_list.append(i_s[near])
+        pj_list.append(j_s[near])
+    ii = np.concatenate(pi_list) if pi_list else np.zeros((0,), dtype=np.intp)
+    jj = np.concatenate(pj_list) if pj_list else np.zeros((0,), dtype=np.intp)
     # Necessary condition before the sampled IoU: two discs of radius r offset by δ have IoU < t once
     # δ > 2 (1 - t) r; measured in the metric of the larger ellipse (the smaller Mahalanobis offset).
     big = np.where(area[ii] >= area[jj], ii, jj)
@@ -420,17 +429,18 @@ def suppress_nested(
     iou = ellipse_iou(center_px[ii], shape_px2[ii], center_px[jj], shape_px2[jj], n_samples=64)
     over = iou > iou_max
     ii, jj = ii[over], jj[over]
-    neighbours: list[list[int]] = [[] for _ in range(n)]
-    for a, b in zip(ii.tolist(), jj.tolist(), strict=True):
-        neighbours[a].append(b)
-        neighbours[b].append(a)
-    kept = np.zeros(n, dtype=bool)
-    out: list[int] = []
-    for i in order.tolist():
-        if not any(kept[j] for j in neighbours[i]):
-            kept[i] = True
-            out.append(i)
-    return np.asarray(out, dtype=np.intp)
+    # Greedy by score: a region is dropped iff an overlapping region of better rank was kept. Only regions
+    # with a better-ranked overlapping neighbour need the sequential pass.
+    rank = np.empty(n, dtype=np.intp)
+    rank[order] = np.arange(n)
+    better, worse = np.where(rank[ii] < rank[jj], ii, jj), np.where(rank[ii] < rank[jj], jj, ii)
+    beaten_by: dict[int, list[int]] = {}
+    for w_i, b_i in zip(worse.tolist(), better.tolist(), strict=True):
+        beaten_by.setdefault(w_i, []).append(b_i)
+    kept = np.ones(n, dtype=bool)
+    for i in sorted(beaten_by, key=lambda r: rank[r]):
+        kept[i] = not any(kept[j] for j in beaten_by[i])
+    return order[kept[order]].astype(np.intp)
 
 
 def detect_regions(image: NDArray[np.generic], cfg: RegionConfig | None = None) -> EllipseRegions:

@@ -23,15 +23,16 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
-from typing import Protocol
+from dataclasses import dataclass, field, replace
+from typing import Protocol, TypeVar
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from .descriptors import DescriptorConfig, RegionDescriptor
+from .descriptors import DESCRIPTOR_DIM, DescriptorConfig, RegionDescriptor
 from .errors import CalibrationError, ConfigError, InputError
 from .regions import EllipseRegions, RegionConfig, as_grey_u8, detect_regions, ellipse_axes
 from .types import StereoLandmarks
@@ -39,6 +40,9 @@ from .types import StereoLandmarks
 logger = logging.getLogger(__name__)
 
 REFINE_METHODS = ("ncc", "centroid")
+
+_A = TypeVar("_A")
+_R = TypeVar("_R")
 
 
 @dataclass(frozen=True)
@@ -346,6 +350,39 @@ def _ncc_refine(
     return np.where(interior, disparity, np.nan), peak
 
 
+def candidate_pairs(
+    regions_l: EllipseRegions, regions_r: EllipseRegions, cfg: StereoConfig
+) -> NDArray[np.bool_]:
+    """Left/right region pairs that the geometry of a rectified rig allows (before any descriptor).
+
+    A pair is a candidate when the centres lie on the same rows (``|Δv| <= row_tol_px``), the disparity lies
+    in ``[min_disparity_px, max_disparity_px]`` (± ``ncc_search_px`` of slack for the refinement), both regions
+    have the same polarity, vertical extents ``sqrt(Σ_yy)`` within ``max_height_ratio`` and areas within
+    ``max_area_ratio``.
+
+    Args:
+        regions_l: left regions (N_l).
+        regions_r: right regions (N_r).
+        cfg: stereo parameters.
+
+    Returns:
+        (N_l, N_r) bool candidate mask.
+    """
+    cl, cr = regions_l.center_px, regions_r.center_px
+    valid = np.abs(cl[:, None, 1] - cr[None, :, 1]) <= cfg.row_tol_px
+    disp = cl[:, None, 0] - cr[None, :, 0]
+    valid &= (disp >= cfg.min_disparity_px - cfg.ncc_search_px) & (
+        disp <= cfg.max_disparity_px + cfg.ncc_search_px
+    )
+    valid &= regions_l.polarity[:, None] == regions_r.polarity[None, :]
+    # Ratios as log differences: |log a - log b| <= log r is max/min <= r.
+    lh_l, lh_r = 0.5 * np.log(regions_l.shape_px2[:, 1, 1]), 0.5 * np.log(regions_r.shape_px2[:, 1, 1])
+    valid &= np.abs(lh_l[:, None] - lh_r[None, :]) <= np.log(cfg.max_height_ratio)
+    la_l, la_r = np.log(regions_l.area_px), np.log(regions_r.area_px)
+    valid &= np.abs(la_l[:, None] - la_r[None, :]) <= np.log(cfg.max_area_ratio)
+    return np.asarray(valid, dtype=bool)
+
+
 def match_regions(
     left: NDArray[np.uint8],
     right: NDArray[np.uint8],
@@ -354,6 +391,7 @@ def match_regions(
     desc_l: NDArray[np.float32],
     desc_r: NDArray[np.float32],
     cfg: StereoConfig | None = None,
+    candidates: NDArray[np.bool_] | None = None,
 ) -> StereoMatches:
     """Match left and right regions of a rectified pair (see the module docstring for the constraints).
 
@@ -365,6 +403,7 @@ def match_regions(
         desc_l: (N_l, D) float32 left descriptors.
         desc_r: (N_r, D) float32 right descriptors.
         cfg: stereo parameters.
+        candidates: (N_l, N_r) bool mask of :func:`candidate_pairs`, computed here when None.
 
     Returns:
         The accepted matches with sub-pixel disparities.
@@ -375,21 +414,8 @@ def match_regions(
         e = np.zeros((0,), dtype=np.intp)
         z = np.zeros((0,))
         return StereoMatches(e, e.copy(), z, z.copy(), z.copy(), z.copy())
+    valid = candidate_pairs(regions_l, regions_r, cfg) if candidates is None else candidates
     cl, cr = regions_l.center_px, regions_r.center_px
-    dv = cl[:, None, 1] - cr[None, :, 1]
-    disp = cl[:, None, 0] - cr[None, :, 0]
-    hl, hr = np.sqrt(regions_l.shape_px2[:, 1, 1]), np.sqrt(regions_r.shape_px2[:, 1, 1])
-    al, ar = regions_l.area_px, regions_r.area_px
-    height_ratio = np.maximum(hl[:, None], hr[None, :]) / np.minimum(hl[:, None], hr[None, :])
-    area_ratio = np.maximum(al[:, None], ar[None, :]) / np.minimum(al[:, None], ar[None, :])
-    valid = (
-        (np.abs(dv) <= cfg.row_tol_px)
-        & (disp >= cfg.min_disparity_px - cfg.ncc_search_px)
-        & (disp <= cfg.max_disparity_px + cfg.ncc_search_px)
-        & (regions_l.polarity[:, None] == regions_r.polarity[None, :])
-        & (height_ratio <= cfg.max_height_ratio)
-        & (area_ratio <= cfg.max_area_ratio)
-    )
     dist = _descriptor_distances(desc_l, desc_r)
     minor_r = ellipse_axes(regions_r.shape_px2)[0][:, 1]
     il, ir, d1, r = _ratio_and_mutual(
@@ -508,9 +534,11 @@ class FrontendResult:
         regions_left: all left regions.
         regions_right: all right regions.
         matches: the accepted matches (indices into the region sets; same order as ``landmarks``).
-        timings_ms: wall time per step, milliseconds: detect_left, detect_right, describe (both images),
-            detect_describe_wall (the two images run in parallel with ``parallel_detect``), match,
-            triangulate, total.
+        timings_ms: per step, milliseconds. CPU time of the thread that ran the step: detect_left,
+            detect_right, describe (sum over both images). Wall time: detect_wall, describe_wall (the two
+            images run in parallel with ``parallel_detect``), detect_describe_wall, match, triangulate, total.
+            cpu_total: CPU time of the whole process during the call (all threads, including unrelated ones).
+            described_left, described_right: numbers of regions described (those with a stereo candidate).
     """
 
     landmarks: StereoLandmarks
@@ -564,43 +592,68 @@ class StereoFrontend:
         cfg = self.cfg
         gl, gr = _check_pair(left, right)
         t0 = time.perf_counter()
-        if self._pool is not None:
-            # The right image is detected and described on the other core while the left one is here.
-            fut_r = self._pool.submit(self._detect_and_describe, gr)
-            rl, dl, tl = self._detect_and_describe(gl)
-            rr, dr, tr = fut_r.result()
-        else:
-            rl, dl, tl = self._detect_and_describe(gl)
-            rr, dr, tr = self._detect_and_describe(gr)
+        c0 = time.process_time()
+        # 1. Regions of both images; the right image on the other core (OpenCV releases the GIL).
+        (rl, tdl), (rr, tdr) = self._both(self._detect, gl, gr)
+        t1 = time.perf_counter()
+        # 2. Only regions that take part in a geometric candidate pair need a descriptor.
+        valid = candidate_pairs(rl, rr, cfg) if len(rl) and len(rr) else np.zeros((len(rl), len(rr)), bool)
+        use_l, use_r = np.nonzero(valid.any(axis=1))[0], np.nonzero(valid.any(axis=0))[0]
+        (dl_sub, tsl), (dr_sub, tsr) = self._both(self._describe, (gl, rl, use_l), (gr, rr, use_r))
         t2 = time.perf_counter()
-        matches = match_regions(gl, gr, rl, rr, dl, dr, cfg)
+        # 3. Matching among the described regions (the ratio and mutual tests only ever look at candidates).
+        sub = match_regions(
+            gl, gr, rl.subset(use_l), rr.subset(use_r), dl_sub, dr_sub, cfg, valid[np.ix_(use_l, use_r)]
+        )
+        matches = replace(sub, left_index=use_l[sub.left_index], right_index=use_r[sub.right_index])
         t3 = time.perf_counter()
-        landmarks = self.landmarks_from_matches(rl, rr, dl, matches)
+        desc_l = np.zeros((len(rl), DESCRIPTOR_DIM), dtype=np.float32)
+        desc_l[use_l] = dl_sub
+        landmarks = self.landmarks_from_matches(rl, rr, desc_l, matches)
         t4 = time.perf_counter()
         t = {
-            "detect_left": tl[0],
-            "detect_right": tr[0],
-            "describe": tl[1] + tr[1],
+            "detect_left": tdl,
+            "detect_right": tdr,
+            "describe": tsl + tsr,
             "detect_describe_wall": 1e3 * (t2 - t0),
+            "detect_wall": 1e3 * (t1 - t0),
+            "describe_wall": 1e3 * (t2 - t1),
             "match": 1e3 * (t3 - t2),
             "triangulate": 1e3 * (t4 - t3),
             "total": 1e3 * (t4 - t0),
+            "cpu_total": 1e3 * (time.process_time() - c0),
+            "described_left": float(use_l.size),
+            "described_right": float(use_r.size),
         }
         logger.debug(
-            "front end: %d/%d regions, %d landmarks, %.1f ms", len(rl), len(rr), len(landmarks), t["total"]
-        )
+            "front end: %d/%d regions (%d/%d described), %d landmarks, %.1f ms",
+            len(rl), len(rr), use_l.size, use_r.size, len(landmarks), t["total"],
+        )  # fmt: skip
         return FrontendResult(landmarks, rl, rr, matches, t)
 
-    def _detect_and_describe(
-        self, grey: NDArray[np.uint8]
-    ) -> tuple[EllipseRegions, NDArray[np.float32], tuple[float, float]]:
-        """Regions and descriptors of one image, with (detect ms, describe ms)."""
-        t0 = time.perf_counter()
+    def _both(
+        self, fn: Callable[[_A], tuple[_R, float]], a: _A, b: _A
+    ) -> tuple[tuple[_R, float], tuple[_R, float]]:
+        """``(fn(a), fn(b))``, with ``fn(b)`` in the second thread when ``parallel_detect`` is on."""
+        if self._pool is None:
+            return fn(a), fn(b)
+        fut = self._pool.submit(fn, b)
+        return fn(a), fut.result()
+
+    def _detect(self, grey: NDArray[np.uint8]) -> tuple[EllipseRegions, float]:
+        """Regions of one image and the CPU time of the calling thread, ms."""
+        t0 = time.thread_time()
         regions = detect_regions(grey, self.cfg.regions)
-        t1 = time.perf_counter()
-        desc = self.describer.describe(grey, regions.center_px, regions.shape_px2)
-        t2 = time.perf_counter()
-        return regions, desc, (1e3 * (t1 - t0), 1e3 * (t2 - t1))
+        return regions, 1e3 * (time.thread_time() - t0)
+
+    def _describe(
+        self, job: tuple[NDArray[np.uint8], EllipseRegions, NDArray[np.intp]]
+    ) -> tuple[NDArray[np.float32], float]:
+        """Descriptors of the regions ``index`` of one image and the CPU time of the calling thread, ms."""
+        grey, regions, index = job
+        t0 = time.thread_time()
+        desc = self.describer.describe(grey, regions.center_px[index], regions.shape_px2[index])
+        return desc, 1e3 * (time.thread_time() - t0)
 
     def landmarks_from_matches(
         self, rl: EllipseRegions, rr: EllipseRegions, desc_l: NDArray[np.float32], matches: StereoMatches
