@@ -36,7 +36,13 @@ from vision_submaps.synthetic.boards import BoardRenderConfig, BoardSet, render_
 from .conftest import shared_data
 
 CHESS = ChessboardSpec(9, 6, 0.03)
-CHARUCO = CharucoSpec(7, 5, 0.04, 0.028, "DICT_5X5_100")
+CHARUCO = CharucoSpec(11, 8, 0.03, 0.022, "DICT_5X5_100")  # 70 corners
+# A ChArUco board is identified corner by corner, so views may run off the image: 40 % of the views straddle an
+# image edge or corner, the others show the whole board (it must fill half the image width or more so that
+# the markers stay decodable).
+CHARUCO_RENDER = BoardRenderConfig(
+    n_pairs=24, seed=1, partial_fraction=0.4, min_width_fraction=0.45, max_width_fraction=0.95
+)
 
 
 @pytest.fixture(scope="module")
@@ -46,7 +52,7 @@ def chess_set() -> BoardSet:
 
 @pytest.fixture(scope="module")
 def charuco_set() -> BoardSet:
-    return render_board_set(CHARUCO, config=BoardRenderConfig(n_pairs=15, seed=2, partial_fraction=0.2))
+    return render_board_set(CHARUCO, config=CHARUCO_RENDER)
 
 
 def _detect(
@@ -79,9 +85,9 @@ def charuco_result(charuco_set: BoardSet) -> StereoCalibrationResult:
     return calibrate_from_detections(names, dl, dr, charuco_set.rig.image_size, CHARUCO)
 
 
-def _model_error_px(K_true, d_true, K_est, d_est, size, hull_points) -> tuple[float, float]:  # type: ignore[no-untyped-def]
-    """Max over a pixel grid of |project_est(unproject_true(u)) - u|: over the whole image and inside the
-    convex hull of the calibration corners (where the data constrains the lens)."""
+def _model_error_px(K_true, d_true, K_est, d_est, size, hull_points) -> tuple[float, float, float]:  # type: ignore[no-untyped-def]
+    """Max over a 33x25 pixel grid of |project_est(unproject_true(u)) - u|: over the whole image and inside the
+    convex hull of the calibration corners (where the data constrains the lens), and the hull's image fraction."""
     w, h = size
     grid = np.stack(np.meshgrid(np.linspace(0, w - 1, 33), np.linspace(0, h - 1, 25)), -1).reshape(-1, 2)
     crit = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 100, 1e-12)
@@ -91,11 +97,15 @@ def _model_error_px(K_true, d_true, K_est, d_est, size, hull_points) -> tuple[fl
     err = np.linalg.norm(back.reshape(-1, 2) - grid, axis=1)
     hull = cv2.convexHull(hull_points.astype(np.float32))
     inside = np.array([cv2.pointPolygonTest(hull, (float(x), float(y)), False) >= 0 for x, y in grid])
-    return float(err.max()), float(err[inside].max())
+    return float(err.max()), float(err[inside].max()), float(cv2.contourArea(hull)) / (w * h)
 
 
 def _check_against_truth(
-    result: StereoCalibrationResult, truth: StereoRig, model_tol_px: float = 0.2
+    result: StereoCalibrationResult,
+    truth: StereoRig,
+    model_tol_px: float = 0.2,
+    full_tol_px: float = 2.5,
+    min_hull_fraction: float = 0.6,
 ) -> None:
     rig = result.rig
     for K_est, K_true in ((rig.K_left, truth.K_left), (rig.K_right, truth.K_right)):
@@ -110,9 +120,10 @@ def _check_against_truth(
         ("left", truth.K_left, truth.dist_left, rig.K_left, rig.dist_left, result.corners_left),
         ("right", truth.K_right, truth.dist_right, rig.K_right, rig.dist_right, result.corners_right),
     ):
-        full, covered = _model_error_px(K_t, d_t, K_e, d_e, truth.image_size, pts)
+        full, covered, hull_fraction = _model_error_px(K_t, d_t, K_e, d_e, truth.image_size, pts)
+        assert hull_fraction >= min_hull_fraction, f"{side}: corners' hull covers {hull_fraction:.0%}"
         assert covered < model_tol_px, f"{side}: model error {covered:.3f} px inside the corners' hull"
-        assert full < 2.5, f"{side}: model error {full:.3f} px over the whole image"
+        assert full < full_tol_px, f"{side}: model error {full:.3f} px over the whole image"
     # Sub-pixel residuals on rendered boards, and a finite uncertainty of the baseline.
     assert result.stereo_rms_px < 0.1
     assert 0 < result.std_extrinsics["baseline_m"] < 1e-3
@@ -130,9 +141,11 @@ def test_chessboard_calibration_recovers_the_true_rig(
 def test_charuco_calibration_recovers_the_true_rig(
     charuco_set: BoardSet, charuco_result: StereoCalibrationResult
 ) -> None:
-    # ChArUco sets give fewer corners per view (7x5 board, partial views): the lens model is less well
-    # determined than with the chessboard (see docs/calibration.md for the spread over seeds).
-    _check_against_truth(charuco_result, charuco_set.rig, model_tol_px=0.5)
+    # Views running off the image edges and corners put corners within a few pixels of the border, so the
+    # corners' hull covers > 85 % of the image and the lens is recovered to 0.2 px over the whole image.
+    _check_against_truth(
+        charuco_result, charuco_set.rig, model_tol_px=0.2, full_tol_px=0.2, min_hull_fraction=0.85
+    )
     # The partial views (board partly out of the image) are used.
     partial = [p.name for p in charuco_set.pairs if p.partial]
     used = set(charuco_result.left.used_views) | set(charuco_result.right.used_views)
@@ -266,8 +279,12 @@ def test_no_board_in_any_image(tmp_path: Path) -> None:
 
 def test_wrong_board_size(tmp_path: Path, chess_set: BoardSet) -> None:
     _write_pairs(tmp_path, chess_set, 3)
-    with pytest.raises(CalibrationError, match="no 8x5 chessboard .inner corners. was found in any image"):
-        calibrate_folder(tmp_path, ChessboardSpec(8, 5, 0.03))
+    # The squares were counted instead of the inner corners: the message says so and names the size found.
+    with pytest.raises(
+        CalibrationError, match="no 10x7 chessboard .inner corners. was found in any image"
+    ) as exc:
+        calibrate_folder(tmp_path, ChessboardSpec(10, 7, 0.03))
+    assert "a 9x6 chessboard was found: try --cols 9 --rows 6" in str(exc.value)
 
 
 def test_unpaired_images(tmp_path: Path, chess_set: BoardSet) -> None:
@@ -383,3 +400,78 @@ def test_cli_generate_boards_and_calibrate(tmp_path: Path, chess_set: BoardSet) 
         ],
     )
     assert bad.exit_code == 1 and "not found" in bad.output
+
+
+def test_calibrated_rig_file_drives_rectify_and_run(
+    tmp_path: Path, charuco_set: BoardSet, charuco_result: StereoCalibrationResult
+) -> None:
+    """Rendered raw pairs -> calibrate -> rig.yaml -> raw sequence -> rectify -> run, with no editing."""
+    from vision_submaps.rig import row_misalignment_px
+    from vision_submaps.sequence import SequenceWriter, open_sequence
+
+    runner = CliRunner()
+    boards = tmp_path / "boards"
+    write_board_set(charuco_set, boards)
+    rig_file = tmp_path / "rig.yaml"
+    b = CHARUCO
+    res = runner.invoke(
+        app,
+        [
+            "calibrate",
+            str(boards),
+            "--board",
+            "charuco",
+            "--squares-x",
+            str(b.squares_x),
+            "--squares-y",
+            str(b.squares_y),
+            "--square-m",
+            str(b.square_m),
+            "--marker-m",
+            str(b.marker_m),
+            "--dictionary",
+            b.dictionary,
+            "--out",
+            str(rig_file),
+        ],
+    )
+    assert res.exit_code == 0, res.output
+    raw_rig = read_rig(rig_file)
+    assert raw_rig.allclose(charuco_result.rig, atol=1e-6)  # the CLI runs the same calibration
+    # A raw (distorted, unrectified) sequence in the project layout whose rig.yaml is the calibrate output.
+    raw_seq = tmp_path / "raw_seq"
+    writer = SequenceWriter(raw_seq, raw_rig, name="boards", rate_hz=10.0)
+    frames = [p for p in charuco_set.pairs if not p.partial][:4]
+    for k, p in enumerate(frames):
+        writer.add(0.1 * k, p.left, p.right)
+    writer.close()
+    (raw_seq / "rig.yaml").write_bytes(rig_file.read_bytes())  # the file exactly as calibrate wrote it
+    # Raw pairs are not row-aligned (1.4° misalignment, distortion) ...
+    raw_dy, _ = row_misalignment_px(frames[0].left, frames[0].right)
+    assert raw_dy > 1.0
+    rect_seq = tmp_path / "rect_seq"
+    res = runner.invoke(app, ["rectify", str(raw_seq), "--out", str(rect_seq)])
+    assert res.exit_code == 0, res.output
+    seq = open_sequence(rect_seq)
+    assert seq.rig.is_rectified and len(seq) == len(frames)
+    assert seq.rig.baseline_m == pytest.approx(charuco_set.rig.baseline_m, rel=5e-3)
+    # ... the rectified ones are. row_misalignment_px matches ORB features, which a repetitive board can fool
+    # on single frames (up to 1.4 px with the true rig), hence its median over the frames; the board corners
+    # found in each rectified pair give the exact figure.
+    dys = []
+    for frame in seq:
+        dy, n = row_misalignment_px(frame.left, frame.right)
+        assert n >= 20
+        dys.append(dy)
+        dl, dr = detect_board(frame.left, CHARUCO), detect_board(frame.right, CHARUCO)
+        assert dl is not None and dr is not None
+        _, il, ir = np.intersect1d(dl.ids, dr.ids, return_indices=True)
+        dy_corners = np.abs(dl.image_points_px[il, 1] - dr.image_points_px[ir, 1])
+        assert float(np.median(dy_corners)) < 0.1, f"frame {frame.index}: corner rows differ"
+    assert float(np.median(dys)) < 0.5, f"rows misaligned: {dys}"
+    results = tmp_path / "results"
+    res = runner.invoke(
+        app, ["run", str(rect_seq), "--out", str(results), "--max-frames", "3", "--set", "checkpoint_every=0"]
+    )
+    assert res.exit_code == 0, res.output
+    assert (results / "frames.csv").is_file()

@@ -372,7 +372,12 @@ def detect_board(
         ids = np.arange(board.n_corners, dtype=np.int64)
         return BoardDetection(ids, pts, board.object_points())
     cv_board = board.cv_board()
-    charuco = cv2.aruco.CharucoDetector(cv_board)
+    # One detected neighbour marker is enough to place a corner (OpenCV asks for both by default): corners
+    # next to the image border, where the distortion is largest, often have only one of their two markers
+    # inside the image. The position is refined on the image anyway (cornerSubPix, then the saddle fit).
+    ch_params = cv2.aruco.CharucoParameters()
+    ch_params.minMarkers = 1
+    charuco = cv2.aruco.CharucoDetector(cv_board, ch_params)
     ch_corners, ch_ids, _, _ = charuco.detectBoard(gray)
     if ch_ids is None or len(ch_ids) < max(min_corners, 4):
         return None
@@ -900,6 +905,36 @@ def rectified_epipolar_errors(rig: StereoRig, points_left_px: Array, points_righ
     return np.abs(np.asarray(yl, np.float64) - np.asarray(yr, np.float64))
 
 
+def suggest_chessboard_size(images: Sequence[NDArray[Any]], board: ChessboardSpec) -> tuple[int, int] | None:
+    """The inner-corner count of the chessboard actually seen, when the given one was not found.
+
+    Tries the eight neighbours ``(cols ± 1, rows ± 1)`` of the given size (squares counted instead of inner
+    corners, or one row miscounted) on the images; ``findChessboardCorners`` finds a board in either
+    orientation, so swapping cols and rows needs no extra try.
+
+    Args:
+        images: a few grey images (the search is only run when no board was found, so it may be slow).
+        board: the board that was asked for.
+
+    Returns:
+        ``(cols, rows)`` of the first size found, or ``None``.
+    """
+    c, r = board.cols, board.rows
+    candidates = [
+        (c + dc, r + dr)
+        for dc, dr in ((-1, -1), (-1, 0), (0, -1), (1, 1), (1, 0), (0, 1), (-1, 1), (1, -1))
+        if c + dc >= 2 and r + dr >= 2
+    ]
+    flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_FAST_CHECK
+    for image in images:
+        gray = _as_gray(image)
+        for size in candidates:
+            found, _ = cv2.findChessboardCorners(gray, size, flags=flags)
+            if found:
+                return size
+    return None
+
+
 def _no_board_message(board: BoardSpec, files: Sequence[str]) -> str:
     listed = ", ".join(files[:40]) + (f", ... ({len(files)} in all)" if len(files) > 40 else "")
     if isinstance(board, ChessboardSpec):
@@ -1160,7 +1195,14 @@ def detect_pairs(
             on_pair(k)
     if all(d is None for d in dets_l + dets_r):
         files = [p.name for pair in pairs for p in (pair.left, pair.right)]
-        raise CalibrationError(pairs[0].left.parent, _no_board_message(board, files))
+        message = _no_board_message(board, files)
+        if isinstance(board, ChessboardSpec):
+            guess = suggest_chessboard_size([left for left, _ in images[:3]], board)
+            if guess is not None:
+                message += (
+                    f"; a {guess[0]}x{guess[1]} chessboard was found: try --cols {guess[0]} --rows {guess[1]}"
+                )
+        raise CalibrationError(pairs[0].left.parent, message)
     missing = [
         p.name
         for pair, dl, dr in zip(pairs, dets_l, dets_r, strict=True)

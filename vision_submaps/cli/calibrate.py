@@ -202,9 +202,9 @@ def calibrate(
 def generate_boards(
     out: Path = typer.Option(..., "--out", help="Output folder for leftNN.png/rightNN.png and truth.yaml."),
     board: str = typer.Option(
-        "chessboard", "--board", help="Target: chessboard (9x6, 30 mm) or charuco (7x5)."
+        "chessboard", "--board", help="Target: chessboard (9x6, 30 mm) or charuco (11x8, 30 mm)."
     ),
-    pairs: int = typer.Option(15, "--pairs", help="Number of stereo pairs."),
+    pairs: int = typer.Option(20, "--pairs", help="Number of stereo pairs (24 for ChArUco, see docs)."),
     seed: int = typer.Option(0, "--seed", help="Random seed."),
     width: int = typer.Option(640, "--width", help="Image width, pixels."),
     height: int = typer.Option(480, "--height", help="Image height, pixels."),
@@ -217,13 +217,16 @@ def generate_boards(
 
     if board == "chessboard":
         spec: BoardSpec = ChessboardSpec(9, 6, 0.03)
-        partial = 0.0
+        cfg = BoardRenderConfig(n_pairs=pairs, seed=seed)
     elif board == "charuco":
-        spec = CharucoSpec(7, 5, 0.04, 0.028, "DICT_5X5_100")
-        partial = 0.2
+        # 40 % of the views run off an image edge or corner (ChArUco corners are identified one by one); the
+        # board fills at least 45 % of the image width so that its markers stay decodable.
+        spec = CharucoSpec(11, 8, 0.03, 0.022, "DICT_5X5_100")
+        cfg = BoardRenderConfig(
+            n_pairs=pairs, seed=seed, partial_fraction=0.4, min_width_fraction=0.45, max_width_fraction=0.95
+        )
     else:
         raise ConfigError(f"unknown board '{board}' (chessboard or charuco)")
-    cfg = BoardRenderConfig(n_pairs=pairs, seed=seed, partial_fraction=partial)
     rig = board_test_rig(width, height)
     with console.status(f"rendering {pairs} pairs of a {spec.describe()}"):
         board_set = render_board_set(spec, rig, cfg)

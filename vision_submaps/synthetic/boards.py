@@ -21,7 +21,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from ..calibration import BoardSpec, ChessboardSpec
+from ..calibration import BoardSpec, CharucoSpec, ChessboardSpec
 from ..errors import ConfigError, OutputError
 from ..geometry import se3, so3_exp
 from ..rig import StereoRig, write_rig
@@ -46,6 +46,9 @@ class BoardRenderConfig:
     max_tilt_deg: float = 45.0  # largest angle between the board normal and the viewing direction, degrees
     max_roll_deg: float = 20.0  # largest in-plane rotation of the board, degrees
     min_spacing_px: float = 10.0  # smallest distance between neighbour corners in a view, pixels
+    min_marker_px: float = (
+        14.0  # ChArUco: smallest marker side in a view (2 px per bit of a 5x5 code), pixels
+    )
     partial_fraction: float = 0.0  # fraction of the views with the board partly out of the left image
     blur_sigma_px: float = 0.5  # Gaussian blur of the final image (lens/defocus), pixels; 0 = none
     noise_sigma: float = 1.5  # Gaussian image noise, grey levels (of 255)
@@ -392,6 +395,14 @@ def _cells(points_px: Array, size: tuple[int, int], grid: tuple[int, int] = (16,
     return set(zip(cx.tolist(), cy.tolist(), strict=True))
 
 
+def _coverage_gain(new_cells: set[tuple[int, int]], grid: tuple[int, int] = (16, 12)) -> float:
+    """Score of newly covered cells: border cells count 3x (the distortion is largest and least constrained
+    there, and a full board can never reach them)."""
+    gx, gy = grid
+    n_border = sum(1 for x, y in new_cells if x in (0, gx - 1) or y in (0, gy - 1))
+    return float(len(new_cells) + 2 * n_border)
+
+
 def _sample_pose(
     board: BoardSpec,
     rig: StereoRig,
@@ -419,9 +430,23 @@ def _sample_pose(
             break
         frac = rng.uniform(cfg.min_width_fraction, cfg.max_width_fraction)
         if partial:
-            side = rng.integers(4)
+            # Half of the candidates straddle an image corner, half an edge: the greedy choice below then
+            # picks the ones that put corners into the not-yet-covered border cells, image corners included.
+            side = rng.integers(8)
             t, edge = rng.uniform(0.15, 0.85), rng.uniform(-0.05, 0.05)
-            aim = np.array([[edge, t], [1 - edge, t], [t, edge], [t, 1 - edge]][side])
+            a, b = rng.uniform(0.0, 0.15, 2)
+            aim = np.array(
+                [
+                    [edge, t],
+                    [1 - edge, t],
+                    [t, edge],
+                    [t, 1 - edge],
+                    [a, b],
+                    [1 - a, b],
+                    [a, 1 - b],
+                    [1 - a, 1 - b],
+                ][side]
+            )
         else:
             aim = rng.uniform(0.05, 0.95, 2)
         T_lb = _random_pose(board, rig, cfg, rng, aim, frac)
@@ -432,8 +457,11 @@ def _sample_pose(
         cl = project_board(T_lb, obj, rig.K_left, rig.dist_left, rig.image_size)
         cr = project_board(T_rb, obj, rig.K_right, rig.dist_right, rig.image_size)
         vis_l, vis_r = np.isfinite(cl[:, 0]), np.isfinite(cr[:, 0])
-        if min(_neighbour_spacing(cl, board), _neighbour_spacing(cr, board)) < cfg.min_spacing_px:
+        spacing = min(_neighbour_spacing(cl, board), _neighbour_spacing(cr, board))
+        if spacing < cfg.min_spacing_px:
             continue
+        if isinstance(board, CharucoSpec) and spacing * board.marker_m / board.square_m < cfg.min_marker_px:
+            continue  # the markers' code bits would be too small to decode
         if partial:
             if not (0.25 <= vis_l.mean() <= 0.85 and vis_r.mean() >= 0.25):
                 continue
@@ -452,7 +480,9 @@ def _sample_pose(
             if not (inside and vis_l.all() and vis_r.all()):
                 continue
         n_valid += 1
-        gain = len(_cells(cl, rig.image_size) - covered[0]) + len(_cells(cr, rig.image_size) - covered[1])
+        gain = _coverage_gain(_cells(cl, rig.image_size) - covered[0]) + _coverage_gain(
+            _cells(cr, rig.image_size) - covered[1]
+        )
         score = gain + rng.uniform(0.0, 0.5)
         if best is None or score > best[0]:
             best = (score, T_lb)
