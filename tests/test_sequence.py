@@ -153,3 +153,19 @@ def test_kitti_layout(tmp_path: Path) -> None:
     seq = open_sequence(root)
     assert seq.layout == "kitti" and len(seq) == 3 and seq.rig.baseline_m == pytest.approx(0.54)
     assert seq.groundtruth is not None and seq.groundtruth.T_world_cam[2, 2, 3] == 2.0
+
+
+def test_prefetching_iteration_yields_the_same_frames(tmp_path: Path) -> None:
+    root = make_project_sequence(tmp_path / "seq", n=6)
+    (root / "left" / "000002.png").write_bytes(b"broken")
+    seq = open_sequence(root, skip_unreadable=True)
+    plain = list(seq.iter_from(1))
+    ahead = list(seq.iter_from(1, prefetch=True))
+    assert [f.index for f in ahead] == [f.index for f in plain] == [1, 3, 4, 5]
+    assert all(
+        np.array_equal(a.left, b.left) and np.array_equal(a.right, b.right)
+        for a, b in zip(ahead, plain, strict=True)
+    )
+    strict = open_sequence(root)
+    with pytest.raises(InputError, match="000002.png"):
+        list(strict.iter_from(0, prefetch=True))

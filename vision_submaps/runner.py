@@ -193,7 +193,7 @@ def run_sequence(
     t_start = time.perf_counter()
     n_done_here = 0
     try:
-        for frame in seq.iter_from(start):
+        for frame in seq.iter_from(start, prefetch=True):
             if frame.index >= total:
                 break
             rec = pipe.process(frame.index, frame.timestamp_s, frame.left, frame.right)

@@ -154,23 +154,43 @@ class Sequence:
         return StereoFrame(ref.index, ref.timestamp_s, left_r, right_r, ref.left_path, ref.right_path)
 
     def __iter__(self) -> Iterator[StereoFrame]:
-        for ref in self.frames:
-            try:
-                yield self.load(ref)
-            except InputError as exc:
-                if not self.skip_unreadable:
-                    raise
-                log.warning("skipping frame %d: %s", ref.index, exc)
+        return self.iter_from(0)
 
-    def iter_from(self, start: int) -> Iterator[StereoFrame]:
-        """Frames from index ``start`` on (used to resume an interrupted run)."""
-        for ref in self.frames[start:]:
-            try:
-                yield self.load(ref)
-            except InputError as exc:
-                if not self.skip_unreadable:
-                    raise
-                log.warning("skipping frame %d: %s", ref.index, exc)
+    def iter_from(self, start: int, prefetch: bool = False) -> Iterator[StereoFrame]:
+        """Frames from index ``start`` on (used to resume an interrupted run).
+
+        Args:
+            start: first frame index.
+            prefetch: read and rectify the next pair in a background thread while the caller works on the
+                current one (OpenCV releases the GIL while decoding and remapping). At most one pair is held
+                in advance, so memory stays bounded.
+        """
+        refs = self.frames[start:]
+        if not prefetch:
+            for ref in refs:
+                frame = self._load_or_skip(ref)
+                if frame is not None:
+                    yield frame
+            return
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(max_workers=1) as pool:
+            pending = pool.submit(self._load_or_skip, refs[0]) if refs else None
+            for k in range(len(refs)):
+                assert pending is not None
+                frame = pending.result()
+                pending = pool.submit(self._load_or_skip, refs[k + 1]) if k + 1 < len(refs) else None
+                if frame is not None:
+                    yield frame
+
+    def _load_or_skip(self, ref: FrameRef) -> StereoFrame | None:
+        try:
+            return self.load(ref)
+        except InputError as exc:
+            if not self.skip_unreadable:
+                raise
+            log.warning("skipping frame %d: %s", ref.index, exc)
+            return None
 
 
 # ---------------------------------------------------------------------- layout detection
