@@ -5,14 +5,22 @@ For each map size a filter is filled with landmarks seen from the origin, then a
 (Cholesky, gain, covariance downdate). The time of the whole per-frame map stage on a simulated sequence
 (``LocalMapper.process``, with odometry and association) is printed too when ``--mapper`` is given.
 
+``--nees RUNS`` instead runs the consistency Monte Carlo of the whole map stage: ``RUNS`` simulated room runs of
+60 frames (the simulation of ``tests/test_mapping.py``, seeds ``--seed0`` on) and their average pose NEES
+against the two-sided 95 % χ²(6) bounds; ``--no-recheck`` turns ``MapperConfig.recheck_init_cov`` off.
+
 Usage:
     python benchmarks/bench_ekf.py [--obs 50] [--repeats 50] [--threads 1] [--mapper]
+    python benchmarks/bench_ekf.py --nees 14 [--seed0 100] [--no-recheck]
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 from threadpoolctl import threadpool_limits
@@ -107,6 +115,27 @@ def bench_mapper(n_frames: int = 120, seed: int = 0) -> dict[str, float]:
     return {k: float(np.median(v)) for k, v in times.items()}
 
 
+def bench_nees(runs: int, seed0: int, recheck: bool) -> None:
+    """Print the per-run and average pose NEES of the map stage on the simulated room (60 frames per run)."""
+    from scipy.stats import chi2
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the simulation lives in the tests
+    from tests.test_mapping import SIM_CONFIG, run_mapper, simulate
+
+    config = dataclasses.replace(SIM_CONFIG, recheck_init_cov=recheck)
+    per_run, ate = [], []
+    for r in range(runs):
+        stats = run_mapper(simulate(seed=seed0 + r, n_frames=60), config)
+        per_run.append(float(np.mean(stats.nees)))
+        ate.append(stats.ate_rmse_m)
+    lo, hi = chi2.ppf([0.025, 0.975], 6 * runs) / runs
+    print(f"pose NEES per run (recheck_init_cov={recheck}): " + " ".join(f"{v:.1f}" for v in per_run))
+    print(
+        f"ANEES {np.mean(per_run):.2f} over {runs} runs x 60 frames, 95 % bounds [{lo:.2f}, {hi:.2f}]; "
+        f"mean ATE {100 * np.mean(ate):.2f} cm"
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -115,7 +144,14 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=50, help="timed updates per map size")
     parser.add_argument("--threads", type=int, default=1, help="BLAS threads")
     parser.add_argument("--mapper", action="store_true", help="also time the whole map stage per frame")
+    parser.add_argument("--nees", type=int, default=0, help="run the NEES Monte Carlo with this many runs")
+    parser.add_argument("--seed0", type=int, default=100, help="first simulation seed of --nees")
+    parser.add_argument("--no-recheck", action="store_true", help="--nees without recheck_init_cov")
     args = parser.parse_args()
+    if args.nees > 0:
+        with threadpool_limits(args.threads):
+            bench_nees(args.nees, args.seed0, not args.no_recheck)
+        return
     with threadpool_limits(args.threads):
         print(
             f"EKF batch update, {args.obs} stereo observations ({3 * args.obs} rows), {args.threads} BLAS thread(s)"

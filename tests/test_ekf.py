@@ -282,3 +282,20 @@ def test_bad_inputs_raise_project_errors() -> None:
     with pytest.raises(VisionSubmapsError):
         ekf.augment(CAM, np.array([[300.0, 200.0, 300.0]]), np.eye(3))  # zero disparity
     assert ekf.is_finite() and ekf.n_landmarks == 0
+
+
+def test_inflate_landmarks_touches_only_the_landmark_blocks() -> None:
+    rng = np.random.default_rng(3)
+    ekf = StereoEkf(pose_cov=np.diag([1e-5] * 3 + [1e-4] * 3))
+    pts = np.column_stack([rng.uniform(-1, 1, 4), rng.uniform(-1, 1, 4), rng.uniform(2, 5, 4)])
+    ekf.augment(CAM, observe(CAM, np.eye(3), np.zeros(3), pts)[0], 0.25 * np.eye(3))
+    before = ekf.P.copy()
+    A = rng.normal(size=(2, 3, 3))
+    extra = A @ A.transpose(0, 2, 1)
+    ekf.inflate_landmarks(np.array([1, 3]), extra)
+    expected = before.copy()
+    for slot, block in zip((1, 3), extra, strict=True):
+        i = 6 + 3 * slot
+        expected[i : i + 3, i : i + 3] += block
+    np.testing.assert_allclose(ekf.P, expected, rtol=0, atol=1e-15)
+    _assert_spd(ekf.P)

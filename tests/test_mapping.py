@@ -292,10 +292,9 @@ def test_outputs_are_finite_bounded_and_consistent(room_corridor: tuple[Sim, Run
 def test_pose_nees_of_the_full_stage() -> None:
     """Average pose NEES of the whole stage (odometry, association, map management) over Monte Carlo runs.
 
-    The filter maths alone meets the two-sided 95 % χ²(6) bounds (``tests/test_ekf.py``, ground-truth
-    association). The full stage on this simulation is overconfident by about 1.6x (ANEES 9.7 over 14 runs
-    of 60 frames, docs/ekf.md): the check is the χ² lower bound and 1.25x the upper bound, so a regression
-    in consistency (or a broken covariance, which moves the NEES by orders of magnitude) fails it.
+    Checked against the two-sided 95 % χ²(6) bounds of the average over the runs. Without the re-evaluation
+    of the initial landmark covariance at the first re-observation (``MapperConfig.recheck_init_cov``) the
+    stage is overconfident (ANEES 9.8 on these runs, above the upper bound 9.1; docs/ekf.md).
     """
     runs = 6
     anees = []
@@ -303,8 +302,8 @@ def test_pose_nees_of_the_full_stage() -> None:
         sim = simulate(seed=100 + r, n_frames=60)  # the room part of the path, before the loop closes
         anees.append(np.mean(run_mapper(sim, SIM_CONFIG).nees))
     lo, hi = chi2.ppf([0.025, 0.975], 6 * runs) / runs
-    assert lo <= float(np.mean(anees)) <= 1.25 * hi, (
-        f"ANEES {np.mean(anees):.2f} not in [{lo:.2f}, 1.25 x {hi:.2f}] ({anees})"
+    assert lo <= float(np.mean(anees)) <= hi, (
+        f"ANEES {np.mean(anees):.2f} not in [{lo:.2f}, {hi:.2f}] ({anees})"
     )
 
 
@@ -450,3 +449,35 @@ def test_rendered_room_to_corridor_end_to_end() -> None:
     assert distance > 5.0
     assert ate <= 0.01 * distance, f"ATE {ate:.3f} m over {distance:.1f} m"
     assert not any(o.predicted_only for o in outputs[1:])
+
+
+def test_initial_covariance_recheck_only_inflates_towards_the_independent_depth() -> None:
+    """A new landmark's pixel covariance is re-evaluated once, at the disparity of its first re-observation."""
+    sim = simulate(seed=9, n_frames=1)
+    mapper = LocalMapper(CAM, SIM_CONFIG)
+    mapper.process(0, 0.0, sim.frames[0].landmarks)
+    n = mapper.n_landmarks
+    assert n >= 10 and np.all(mapper._pending)
+    slots = np.arange(n)
+    z0 = mapper._init_z.copy()
+    cov0 = mapper.ekf.landmark_cov(slots)
+    # Re-observed from the same pose: slots 0..n/2 with 20 % less disparity, the others with 20 % more.
+    z_new = z0.copy()
+    half = n // 2
+    d = z0[:, 0] - z0[:, 2]
+    z_new[:half, 2] = z0[:half, 0] - 0.8 * d[:half]
+    z_new[half:, 2] = z0[half:, 0] - 1.2 * d[half:]
+    mapper._recheck_initial_cov(slots, z_new)
+    cov1 = mapper.ekf.landmark_cov(slots)
+    assert not np.any(mapper._pending)
+    np.testing.assert_allclose(cov1[half:], cov0[half:], rtol=0, atol=1e-15)  # larger disparity: unchanged
+    sigma = SIM_CONFIG.pixel_sigma_px
+    for k in range(half):
+        # Depth variance along the creating camera's z axis grows to the value at the re-check disparity
+        # (limited to d - 6σ), about (d / d')⁴ times the original.
+        d_alt = max(0.8 * d[k], d[k] - 6 * sigma)
+        ratio = cov1[k][2, 2] / cov0[k][2, 2]  # the map frame is the creating camera
+        assert ratio == pytest.approx((d[k] / d_alt) ** 4, rel=0.05)
+        assert np.linalg.eigvalsh(cov1[k] - cov0[k]).min() > -1e-15
+    mapper._recheck_initial_cov(slots, z_new)  # once only
+    np.testing.assert_allclose(mapper.ekf.landmark_cov(slots), cov1, rtol=0, atol=0)

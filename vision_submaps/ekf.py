@@ -349,6 +349,17 @@ class StereoEkf:
         """Add ``extra_cov`` (6, 6) to the pose covariance (recovery after a lost or doubtful prediction)."""
         self.P[:POSE_DIM, :POSE_DIM] += np.asarray(extra_cov, dtype=np.float64)
 
+    def inflate_landmarks(self, slots: NDArray[np.intp], extra_cov: Array) -> None:
+        """Add ``extra_cov`` (k, 3, 3), each positive semi-definite, to the marginal covariance of each landmark.
+
+        Adding a PSD block to a diagonal block keeps ``P`` positive semi-definite; cross-covariances are
+        unchanged.
+        """
+        slots = np.asarray(slots, dtype=np.intp)
+        extra = np.asarray(extra_cov, dtype=np.float64).reshape(-1, 3, 3)
+        for idx, block in zip(_state_index(slots), extra, strict=True):
+            self.P[np.ix_(idx, idx)] += 0.5 * (block + block.T)
+
     # -- observations ------------------------------------------------------------------------------------
 
     def observe(self, camera: StereoCamera, slots: NDArray[np.intp]) -> tuple[Array, Array, Array, Array]:

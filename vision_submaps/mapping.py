@@ -22,6 +22,9 @@ Per frame (:meth:`LocalMapper.process`):
    predicted visible in at least ``removal_min_visible`` frames (after the one that created it) and found in
    less than ``removal_min_found_ratio`` of them. The map is capped at ``max_landmarks``: the weakest
    landmarks (not seen in this frame first, then lowest found/visible ratio, then fewest detections) go.
+   At its first re-observation a landmark's initial pixel covariance, which was evaluated at its own noisy
+   disparity, is re-evaluated at the independent disparity of that observation (inflation only; see
+   :meth:`LocalMapper._recheck_initial_cov`): without it the stage is overconfident (docs/ekf.md).
 
 Local maps (for the area detector): :meth:`LocalMapper.start_new_map` closes the current map and opens one
 whose frame is the current camera, carrying landmarks over; :meth:`LocalMapper.switch_to_map` re-enters a
@@ -42,7 +45,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.stats import chi2
 
-from .ekf import StereoCamera, StereoEkf, compose_pose
+from .ekf import StereoCamera, StereoEkf, compose_pose, triangulate_stereo
 from .errors import ConfigError, VisionSubmapsError
 from .geometry import se3_inverse
 from .odometry import (
@@ -88,6 +91,9 @@ class MapperConfig:
     max_update_obs: int = 50  # at most this many associations enter the update (seeded random subset; 0: all)
     recover_below_matches: int = 6  # fewer associations (with landmarks in view): try relocalisation
     ransac_check_below: int = 20  # smaller batches (and all after constant velocity) get a P3P RANSAC check
+    recheck_init_cov: bool = (
+        True  # re-evaluate a landmark's initial pixel covariance at its 1st re-observation
+    )
     cv_rot_sigma_rad_s: float = 0.5  # constant-velocity angular-velocity noise σ_ω, rad/s
     cv_trans_sigma_m_s: float = 0.5  # constant-velocity linear-velocity noise σ_v, m/s
     blas_threads: int = 1  # BLAS threads while processing a frame (0 leaves the process setting alone)
@@ -445,6 +451,11 @@ class LocalMapper:
         self._n_found = np.zeros(n, dtype=np.int64)
         self._n_vis = np.zeros(n, dtype=np.int64)
         self._last_found = np.full(n, -1, dtype=np.int64)
+        # Creation geometry of each landmark (camera pose and stereo pixels) until its first re-observation.
+        self._init_R: Array = np.zeros((n, 3, 3))
+        self._init_p: Array = np.zeros((n, 3))
+        self._init_z: Array = np.zeros((n, 3))
+        self._pending: NDArray[np.bool_] = np.zeros(n, dtype=bool)
 
     def _slots_of(self, ids: IdArray) -> NDArray[np.intp]:
         order = np.argsort(self._ids)
@@ -670,11 +681,51 @@ class LocalMapper:
             rows, cols = rows[ok], cols[ok]
         if len(rows) >= 4 and (weak_prior or len(rows) < cfg.ransac_check_below):
             rows, cols = self._ransac_check(vslots, rows, cols, z_obs)
+        self._recheck_initial_cov(vslots[rows], z_obs[cols])
         rows, cols, PHt, S_joint = self._joint_compatibility(
             vslots, rows, cols, z_obs, z_hat, H_pose, H_point
         )
         nu_joint = z_obs[cols] - z_hat[rows]
         return _Association(vslots[rows], cols.astype(np.intp), candidate_obs, vslots, nu_joint, PHt, S_joint)
+
+    def _recheck_initial_cov(self, slots: NDArray[np.intp], z_new: Array) -> None:
+        """At a landmark's first re-observation, re-evaluate its initial pixel covariance at an independent depth.
+
+        A new landmark's covariance ``J_z(z) σ² J_z(z)^T`` is evaluated at its own noisy disparity ``d``: the
+        depth variance scales as ``1/d⁴``, so a landmark whose disparity noise made it look closer is also
+        given a covariance too small by ``≈ 4 δd / d`` — its weight is correlated with its error, and every
+        such landmark pulls the camera the same way (a bias that does not average out; at 0.5 px noise and
+        10 px disparity the weight is off by ±30 %). The first re-observation ``z_new`` (independent noise)
+        triangulated from the predicted pose and moved into the creating camera gives an independent disparity
+        ``d'``; the pixel term re-evaluated there replaces the original where it is larger (only the positive
+        part of the difference is added, so ``P`` stays positive semi-definite and only the overconfident
+        direction of the correlation is corrected). ``d'`` is limited to ``[max(d/2, d - 6σ), d]``.
+
+        Args:
+            slots: (k,) landmarks about to be associated.
+            z_new: (k, 3) their observations in this frame, pixels.
+        """
+        pend = self._pending[slots]
+        if not np.any(pend):
+            return
+        slots, z_new = slots[pend], z_new[pend]
+        self._pending[slots] = False
+        cam, sigma = self.camera, self.config.pixel_sigma_px
+        c_new, _ = triangulate_stereo(cam, z_new)
+        m_alt = c_new @ self.ekf.R.T + self.ekf.p
+        R_i, p_i, z_i = self._init_R[slots], self._init_p[slots], self._init_z[slots]
+        depth_alt = np.einsum("kj,kj->k", R_i[:, :, 2], m_alt - p_i)  # third row of R_i^T (m - p_i)
+        d_init = z_i[:, 0] - z_i[:, 2]
+        d_alt = cam.focal_px * cam.baseline_m / np.maximum(depth_alt, 1e-9)
+        d_alt = np.clip(d_alt, np.maximum(0.5 * d_init, d_init - 6.0 * sigma), d_init)
+        z_alt = z_i.copy()
+        z_alt[:, 2] = z_i[:, 0] - d_alt
+        _, J0 = triangulate_stereo(cam, z_i)
+        _, J1 = triangulate_stereo(cam, z_alt)
+        diff = sigma**2 * (J1 @ J1.transpose(0, 2, 1) - J0 @ J0.transpose(0, 2, 1))  # creating-camera frame
+        w, V = np.linalg.eigh(0.5 * (diff + diff.transpose(0, 2, 1)))
+        extra_cam = np.einsum("kij,kj,klj->kil", V, np.maximum(w, 0.0), V)
+        self.ekf.inflate_landmarks(slots, R_i @ extra_cam @ R_i.transpose(0, 2, 1))
 
     def _ransac_check(
         self, vslots: NDArray[np.intp], rows: NDArray[np.intp], cols: NDArray[np.intp], z_obs: Array
@@ -762,6 +813,8 @@ class LocalMapper:
             self._n_vis[keep],
             self._last_found[keep],
         )
+        self._init_R, self._init_p = self._init_R[keep], self._init_p[keep]
+        self._init_z, self._pending = self._init_z[keep], self._pending[keep]
         return removed
 
     def _initialise(
@@ -789,6 +842,10 @@ class LocalMapper:
         self._n_found = np.concatenate([self._n_found, np.zeros(len(idx), dtype=np.int64)])
         self._n_vis = np.concatenate([self._n_vis, np.zeros(len(idx), dtype=np.int64)])
         self._last_found = np.concatenate([self._last_found, np.full(len(idx), frame_index, dtype=np.int64)])
+        self._init_R = np.concatenate([self._init_R, np.broadcast_to(self.ekf.R, (len(idx), 3, 3))])
+        self._init_p = np.concatenate([self._init_p, np.broadcast_to(self.ekf.p, (len(idx), 3))])
+        self._init_z = np.concatenate([self._init_z, z_obs[idx]])
+        self._pending = np.concatenate([self._pending, np.full(len(idx), cfg.recheck_init_cov)])
         return ids, idx
 
     def _weakest(self, frame_index: int, failing: NDArray[np.bool_]) -> NDArray[np.bool_]:
