@@ -119,3 +119,22 @@ def test_cli_run_and_evaluate(short_sequence: Path, tmp_path: Path) -> None:
     empty.mkdir()
     result = runner.invoke(app, ["evaluate", str(empty), "--truth", str(short_sequence)])
     assert result.exit_code == 1 and "frames.csv not found" in result.output
+
+
+def test_frontend_cache_gives_the_same_run(short_sequence: Path, short_run: Path, tmp_path: Path) -> None:
+    """A run fed from the front-end cache (as ``compare`` does) equals a run that computes everything."""
+    cache = tmp_path / "cache"
+    first = tmp_path / "first"
+    run_sequence(
+        short_sequence, first, PipelineConfig(checkpoint_every=0), max_frames=30, frontend_cache=cache
+    )
+    assert len(list(cache.glob("*.npz"))) == 30
+    second = tmp_path / "second"
+    run_sequence(
+        short_sequence, second, PipelineConfig(checkpoint_every=0), max_frames=30, frontend_cache=cache
+    )
+    keys = [c for c in FRAME_COLUMNS if c not in ("t_map_ms", "t_areas_ms", "t_total_ms")]
+    a, b, c = (read_csv(p / "frames.csv") for p in (first, second, short_run))
+    assert [[r[k] for k in keys] for r in a] == [[r[k] for k in keys] for r in b]
+    keys = [k for k in keys if not k.startswith("t_")]
+    assert [[r[k] for k in keys] for r in a] == [[r[k] for k in keys] for r in c[:30]]

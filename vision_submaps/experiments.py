@@ -83,6 +83,17 @@ def run_case(
     return CaseRun(method, world, trajectory, out, report)
 
 
+def _stereo_key(cfg: PipelineConfig) -> str:
+    import hashlib
+    import json
+
+    from . import __version__
+    from .config import to_dict
+
+    text = json.dumps({"stereo": to_dict(cfg.stereo), "version": __version__}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:10]
+
+
 def _loop_ok(run: CaseRun) -> bool | None:
     """True when an area visited twice was mapped by one local map only (re-entered), None without revisits."""
     from .evaluation import read_results

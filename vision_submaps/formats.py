@@ -251,3 +251,29 @@ def read_json(path: str | Path) -> Any:
         return json.loads(path.read_text())
     except json.JSONDecodeError as exc:
         raise InputError(path, f"malformed JSON ({exc.msg} at line {exc.lineno})") from None
+
+
+# ---------------------------------------------------------------------- per-frame stereo landmarks (cache)
+
+
+def write_landmarks_npz(path: str | Path, landmarks: Any, n_regions: int, t_frontend_ms: float) -> Path:
+    """Store one frame's :class:`~vision_submaps.types.StereoLandmarks` (all fields) as a compressed ``.npz``."""
+    path = Path(path)
+    tmp = _atomic_path(path).with_suffix(".npz")
+    arrays = {name: getattr(landmarks, name) for name in landmarks.__dataclass_fields__}
+    np.savez_compressed(tmp, n_regions=np.int64(n_regions), t_frontend_ms=np.float64(t_frontend_ms), **arrays)
+    tmp.replace(path)
+    return path
+
+
+def read_landmarks_npz(path: str | Path) -> tuple[Any, int, float]:
+    """Read what :func:`write_landmarks_npz` wrote: (landmarks, n_regions, t_frontend_ms)."""
+    from .types import StereoLandmarks
+
+    path = Path(path)
+    try:
+        with np.load(path) as data:
+            fields = {name: data[name] for name in StereoLandmarks.__dataclass_fields__}
+            return StereoLandmarks(**fields), int(data["n_regions"]), float(data["t_frontend_ms"])
+    except (OSError, KeyError, ValueError) as exc:
+        raise InputError(path, f"not a landmark cache file ({exc})") from None

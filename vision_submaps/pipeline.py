@@ -132,12 +132,34 @@ class Pipeline:
         self, frame_index: int, timestamp_s: float, left: NDArray[np.uint8], right: NDArray[np.uint8]
     ) -> FrameRecord:
         """Run every stage on one rectified pair."""
+        landmarks, n_regions, t_frontend_ms = self.front_end(left, right)
+        return self.process_landmarks(frame_index, timestamp_s, landmarks, n_regions, t_frontend_ms)
+
+    def front_end(
+        self, left: NDArray[np.uint8], right: NDArray[np.uint8]
+    ) -> tuple[StereoLandmarks, int, float]:
+        """The front end alone: (stereo landmarks, number of left regions, milliseconds)."""
         if self.frontend is None:
             self.frontend = StereoFrontend(self.rig, self.cfg.stereo)
         t0 = time.perf_counter()
         fe = self.frontend.process(left, right)
+        return fe.landmarks, len(fe.regions_left), 1e3 * (time.perf_counter() - t0)
+
+    def process_landmarks(
+        self,
+        frame_index: int,
+        timestamp_s: float,
+        landmarks: StereoLandmarks,
+        n_regions: int,
+        t_frontend_ms: float,
+    ) -> FrameRecord:
+        """Every stage after the front end, on the frame's stereo landmarks.
+
+        The front end depends only on the images and the ``stereo`` configuration, so its output can be
+        computed once and reused by runs that differ in later stages (``compare``).
+        """
         t1 = time.perf_counter()
-        mf = self.mapper.process(frame_index, timestamp_s, fe.landmarks)
+        mf = self.mapper.process(frame_index, timestamp_s, landmarks)
         t2 = time.perf_counter()
         lm = self.mapper.landmarks()
         pts_world = (
@@ -158,8 +180,8 @@ class Pipeline:
         row = {
             "frame": frame_index,
             "timestamp_s": f"{timestamp_s:.9f}",
-            "n_regions": len(fe.regions_left),
-            "n_stereo": len(fe.landmarks),
+            "n_regions": n_regions,
+            "n_stereo": len(landmarks),
             "n_landmarks": self.mapper.n_landmarks,
             "n_matched": mf.n_matched,
             "n_new": len(mf.new_ids),
@@ -173,14 +195,14 @@ class Pipeline:
             "new_area": bool(event),
             "event": event or decision.reason,
             "local_map": self.mapper.map_id,
-            "t_frontend_ms": 1e3 * (t1 - t0),
+            "t_frontend_ms": t_frontend_ms,
             "t_map_ms": 1e3 * (t2 - t1),
             "t_areas_ms": 1e3 * (t3 - t2),
-            "t_total_ms": 1e3 * (t3 - t0),
+            "t_total_ms": t_frontend_ms + 1e3 * (t3 - t1),
         }
-        matched_mask = np.zeros(len(fe.landmarks), dtype=bool)
+        matched_mask = np.zeros(len(landmarks), dtype=bool)
         matched_mask[mf.matched_obs_index] = True
-        return FrameRecord(frame_index, timestamp_s, T_world_cam, row, decision, fe.landmarks, matched_mask)
+        return FrameRecord(frame_index, timestamp_s, T_world_cam, row, decision, landmarks, matched_mask)
 
     def _transition(
         self,

@@ -13,21 +13,30 @@ import logging
 import pickle
 import platform
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from . import __version__
 from .config import to_dict
 from .errors import OutputError
-from .formats import format_tum_line, read_json, write_json, write_ply
+from .formats import (
+    format_tum_line,
+    read_json,
+    read_landmarks_npz,
+    write_json,
+    write_landmarks_npz,
+    write_ply,
+)
 from .pipeline import FrameRecord, Pipeline, PipelineConfig
 from .plots import plot_cut_series, plot_similarity, plot_topdown
 from .results import ResultsWriter
 from .sequence import Sequence, open_sequence
+from .types import StereoLandmarks
 
 log = logging.getLogger(__name__)
 
@@ -139,6 +148,7 @@ def run_sequence(
     plots: bool = True,
     rerun_path: str | Path | None = None,
     skip_unreadable: bool = False,
+    frontend_cache: str | Path | None = None,
 ) -> RunSummary:
     """Process a sequence and write the results folder.
 
@@ -151,6 +161,9 @@ def run_sequence(
         max_frames: process at most this many frames.
         progress: called after every frame with (done, total, frames per second).
         plots: write the plots at the end.
+        frontend_cache: a folder of per-frame front-end results (``NNNNNN.npz``) to reuse and extend; only
+            valid for one sequence and one ``stereo`` configuration (used by ``compare``, which runs several
+            methods on the same frames).
         skip_unreadable: skip unreadable images with a warning instead of failing (when ``sequence`` is a path).
         rerun_path: also record the run for the Rerun viewer into this ``.rrd`` file (needs the ``viewer`` extra).
 
@@ -193,13 +206,25 @@ def run_sequence(
     t_start = time.perf_counter()
     n_done_here = 0
     try:
-        for frame in seq.iter_from(start, prefetch=True):
-            if frame.index >= total:
-                break
-            rec = pipe.process(frame.index, frame.timestamp_s, frame.left, frame.right)
+        for frame in _frames(seq, start, total, frontend_cache, need_images=recorder is not None):
+            if frame.landmarks is None:
+                assert frame.left is not None and frame.right is not None
+                frame.landmarks, frame.n_regions, frame.t_frontend_ms = pipe.front_end(
+                    frame.left, frame.right
+                )
+                if frontend_cache is not None:
+                    write_landmarks_npz(
+                        Path(frontend_cache) / f"{frame.index:06d}.npz",
+                        frame.landmarks,
+                        frame.n_regions,
+                        frame.t_frontend_ms,
+                    )
+            rec = pipe.process_landmarks(
+                frame.index, frame.timestamp_s, frame.landmarks, frame.n_regions, frame.t_frontend_ms
+            )
             writer.add_frame(rec.row, format_tum_line(frame.timestamp_s, rec.T_world_cam))
             series.add(rec)
-            if recorder is not None:
+            if recorder is not None and frame.left is not None:
                 lm = rec.landmarks
                 recorder.log_frame(
                     frame.index,
@@ -269,6 +294,40 @@ def run_sequence(
             recorder.log_landmarks(pipe.frames_done, pts, maps, ids)
             recorder.close()
     return RunSummary(out, len(series.frames), n_maps, len(series.events), fps, state)
+
+
+@dataclass
+class _Frame:
+    index: int
+    timestamp_s: float
+    left: NDArray[np.uint8] | None
+    right: NDArray[np.uint8] | None
+    landmarks: StereoLandmarks | None = None
+    n_regions: int = 0
+    t_frontend_ms: float = 0.0
+
+
+def _frames(
+    seq: Sequence, start: int, total: int, cache: str | Path | None, need_images: bool
+) -> Iterator[_Frame]:
+    """The frames to process: cached front-end results where they exist, images (prefetched) otherwise."""
+    if cache is not None:
+        Path(cache).mkdir(parents=True, exist_ok=True)
+    refs = [r for r in seq.frames[start:total]]
+    cached = [cache is not None and (Path(cache) / f"{r.index:06d}.npz").is_file() for r in refs]
+    if all(cached) and not need_images:
+        for ref in refs:
+            lm, n_regions, ms = read_landmarks_npz(Path(cache) / f"{ref.index:06d}.npz")  # type: ignore[arg-type]
+            yield _Frame(ref.index, ref.timestamp_s, None, None, lm, n_regions, ms)
+        return
+    for frame in seq.iter_from(start, prefetch=True):
+        if frame.index >= total:
+            break
+        item = _Frame(frame.index, frame.timestamp_s, frame.left, frame.right)
+        path = Path(cache) / f"{frame.index:06d}.npz" if cache is not None else None
+        if path is not None and path.is_file():
+            item.landmarks, item.n_regions, item.t_frontend_ms = read_landmarks_npz(path)
+        yield item
 
 
 def read_run(results: str | Path) -> dict[str, Any]:
