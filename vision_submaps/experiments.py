@@ -74,9 +74,14 @@ def run_case(
     from .synthetic.generate import cached_sequence
 
     seq = cached_sequence(world, trajectory)
-    out = out_root / f"{world}-{trajectory}" / method
+    case_dir = out_root / f"{world}-{trajectory}"
+    cfg = method_config(method, extra)
+    # The front end depends only on the frames and the stereo settings: computed once per case and stereo
+    # configuration, then shared by every method.
+    cache = case_dir / f"frontend-{_stereo_key(cfg)}"
+    out = case_dir / method
     run_sequence(
-        seq, out, method_config(method, extra), overwrite=True, progress=progress, max_frames=max_frames
+        seq, out, cfg, overwrite=True, progress=progress, max_frames=max_frames, frontend_cache=cache
     )
     report = evaluate_results(out, seq, EvaluationConfig())
     write_json(out / "evaluation.json", report)
