@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
+from rich import box
 from rich.table import Table
 from tqdm import tqdm
 
@@ -189,20 +190,16 @@ def evaluate(
 
 
 def _summary_table(summary: dict[str, dict[str, object]], title: str) -> Table:
-    table = Table(title=title)
-    for col in (
-        "method",
-        "F1",
-        "precision",
-        "recall",
-        "mean |error| m",
-        "mean |error| frames",
-        "false splits",
-        "missed",
-        "consistency m",
-        "loop re-entered",
-    ):
-        table.add_column(col, justify="right" if col != "method" else "left")
+    table = Table(
+        title=title,
+        caption="|err|: mean over matched transitions; spread: consistency across trajectories (compare.json has more)",
+        box=box.SIMPLE_HEAD,
+        pad_edge=False,
+    )
+    for col in ("method", "F1", "|err| m", "|err| fr", "false", "missed", "spread m", "loop"):
+        table.add_column(
+            col, justify="right" if col != "method" else "left", no_wrap=True, min_width=len(col)
+        )
 
     def f(v: object, fmt: str) -> str:
         return "n/a" if v is None else format(v, fmt)
@@ -212,8 +209,6 @@ def _summary_table(summary: dict[str, dict[str, object]], title: str) -> Table:
         table.add_row(
             method,
             f(s["f1"], ".2f"),
-            f(s["precision"], ".2f"),
-            f(s["recall"], ".2f"),
             f(s["mean_abs_error_m"], ".2f"),
             f(s["mean_abs_error_frames"], ".1f"),
             str(s["false_splits"]),
