@@ -102,3 +102,13 @@ def test_split_consistency_spread() -> None:
 
     out = split_consistency([rep("a", 10, [1.0, 2.0, 1.2]), rep("b", 30, [1.3, 2.4, 1.2])])
     assert out["room->corridor"]["spread_m"] == pytest.approx(0.5)
+
+
+def test_loop_reentered() -> None:
+    from vision_submaps.experiments import loop_reentered
+
+    areas = np.array(["lab"] * 5 + ["hall"] * 5 + ["lab"] * 5)
+    assert loop_reentered(np.array([0] * 6 + [1] * 5 + [0] * 4), areas) is True
+    assert loop_reentered(np.array([0] * 6 + [1] * 5 + [2] * 4), areas) is False  # a third map for the lab
+    assert loop_reentered(np.zeros(15, dtype=np.int64), areas) is False  # never left the first map
+    assert loop_reentered(np.zeros(10, dtype=np.int64), areas[:10]) is None  # no revisit

@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from .config import apply_overrides, from_dict
 from .evaluation import EvaluationConfig, evaluate_results, split_consistency
@@ -99,16 +100,45 @@ def _stereo_key(cfg: PipelineConfig) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:10]
 
 
-def _loop_ok(run: CaseRun) -> bool | None:
-    """True when an area visited twice was mapped by one local map only (re-entered), None without revisits."""
-    from .evaluation import read_results
+def loop_reentered(local_map: NDArray[np.int64], frame_areas: NDArray[np.str_]) -> bool | None:
+    """Whether every area the camera comes back to is mapped again by the local map of its first visit.
 
-    per = run.report["transitions"]["per_transition"]
-    areas = [per[0].get("from_area")] + [e.get("to_area") for e in per] if per else []
-    if len(set(areas)) == len(areas):
+    Args:
+        local_map: (F,) active local map per frame (``frames.csv``).
+        frame_areas: (F,) true area per frame.
+
+    Returns:
+        None when no area is visited twice; otherwise True when, for each revisited area, the local map
+        active at the end of the last visit equals the one active at the end of the first visit and the
+        camera was in another local map in between (it left and came back).
+    """
+    n = min(len(local_map), len(frame_areas))
+    visits: list[tuple[str, int, int]] = []  # (area, first frame, last frame) of each visit
+    for k in range(n):
+        if visits and visits[-1][0] == frame_areas[k]:
+            visits[-1] = (visits[-1][0], visits[-1][1], k)
+        else:
+            visits.append((str(frame_areas[k]), k, k))
+    revisited = {a for a in {v[0] for v in visits} if sum(v[0] == a for v in visits) > 1}
+    if not revisited:
         return None
-    res = read_results(run.results)
-    return bool(len(np.unique(res["local_map"])) <= len(set(areas)))
+    for area in revisited:
+        mine = [v for v in visits if v[0] == area]
+        first_map, last_map = local_map[mine[0][2]], local_map[mine[-1][2]]
+        between = local_map[mine[0][2] + 1 : mine[-1][1]]
+        if first_map != last_map or not np.any(between != first_map):
+            return False
+    return True
+
+
+def _loop_ok(run: CaseRun) -> bool | None:
+    from .evaluation import read_results, read_truth
+    from .synthetic.generate import cached_sequence
+
+    truth = read_truth(cached_sequence(run.world, run.trajectory))
+    if truth.frame_areas is None:
+        return None
+    return loop_reentered(read_results(run.results)["local_map"], truth.frame_areas)
 
 
 def summarise(runs: list[CaseRun]) -> dict[str, dict[str, Any]]:
