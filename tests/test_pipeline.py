@@ -138,3 +138,14 @@ def test_frontend_cache_gives_the_same_run(short_sequence: Path, short_run: Path
     assert [[r[k] for k in keys] for r in a] == [[r[k] for k in keys] for r in b]
     keys = [k for k in keys if not k.startswith("t_")]
     assert [[r[k] for k in keys] for r in a] == [[r[k] for k in keys] for r in c[:30]]
+
+
+def test_run_records_for_the_viewer(short_sequence: Path, tmp_path: Path) -> None:
+    pytest.importorskip("rerun")
+    rrd = tmp_path / "run.rrd"
+    result = runner.invoke(
+        app,
+        ["run", str(short_sequence), "--out", str(tmp_path / "r"), "--max-frames", "5", "--rerun", str(rrd)],
+    )
+    assert result.exit_code == 0, result.output
+    assert rrd.stat().st_size > 10_000
