@@ -149,3 +149,12 @@ def test_run_records_for_the_viewer(short_sequence: Path, tmp_path: Path) -> Non
     )
     assert result.exit_code == 0, result.output
     assert rrd.stat().st_size > 10_000
+
+
+def test_real_static_euroc_no_split_and_no_drift(euroc_micro: Path, tmp_path: Path) -> None:
+    """EuRoC V1_01 micro (the platform stands still): no area change, camera drift below 2 cm."""
+    out = tmp_path / "euroc"
+    summary = run_sequence(euroc_micro, out, PipelineConfig(checkpoint_every=0), plots=False)
+    assert summary.n_frames == 95 and summary.n_area_changes == 0
+    _, T = read_tum(out / "trajectory.tum")
+    assert np.max(np.linalg.norm(T[:, :3, 3] - T[0, :3, 3], axis=1)) < 0.02
