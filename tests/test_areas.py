@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vision_submaps.areas import AreaConfig, make_area_detector
+from vision_submaps.areas import AreaConfig, make_area_detector, separating_plane
 from vision_submaps.errors import ConfigError
 from vision_submaps.synthetic.streams import Stream, make_stream
+from vision_submaps.topology import TopologicalMap
 
 
 def _run(case: str, detector: str) -> tuple[list[int], Stream]:
@@ -44,8 +45,81 @@ def test_default_detector_splits_after_the_doorway() -> None:
     assert splits, "no split detected"
     first = splits[0]
     travelled = s.travelled_m[first] - s.travelled_m[t]
-    # After the crossing (never before it), within 1.5 m of travel.
-    assert 0.0 <= travelled <= 1.5
+    # After the crossing (never before it), within 1 m of travel (measured: +0.24 m, seed 0).
+    assert 0.0 <= travelled <= 1.0
+
+
+@pytest.mark.slow
+def test_loop_re_enters_the_first_local_map() -> None:
+    # The pipeline's use of the detector and the topological map, with per-frame noisy descriptors.
+    s = make_stream("loop", seed=0)
+    det = make_area_detector(AreaConfig())
+    topo = TopologicalMap()
+    kinds = []
+    for f in range(len(s)):
+        inp = s.frame_inputs(f)
+        topo.observe(f, inp["matched_ids"])
+        d = det.update(**inp)
+        if not d.split:
+            continue
+        closed = d.closed_map_ids
+        now = inp["matched_ids"]
+        ev = topo.transition(
+            f,
+            closed,
+            s.observe_descriptors(f, closed),
+            s.landmark_points[s.index_of(closed)],
+            d.new_map_ids,
+            s.observe_descriptors(f, now),
+            s.landmark_points[s.index_of(now)],
+            np.eye(4),
+        )
+        kinds.append((f, ev.kind, ev.active_map_id))
+        if ev.kind == "revisit":
+            det.restart(f, topo.active.landmark_ids)
+    back = s.transitions[-1][0]  # corridor -> room A
+    reentries = [(f, m) for f, k, m in kinds if k == "revisit"]
+    assert reentries, f"no re-entry: {kinds}"
+    f, m = reentries[-1]
+    assert m == 0
+    assert abs(s.travelled_m[f] - s.travelled_m[back]) <= 1.0
+    assert topo.active.id == 0
+
+
+def test_separating_plane_follows_an_elongated_cluster() -> None:
+    # A 12 x 2 m corridor (y in [1.5, 3.5]) with a 5 x 5 m room north of its east end (y in [3.5, 8.5]):
+    # the medians' difference is diagonal and cuts through both; Fisher's direction is the wall normal (y).
+    rng = np.random.default_rng(0)
+    corridor = np.column_stack(
+        [rng.uniform(6, 18, 300), rng.uniform(1.55, 3.45, 300), rng.uniform(0.3, 2.2, 300)]
+    )
+    room = np.column_stack(
+        [rng.uniform(12, 17, 200), rng.uniform(3.55, 8.5, 200), rng.uniform(0.3, 2.2, 200)]
+    )
+    plane = separating_plane(corridor, room)
+    assert plane is not None
+    normal, offset, overlap = plane
+    assert overlap <= 0.01
+    assert abs(normal[1]) > 0.98
+    # Along the median difference alone the clusters interleave: some corridor landmarks project beyond
+    # some room landmarks, so no threshold separates them.
+    d = np.median(room, axis=0) - np.median(corridor, axis=0)
+    d /= np.linalg.norm(d)
+    assert float(np.max(corridor @ d)) > float(np.min(room @ d)) + 1.0
+
+
+def test_candidates_with_isolated_nodes() -> None:
+    # An isolated node (label -1) used to make the level-0 view-side count fail on mismatched shapes.
+    rng = np.random.default_rng(3)
+    ids = rng.choice(1 << 40, 81, replace=False).astype(np.int64)
+    pts = np.column_stack([np.linspace(0, 8, 81), np.zeros(81), np.ones(81)])
+    det = make_area_detector(AreaConfig(min_graph_nodes=20))
+    det.update(0, ids[80:], ids, pts, np.zeros(3))  # node 80: seen alone, zero degree
+    for f in range(1, 60):
+        c = min(75, f)
+        d = det.update(f, ids[max(0, c - 10) : c + 5], ids, pts, np.array([0.1 * f, 0.0, 1.0]))
+        assert d.n_nodes >= 1
+    assert int(np.sum(det.graph.similarity().last_seen == 0)) == 1
 
 
 @pytest.mark.slow

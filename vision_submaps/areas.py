@@ -18,21 +18,47 @@ marks the robot's entry into a new area. Two detectors are registered (:func:`ma
     1. *View dominance*: of the landmarks matched in the last ``view_window`` frames, at least
        ``view_min_new`` belong to the new cluster (the one holding most of the current view) — the old
        area is out of sight.
-    2. *Geometric separation*: the two clusters' landmarks are separated by a plane (normal along the
-       difference of the clusters' median positions, offset chosen to minimise the misclassified landmarks);
-       at most ``separation_max_overlap`` of the landmarks lie on the wrong side.
-    3. *Crossing*: the camera now lies at least ``cross_margin_m`` on the new side of that plane and, since
-       the local map began, was at least ``cross_margin_m`` on the old side — it has passed from one cluster's
-       region into the other's. A static camera can never satisfy this.
-    4. *Passage*: where the camera path crossed the plane, the mapped landmarks within ``passage_radius_m``
-       and within ``passage_depth_m`` of the crossing point along the direction of motion surround the
-       crossing point in the plane across the motion (largest angular gap below 180°): the camera went
-       through an opening in a surface (a door, an arch, a corridor mouth), not across open floor.
+    2. *Geometric separation*: the two clusters' landmarks are separated by a plane; two normals are tried
+       (Fisher's discriminant direction, which follows elongated clusters such as a corridor beside a room,
+       and the difference of the clusters' medians) and the one misclassifying fewest landmarks wins (ties:
+       Fisher's); at most ``separation_max_overlap`` of the landmarks may lie on the wrong side.
+    3. *Crossing*: boundaries are measured along the camera's direction of travel over the last
+       ``motion_window_m`` of its path (which must point into the new cluster's side of the separating
+       plane): two clusters seen from afar are separated by many planes, whose normals can tilt by tens of
+       degrees, but the boundary that matters is the one across the camera's path. The old area's far
+       boundary along that direction is the ``extent_quantile`` quantile of its landmarks' projections (a
+       wall containing a door bounds the room there whatever cluster the door wall fell into; the quantile
+       ignores a few mis-triangulated points). The camera must now lie at least
+       ``cross_margin_m`` beyond that boundary and, since the local map began, have been at least
+       ``cross_margin_m`` inside it: it has left the old area's region. A static camera can never satisfy
+       this. (The plane midway between the clusters, used before, sits wherever the spectral cut happens to
+       fall; at a doorway that cut lies ~1 m beyond the door until enough new landmarks accumulate, which
+       made every split ~1.15 m late.) With ``require_left_view_region`` the camera must also be at least
+       ``cross_margin_m`` beyond every camera position (since the map began) of a frame in which most
+       matches were old landmarks: walking across a room does not leave the region its walls were seen
+       from, going through a door does. Old landmarks never seen during the map's track (carried over from
+       a previous map) give no such evidence and block the split.
+    4. *Passage* (``require_passage``, on by default): where the camera path crossed the boundary, the
+       mapped landmarks within ``passage_radius_m`` and within ``passage_depth_m`` along the motion surround
+       the crossing point in the plane across the motion: the camera went through an opening in a surface
+       (a door, an arch), not across open floor between two wall groups of one room. This is what keeps a
+       single room whole. It needs mapped landmarks on the opening's frame: on the rendered sequences none
+       lies within 2 m of the doorways (the front end maps textured, distant surfaces), so there it blocks
+       every transition; ``require_passage=False`` trades that for in-room splits (see the docs' table).
     5. *Adaptive Ncut* (the paper's future work): once ``adaptive_min_history`` partitions of this map
        are known, the cut's Ncut must also be at most ``adaptive_ratio`` times the median Ncut of the recent
        partitions of the same map, so that the threshold follows how cohesive the environment's graph is.
     6. *Persistence*: 1-5 hold for ``persist_runs`` consecutive partitions with the same cut (Jaccard
        overlap of the new cluster at least ``persist_overlap``).
+
+Known limitation (measured with ``benchmarks/replay_areas.py``, see ``docs/area_detection.md``): without
+landmarks on the opening's frame the passage test cannot pass; with it switched off, a single room whose walls
+form clean graph cuts (the camera sees one wall at a time) is split when the camera walks from one wall
+group's region into the other's.
+
+Candidates (recursion levels) and isolated nodes: level 0 is the bisection of the whole graph without its
+excluded nodes; each further level bisects the current view's side again. Isolated nodes and tiny
+components (label -1, see :mod:`vision_submaps.spectral`) never decide a level's view side.
 
 After an accepted split the cluster holding the current view becomes the new local map and the other one is
 closed. Nodes excluded from the bisection (zero degree or tiny components, label -1) go with the new map
@@ -41,6 +67,11 @@ map's landmarks and, by default (``keep_counts=True``), keeps their ``n_i`` and 
 true co-observation statistics of landmarks that stay in the map, and keeping them means the next split is
 judged on the map's whole history instead of only on the frames after the transition. Set
 ``keep_counts=False`` to start the new map's statistics from zero.
+
+Revisits are recognised outside the detector (:class:`vision_submaps.topology.TopologicalMap`, from the
+descriptors of the current view); when the caller re-enters a closed map it calls :meth:`AreaDetector.restart`
+with that map's landmarks: the graph keeps the counts of those still in it, adds the others as nodes without
+observations, and the camera track and validation state start afresh.
 
 Inputs are plain arrays (no other stage is imported); outputs are :class:`AreaDecision` records.
 """
@@ -90,6 +121,16 @@ class AreaConfig:
     passage_planarity_m: float = (
         math.inf
     )  # metres, RMS distance of the opening's landmarks to a plane (inf: off)
+    require_passage: bool = True  # persistent detector: also require the passage (door frame) test
+    require_left_view_region: bool = (
+        True  # persistent detector: camera beyond where the old area was seen from
+    )
+    motion_window_m: float = (
+        1.0  # metres of recent travel whose direction sets the boundaries' normal (0: separating normal)
+    )
+    extent_quantile: float = (
+        0.95  # quantile of the old cluster's landmarks along the normal = its far boundary
+    )
     evidence_ncut_max: float = 0.45  # persistent detector: largest Ncut when the geometric evidence holds
     evidence_lambda2_max: float = 0.45  # persistent detector: largest λ2 when the geometric evidence holds
     adaptive: bool = False  # persistent detector: also require the adaptive Ncut test (see module doc)
@@ -121,7 +162,9 @@ class AreaConfig:
         for name in positive_ints:
             if int(getattr(self, name)) < 1:
                 raise ConfigError(f"area config: {name} must be >= 1, got {getattr(self, name)}")
-        for name in ("view_min_new", "separation_max_overlap", "persist_overlap"):
+        if not float(self.motion_window_m) >= 0.0:
+            raise ConfigError(f"area config: motion_window_m must be >= 0, got {self.motion_window_m}")
+        for name in ("view_min_new", "separation_max_overlap", "persist_overlap", "extent_quantile"):
             if not 0.0 <= float(getattr(self, name)) <= 1.0:
                 raise ConfigError(f"area config: {name} must be in [0, 1], got {getattr(self, name)}")
         for name in (
@@ -232,6 +275,7 @@ class AreaDetector(ABC):
         self._recent: deque[NDArray[np.int64]] = deque(maxlen=self.config.view_window)
         self._track_frames: deque[int] = deque(maxlen=self.config.max_track_frames)
         self._track_pos: deque[Array] = deque(maxlen=self.config.max_track_frames)
+        self._track_ids: deque[NDArray[np.int64]] = deque(maxlen=self.config.max_track_frames)
         self._last_fiedler: dict[int, float] = {}
         self._frames_since_partition = 0
         self._reset_validation()
@@ -249,6 +293,7 @@ class AreaDetector(ABC):
         self.graph.restart(np.asarray(landmark_ids, dtype=np.int64), keep_counts=keep)
         self._track_frames.clear()
         self._track_pos.clear()
+        self._track_ids.clear()
         self._last_fiedler.clear()
         self._reset_validation()
         logger.debug("frame %d: covisibility graph restarted on %d landmarks", frame, len(self.graph))
@@ -293,6 +338,7 @@ class AreaDetector(ABC):
         self._recent.append(matched)
         self._track_frames.append(int(frame))
         self._track_pos.append(cam.copy())
+        self._track_ids.append(matched)
         n_nodes = len(self.graph)
         self._frames_since_partition += 1
         if self._frames_since_partition < cfg.partition_every:
@@ -341,6 +387,7 @@ class AreaDetector(ABC):
         self.restart(frame, cand.new_ids)
         self._track_frames.append(int(frame))
         self._track_pos.append(cam.copy())
+        self._track_ids.append(matched)
         return AreaDecision(
             frame, n_nodes, cand.ncut, cand.lambda2, True, cand.new_ids, cand.closed_ids, reason
         )
@@ -397,7 +444,8 @@ class AreaDetector(ABC):
                 sub = bisect(Wsub, self._spectral, check=False)
                 if not sub.split:
                     return
-            sub_labels = sub.labels
+            # Labels of this level's members (level 0: the whole bisection minus its excluded nodes).
+            sub_labels = sub.labels[members] if level == 0 else sub.labels
             n0 = int(np.sum(in_view[members] & (sub_labels == 0)))
             n1 = int(np.sum(in_view[members] & (sub_labels == 1)))
             new_side = 1 if n1 > n0 else 0
@@ -531,17 +579,51 @@ class PersistentAreaDetector(AreaDetector):
         plane = separating_plane(P_old, P_new)
         if plane is None:
             return "not_separated"
-        normal, offset, overlap = plane
+        n_sep, _, overlap = plane
         if overlap > cfg.separation_max_overlap:
             return "not_separated"
-        s_cam = float(cam @ normal - offset)
+        track = np.asarray(self._track_pos, dtype=np.float64)
+        normal = n_sep
+        if cfg.motion_window_m > 0.0:
+            # Boundaries are measured along the camera's recent direction of travel: many planes separate two
+            # clusters seen from afar (the separating normal can tilt by tens of degrees), but the boundary the
+            # camera crosses is the one across its path.
+            steps = np.linalg.norm(np.diff(track, axis=0), axis=1) if track.shape[0] > 1 else np.zeros(0)
+            back = np.cumsum(steps[::-1])
+            k = int(np.searchsorted(back, cfg.motion_window_m))
+            start = track[max(track.shape[0] - 2 - k, 0)]
+            move = cam - start
+            if float(np.linalg.norm(move)) < 1e-6:
+                return "no_motion"
+            normal = move / np.linalg.norm(move)
+            if float(normal @ n_sep) <= 0.0:
+                return "not_moving_into_new"
+        # The old area's far boundary along the normal: a high quantile of its landmarks' projections (robust
+        # to a few mis-triangulated points). The camera has left the old area when it is past that boundary.
+        boundary = float(np.quantile(P_old @ normal, cfg.extent_quantile))
+        s_cam = float(cam @ normal) - boundary
         if s_cam < cfg.cross_margin_m:
             return "camera_not_past_plane"
-        track = np.asarray(self._track_pos, dtype=np.float64)
-        s_track = track @ normal - offset
+        if cfg.require_left_view_region:
+            # Where the old area was seen from: camera positions of the frames in which most matches were old
+            # landmarks. Walking across a room does not leave that region (its walls were seen from all over
+            # it); going through a door does (the room is not seen from beyond its walls).
+            closed = np.asarray(cand.closed_ids)
+            viewed_old = np.array(
+                [ids.size > 0 and np.isin(ids, closed).mean() > 0.5 for ids in self._track_ids], dtype=bool
+            )
+            if not np.any(viewed_old):
+                return "old_area_not_viewed"  # e.g. landmarks carried from a previous map: no evidence
+            # Camera positions are smooth and outlier-free, so the farthest one bounds the region.
+            reach = float(np.max(track[viewed_old] @ normal))
+            if float(cam @ normal) < reach + cfg.cross_margin_m:
+                return "old_area_in_view_region"
+        s_track = track @ normal - boundary
         before = np.flatnonzero(s_track <= -cfg.cross_margin_m)
         if before.size == 0:
             return "no_crossing"
+        if not cfg.require_passage:
+            return ""
         k = int(before[-1])
         after = k + int(np.argmax(s_track[k:] >= 0.0))
         if s_track[after] < 0.0:
@@ -561,8 +643,29 @@ class PersistentAreaDetector(AreaDetector):
         return ""
 
 
+def _best_threshold(s: Array, is_new: NDArray[np.bool_]) -> tuple[float, float, float]:
+    """Threshold on projections ``s`` that misclassifies the fewest points; ``(offset, overlap, gap)``."""
+    order = np.argsort(s, kind="stable")
+    s_sorted, new_sorted = s[order], is_new[order]
+    # Threshold after the first k sorted values: errors = new ones among them + old ones after them.
+    new_before = np.concatenate([[0], np.cumsum(new_sorted)])
+    old_after = np.concatenate([[0], np.cumsum(~new_sorted)])
+    old_after = old_after[-1] - old_after
+    errors = new_before + old_after
+    k = int(np.argmin(errors))
+    lo = s_sorted[k - 1] if k > 0 else s_sorted[0] - 1.0
+    hi = s_sorted[k] if k < s_sorted.size else s_sorted[-1] + 1.0
+    return float(0.5 * (lo + hi)), float(errors[k]) / s.size, float(hi - lo)
+
+
 def separating_plane(P_old: Array, P_new: Array) -> tuple[Array, float, float] | None:
-    """Plane separating two landmark clusters (normal along the difference of their medians).
+    """Plane separating two landmark clusters.
+
+    Two normals are tried: Fisher's discriminant direction ``S_w^-1 (mean_new - mean_old)`` (``S_w`` the
+    pooled within-cluster covariance, regularised by 1 cm²), which follows the clusters' shapes (e.g. a long
+    corridor beside a room), and the difference of the clusters' medians (robust; the only one for clusters
+    of fewer than 4 points). The normal whose best threshold misclassifies the fewest landmarks wins (ties:
+    Fisher's).
 
     Args:
         P_old: (a, 3) positions of one cluster, metres.
@@ -575,23 +678,25 @@ def separating_plane(P_old: Array, P_new: Array) -> tuple[Array, float, float] |
         the first above it. None when the medians coincide.
     """
     d = np.median(P_new, axis=0) - np.median(P_old, axis=0)
-    nd = float(np.linalg.norm(d))
-    if nd < 1e-6:
+    if float(np.linalg.norm(d)) < 1e-6:
         return None
-    n = d / nd
-    s = np.concatenate([P_old @ n, P_new @ n])
+    normals = []
+    if P_old.shape[0] >= 4 and P_new.shape[0] >= 4:
+        Sw = np.cov(P_old.T) * (P_old.shape[0] - 1) + np.cov(P_new.T) * (P_new.shape[0] - 1)
+        Sw = Sw / (P_old.shape[0] + P_new.shape[0] - 2) + 1e-4 * np.eye(3)
+        fisher = np.linalg.solve(Sw, P_new.mean(axis=0) - P_old.mean(axis=0))
+        if np.all(np.isfinite(fisher)) and float(np.linalg.norm(fisher)) > 1e-9:
+            normals.append(fisher)
+    normals.append(d)
     is_new = np.concatenate([np.zeros(P_old.shape[0], dtype=bool), np.ones(P_new.shape[0], dtype=bool)])
-    order = np.argsort(s, kind="stable")
-    s_sorted, new_sorted = s[order], is_new[order]
-    # Threshold after the first k sorted values: errors = new ones among them + old ones after them.
-    new_before = np.concatenate([[0], np.cumsum(new_sorted)])
-    old_after = np.concatenate([[0], np.cumsum(~new_sorted)])
-    old_after = old_after[-1] - old_after
-    errors = new_before + old_after
-    k = int(np.argmin(errors))
-    lo = s_sorted[k - 1] if k > 0 else s_sorted[0] - 1.0
-    hi = s_sorted[k] if k < s_sorted.size else s_sorted[-1] + 1.0
-    return n, float(0.5 * (lo + hi)), float(errors[k]) / s.size
+    best: tuple[float, Array, float, float] | None = None
+    for v in normals:
+        n = v / np.linalg.norm(v)
+        offset, overlap, _ = _best_threshold(np.concatenate([P_old @ n, P_new @ n]), is_new)
+        if best is None or overlap < best[0]:
+            best = (overlap, n, offset, overlap)
+    assert best is not None
+    return best[1], best[2], best[3]
 
 
 def passage_encloses(
