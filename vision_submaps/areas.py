@@ -38,23 +38,30 @@ marks the robot's entry into a new area. Two detectors are registered (:func:`ma
        matches were old landmarks: walking across a room does not leave the region its walls were seen
        from, going through a door does. Old landmarks never seen during the map's track (carried over from
        a previous map) give no such evidence and block the split.
-    4. *Passage* (``require_passage``, on by default): where the camera path crossed the boundary, the
+    4. *Passage* (``require_passage``, off by default): where the camera path crossed the boundary, the
        mapped landmarks within ``passage_radius_m`` and within ``passage_depth_m`` along the motion surround
        the crossing point in the plane across the motion: the camera went through an opening in a surface
-       (a door, an arch), not across open floor between two wall groups of one room. This is what keeps a
-       single room whole. It needs mapped landmarks on the opening's frame: on the rendered sequences none
-       lies within 2 m of the doorways (the front end maps textured, distant surfaces), so there it blocks
-       every transition; ``require_passage=False`` trades that for in-room splits (see the docs' table).
+       (a door, an arch), not across open floor between two wall groups of one room. It needs mapped
+       landmarks on the opening's frame; region landmarks are found on textured surfaces, rarely on door
+       frames (on the rendered sequences none lies within 2 m of a doorway), so by default the decision
+       rests on the other tests, and the passage test is kept for landmark sets that do map openings.
     5. *Adaptive Ncut* (the paper's future work): once ``adaptive_min_history`` partitions of this map
        are known, the cut's Ncut must also be at most ``adaptive_ratio`` times the median Ncut of the recent
-       partitions of the same map, so that the threshold follows how cohesive the environment's graph is.
-    6. *Persistence*: 1-5 hold for ``persist_runs`` consecutive partitions with the same cut (Jaccard
-       overlap of the new cluster at least ``persist_overlap``).
+       partitions of the same map, so that the threshold follows how cohesive the environment's graph is
+       (off by default: the cut between two walls of one room keeps the median low, which blocked true
+       transitions).
+    6. *Eq. (8) and persistence*: the cut satisfies the paper's thresholds (``evidence_ncut_max`` and
+       ``evidence_lambda2_max``, by default the paper's 0.3 and 0.25) and 1-5 hold for ``persist_runs``
+       consecutive partitions with the same cut (Jaccard overlap of the new cluster at least
+       ``persist_overlap``): 12 partitions, 0.6 s at 20 Hz with ``partition_every=1``, is long enough that a
+       cut that only appears while the camera sweeps past one wall of a room does not survive, and short
+       enough that a door crossing is decided within about half a metre of walking.
 
-Known limitation (measured with ``benchmarks/replay_areas.py``, see ``docs/area_detection.md``): without
-landmarks on the opening's frame the passage test cannot pass; with it switched off, a single room whose walls
-form clean graph cuts (the camera sees one wall at a time) is split when the camera walks from one wall
-group's region into the other's.
+Measured with ``benchmarks/replay_areas.py`` on the rendered cases and EuRoC V1_01 micro (see
+``docs/area_detection.md``): these defaults find 8 of the 10 true transitions with 3 false splits, none in the
+single room and none on the static real sequence; without the persistence and the paper thresholds, a single
+room whose walls form clean graph cuts (the camera sees one wall at a time) is split when the camera walks from
+one wall group's region into the other's.
 
 Candidates (recursion levels) and isolated nodes: level 0 is the bisection of the whole graph without its
 excluded nodes; each further level bisects the current view's side again. Isolated nodes and tiny
@@ -114,14 +121,14 @@ class AreaConfig:
     view_window: int = 3  # frames whose matched landmarks form "the current view"
     view_min_new: float = 0.85  # least fraction of the current view in the new cluster
     separation_max_overlap: float = 0.15  # largest fraction of landmarks on the wrong side of the plane
-    cross_margin_m: float = 0.2  # metres the camera must be past the plane (and was before it)
+    cross_margin_m: float = 0.4  # metres the camera must be past the plane (and was before it)
     passage_radius_m: float = 1.25  # metres around the crossing point searched for the opening's landmarks
     passage_depth_m: float = 0.6  # metres along the motion within which those landmarks must lie
     passage_min_landmarks: int = 4  # least number of landmarks around the opening
     passage_planarity_m: float = (
         math.inf
     )  # metres, RMS distance of the opening's landmarks to a plane (inf: off)
-    require_passage: bool = True  # persistent detector: also require the passage (door frame) test
+    require_passage: bool = False  # persistent detector: also require the passage (door frame) test
     require_left_view_region: bool = (
         True  # persistent detector: camera beyond where the old area was seen from
     )
@@ -131,14 +138,14 @@ class AreaConfig:
     extent_quantile: float = (
         0.95  # quantile of the old cluster's landmarks along the normal = its far boundary
     )
-    evidence_ncut_max: float = 0.45  # persistent detector: largest Ncut when the geometric evidence holds
-    evidence_lambda2_max: float = 0.45  # persistent detector: largest λ2 when the geometric evidence holds
+    evidence_ncut_max: float = 0.3  # persistent detector: largest Ncut when the geometric evidence holds
+    evidence_lambda2_max: float = 0.25  # persistent detector: largest λ2 when the geometric evidence holds
     adaptive: bool = False  # persistent detector: also require the adaptive Ncut test (see module doc)
     adaptive_ratio: float = 0.6  # Ncut must be <= this times the median Ncut of recent partitions
     adaptive_min_history: int = 30  # partitions of the map needed before the adaptive test applies
     adaptive_window: int = 300  # partitions kept for the running median
     max_depth: int = 3  # persistent detector: levels of recursive bisection of the current view's cluster
-    persist_runs: int = 3  # consecutive partitions that must agree before a split is accepted
+    persist_runs: int = 12  # consecutive partitions that must agree before a split is accepted
     persist_overlap: float = 0.6  # Jaccard overlap of the new cluster between consecutive partitions
     spectral: SpectralConfig = field(default_factory=SpectralConfig)  # solver parameters
 
