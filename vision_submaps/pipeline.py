@@ -217,7 +217,9 @@ class Pipeline:
         """Close the active map; enter a revisited closed map if the view is recognised, else a new one."""
         carry = np.intersect1d(decision.new_map_ids, ids)
         leaving = ~np.isin(ids, carry)
-        now = np.isin(ids, matched_ids)
+        # What the camera sees of the area it enters: the new cluster plus this frame's matches. Recognising a
+        # closed map from this frame's matches alone fails with the few (10-30) landmarks a frame matches.
+        now = np.isin(ids, carry) | np.isin(ids, matched_ids)
         old_id = self.mapper.map_id
         ev = self.topology.transition(
             frame_index,

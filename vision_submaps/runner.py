@@ -205,6 +205,9 @@ def run_sequence(
     _run_json(out, seq, cfg, {"state": state, "frames_total": total})
     t_start = time.perf_counter()
     n_done_here = 0
+    # The front end runs its own two threads (left and right image); nested thread pools inside OpenCV and
+    # the OpenMP and BLAS runtimes would oversubscribe the cores.
+    limits = _single_threaded_libraries()
     try:
         for frame in _frames(seq, start, total, frontend_cache, need_images=recorder is not None):
             if frame.landmarks is None:
@@ -261,6 +264,7 @@ def run_sequence(
         state = "interrupted"
         raise
     finally:
+        limits.close()
         writer.close()
         elapsed = time.perf_counter() - t_start
         fps = n_done_here / elapsed if elapsed > 0 else 0.0
@@ -294,6 +298,24 @@ def run_sequence(
             recorder.log_landmarks(pipe.frames_done, pts, maps, ids)
             recorder.close()
     return RunSummary(out, len(series.frames), n_maps, len(series.events), fps, state)
+
+
+class _single_threaded_libraries:
+    """Limit the internal thread pools of OpenCV, OpenMP and BLAS to one thread until ``close()``."""
+
+    def __init__(self) -> None:
+        import cv2
+        from threadpoolctl import threadpool_limits
+
+        self._cv2_threads = cv2.getNumThreads()
+        cv2.setNumThreads(1)
+        self._limits = threadpool_limits(limits=1)
+
+    def close(self) -> None:
+        import cv2
+
+        cv2.setNumThreads(self._cv2_threads)
+        self._limits.restore_original_limits()
 
 
 @dataclass
