@@ -34,7 +34,12 @@ from vision_submaps.evaluation import EvaluationConfig, match_transitions, read_
 from vision_submaps.topology import TopologicalMap, TopologyConfig
 
 CACHE = Path(os.environ.get("VISION_SUBMAPS_REPLAY", "/tmp/vision_submaps_replay"))
-EUROC = Path("/work/shared/data/sequences/euroc_v101_micro")
+#: The real static sequence (shared data folder, as the tests find it: $VISION_SUBMAPS_DATA or ../shared/data).
+EUROC = (
+    Path(os.environ.get("VISION_SUBMAPS_DATA", Path(__file__).resolve().parents[2] / "shared" / "data"))
+    / "sequences"
+    / "euroc_v101_micro"
+)
 
 
 def _case_names() -> list[str]:
