@@ -197,11 +197,20 @@ def _render_all(
             _JOB.clear()
         return
     ctx = multiprocessing.get_context("spawn")
-    with ctx.Pool(workers, initializer=_worker_init, initargs=(job, str(world.source), cfg)) as pool:
+    pool = ctx.Pool(workers, initializer=_worker_init, initargs=(job, str(world.source), cfg))
+    try:
         for k in pool.imap_unordered(_render_frames, batches):
             done += k
             if progress:
                 progress(done, n)
+        # Let the workers exit on their own: terminating them (what the context manager does) sends SIGTERM,
+        # which libraries with their own signal handlers (glog in pycolmap) report as a crash.
+        pool.close()
+    except BaseException:
+        pool.terminate()
+        raise
+    finally:
+        pool.join()
 
 
 def _default_workers() -> int:
