@@ -103,6 +103,34 @@ def run(
     )
 
 
+def _plot_with_truth(results: Path, rep: dict[str, object]) -> Path | None:
+    """Redraw ``plots/ncut_lambda2.png`` with the true transitions (dotted) once the truth is known."""
+    import numpy as np
+
+    from ..evaluation import read_results
+    from ..plots import plot_cut_series
+    from ..runner import read_run
+
+    res = read_results(results)
+    rows = res["rows"]
+    if not rows or "ncut" not in rows[0]:
+        return None
+    areas = read_run(results).get("config", {}).get("areas", {}) if (results / "run.json").is_file() else {}
+    tr = rep["transitions"]
+    assert isinstance(tr, dict)
+    (results / "plots").mkdir(exist_ok=True)
+    return plot_cut_series(
+        results / "plots" / "ncut_lambda2.png",
+        res["frames"],
+        np.array([float(r["ncut"]) for r in rows]),
+        np.array([float(r["lambda2"]) for r in rows]),
+        float(areas.get("ncut_max", 0.3)),
+        float(areas.get("lambda2_max", 0.25)),
+        res["frames"][res["new_area"] == 1],
+        np.array([e["true_frame"] for e in tr["per_transition"]], dtype=np.int64),
+    )
+
+
 def _print_evaluation(rep: dict[str, object]) -> None:
     tr = rep["transitions"]
     assert isinstance(tr, dict)
@@ -170,6 +198,7 @@ def evaluate(
     for k, res in enumerate(results):
         rep = evaluate_results(res, truth[k if len(truth) > 1 else 0], cfg)
         write_json(Path(res) / "evaluation.json", rep)
+        _plot_with_truth(Path(res), rep)
         _print_evaluation(rep)
         console.print(f"written {Path(res) / 'evaluation.json'}")
         reports.append(rep)
@@ -295,5 +324,6 @@ def demo(
     console.print("[bold]3/3[/] evaluate against the ground truth")
     rep = evaluate_results(out, seq)
     write_json(out / "evaluation.json", rep)
+    _plot_with_truth(out, rep)
     _print_evaluation(rep)
     console.print(f"plots: {', '.join(str(p) for p in sorted((out / 'plots').glob('*.png')))}")
