@@ -58,6 +58,10 @@ class PipelineConfig:
         "spectral"  # "spectral" (areas.detector decides), or a baseline: "fixed_size", "frame_spectral"
     )
     checkpoint_every: int = 100  # frames between two checkpoints of the state (for --resume); 0 disables
+    revisit_window_frames: int = (
+        200  # a new local map keeps looking for a closed map it may be, this many frames
+    )
+    revisit_every_frames: int = 10  # frames between two of those checks
 
 
 def make_detector(cfg: PipelineConfig) -> Any:
@@ -111,6 +115,8 @@ class Pipeline:
         self.topology = TopologicalMap(self.cfg.revisit)
         self.closed: dict[int, LocalMapState] = {}
         self.frames_done = 0
+        # Where the active map came from, for the revisit checks of its first frames: (first frame, parent map).
+        self._young: tuple[int, int] | None = None
 
     # -- checkpoints: the front end holds threads and torch modules and is rebuilt, everything else pickles
     def __getstate__(self) -> dict[str, Any]:
@@ -174,6 +180,8 @@ class Pipeline:
             event = self._transition(
                 frame_index, decision, lm.ids, lm.descriptor, pts_world, mf.matched_ids, mf.T_world_cam
             )
+        elif self._young is not None:
+            event = self._late_revisit(frame_index, lm.ids, lm.descriptor, pts_world, mf.T_world_cam)
         t3 = time.perf_counter()
         T_world_cam = self.mapper.T_world_map @ self.mapper.T_map_cam if event else mf.T_world_cam
         self.frames_done = frame_index + 1
@@ -242,6 +250,7 @@ class Pipeline:
         else:
             self.closed[old_id] = self.mapper.start_new_map(carry)
             kind = "split"
+        self._young = (frame_index, old_id) if kind == "split" else None
         if self.mapper.map_id != self.topology.active.id:
             raise VisionSubmapsError(
                 f"frame {frame_index}: local map ids disagree (mapper {self.mapper.map_id}, topology {self.topology.active.id})"
@@ -256,6 +265,61 @@ class Pipeline:
             len(carry),
         )
         return kind
+
+    def _late_revisit(
+        self,
+        frame_index: int,
+        ids: IdArray,
+        descriptors: NDArray[np.float32],
+        pts_world: Array,
+        T_world_cam: Array,
+    ) -> str:
+        """Re-enter a closed map recognised in the first frames of a map created by a split.
+
+        At a split the recognition sees only what is visible from the doorway; when an area is re-entered
+        through another door, those are other surfaces than the ones its map holds, and the old walls come
+        into view a few metres later. So a new map keeps comparing its landmarks with the closed maps (not the
+        one it was split from, which the camera has just left) for ``revisit_window_frames`` frames; if one is
+        recognised, the robot re-enters it — an active-map change, reported as such in ``frames.csv``.
+        """
+        assert self._young is not None
+        first, parent = self._young
+        age = frame_index - first
+        if age > self.cfg.revisit_window_frames:
+            self._young = None
+            return ""
+        if age == 0 or age % self.cfg.revisit_every_frames or len(ids) == 0:
+            return ""
+        if self.topology.find_revisit(descriptors, pts_world, exclude=(parent,)) is None:
+            return ""
+        old_id = self.mapper.map_id
+        ev = self.topology.transition(
+            frame_index,
+            ids,
+            descriptors,
+            pts_world,
+            np.zeros(0, dtype=np.int64),
+            descriptors,
+            pts_world,
+            T_world_cam,
+            exclude=(parent,),
+        )
+        if ev.kind != "revisit" or ev.revisit is None or ev.active_map_id not in self.closed:
+            raise VisionSubmapsError(
+                f"frame {frame_index}: revisit recognised but not confirmed by the topological map"
+            )
+        state = self.closed.pop(ev.active_map_id)
+        T_stored_current = se3_inverse(state.T_world_map) @ ev.revisit.T_stored_now @ self.mapper.T_world_map
+        self.closed[old_id] = self.mapper.switch_to_map(state, T_stored_current)
+        self.detector.restart(frame_index, self.mapper.landmark_ids())
+        self._young = None
+        log.info(
+            "frame %d: recognised closed local map %d from new map %d; re-entered",
+            frame_index,
+            self.mapper.map_id,
+            old_id,
+        )
+        return "reenter"
 
     # -- results
     def landmarks_world(self) -> tuple[Array, IdArray, IdArray]:

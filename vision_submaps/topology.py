@@ -317,6 +317,7 @@ class TopologicalMap:
         current_descriptors: ArrayLike,
         current_points_world: ArrayLike,
         T_world_new: ArrayLike,
+        exclude: tuple[int, ...] = (),
     ) -> TransitionEvent:
         """Close the active map and enter a new or a revisited one (call on every detected new area).
 
@@ -329,6 +330,7 @@ class TopologicalMap:
             current_descriptors: (m, D) float32 descriptors of the landmarks matched in this frame.
             current_points_world: (m, 3) their world positions, metres.
             T_world_new: (4, 4) pose given to a newly created map (e.g. the camera pose now).
+            exclude: closed maps not to consider for a revisit (besides the map being closed).
 
         Returns:
             The :class:`TransitionEvent`; ``active`` is updated.
@@ -345,7 +347,7 @@ class TopologicalMap:
         self._store_appearance(closed.id, c_ids, c_desc, c_pts)
         kept = np.setdiff1d(closed.landmark_ids, new_ids)
         self._maps[closed.id] = replace(closed, last_frame=int(frame), landmark_ids=np.union1d(kept, c_ids))
-        match = self.find_revisit(current_descriptors, current_points_world, exclude=(closed.id,))
+        match = self.find_revisit(current_descriptors, current_points_world, exclude=(closed.id, *exclude))
         if match is not None:
             target = self._maps[match.map_id]
             grown = np.union1d(target.landmark_ids, new_ids)
