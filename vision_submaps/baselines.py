@@ -49,23 +49,46 @@ def _empty() -> NDArray[np.int64]:
     return np.zeros(0, dtype=np.int64)
 
 
-class FixedSizeDetector:
+class _BaselineDetector:
+    """What both baselines share with the area detectors: the config, the covisibility graph (kept for the
+    ``n_graph_nodes`` column and the similarity plot) and the per-frame graph update."""
+
+    name = ""
+
+    def __init__(self, config: AreaConfig | None = None, baseline: BaselineConfig | None = None) -> None:
+        self.config = config or AreaConfig()
+        self.baseline = baseline or BaselineConfig()
+        self.graph = CovisibilityGraph()
+
+    def restart(self, frame: int, landmark_ids: ArrayLike, keep_counts: bool | None = None) -> None:
+        """Restart on a new active local map (same signature as :meth:`AreaDetector.restart`)."""
+        self.graph.restart(np.asarray(landmark_ids, dtype=np.int64), keep_counts=True)
+
+    def _observe(
+        self, frame: int, matched_ids: ArrayLike, removed_ids: ArrayLike | None
+    ) -> NDArray[np.int64]:
+        """Add the frame to the graph; returns its matched ids, sorted and unique."""
+        matched = np.unique(np.asarray(matched_ids, dtype=np.int64))
+        if removed_ids is not None:
+            self.graph.remove_nodes(np.asarray(removed_ids, dtype=np.int64))
+        self.graph.add_frame(frame, matched)
+        return matched
+
+
+class FixedSizeDetector(_BaselineDetector):
     """A new local map every ``fixed_size_landmarks`` landmarks (see the module docstring)."""
 
     name = "fixed_size"
 
     def __init__(self, config: AreaConfig | None = None, baseline: BaselineConfig | None = None) -> None:
-        self.config = config or AreaConfig()
-        self.baseline = baseline or BaselineConfig()
-        self.graph = CovisibilityGraph()  # kept for the n_graph_nodes column and the similarity plot
+        super().__init__(config, baseline)
         self._seen: set[int] = set()
         self._gained = 0  # landmarks gained by the active local map
         self._recent: deque[NDArray[np.int64]] = deque(maxlen=self.baseline.view_window)
 
     def restart(self, frame: int, landmark_ids: ArrayLike, keep_counts: bool | None = None) -> None:
-        ids = np.asarray(landmark_ids, dtype=np.int64)
-        self.graph.restart(ids, keep_counts=True)
-        self._seen = set(ids.tolist())
+        super().restart(frame, landmark_ids, keep_counts)
+        self._seen = set(np.asarray(landmark_ids, dtype=np.int64).tolist())
 
     def update(
         self,
@@ -76,11 +99,8 @@ class FixedSizeDetector:
         cam_position_world: ArrayLike,
         removed_ids: ArrayLike | None = None,
     ) -> AreaDecision:
-        matched = np.unique(np.asarray(matched_ids, dtype=np.int64))
+        matched = self._observe(frame, matched_ids, removed_ids)
         ids = np.asarray(map_ids, dtype=np.int64)
-        if removed_ids is not None:
-            self.graph.remove_nodes(np.asarray(removed_ids, dtype=np.int64))
-        self.graph.add_frame(frame, matched)
         self._recent.append(matched)
         gained = sum(1 for i in ids.tolist() if i not in self._seen)
         self._seen.update(ids.tolist())
@@ -96,20 +116,18 @@ class FixedSizeDetector:
         return AreaDecision(frame, n, math.nan, math.nan, True, new_ids, closed, "size_reached")
 
 
-class FrameSpectralDetector:
+class FrameSpectralDetector(_BaselineDetector):
     """Spectral bisection of the frame graph (see the module docstring)."""
 
     name = "frame_spectral"
 
     def __init__(self, config: AreaConfig | None = None, baseline: BaselineConfig | None = None) -> None:
-        self.config = config or AreaConfig()
-        self.baseline = baseline or BaselineConfig()
-        self.graph = CovisibilityGraph()
+        super().__init__(config, baseline)
         self._frames: deque[tuple[int, NDArray[np.int64]]] = deque(maxlen=self.baseline.frame_max_nodes)
         self._count = 0
 
     def restart(self, frame: int, landmark_ids: ArrayLike, keep_counts: bool | None = None) -> None:
-        self.graph.restart(np.asarray(landmark_ids, dtype=np.int64), keep_counts=True)
+        super().restart(frame, landmark_ids, keep_counts)
         self._frames.clear()
 
     def _similarity(self) -> sp.csr_matrix:
@@ -143,11 +161,8 @@ class FrameSpectralDetector:
         removed_ids: ArrayLike | None = None,
     ) -> AreaDecision:
         cfg, b = self.config, self.baseline
-        matched = np.unique(np.asarray(matched_ids, dtype=np.int64))
+        matched = self._observe(frame, matched_ids, removed_ids)
         ids = np.asarray(map_ids, dtype=np.int64)
-        if removed_ids is not None:
-            self.graph.remove_nodes(np.asarray(removed_ids, dtype=np.int64))
-        self.graph.add_frame(frame, matched)
         self._count += 1
         if self._count % b.frame_every == 0 and len(matched):
             self._frames.append((frame, matched))

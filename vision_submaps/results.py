@@ -23,7 +23,6 @@ from pathlib import Path
 from typing import Any
 
 from .errors import OutputError
-from .formats import read_csv
 
 log = logging.getLogger(__name__)
 
@@ -115,12 +114,3 @@ class ResultsWriter:
         for f in (self._frames, self._traj):
             if not f.closed:
                 f.close()
-
-    @property
-    def plots_dir(self) -> Path:
-        return self.out_dir / "plots"
-
-
-def read_frames_table(results: str | Path) -> list[dict[str, str]]:
-    """The rows of ``RESULTS/frames.csv``."""
-    return read_csv(Path(results) / "frames.csv", required=("frame", "timestamp_s"))

@@ -207,7 +207,7 @@ def run_sequence(
     n_done_here = 0
     # The front end runs its own two threads (left and right image); nested thread pools inside OpenCV and
     # the OpenMP and BLAS runtimes would oversubscribe the cores.
-    limits = _single_threaded_libraries()
+    limits = _SingleThreadedLibraries()
     try:
         for frame in _frames(seq, start, total, frontend_cache, need_images=recorder is not None):
             if frame.landmarks is None:
@@ -300,7 +300,7 @@ def run_sequence(
     return RunSummary(out, len(series.frames), n_maps, len(series.events), fps, state)
 
 
-class _single_threaded_libraries:
+class _SingleThreadedLibraries:
     """Limit the internal thread pools of OpenCV, OpenMP and BLAS to one thread until ``close()``."""
 
     def __init__(self) -> None:
