@@ -33,6 +33,9 @@ from vision_submaps.baselines import BaselineConfig, make_baseline
 from vision_submaps.evaluation import EvaluationConfig, match_transitions, read_truth
 from vision_submaps.topology import TopologicalMap, TopologyConfig
 
+#: The rendered cameras are level (yaw and a mild wobble only), so the image-down axis stays the first
+#: camera's y axis; the cache keeps camera centres only.
+DOWN = np.array([0.0, 1.0, 0.0])
 CACHE = Path(os.environ.get("VISION_SUBMAPS_REPLAY", "/tmp/vision_submaps_replay"))
 #: The real static sequence (shared data folder, as the tests find it: $VISION_SUBMAPS_DATA or ../shared/data).
 EUROC = (
@@ -177,7 +180,7 @@ def replay(rep: Replay, detector: str, area_cfg: AreaConfig | None = None) -> di
             matched = matched[np.isin(matched, ids)]
         topo.observe(f, matched)
         t0 = time.perf_counter()
-        d = det.update(f, matched, ids, pts, rep.cam[f], removed)
+        d = det.update(f, matched, ids, pts, rep.cam[f], removed, cam_down_world=DOWN)
         t_total += time.perf_counter() - t0
         if not d.split:
             continue

@@ -145,3 +145,47 @@ def test_decision_fields_and_restart() -> None:
             break
     else:
         pytest.fail("paper detector never split")
+
+
+def test_far_boundary_ignores_far_points_beyond_a_gap() -> None:
+    from vision_submaps.areas import far_boundary
+
+    rng = np.random.default_rng(3)
+    bulk = rng.uniform(-4.0, 0.0, 60)  # a room's landmarks along the motion, ending at its wall (0 m)
+    far = np.array(
+        [2.4, 3.1, 4.2, 5.0, 6.0]
+    )  # the corridor's end seen through the door, put in the room's cluster
+    s = np.concatenate([bulk, far])
+    b = far_boundary(s, 0.95, 1.0)
+    assert float(np.quantile(bulk, 0.95)) - 1e-9 <= b <= 0.0
+    assert far_boundary(s, 0.95, np.inf) > 2.0  # without the gap test the far points set the boundary
+
+
+def test_geometric_tests_work_on_the_floor_plan_when_the_vertical_is_known() -> None:
+    from vision_submaps.areas import Candidate, PersistentAreaDetector
+
+    rng = np.random.default_rng(5)
+    xz = rng.uniform(-3.0, 3.0, (40, 2))
+    high = np.column_stack([xz[:20, 0], np.full(20, -1.8), xz[:20, 1]])  # camera frame: y down
+    low = np.column_stack([xz[20:, 0], np.full(20, -0.2), xz[20:, 1]])
+    cand = Candidate(
+        frame=0,
+        bisection=None,  # type: ignore[arg-type]
+        sim=None,  # type: ignore[arg-type]
+        new_side=1,
+        view_fraction_new=1.0,
+        new_ids=np.arange(20, 40),
+        closed_ids=np.arange(20),
+        points_old=high,
+        points_new=low,
+        ncut=0.1,
+        lambda2=0.05,
+        level=0,
+    )
+    det = PersistentAreaDetector(AreaConfig(min_cluster_size=10))
+    # Without a vertical the high and low landmarks are cleanly separated by a horizontal plane ...
+    assert det._graph_evidence(cand, np.zeros(0)) == ""
+    ids = np.arange(40)
+    det.update(0, ids, ids, np.vstack([high, low]), np.zeros(3), cam_down_world=np.array([0.0, 1.0, 0.0]))
+    # ... which is no area boundary: on the floor plan the two groups overlap.
+    assert det._graph_evidence(cand, np.zeros(0)) == "not_separated"

@@ -26,9 +26,12 @@ marks the robot's entry into a new area. Two detectors are registered (:func:`ma
        ``motion_window_m`` of its path (which must point into the new cluster's side of the separating
        plane): two clusters seen from afar are separated by many planes, whose normals can tilt by tens of
        degrees, but the boundary that matters is the one across the camera's path. The old area's far
-       boundary along that direction is the ``extent_quantile`` quantile of its landmarks' projections (a
-       wall containing a door bounds the room there whatever cluster the door wall fell into; the quantile
-       ignores a few mis-triangulated points). The camera must now lie at least
+       boundary along that direction is the ``extent_quantile`` quantile of the contiguous bulk of its
+       landmarks' projections (:func:`far_boundary`: a wall containing a door bounds the room there whatever
+       cluster the door wall fell into; the quantile ignores a few mis-triangulated points, and the bulk
+       ends at the first gap wider than ``extent_gap_m`` above the median, so that far landmarks seen
+       through the door from inside the room — assigned to the room's cluster because they were seen
+       together with it — do not push the room's boundary metres down the next corridor). The camera must now lie at least
        ``cross_margin_m`` beyond that boundary and, since the local map began, have been at least
        ``cross_margin_m`` inside it: it has left the old area's region. A static camera can never satisfy
        this. (The plane midway between the clusters, used before, sits wherever the spectral cut happens to
@@ -38,6 +41,11 @@ marks the robot's entry into a new area. Two detectors are registered (:func:`ma
        matches were old landmarks: walking across a room does not leave the region its walls were seen
        from, going through a door does. Old landmarks never seen during the map's track (carried over from
        a previous map) give no such evidence and block the split.
+    The geometric tests (2, 3 and 4) work on the floor plan when the caller gives the camera's image-down
+    axis (``cam_down_world``, the pipeline does): its running mean estimates the vertical and every position
+    loses its vertical component. Areas are separated horizontally; without this, a cut between landmarks
+    high on the walls and low ones, or a tilted separating plane, could pass for an area boundary.
+
     4. *Passage* (``require_passage``, off by default): where the camera path crossed the boundary, the
        mapped landmarks within ``passage_radius_m`` and within ``passage_depth_m`` along the motion surround
        the crossing point in the plane across the motion: the camera went through an opening in a surface
@@ -58,14 +66,18 @@ marks the robot's entry into a new area. Two detectors are registered (:func:`ma
        enough that a door crossing is decided within about half a metre of walking.
 
 Measured with ``benchmarks/replay_areas.py`` on the rendered cases and EuRoC V1_01 micro (see
-``docs/area_detection.md``): these defaults find 8 of the 10 true transitions with 3 false splits, none in the
+``docs/area_detection.md``): these defaults find 9 of the 10 true transitions with 4 false splits, none in the
 single room and none on the static real sequence; without the persistence and the paper thresholds, a single
 room whose walls form clean graph cuts (the camera sees one wall at a time) is split when the camera walks from
 one wall group's region into the other's.
 
 Candidates (recursion levels) and isolated nodes: level 0 is the bisection of the whole graph without its
 excluded nodes; each further level bisects the current view's side again. Isolated nodes and tiny
-components (label -1, see :mod:`vision_submaps.spectral`) never decide a level's view side.
+components (label -1, see :mod:`vision_submaps.spectral`) never decide a level's view side. Of one
+partition's candidates, the deepest whose cut passes the graph tests (Eq. 8, view dominance, separation) is
+the one the camera tests, the persistence and the split use: level 0 often cuts the old room itself in two
+(one half together with the next corridor), and walking past the first half is not leaving the room; the
+deepest valid cut separates the area the camera is in from everything else, so the room is closed whole.
 
 After an accepted split the cluster holding the current view becomes the new local map and the other one is
 closed. Nodes excluded from the bisection (zero degree or tiny components, label -1) go with the new map
@@ -135,6 +147,7 @@ class AreaConfig:
     motion_window_m: float = (
         1.0  # metres of recent travel whose direction sets the boundaries' normal (0: separating normal)
     )
+    extent_gap_m: float = 1.0  # metres; a wider gap along the normal ends the old cluster's bulk
     extent_quantile: float = (
         0.95  # quantile of the old cluster's landmarks along the normal = its far boundary
     )
@@ -147,6 +160,7 @@ class AreaConfig:
     max_depth: int = 3  # persistent detector: levels of recursive bisection of the current view's cluster
     persist_runs: int = 12  # consecutive partitions that must agree before a split is accepted
     persist_overlap: float = 0.6  # Jaccard overlap of the new cluster between consecutive partitions
+    persist_crossing: bool = True  # the camera-position tests must hold through the whole persistence run
     spectral: SpectralConfig = field(default_factory=SpectralConfig)  # solver parameters
 
     def __post_init__(self) -> None:
@@ -285,6 +299,7 @@ class AreaDetector(ABC):
         self._track_ids: deque[NDArray[np.int64]] = deque(maxlen=self.config.max_track_frames)
         self._last_fiedler: dict[int, float] = {}
         self._frames_since_partition = 0
+        self._down_sum = np.zeros(3)
         self._reset_validation()
 
     # ------------------------------------------------------------------------------------------ public
@@ -313,6 +328,7 @@ class AreaDetector(ABC):
         map_points_world: ArrayLike,
         cam_position_world: ArrayLike,
         removed_ids: ArrayLike | None = None,
+        cam_down_world: ArrayLike | None = None,
     ) -> AreaDecision:
         """Add one frame and decide whether the robot entered a new area.
 
@@ -324,6 +340,10 @@ class AreaDetector(ABC):
             map_points_world: (M, 3) float64 their positions in the world frame, metres.
             cam_position_world: (3,) camera centre in the world frame, metres.
             removed_ids: optional (r,) int64 landmarks removed from the map since the previous frame.
+            cam_down_world: optional (3,) the camera's image-down axis (y of the OpenCV camera frame) in the
+                world frame. Its running mean estimates the vertical, and the geometric tests then work in
+                the horizontal plane (areas are separated on the floor plan; a cut between landmarks high on
+                the walls and low ones is no boundary). Without it the tests use the full 3D positions.
 
         Returns:
             The frame's :class:`AreaDecision`.
@@ -341,6 +361,10 @@ class AreaDetector(ABC):
             raise VisionSubmapsError(f"frame {frame}: cam_position_world must be a finite 3-vector")
         if removed_ids is not None:
             self.graph.remove_nodes(np.asarray(removed_ids, dtype=np.int64))
+        if cam_down_world is not None:
+            down = np.asarray(cam_down_world, dtype=np.float64).reshape(-1)
+            if down.shape == (3,) and np.all(np.isfinite(down)) and float(np.linalg.norm(down)) > 0.0:
+                self._down_sum += down / np.linalg.norm(down)
         self.graph.add_frame(frame, matched)
         self._recent.append(matched)
         self._track_frames.append(int(frame))
@@ -372,13 +396,8 @@ class AreaDetector(ABC):
             return AreaDecision(
                 frame, n_nodes, bis.ncut, bis.lambda2, False, _empty_ids(), _empty_ids(), "no_bisection"
             )
-        accept, reason, cand = False, "", None
-        for cand in self._candidates(frame, sim, bis, ids_sorted, pts_m[order]):
-            accept, reason = self._validate(cand, cam)
-            if accept:
-                break
+        accept, reason, cand = self._decide(self._candidates(frame, sim, bis, ids_sorted, pts_m[order]), cam)
         if not accept or cand is None:
-            self._end_of_partition()
             return AreaDecision(
                 frame, n_nodes, bis.ncut, bis.lambda2, False, _empty_ids(), _empty_ids(), reason
             )
@@ -490,9 +509,13 @@ class AreaDetector(ABC):
     def _max_depth(self) -> int:
         return 1
 
-    def _end_of_partition(self) -> None:
-        """Called after a partition whose candidates were all rejected."""
-        return None
+    def _horizontal(self, P: Array) -> Array:
+        """Points (or vectors) with their vertical component removed; unchanged while no vertical is known."""
+        norm = float(np.linalg.norm(self._down_sum))
+        if norm < 1e-9:
+            return P
+        u = self._down_sum / norm
+        return P - np.outer(P.reshape(-1, 3) @ u, u).reshape(P.shape)
 
     def _reset_validation(self) -> None:
         """Forget validation state (after a split or restart)."""
@@ -506,8 +529,8 @@ class AreaDetector(ABC):
         return bool(cand.ncut <= self.config.ncut_max and cand.lambda2 <= self.config.lambda2_max)
 
     @abstractmethod
-    def _validate(self, cand: Candidate, cam: Array) -> tuple[bool, str]:
-        """Whether the candidate split is a new area, and a short reason."""
+    def _decide(self, candidates: Iterator[Candidate], cam: Array) -> tuple[bool, str, Candidate | None]:
+        """Whether one of this partition's candidates is a new area: ``(accept, reason, candidate)``."""
 
 
 class PaperAreaDetector(AreaDetector):
@@ -515,10 +538,11 @@ class PaperAreaDetector(AreaDetector):
 
     name = "paper"
 
-    def _validate(self, cand: Candidate, cam: Array) -> tuple[bool, str]:
-        if self._eq8(cand):
-            return True, "eq8"
-        return False, "eq8_failed"
+    def _decide(self, candidates: Iterator[Candidate], cam: Array) -> tuple[bool, str, Candidate | None]:
+        cand = next(candidates, None)
+        if cand is not None and self._eq8(cand):
+            return True, "eq8", cand
+        return False, "eq8_failed", cand
 
 
 class PersistentAreaDetector(AreaDetector):
@@ -529,7 +553,6 @@ class PersistentAreaDetector(AreaDetector):
     def _reset_validation(self) -> None:
         self._streak = 0
         self._streak_ids: NDArray[np.int64] = _empty_ids()
-        self._passed = False
         self._ncut_history: deque[float] = deque(maxlen=self.config.adaptive_window)
 
     def _max_depth(self) -> int:
@@ -538,37 +561,57 @@ class PersistentAreaDetector(AreaDetector):
     def _on_no_candidate(self) -> None:
         self._streak = 0
 
-    def _end_of_partition(self) -> None:
-        if not self._passed:
-            self._streak = 0
-        self._passed = False
+    def _decide(self, candidates: Iterator[Candidate], cam: Array) -> tuple[bool, str, Candidate | None]:
+        """The deepest candidate that passes the graph tests decides; the camera tests are applied to it.
 
-    def _validate(self, cand: Candidate, cam: Array) -> tuple[bool, str]:
+        Level 0 often cuts the old area itself in two (e.g. a room's two halves, one of them together with
+        the corridor the camera walks into) while a deeper bisection of the view's side separates the new
+        area from everything else. When the camera walks past the first half, level 0 would pass the camera
+        tests although the camera is still in the room. The deepest candidate whose cut passes the graph
+        tests (Eq. 8, view dominance, separation) is the most specific to the area the camera is in, so the
+        camera tests are asked of it alone: the split waits until the camera has left the whole room, and
+        the room is closed whole instead of half.
+        """
         cfg = self.config
         history = np.asarray(self._ncut_history, dtype=np.float64)
-        if cand.level == 0 and math.isfinite(cand.ncut):
-            self._ncut_history.append(float(cand.ncut))
-        reason = self._evidence(cand, cam, history)
-        if reason:
-            return False, f"L{cand.level}:{reason}"
-        if self._passed:
-            return False, f"L{cand.level}:persisting_{self._streak}"  # one streak step per partition
-        self._passed = True
-        new_ids = np.asarray(cand.new_ids)
+        passing: list[Candidate] = []
+        first_reason, first = "", None
+        for cand in candidates:
+            if first is None:
+                first = cand
+            if cand.level == 0 and math.isfinite(cand.ncut):
+                self._ncut_history.append(float(cand.ncut))
+            reason = self._graph_evidence(cand, history)
+            if reason:
+                first_reason = first_reason or f"L{cand.level}:{reason}"
+                continue
+            passing.append(cand)
+        if not passing:
+            self._streak = 0
+            return False, first_reason, first
+        best = passing[-1]
+        if cfg.persist_crossing:
+            reason = self._position_evidence(best, cam)
+            if reason:
+                self._streak = 0
+                return False, f"L{best.level}:{reason}", best
+        same = False
         if self._streak > 0:
-            inter = np.intersect1d(new_ids, self._streak_ids, assume_unique=True).size
-            union = np.union1d(new_ids, self._streak_ids).size
+            inter = np.intersect1d(best.new_ids, self._streak_ids, assume_unique=True).size
+            union = np.union1d(best.new_ids, self._streak_ids).size
             same = union > 0 and inter / union >= cfg.persist_overlap
-            self._streak = self._streak + 1 if same else 1
-        else:
-            self._streak = 1
-        self._streak_ids = new_ids
+        self._streak = self._streak + 1 if same else 1
+        self._streak_ids = np.asarray(best.new_ids)
         if self._streak < cfg.persist_runs:
-            return False, f"L{cand.level}:persisting_{self._streak}"
-        return True, f"L{cand.level}:eq8+evidence"
+            return False, f"L{best.level}:persisting_{self._streak}", best
+        if not cfg.persist_crossing:
+            reason = self._position_evidence(best, cam)
+            if reason:
+                return False, f"L{best.level}:{reason}", best
+        return True, f"L{best.level}:eq8+evidence", best
 
-    def _evidence(self, cand: Candidate, cam: Array, history: Array) -> str:
-        """Empty string when every evidence test passes, else the name of the first failed test."""
+    def _graph_evidence(self, cand: Candidate, history: Array) -> str:
+        """Tests on the cut itself (Eq. 8, adaptive, view, separation): empty string when all pass."""
         cfg = self.config
         if not (cand.ncut <= cfg.evidence_ncut_max and cand.lambda2 <= cfg.evidence_lambda2_max):
             return "graph_failed"
@@ -580,16 +623,26 @@ class PersistentAreaDetector(AreaDetector):
             return "adaptive_failed"
         if cand.view_fraction_new < cfg.view_min_new:
             return "view_not_dominated"
-        P_old, P_new = cand.points_old, cand.points_new
+        P_old, P_new = self._horizontal(cand.points_old), self._horizontal(cand.points_new)
         if P_old.shape[0] < cfg.min_cluster_size or P_new.shape[0] < cfg.min_cluster_size:
             return "no_geometry"
         plane = separating_plane(P_old, P_new)
         if plane is None:
             return "not_separated"
-        n_sep, _, overlap = plane
-        if overlap > cfg.separation_max_overlap:
+        if plane[2] > cfg.separation_max_overlap:
             return "not_separated"
-        track = np.asarray(self._track_pos, dtype=np.float64)
+        return ""
+
+    def _position_evidence(self, cand: Candidate, cam: Array) -> str:
+        """Tests on where the camera is (motion, crossing, view region, passage): empty string when all pass."""
+        cfg = self.config
+        P_old, P_new = self._horizontal(cand.points_old), self._horizontal(cand.points_new)
+        plane = separating_plane(P_old, P_new)
+        if plane is None:
+            return "not_separated"
+        n_sep, offset, _ = plane
+        cam = self._horizontal(cam)
+        track = self._horizontal(np.asarray(self._track_pos, dtype=np.float64))
         normal = n_sep
         if cfg.motion_window_m > 0.0:
             # Boundaries are measured along the camera's recent direction of travel: many planes separate two
@@ -607,7 +660,7 @@ class PersistentAreaDetector(AreaDetector):
                 return "not_moving_into_new"
         # The old area's far boundary along the normal: a high quantile of its landmarks' projections (robust
         # to a few mis-triangulated points). The camera has left the old area when it is past that boundary.
-        boundary = float(np.quantile(P_old @ normal, cfg.extent_quantile))
+        boundary = far_boundary(P_old @ normal, cfg.extent_quantile, cfg.extent_gap_m)
         s_cam = float(cam @ normal) - boundary
         if s_cam < cfg.cross_margin_m:
             return "camera_not_past_plane"
@@ -648,6 +701,27 @@ class PersistentAreaDetector(AreaDetector):
         ):
             return "no_passage"
         return ""
+
+
+def far_boundary(s: Array, quantile: float, gap_m: float) -> float:
+    """Far boundary of a cluster along a direction: its contiguous bulk's ``quantile`` quantile.
+
+    The projections are scanned upwards from their median; the first gap wider than ``gap_m`` ends the bulk
+    (landmarks beyond such a gap are far points the covisibility cut assigned to this cluster because they
+    were seen from inside it, e.g. the end of a corridor seen through a door).
+
+    Args:
+        s: (n,) projections of the cluster's landmarks, metres (n >= 1).
+        quantile: quantile of the bulk taken as its boundary (robust to a few mis-triangulated points).
+        gap_m: widest gap inside the bulk, metres (inf: no gap test).
+    """
+    ss = np.sort(s)
+    if math.isfinite(gap_m) and ss.size > 1:
+        mid = ss.size // 2
+        wide = np.flatnonzero(np.diff(ss[mid:]) > gap_m)
+        if wide.size:
+            ss = ss[: mid + int(wide[0]) + 1]
+    return float(np.quantile(ss, quantile))
 
 
 def _best_threshold(s: Array, is_new: NDArray[np.bool_]) -> tuple[float, float, float]:

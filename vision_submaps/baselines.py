@@ -98,6 +98,7 @@ class FixedSizeDetector(_BaselineDetector):
         map_points_world: ArrayLike,
         cam_position_world: ArrayLike,
         removed_ids: ArrayLike | None = None,
+        cam_down_world: ArrayLike | None = None,
     ) -> AreaDecision:
         matched = self._observe(frame, matched_ids, removed_ids)
         ids = np.asarray(map_ids, dtype=np.int64)
@@ -159,6 +160,7 @@ class FrameSpectralDetector(_BaselineDetector):
         map_points_world: ArrayLike,
         cam_position_world: ArrayLike,
         removed_ids: ArrayLike | None = None,
+        cam_down_world: ArrayLike | None = None,
     ) -> AreaDecision:
         cfg, b = self.config, self.baseline
         matched = self._observe(frame, matched_ids, removed_ids)

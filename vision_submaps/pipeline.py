@@ -173,7 +173,13 @@ class Pipeline:
         )
         self.topology.observe(frame_index, mf.new_ids)
         decision = self.detector.update(
-            frame_index, mf.matched_ids, lm.ids, pts_world, mf.T_world_cam[:3, 3], mf.removed_ids
+            frame_index,
+            mf.matched_ids,
+            lm.ids,
+            pts_world,
+            mf.T_world_cam[:3, 3],
+            mf.removed_ids,
+            cam_down_world=mf.T_world_cam[:3, 1],
         )
         event = ""
         if decision.split:
