@@ -112,3 +112,39 @@ def test_loop_reentered() -> None:
     assert loop_reentered(np.array([0] * 6 + [1] * 5 + [2] * 4), areas) is False  # a third map for the lab
     assert loop_reentered(np.zeros(15, dtype=np.int64), areas) is False  # never left the first map
     assert loop_reentered(np.zeros(10, dtype=np.int64), areas[:10]) is None  # no revisit
+
+
+def test_recognition_of_a_young_map_is_not_a_transition(tmp_path: Path) -> None:
+    import json
+
+    from vision_submaps.evaluation import evaluate_results
+
+    ann = tmp_path / "areas.csv"
+    ann.write_text("frame,area\n0,lab\n41,corridor\n90,lab\n")
+    res = tmp_path / "results"
+    res.mkdir()
+    change = {42: 1, 91: 2, 96: 0}  # split into the corridor, split back into the lab, lab map recognised
+    rows, active = ["frame,timestamp_s,new_area,local_map"], 0
+    for f in range(120):
+        active = change.get(f, active)
+        rows.append(f"{f},{0.05 * f:.3f},{int(f in change)},{active}")
+    (res / "frames.csv").write_text("\n".join(rows) + "\n")
+    eye = np.eye(4).tolist()
+    edges = [
+        {"from": 0, "to": 1, "frame": 42, "kind": "new", "T_from_to": eye},
+        {"from": 1, "to": 2, "frame": 91, "kind": "new", "T_from_to": eye},
+        {"from": 2, "to": 0, "frame": 96, "kind": "recognised", "T_from_to": eye},
+    ]
+    lm_path = res / "local_maps.json"
+    lm_path.write_text(json.dumps({"active_map": 0, "local_maps": [], "edges": edges}))
+    cfg = EvaluationConfig(tolerance_frames=3)
+    report = evaluate_results(res, ann, cfg)
+    t = report["transitions"]
+    assert report["recognitions"] == [96]
+    assert [e["detected_frame"] for e in t["per_transition"]] == [42, 91]
+    assert t["false_splits"] == [] and t["f1"] == pytest.approx(1.0)
+    # The same change recorded as an ordinary re-entry counts as a detection (here a false split).
+    edges[2]["kind"] = "revisit"
+    lm_path.write_text(json.dumps({"active_map": 0, "local_maps": [], "edges": edges}))
+    t = evaluate_results(res, ann, cfg)["transitions"]
+    assert t["false_splits"] == [96]

@@ -63,7 +63,10 @@ marks the robot's entry into a new area. Two detectors are registered (:func:`ma
        consecutive partitions with the same cut (Jaccard overlap of the new cluster at least
        ``persist_overlap``): 12 partitions, 0.6 s at 20 Hz with ``partition_every=1``, is long enough that a
        cut that only appears while the camera sweeps past one wall of a room does not survive, and short
-       enough that a door crossing is decided within about half a metre of walking.
+       enough that a door crossing is decided within about half a metre of walking. ``crossing_runs``
+       (default: all 12) sets how many of the last partitions the camera tests (3 and 4) must hold in; the
+       graph tests must hold in all ``persist_runs``. Fewer (the cut persisting while the camera approaches
+       the door) gave earlier decisions but splits in the single room: 6 → F1 0.72, 3 → 0.64 in the replay.
 
 Measured with ``benchmarks/replay_areas.py`` on the rendered cases and EuRoC V1_01 micro (see
 ``docs/area_detection.md``): these defaults find 9 of the 10 true transitions with 4 false splits, none in the
@@ -160,7 +163,7 @@ class AreaConfig:
     max_depth: int = 3  # persistent detector: levels of recursive bisection of the current view's cluster
     persist_runs: int = 12  # consecutive partitions that must agree before a split is accepted
     persist_overlap: float = 0.6  # Jaccard overlap of the new cluster between consecutive partitions
-    persist_crossing: bool = True  # the camera-position tests must hold through the whole persistence run
+    crossing_runs: int = 12  # of those, the last partitions in which the camera tests must hold too
     spectral: SpectralConfig = field(default_factory=SpectralConfig)  # solver parameters
 
     def __post_init__(self) -> None:
@@ -177,6 +180,7 @@ class AreaConfig:
             "view_window",
             "passage_min_landmarks",
             "persist_runs",
+            "crossing_runs",
             "max_depth",
             "adaptive_window",
         )
@@ -552,6 +556,7 @@ class PersistentAreaDetector(AreaDetector):
 
     def _reset_validation(self) -> None:
         self._streak = 0
+        self._crossed = 0
         self._streak_ids: NDArray[np.int64] = _empty_ids()
         self._ncut_history: deque[float] = deque(maxlen=self.config.adaptive_window)
 
@@ -559,7 +564,7 @@ class PersistentAreaDetector(AreaDetector):
         return self.config.max_depth
 
     def _on_no_candidate(self) -> None:
-        self._streak = 0
+        self._streak = self._crossed = 0
 
     def _decide(self, candidates: Iterator[Candidate], cam: Array) -> tuple[bool, str, Candidate | None]:
         """The deepest candidate that passes the graph tests decides; the camera tests are applied to it.
@@ -587,14 +592,9 @@ class PersistentAreaDetector(AreaDetector):
                 continue
             passing.append(cand)
         if not passing:
-            self._streak = 0
+            self._streak = self._crossed = 0
             return False, first_reason, first
         best = passing[-1]
-        if cfg.persist_crossing:
-            reason = self._position_evidence(best, cam)
-            if reason:
-                self._streak = 0
-                return False, f"L{best.level}:{reason}", best
         same = False
         if self._streak > 0:
             inter = np.intersect1d(best.new_ids, self._streak_ids, assume_unique=True).size
@@ -602,12 +602,14 @@ class PersistentAreaDetector(AreaDetector):
             same = union > 0 and inter / union >= cfg.persist_overlap
         self._streak = self._streak + 1 if same else 1
         self._streak_ids = np.asarray(best.new_ids)
-        if self._streak < cfg.persist_runs:
-            return False, f"L{best.level}:persisting_{self._streak}", best
-        if not cfg.persist_crossing:
-            reason = self._position_evidence(best, cam)
-            if reason:
-                return False, f"L{best.level}:{reason}", best
+        if not same:
+            self._crossed = 0
+        reason = self._position_evidence(best, cam)
+        self._crossed = 0 if reason else self._crossed + 1
+        if reason and self._streak >= cfg.persist_runs:
+            return False, f"L{best.level}:{reason}", best
+        if self._streak < cfg.persist_runs or self._crossed < cfg.crossing_runs:
+            return False, f"L{best.level}:persisting_{self._streak}_{self._crossed}", best
         return True, f"L{best.level}:eq8+evidence", best
 
     def _graph_evidence(self, cand: Candidate, history: Array) -> str:

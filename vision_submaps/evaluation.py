@@ -5,7 +5,11 @@ a truth source (a sequence in the project's layout, or an annotation file), and 
 
 Definitions (documented once, used by ``evaluate`` and ``compare``):
     * A **detected transition** is a frame where the active local map changes (``new_area == 1`` in
-      ``frames.csv``): a split that creates a map or the re-entry of an old one.
+      ``frames.csv``): a split that creates a map or the re-entry of an old one. Not counted: a
+      **recognition** (``local_maps.json`` edge of kind ``recognised``), when a map created at a recent split
+      is identified as a closed map of the same place and the robot continues in that one — the active map
+      changes (``frames.csv`` flags it) but the area does not; the split that created the young map was the
+      area change. ``evaluation.json`` lists these frames under ``recognitions``.
     * A **true transition** is the first frame whose camera centre lies in a new area (``transitions.csv``).
     * Detections and truths are matched one-to-one, nearest first, when they are at most ``tolerance_m``
       metres of travel apart along the *true* path (or ``tolerance_frames`` frames when no true poses exist).
@@ -374,12 +378,20 @@ def evaluate_results(
                 f"results and {truth.timestamps_s[frames[k]]:.6f} s in the truth",
             )
     detected = frames[res["new_area"] == 1]
+    # A recognition (a map created at a recent split identified as a closed map of the same place) changes
+    # the active map but not the area: it is not a detected transition.
+    edges = res.get("local_maps", {}).get("edges", [])
+    recognised = np.array(
+        sorted(int(e["frame"]) for e in edges if e.get("kind") == "recognised"), dtype=np.int64
+    )
+    detected = detected[~np.isin(detected, recognised)]
     travelled = truth.travelled_m
     report: dict[str, Any] = {
         "results": str(results),
         "truth": str(truth.source),
         "n_frames": int(len(frames)),
         "n_local_maps": int(len(np.unique(res["local_map"]))),
+        "recognitions": recognised.tolist(),
         "transitions": match_transitions(
             detected, np.array([t[0] for t in truth.transitions], dtype=np.int64), travelled, cfg
         ),

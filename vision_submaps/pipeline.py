@@ -309,6 +309,7 @@ class Pipeline:
             pts_world,
             T_world_cam,
             exclude=(parent,),
+            recognition=True,
         )
         if ev.kind != "revisit" or ev.revisit is None or ev.active_map_id not in self.closed:
             raise VisionSubmapsError(

@@ -88,7 +88,9 @@ class MapEdge:
         to_id: map entered.
         T_from_to: (4, 4) pose of map ``to_id`` in the frame of map ``from_id``.
         frame: transition frame.
-        kind: "new" (the map entered was created) or "revisit" (a closed map was re-entered).
+        kind: "new" (the map entered was created), "revisit" (a closed map was re-entered) or "recognised"
+            (a map created at a recent split was recognised as a closed map of the same place and the robot
+            continues in that one: the active map changes, the area does not).
     """
 
     from_id: int
@@ -318,6 +320,7 @@ class TopologicalMap:
         current_points_world: ArrayLike,
         T_world_new: ArrayLike,
         exclude: tuple[int, ...] = (),
+        recognition: bool = False,
     ) -> TransitionEvent:
         """Close the active map and enter a new or a revisited one (call on every detected new area).
 
@@ -331,6 +334,8 @@ class TopologicalMap:
             current_points_world: (m, 3) their world positions, metres.
             T_world_new: (4, 4) pose given to a newly created map (e.g. the camera pose now).
             exclude: closed maps not to consider for a revisit (besides the map being closed).
+            recognition: the active map is a young map being recognised as a closed one (see
+                :class:`MapEdge`); a revisit is then recorded with the edge kind "recognised".
 
         Returns:
             The :class:`TransitionEvent`; ``active`` is updated.
@@ -355,7 +360,8 @@ class TopologicalMap:
             # The revisited map's frame expressed in the current world estimate: p_now = T_stored_now^-1 p_stored.
             T_now_map = np.linalg.inv(match.T_stored_now) @ target.T_world_map
             T_from_to = np.linalg.inv(closed.T_world_map) @ T_now_map
-            self._edges.append(MapEdge(closed.id, match.map_id, T_from_to, int(frame), "revisit"))
+            kind = "recognised" if recognition else "revisit"
+            self._edges.append(MapEdge(closed.id, match.map_id, T_from_to, int(frame), kind))
             self._active = match.map_id
             logger.info(
                 "frame %d: re-entered local map %d (%d inliers)", frame, match.map_id, match.n_inliers
