@@ -7,20 +7,26 @@ For each map size a filter is filled with landmarks seen from the origin, then a
 
 ``--nees RUNS`` instead runs the consistency Monte Carlo of the whole map stage: ``RUNS`` simulated room runs of
 60 frames (the simulation of ``tests/test_mapping.py``, seeds ``--seed0`` on) and their average pose NEES
-against the two-sided 95 % χ²(6) bounds; ``--no-recheck`` turns ``MapperConfig.recheck_init_cov`` off.
+against the two-sided 95 % χ²(6) bounds. ``--set FIELD=VALUE`` (repeatable) changes a ``MapperConfig`` field
+for the ablations of docs/ekf.md, e.g. ``--set inverse_depth=False --set odometry_gates_only=False`` (the former
+design) or ``--set cartesian_linearity_index=0``; ``--long RUNS`` runs the 240-frame room → corridor path
+instead (seeds 7, 21, 22, ...) and prints the mean pose NEES of the last 60 frames and the ATE.
 
 Usage:
     python benchmarks/bench_ekf.py [--obs 50] [--repeats 50] [--threads 1] [--mapper]
-    python benchmarks/bench_ekf.py --nees 14 [--seed0 100] [--no-recheck]
+    python benchmarks/bench_ekf.py --nees 14 [--seed0 100] [--set FIELD=VALUE ...]
+    python benchmarks/bench_ekf.py --long 6 [--set FIELD=VALUE ...]
 """
 
 from __future__ import annotations
 
 import argparse
+import ast
 import dataclasses
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from threadpoolctl import threadpool_limits
@@ -115,25 +121,59 @@ def bench_mapper(n_frames: int = 120, seed: int = 0) -> dict[str, float]:
     return {k: float(np.median(v)) for k, v in times.items()}
 
 
-def bench_nees(runs: int, seed0: int, recheck: bool) -> None:
+def _config(overrides: list[str]) -> Any:
+    """The simulation's ``MapperConfig`` with ``FIELD=VALUE`` overrides (values parsed as Python literals)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the simulation lives in the tests
+    from tests.test_mapping import SIM_CONFIG
+
+    changes = {}
+    for item in overrides:
+        name, _, value = item.partition("=")
+        changes[name] = ast.literal_eval(value)
+    return dataclasses.replace(SIM_CONFIG, **changes)
+
+
+def bench_nees(runs: int, seed0: int, overrides: list[str]) -> None:
     """Print the per-run and average pose NEES of the map stage on the simulated room (60 frames per run)."""
     from scipy.stats import chi2
 
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the simulation lives in the tests
-    from tests.test_mapping import SIM_CONFIG, run_mapper, simulate
+    config = _config(overrides)
+    from tests.test_mapping import run_mapper, simulate
 
-    config = dataclasses.replace(SIM_CONFIG, recheck_init_cov=recheck)
     per_run, ate = [], []
     for r in range(runs):
         stats = run_mapper(simulate(seed=seed0 + r, n_frames=60), config)
         per_run.append(float(np.mean(stats.nees)))
         ate.append(stats.ate_rmse_m)
     lo, hi = chi2.ppf([0.025, 0.975], 6 * runs) / runs
-    print(f"pose NEES per run (recheck_init_cov={recheck}): " + " ".join(f"{v:.1f}" for v in per_run))
     print(
-        f"ANEES {np.mean(per_run):.2f} over {runs} runs x 60 frames, 95 % bounds [{lo:.2f}, {hi:.2f}]; "
-        f"mean ATE {100 * np.mean(ate):.2f} cm"
+        f"pose NEES per run ({' '.join(overrides) or 'defaults'}): " + " ".join(f"{v:.1f}" for v in per_run)
     )
+    print(
+        f"ANEES {np.mean(per_run):.2f} over {runs} runs x 60 frames (seeds {seed0}-{seed0 + runs - 1}), "
+        f"95 % bounds [{lo:.2f}, {hi:.2f}]; mean ATE {100 * np.mean(ate):.2f} cm"
+    )
+
+
+def bench_long(runs: int, overrides: list[str]) -> None:
+    """Print pose NEES of the last 60 frames, ATE and association precision of 240-frame room → corridor runs."""
+    config = _config(overrides)
+    from tests.test_mapping import run_mapper, simulate
+
+    seeds = [7] + list(range(21, 20 + runs))  # 7 is the run of tests/test_mapping.py
+    last, ate, prec = [], [], []
+    for seed in seeds:
+        stats = run_mapper(simulate(seed=seed), config)
+        last.append(float(np.mean(stats.nees[-60:])))
+        ate.append(stats.ate_rmse_m)
+        prec.append(stats.precision)
+    print(f"240-frame runs ({' '.join(overrides) or 'defaults'}), seeds {seeds}:")
+    print(
+        "  pose NEES of the last 60 frames: "
+        + " ".join(f"{v:.1f}" for v in last)
+        + f"  (mean {np.mean(last):.1f})"
+    )
+    print("  ATE cm: " + " ".join(f"{100 * v:.2f}" for v in ate) + f"; lowest precision {min(prec):.4f}")
 
 
 def main() -> None:
@@ -146,11 +186,21 @@ def main() -> None:
     parser.add_argument("--mapper", action="store_true", help="also time the whole map stage per frame")
     parser.add_argument("--nees", type=int, default=0, help="run the NEES Monte Carlo with this many runs")
     parser.add_argument("--seed0", type=int, default=100, help="first simulation seed of --nees")
-    parser.add_argument("--no-recheck", action="store_true", help="--nees without recheck_init_cov")
+    parser.add_argument("--long", type=int, default=0, help="run this many 240-frame room -> corridor runs")
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="MapperConfig override (--nees/--long)",
+    )
     args = parser.parse_args()
-    if args.nees > 0:
+    if args.nees > 0 or args.long > 0:
         with threadpool_limits(args.threads):
-            bench_nees(args.nees, args.seed0, not args.no_recheck)
+            if args.nees > 0:
+                bench_nees(args.nees, args.seed0, args.set)
+            if args.long > 0:
+                bench_long(args.long, args.set)
         return
     with threadpool_limits(args.threads):
         print(

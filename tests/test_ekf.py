@@ -12,11 +12,13 @@ from threadpoolctl import threadpool_limits
 from vision_submaps.ekf import (
     StereoCamera,
     StereoEkf,
+    anchored_point,
     change_frame_jacobians,
     compose_pose,
     inverse_observe,
     observe,
     project_stereo,
+    stereo_to_anchored,
     triangulate_stereo,
 )
 from vision_submaps.errors import ConfigError, VisionSubmapsError
@@ -138,6 +140,149 @@ def test_change_of_frame_jacobians_match_central_differences() -> None:
         np.testing.assert_allclose(J_m[:, k], (f(R, p, m + e) - f(R, p, m - e))[0] / (2 * EPS), atol=1e-6)
 
 
+def test_anchored_inverse_depth_parameters_and_jacobians() -> None:
+    rng = np.random.default_rng(11)
+    R, p = _random_pose(rng)
+    m = _points_in_front(rng, R, p, 12)
+    z = observe(CAM, R, p, m)[0]
+    y, A = stereo_to_anchored(CAM, z)
+    k = len(m)
+    R_a, p_a = np.broadcast_to(R, (k, 3, 3)), np.broadcast_to(p, (k, 3))
+    m_back, J = anchored_point(y, R_a, p_a)
+    np.testing.assert_allclose(m_back, m, atol=1e-9)  # the anchor is the observing camera
+    for j in range(3):
+        d = np.zeros(3)
+        d[j] = 1e-7
+        num = (anchored_point(y + d, R_a, p_a)[0] - anchored_point(y - d, R_a, p_a)[0]) / 2e-7
+        np.testing.assert_allclose(J[:, :, j], num, rtol=1e-6, atol=1e-6)
+        e = np.zeros(3)
+        e[j] = 1e-3
+        num = (stereo_to_anchored(CAM, z + e)[0] - stereo_to_anchored(CAM, z - e)[0]) / 2e-3
+        np.testing.assert_allclose(np.broadcast_to(A[:, j], (k, 3)), num, rtol=1e-9, atol=1e-12)
+
+
+def _mixed_filter(rng: np.random.Generator) -> tuple[StereoEkf, np.ndarray, np.ndarray]:
+    """A filter with 5 inverse-depth and 4 Cartesian landmarks seen from a random pose, then moved."""
+    R, p = _random_pose(rng)
+    ekf = StereoEkf(R, p, pose_cov=np.diag([1e-4] * 3 + [1e-3] * 3))
+    m = _points_in_front(rng, R, p, 9)
+    z = observe(CAM, R, p, m)[0]
+    ekf.augment(CAM, z[:5], np.eye(3))
+    ekf.augment(CAM, z[5:], np.eye(3), inverse_depth=False)
+    ekf.predict(so3_exp([0.01, -0.02, 0.015]), np.array([0.05, -0.02, 0.1]), np.diag([1e-5] * 3 + [1e-4] * 3))
+    return ekf, m, z
+
+
+def test_filter_observation_jacobians_match_central_differences() -> None:
+    """``StereoEkf.observe`` differentiates w.r.t. each landmark's own parameters (inverse depth or point)."""
+    ekf, _, _ = _mixed_filter(np.random.default_rng(12))
+    slots = np.arange(ekf.n_landmarks)
+    assert ekf.inverse_depth.tolist() == [True] * 5 + [False] * 4
+    _, H_pose, H_point, _ = ekf.observe(CAM, slots)
+    R, p, y = ekf.R.copy(), ekf.p.copy(), ekf.params.copy()
+    for k in range(6):
+        d = np.zeros(6)
+        d[k] = EPS
+        ekf.R, ekf.p = _perturb(R, p, d)
+        plus = ekf.observe(CAM, slots)[0]
+        ekf.R, ekf.p = _perturb(R, p, -d)
+        minus = ekf.observe(CAM, slots)[0]
+        np.testing.assert_allclose(H_pose[:, :, k], (plus - minus) / (2 * EPS), rtol=1e-5, atol=1e-4)
+    ekf.R, ekf.p = R, p
+    for k in range(3):
+        step = np.where(ekf.inverse_depth, 1e-7, EPS)  # parameters of very different scales
+        d = np.zeros_like(y)
+        d[:, k] = step
+        ekf.params = y + d
+        plus = ekf.observe(CAM, slots)[0]
+        ekf.params = y - d
+        minus = ekf.observe(CAM, slots)[0]
+        num = (plus - minus) / (2 * step[:, None])
+        np.testing.assert_allclose(H_point[:, :, k], num, rtol=1e-5, atol=1e-3)
+    ekf.params = y
+
+
+def test_inverse_depth_initial_covariance_is_exact_in_the_pixels() -> None:
+    """The pixel term of a new inverse-depth landmark does not depend on its disparity; the pose term is
+    ``J_x P_xx J_x^T`` with ``J_x`` the derivative of its parameters w.r.t. the creating camera's pose error."""
+    sigma2 = 0.25
+    exact = StereoEkf()
+    z = np.array([[350.0, 200.0, 342.0], [350.0, 200.0, 320.0]])  # same pixel, disparity 8 and 30 px
+    exact.augment(CAM, z, sigma2 * np.eye(3))
+    cov = exact.param_cov(np.arange(2))
+    np.testing.assert_allclose(cov[0], cov[1], rtol=1e-12)
+    A = stereo_to_anchored(CAM, z)[1]
+    np.testing.assert_allclose(cov[0], sigma2 * A @ A.T, rtol=1e-12)
+    cart = StereoEkf()
+    cart.augment(CAM, z, sigma2 * np.eye(3), inverse_depth=False)
+    depth_var = cart.landmark_cov(np.arange(2))[:, 2, 2]
+    assert depth_var[0] / depth_var[1] == pytest.approx((30.0 / 8.0) ** 4, rel=1e-9)
+    # Pose term: with P_xx = I the cross-covariance is J_x itself; compare with central differences of the
+    # true point's parameters in the fixed anchor frame when the true camera is the estimate perturbed.
+    rng = np.random.default_rng(13)
+    R, p = _random_pose(rng)
+    ekf = StereoEkf(R, p, pose_cov=np.eye(6))
+    ekf.augment(CAM, z, sigma2 * np.eye(3))
+    c = triangulate_stereo(CAM, z)[0]
+
+    def params_in_anchor(dx: np.ndarray) -> np.ndarray:
+        Rt, pt = _perturb(R, p, dx)
+        c_a = (c @ Rt.T + pt - p) @ R
+        return np.column_stack([c_a[:, 0] / c_a[:, 2], c_a[:, 1] / c_a[:, 2], 1.0 / c_a[:, 2]])
+
+    for k in range(6):
+        d = np.zeros(6)
+        d[k] = EPS
+        num = (params_in_anchor(d) - params_in_anchor(-d)) / (2 * EPS)
+        np.testing.assert_allclose(ekf.P[6:, k].reshape(2, 3), num, rtol=1e-5, atol=1e-9)
+
+
+def test_cartesian_covariance_gives_the_same_innovations() -> None:
+    """A filter rebuilt from ``landmarks`` and ``cartesian_cov`` (all Cartesian) predicts the same ``z`` and ``S``."""
+    ekf, _, _ = _mixed_filter(np.random.default_rng(14))
+    P_cart = ekf.cartesian_cov()
+    slots = np.arange(ekf.n_landmarks)
+    np.testing.assert_allclose(
+        np.stack([P_cart[6 + 3 * i : 9 + 3 * i, 6 + 3 * i : 9 + 3 * i] for i in slots]),
+        ekf.landmark_cov(slots),
+        rtol=1e-12,
+    )
+    _assert_spd(P_cart)
+    cart = StereoEkf.from_state(ekf.R, ekf.p, ekf.landmarks, P_cart)
+    assert not np.any(cart.inverse_depth)
+    z0, Hp0, Hm0, _ = ekf.observe(CAM, slots)
+    z1, Hp1, Hm1, _ = cart.observe(CAM, slots)
+    np.testing.assert_allclose(z1, z0, atol=1e-9)
+    S0 = ekf.joint_terms(slots, Hp0, Hm0, np.eye(3))[1]
+    S1 = cart.joint_terms(slots, Hp1, Hm1, np.eye(3))[1]
+    np.testing.assert_allclose(S1, S0, rtol=1e-8, atol=1e-10)
+
+
+def test_switch_to_cartesian_keeps_the_innovations_and_the_linearity_index() -> None:
+    ekf, m, z = _mixed_filter(np.random.default_rng(15))
+    slots = np.arange(ekf.n_landmarks)
+    z0, Hp0, Hm0, _ = ekf.observe(CAM, slots)
+    S0 = ekf.joint_terms(slots, Hp0, Hm0, np.eye(3))[1]
+    lin = ekf.linearity_index(slots)
+    assert np.all(lin[5:] == 0.0) and np.all(lin[:5] > 0.0)  # Cartesian landmarks: 0
+    # L = 4 σ_Z |cos a| / d with σ_Z = σ_ρ / ρ² along the anchor ray.
+    k = 2
+    m_k, rho = ekf.points(np.array([k]))[0][0], ekf.params[k, 2]
+    sigma_z = np.sqrt(ekf.P[6 + 3 * k + 2, 6 + 3 * k + 2]) / rho**2
+    ray_a, ray_c = m_k - ekf.anchor_p[k], m_k - ekf.p
+    cos_a = ray_a @ ray_c / (np.linalg.norm(ray_a) * np.linalg.norm(ray_c))
+    assert lin[k] == pytest.approx(4 * sigma_z * abs(cos_a) / np.linalg.norm(ray_c), rel=1e-12)
+    points_before = ekf.landmarks
+    ekf.to_cartesian(np.array([1, 3, 6]))  # slot 6 is Cartesian already
+    assert ekf.inverse_depth.tolist() == [True, False, True, False, True] + [False] * 4
+    np.testing.assert_allclose(ekf.landmarks, points_before, atol=1e-12)
+    z1, Hp1, Hm1, _ = ekf.observe(CAM, slots)
+    S1 = ekf.joint_terms(slots, Hp1, Hm1, np.eye(3))[1]
+    np.testing.assert_allclose(z1, z0, atol=1e-9)
+    np.testing.assert_allclose(S1, S0, rtol=1e-8, atol=1e-10)
+    _assert_spd(ekf.P)
+
+
 # -- the filter ----------------------------------------------------------------------------------------------
 
 
@@ -257,19 +402,22 @@ def test_pose_nees_within_95_percent_bounds() -> None:
     assert lo <= anees <= hi, f"average NEES {anees:.2f} outside [{lo:.2f}, {hi:.2f}]"
 
 
-def test_reanchor_expresses_landmarks_in_camera_frame() -> None:
+@pytest.mark.parametrize("inverse_depth", [True, False])
+def test_reanchor_expresses_landmarks_in_camera_frame(inverse_depth: bool) -> None:
     rng = np.random.default_rng(5)
     R, p = _random_pose(rng)
     ekf = StereoEkf(R, p, pose_cov=np.diag([1e-4] * 3 + [1e-3] * 3))
     m = _points_in_front(rng, R, p, 6)
-    ekf.augment(CAM, observe(CAM, R, p, m)[0], np.eye(3))
+    ekf.augment(CAM, observe(CAM, R, p, m)[0], np.eye(3), inverse_depth=inverse_depth)
     new = ekf.reanchor(np.array([0, 2, 5]))
     np.testing.assert_allclose(new.landmarks, (m[[0, 2, 5]] - p) @ R, atol=1e-9)
     np.testing.assert_allclose(new.pose_cov, np.zeros((6, 6)))
+    assert np.all(new.inverse_depth == inverse_depth)
     # The carried landmarks' covariance equals the pixel-only covariance of a fresh triangulation from the
-    # same camera (the camera pose uncertainty cancels in the camera frame).
+    # same camera (the camera pose uncertainty cancels in the camera frame), in the same parametrisation.
     fresh = StereoEkf()
-    fresh.augment(CAM, observe(CAM, R, p, m[[0, 2, 5]])[0], np.eye(3))
+    fresh.augment(CAM, observe(CAM, R, p, m[[0, 2, 5]])[0], np.eye(3), inverse_depth=inverse_depth)
+    np.testing.assert_allclose(new.params, fresh.params, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(new.P[6:, 6:], fresh.P[6:, 6:], rtol=1e-7, atol=1e-12)
 
 
@@ -282,6 +430,13 @@ def test_bad_inputs_raise_project_errors() -> None:
     with pytest.raises(VisionSubmapsError):
         ekf.augment(CAM, np.array([[300.0, 200.0, 300.0]]), np.eye(3))  # zero disparity
     assert ekf.is_finite() and ekf.n_landmarks == 0
+    # An update that pushes an inverse-depth landmark beyond infinity leaves it finite but never in front.
+    ekf.augment(CAM, np.array([[300.0, 200.0, 290.0], [320.0, 240.0, 300.0]]), np.eye(3))
+    ekf.params[0, 2] = -0.01
+    assert ekf.beyond_infinity().tolist() == [True, False]
+    z, Hp, Hm, c = ekf.observe(CAM, np.arange(2))
+    assert c[0, 2] < 0 < c[1, 2]
+    assert np.all(np.isfinite(z)) and np.all(np.isfinite(Hp)) and np.all(np.isfinite(Hm))
 
 
 def test_inflate_landmarks_touches_only_the_landmark_blocks() -> None:

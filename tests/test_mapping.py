@@ -9,6 +9,7 @@ descriptor (repeated texture), and unmatched clutter. Ground-truth identities ar
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -290,13 +291,14 @@ def test_outputs_are_finite_bounded_and_consistent(room_corridor: tuple[Sim, Run
 
 
 def test_pose_nees_of_the_full_stage() -> None:
-    """Average pose NEES of the whole stage (odometry, association, map management) over Monte Carlo runs.
+    """Average pose NEES of the whole stage (odometry, association, map management) over 14 Monte Carlo runs.
 
-    Checked against the two-sided 95 % χ²(6) bounds of the average over the runs. Without the re-evaluation
-    of the initial landmark covariance at the first re-observation (``MapperConfig.recheck_init_cov``) the
-    stage is overconfident (ANEES 9.8 on these runs, above the upper bound 9.1; docs/ekf.md).
+    Checked against the two-sided 95 % χ²(6) bounds of the average over the runs, [4.32, 7.95]. The
+    former design (Cartesian landmarks with ``recheck_init_cov``, the odometry covariance as prediction noise:
+    ``inverse_depth=False, odometry_gates_only=False``) is overconfident on these runs (ANEES 8.11;
+    docs/ekf.md, "Consistency").
     """
-    runs = 6
+    runs = 14
     anees = []
     for r in range(runs):
         sim = simulate(seed=100 + r, n_frames=60)  # the room part of the path, before the loop closes
@@ -348,10 +350,16 @@ def test_new_local_map_and_switch_back() -> None:
         mapper.process(i, i / sim.rate_hz, sim.frames[i].landmarks)
     T_map_cam = mapper.T_map_cam
     ids = mapper.landmark_ids()
+    lm = mapper.landmarks()
+    assert 0 < mapper.ekf.inverse_depth.sum() < len(ids)  # young in inverse depth, the others Cartesian
     carry = ids[::2]
     pos_before = mapper.landmark_positions()[::2]
     closed = mapper.start_new_map(carry)
     assert mapper.map_id == 1 and closed.map_id == 0
+    # The stored map holds map points and their covariance (inverse-depth landmarks converted).
+    np.testing.assert_allclose(closed.landmarks_m, lm.position_map_m, rtol=0, atol=1e-12)
+    blocks = np.stack([closed.P[6 + 3 * i : 9 + 3 * i, 6 + 3 * i : 9 + 3 * i] for i in range(len(ids))])
+    np.testing.assert_allclose(blocks, lm.cov_m2, rtol=1e-9, atol=1e-15)
     np.testing.assert_allclose(mapper.T_map_cam, np.eye(4))
     np.testing.assert_allclose(mapper.pose_cov, np.zeros((6, 6)))
     np.testing.assert_array_equal(mapper.landmark_ids(), carry)
@@ -452,9 +460,9 @@ def test_rendered_room_to_corridor_end_to_end() -> None:
 
 
 def test_initial_covariance_recheck_only_inflates_towards_the_independent_depth() -> None:
-    """A new landmark's pixel covariance is re-evaluated once, at the disparity of its first re-observation."""
+    """A new Cartesian landmark's pixel covariance is re-evaluated once, at the disparity of its first re-observation."""
     sim = simulate(seed=9, n_frames=1)
-    mapper = LocalMapper(CAM, SIM_CONFIG)
+    mapper = LocalMapper(CAM, dataclasses.replace(SIM_CONFIG, inverse_depth=False))
     mapper.process(0, 0.0, sim.frames[0].landmarks)
     n = mapper.n_landmarks
     assert n >= 10 and np.all(mapper._pending)

@@ -4,11 +4,26 @@ No I/O and no data association here (see :mod:`vision_submaps.mapping`); every f
 
 State and error parametrisation (written once, used everywhere in this module):
     * The nominal state is the camera pose in the local map ``T_map_cam = (R, p)`` (``R`` (3, 3),
-      ``p`` (3,) metres) and ``n`` point landmarks ``m_i`` (3,) in the map frame, metres.
-    * The error state is ``δx = [δθ, δp, δm_1, ..., δm_n]`` (6 + 3n,) with a *right* (camera-frame) rotation
-      error and additive position errors::
+      ``p`` (3,) metres) and ``n`` point landmarks, each stored as three parameters ``y_i`` in one of two
+      parametrisations:
 
-          R = R̂ exp([δθ]x),   p = p̂ + δp,   m_i = m̂_i + δm_i.
+      - **anchored inverse depth** (the default for new landmarks): ``y = (α, β, ρ)`` relative to a fixed
+        *anchor* frame ``(R_a, p_a)`` — the estimated pose of the camera that created the landmark, a constant,
+        not a state variable — with ``m = R_a (α, β, 1) / ρ + p_a`` (``α, β`` the normalised image
+        coordinates in the anchor camera, ``ρ`` its inverse depth, 1/m). For a rectified stereo observation
+        ``α = (u_l - cx)/f``, ``β = (v - cy)/f``, ``ρ = (u_l - u_r)/(f b)`` are *linear* in the pixels, so
+        the initial pixel covariance is exact and does not depend on the measured disparity (a Cartesian
+        point's depth variance ``∝ 1/d⁴`` is evaluated at its own noisy disparity, which correlates each
+        landmark's weight with its error and makes the filter overconfident; docs/ekf.md, "Consistency");
+        the projection into a nearby camera is also nearly linear in ``ρ``;
+      - **Cartesian**: ``y = m``: inverse-depth landmarks switched once their depth is well known
+        (:meth:`StereoEkf.linearity_index`, :meth:`StereoEkf.to_cartesian`; the inverse-depth model is the
+        less linear one when the point is seen from far away from its anchor) and the landmarks of a
+        re-entered stored map (:meth:`StereoEkf.from_state`).
+    * The error state is ``δx = [δθ, δp, δy_1, ..., δy_n]`` (6 + 3n,) with a *right* (camera-frame) rotation
+      error and additive parameter errors::
+
+          R = R̂ exp([δθ]x),   p = p̂ + δp,   y_i = ŷ_i + δy_i.
 
       The covariance ``P`` (6 + 3n, 6 + 3n) is the covariance of ``δx``; pose blocks are ordered
       ``(δθ [rad], δp [m])``.
@@ -22,7 +37,10 @@ Observation model (rectified stereo, shared focal length ``f``, principal point 
 
 Its Jacobians, with ``c`` the predicted camera point::
 
-    ∂c/∂δθ = [c]x,   ∂c/∂δp = -R^T,   ∂c/∂m = R^T.
+    ∂c/∂δθ = [c]x,   ∂c/∂δp = -R^T,   ∂c/∂m = R^T,   ∂c/∂y = R^T ∂m/∂y
+
+with ``∂m/∂y = R_a ∂c_a/∂y``, ``c_a = (α, β, 1)/ρ`` for an anchored landmark (:func:`anchored_point`) and
+``I`` for a Cartesian one.
 
 The error-state reset after an update (``δθ`` folded into ``R̂``) is taken as identity: its first-order
 correction ``I - ½[δθ]x`` is below the filter's linearisation error for the per-frame corrections seen here.
@@ -47,6 +65,9 @@ Array = NDArray[np.float64]
 
 #: Size of the pose block of the error state (δθ, δp).
 POSE_DIM = 6
+
+#: Inverse depths at or below this (1/m, i.e. beyond 10^6 m) mean the landmark has no valid point.
+_MIN_INV_DEPTH = 1e-6
 
 
 @dataclass(frozen=True)
@@ -205,6 +226,54 @@ def inverse_observe(
     return m, J_pose, J_z
 
 
+def anchored_point(params: Array, anchor_R: Array, anchor_p: Array) -> tuple[Array, Array]:
+    """Map points of anchored inverse-depth landmarks and their Jacobians w.r.t. the parameters.
+
+    ``m = R_a c_a + p_a`` with ``c_a = (α, β, 1) / ρ``, so ``∂m/∂(α, β, ρ) = R_a ∂c_a/∂(α, β, ρ)``::
+
+        ∂c_a/∂(α, β, ρ) = [[1/ρ, 0, -α/ρ²], [0, 1/ρ, -β/ρ²], [0, 0, -1/ρ²]].
+
+    Args:
+        params: (N, 3) ``(α, β, ρ)``: normalised image coordinates in the anchor camera and inverse depth
+            along its optical axis, 1/m (``ρ > 0``).
+        anchor_R: (N, 3, 3) anchor camera orientations in the map.
+        anchor_p: (N, 3) anchor camera centres in the map, metres.
+
+    Returns:
+        points_map: (N, 3) metres.
+        J: (N, 3, 3) ``∂m/∂(α, β, ρ)``.
+    """
+    y = np.asarray(params, dtype=np.float64).reshape(-1, 3)
+    a, b, inv = y[:, 0], y[:, 1], 1.0 / y[:, 2]
+    c_a = np.stack([a * inv, b * inv, inv], axis=1)
+    Jc = np.zeros((y.shape[0], 3, 3))
+    Jc[:, 0, 0] = inv
+    Jc[:, 1, 1] = inv
+    Jc[:, 0, 2] = -a * inv * inv
+    Jc[:, 1, 2] = -b * inv * inv
+    Jc[:, 2, 2] = -inv * inv
+    m = np.einsum("kij,kj->ki", anchor_R, c_a) + anchor_p
+    return m, anchor_R @ Jc
+
+
+def stereo_to_anchored(camera: StereoCamera, z: Array) -> tuple[Array, Array]:
+    """Anchored inverse-depth parameters of stereo pixels in their own camera, and the (constant) Jacobian.
+
+    ``(α, β, ρ) = ((u_l - cx)/f, (v - cy)/f, (u_l - u_r)/(f b))`` — linear in the pixels.
+
+    Returns:
+        params: (N, 3) ``(α, β, ρ)`` (ρ in 1/m).
+        J: (3, 3) ``∂(α, β, ρ)/∂(u_l, v, u_r)``.
+    """
+    z = np.asarray(z, dtype=np.float64).reshape(-1, 3)
+    f, fb = camera.focal_px, camera.focal_px * camera.baseline_m
+    params = np.column_stack(
+        [(z[:, 0] - camera.cx_px) / f, (z[:, 1] - camera.cy_px) / f, (z[:, 0] - z[:, 2]) / fb]
+    )
+    J = np.array([[1.0 / f, 0.0, 0.0], [0.0, 1.0 / f, 0.0], [1.0 / fb, 0.0, -1.0 / fb]])
+    return params, J
+
+
 def compose_pose(R: Array, p: Array, dR: Array, dt: Array) -> tuple[Array, Array, Array, Array]:
     """Pose composition ``T_map_new = T_map_old · T_old_new`` and its error-state Jacobians.
 
@@ -258,6 +327,9 @@ class StereoEkf:
 
     Landmarks are addressed by *slot* ``0..n-1`` (their order in the state); the mapper keeps the map from
     slots to landmark ids. Removal compacts the slots (the order of the kept landmarks is preserved).
+    ``params`` (n, 3) holds each landmark's state parameters, ``anchor_R`` (n, 3, 3) / ``anchor_p`` (n, 3) the
+    anchors of the inverse-depth ones and ``inverse_depth`` (n,) which parametrisation each landmark uses;
+    :attr:`landmarks` gives the map points.
 
     Args:
         R_map_cam: (3, 3) initial camera orientation (identity for a fresh local map).
@@ -273,7 +345,10 @@ class StereoEkf:
     ) -> None:
         self.R: Array = np.eye(3) if R_map_cam is None else np.array(R_map_cam, dtype=np.float64)
         self.p: Array = np.zeros(3) if p_map_cam is None else np.array(p_map_cam, dtype=np.float64).reshape(3)
-        self.landmarks: Array = np.zeros((0, 3))
+        self.params: Array = np.zeros((0, 3))
+        self.anchor_R: Array = np.zeros((0, 3, 3))
+        self.anchor_p: Array = np.zeros((0, 3))
+        self.inverse_depth: NDArray[np.bool_] = np.zeros(0, dtype=bool)
         self.P: Array = (
             np.zeros((POSE_DIM, POSE_DIM)) if pose_cov is None else np.array(pose_cov, dtype=np.float64)
         )
@@ -285,7 +360,30 @@ class StereoEkf:
     @property
     def n_landmarks(self) -> int:
         """Number of landmarks in the state."""
-        return int(self.landmarks.shape[0])
+        return int(self.params.shape[0])
+
+    @property
+    def landmarks(self) -> Array:
+        """(n, 3) landmark positions in the map frame, metres."""
+        return self.points(np.arange(self.n_landmarks, dtype=np.intp))[0]
+
+    def points(self, slots: NDArray[np.intp]) -> tuple[Array, Array]:
+        """Map points of the landmarks in ``slots`` (k, 3) and their Jacobians ``∂m/∂y`` (k, 3, 3)."""
+        slots = np.asarray(slots, dtype=np.intp)
+        m = self.params[slots].copy()
+        J = np.broadcast_to(np.eye(3), (len(slots), 3, 3)).copy()
+        inv = self.inverse_depth[slots]
+        if np.any(inv):
+            y = self.params[slots[inv]]
+            # A landmark pushed to or beyond infinity (ρ <= 0) is kept far away (it is never predicted
+            # visible, see :meth:`observe`) instead of producing infinities.
+            y = np.column_stack([y[:, :2], np.maximum(y[:, 2], _MIN_INV_DEPTH)])
+            m[inv], J[inv] = anchored_point(y, self.anchor_R[slots[inv]], self.anchor_p[slots[inv]])
+        return m, J
+
+    def beyond_infinity(self) -> NDArray[np.bool_]:
+        """(n,) True for inverse-depth landmarks whose inverse depth is not positive (no valid point)."""
+        return self.inverse_depth & (self.params[:, 2] <= _MIN_INV_DEPTH)
 
     @property
     def T_map_cam(self) -> Array:
@@ -297,16 +395,40 @@ class StereoEkf:
         """(6, 6) covariance of ``(δθ, δp)``."""
         return self.P[:POSE_DIM, :POSE_DIM].copy()
 
-    def landmark_cov(self, slots: NDArray[np.intp]) -> Array:
-        """(k, 3, 3) marginal covariances of the landmarks in ``slots``."""
+    def param_cov(self, slots: NDArray[np.intp]) -> Array:
+        """(k, 3, 3) marginal covariances of the landmark parameters ``y`` in ``slots``."""
         idx = _state_index(np.asarray(slots, dtype=np.intp))
         return np.stack([self.P[np.ix_(i, i)] for i in idx]) if len(idx) else np.zeros((0, 3, 3))
 
+    def landmark_cov(self, slots: NDArray[np.intp]) -> Array:
+        """(k, 3, 3) marginal covariances of the map points of the landmarks in ``slots``, m² (first order)."""
+        _, J = self.points(slots)
+        return J @ self.param_cov(slots) @ J.transpose(0, 2, 1)
+
+    def cartesian_cov(self) -> Array:
+        """(6 + 3n, 6 + 3n) the covariance of ``[δθ, δp, δm_1, ..., δm_n]`` (all landmarks as map points).
+
+        ``D P D^T`` with ``D = diag(I_6, ∂m_1/∂y_1, ..., ∂m_n/∂y_n)`` (first order).
+        """
+        n = self.n_landmarks
+        _, J = self.points(np.arange(n, dtype=np.intp))
+        N = self.P.shape[0]
+        P = self.P.copy()
+        rows = P[POSE_DIM:].reshape(n, 3, N)
+        P[POSE_DIM:] = np.einsum("kij,kjc->kic", J, rows).reshape(3 * n, N)
+        cols = P[:, POSE_DIM:].reshape(N, n, 3)
+        P[:, POSE_DIM:] = np.einsum("rkj,kij->rki", cols, J).reshape(N, 3 * n)
+        return 0.5 * (P + P.T)
+
     @classmethod
     def from_state(cls, R: Array, p: Array, landmarks: Array, P: Array) -> StereoEkf:
-        """A filter from a stored nominal state and full covariance (6 + 3n square)."""
+        """A filter with Cartesian landmarks from a stored nominal state and full covariance (6 + 3n square).
+
+        ``landmarks`` (n, 3) are map points and ``P`` is the covariance of ``[δθ, δp, δm_1, ..., δm_n]``
+        (for instance :attr:`landmarks` and :meth:`cartesian_cov` of another filter).
+        """
         ekf = cls(R, p)
-        ekf.landmarks = np.array(landmarks, dtype=np.float64).reshape(-1, 3)
+        ekf._set_landmarks(np.array(landmarks, dtype=np.float64).reshape(-1, 3))
         P = np.array(P, dtype=np.float64)
         if P.shape != (POSE_DIM + 3 * ekf.n_landmarks,) * 2:
             raise VisionSubmapsError(
@@ -320,7 +442,7 @@ class StereoEkf:
         return bool(
             np.all(np.isfinite(self.R))
             and np.all(np.isfinite(self.p))
-            and np.all(np.isfinite(self.landmarks))
+            and np.all(np.isfinite(self.params))
             and np.all(np.isfinite(self.P))
         )
 
@@ -350,7 +472,7 @@ class StereoEkf:
         self.P[:POSE_DIM, :POSE_DIM] += np.asarray(extra_cov, dtype=np.float64)
 
     def inflate_landmarks(self, slots: NDArray[np.intp], extra_cov: Array) -> None:
-        """Add ``extra_cov`` (k, 3, 3), each positive semi-definite, to the marginal covariance of each landmark.
+        """Add ``extra_cov`` (k, 3, 3), each PSD, to the marginal covariance of each landmark's parameters.
 
         Adding a PSD block to a diagonal block keeps ``P`` positive semi-definite; cross-covariances are
         unchanged.
@@ -363,8 +485,22 @@ class StereoEkf:
     # -- observations ------------------------------------------------------------------------------------
 
     def observe(self, camera: StereoCamera, slots: NDArray[np.intp]) -> tuple[Array, Array, Array, Array]:
-        """Predicted measurements of the landmarks in ``slots``: see :func:`observe`."""
-        return observe(camera, self.R, self.p, self.landmarks[np.asarray(slots, dtype=np.intp)])
+        """Predicted measurements of the landmarks in ``slots`` and their Jacobians w.r.t. the error state.
+
+        Returns:
+            z: (k, 3) predicted ``(u_left, v, u_right)``, pixels.
+            H_pose: (k, 3, 6) ``∂z/∂(δθ, δp)``.
+            H_point: (k, 3, 3) ``∂z/∂y`` w.r.t. each landmark's own parameters (``∂z/∂m ∂m/∂y``).
+            points_cam: (k, 3) the points in the left camera frame, metres; a landmark beyond infinity
+                (:meth:`beyond_infinity`) gets ``(0, 0, -1)`` so that it is never in front of the camera.
+        """
+        slots = np.asarray(slots, dtype=np.intp)
+        m, J = self.points(slots)
+        z, H_pose, H_m, c = observe(camera, self.R, self.p, m)
+        bad = self.inverse_depth[slots] & (self.params[slots, 2] <= _MIN_INV_DEPTH)
+        if np.any(bad):
+            c[bad] = (0.0, 0.0, -1.0)
+        return z, H_pose, H_m @ J, c
 
     def innovation_cov_blocks(
         self, slots: NDArray[np.intp], H_pose: Array, H_point: Array, meas_cov: Array
@@ -443,16 +579,25 @@ class StereoEkf:
         np.subtract(self.P, WtW, out=self.P)
         self.R = _orthonormalise(self.R @ so3_exp(dx[:3]))
         self.p = self.p + dx[3:6]
-        self.landmarks = self.landmarks + dx[POSE_DIM:].reshape(-1, 3)
+        self.params = self.params + dx[POSE_DIM:].reshape(-1, 3)
         return UpdateResult(nis=float(y @ y), n_obs=k)
 
     # -- map management ----------------------------------------------------------------------------------
 
-    def augment(self, camera: StereoCamera, z: Array, meas_cov: Array) -> NDArray[np.intp]:
+    def augment(
+        self, camera: StereoCamera, z: Array, meas_cov: Array, inverse_depth: bool = True
+    ) -> NDArray[np.intp]:
         """Add landmarks initialised from stereo pixels ``z`` (k, 3) seen from the current pose.
 
-        The new blocks are ``P_mm = J_x P_xx J_x^T + J_z R J_z^T`` and ``P_m· = J_x P_x·`` with
-        ``J_x = ∂m/∂(δθ, δp)``, ``J_z = ∂m/∂z`` from :func:`inverse_observe` (full cross-covariance).
+        The new blocks are ``P_yy = J_x P_xx J_x^T + J_z R J_z^T`` and ``P_y· = J_x P_x·`` (full
+        cross-covariance) with ``J_x = ∂y/∂(δθ, δp)`` and ``J_z = ∂y/∂z``:
+
+        * anchored inverse depth (``inverse_depth``): the anchor is the current pose estimate ``(R̂, p̂)``,
+          ``y = (α, β, ρ)`` from :func:`stereo_to_anchored` (``J_z`` constant, so the pixel term does not
+          depend on the measured disparity). The true point seen from the true camera ``(R̂ exp([δθ]x),
+          p̂ + δp)`` is, in the anchor frame, ``c_a = exp([δθ]x) c + R̂^T δp``, hence
+          ``J_x = ∂π/∂c [-[c]x, R̂^T]`` with ``π(c) = (c_x/c_z, c_y/c_z, 1/c_z)``;
+        * Cartesian: ``y = m`` with ``J_x = ∂m/∂(δθ, δp)``, ``J_z = ∂m/∂z`` from :func:`inverse_observe`.
 
         Returns:
             (k,) the slots of the new landmarks.
@@ -464,8 +609,24 @@ class StereoEkf:
             return np.zeros(0, dtype=np.intp)
         if not np.all(np.isfinite(z)) or np.any(z[:, 0] - z[:, 2] <= 0):
             raise VisionSubmapsError("StereoEkf.augment: non-finite pixels or non-positive disparity")
-        m, Jx, Jz = inverse_observe(camera, self.R, self.p, z)
-        if not np.all(np.isfinite(m)):
+        if inverse_depth:
+            y, A = stereo_to_anchored(camera, z)
+            c, _ = triangulate_stereo(camera, z)
+            inv_z = 1.0 / c[:, 2]
+            Jpi = np.zeros((k, 3, 3))
+            Jpi[:, 0, 0] = inv_z
+            Jpi[:, 1, 1] = inv_z
+            Jpi[:, 0, 2] = -c[:, 0] * inv_z * inv_z
+            Jpi[:, 1, 2] = -c[:, 1] * inv_z * inv_z
+            Jpi[:, 2, 2] = -inv_z * inv_z
+            Jc = np.concatenate(
+                [-np.stack([skew(ci) for ci in c]), np.broadcast_to(self.R.T, (k, 3, 3))], axis=2
+            )
+            Jx = Jpi @ Jc
+            Jz = np.broadcast_to(A, (k, 3, 3))
+        else:
+            y, Jx, Jz = inverse_observe(camera, self.R, self.p, z)
+        if not np.all(np.isfinite(y)) or not np.all(np.isfinite(Jx)):
             raise VisionSubmapsError(
                 "StereoEkf.augment: non-finite landmark initialisation (zero disparity?)"
             )
@@ -482,7 +643,10 @@ class StereoEkf:
         P_new[:N, N:] = cross.T
         P_new[N:, N:] = 0.5 * (Pnn + Pnn.T)
         self.P = P_new
-        self.landmarks = np.vstack([self.landmarks, m])
+        self.params = np.vstack([self.params, y])
+        self.anchor_R = np.concatenate([self.anchor_R, np.broadcast_to(self.R, (k, 3, 3))])
+        self.anchor_p = np.vstack([self.anchor_p, np.broadcast_to(self.p, (k, 3))])
+        self.inverse_depth = np.concatenate([self.inverse_depth, np.full(k, inverse_depth)])
         return np.arange(n0, n0 + k, dtype=np.intp)
 
     def remove(self, slots: NDArray[np.intp]) -> None:
@@ -494,31 +658,107 @@ class StereoEkf:
         keep_lm[slots] = False
         keep = np.concatenate([np.ones(POSE_DIM, dtype=bool), np.repeat(keep_lm, 3)])
         self.P = self.P[np.ix_(keep, keep)]
-        self.landmarks = self.landmarks[keep_lm]
+        self.params, self.inverse_depth = self.params[keep_lm], self.inverse_depth[keep_lm]
+        self.anchor_R, self.anchor_p = self.anchor_R[keep_lm], self.anchor_p[keep_lm]
+
+    def linearity_index(self, slots: NDArray[np.intp]) -> Array:
+        """Linearity index of inverse-depth landmarks seen from the current camera (Civera et al., T-RO 2008).
+
+        ``L = 4 σ_Z |cos a| / d`` with ``σ_Z = σ_ρ / ρ²`` the depth std along the anchor ray, ``d`` the distance
+        of the point from the current camera and ``a`` the angle between the anchor ray and the current ray:
+        the relative error of a first-order (Cartesian) depth model over ±2σ. Cartesian landmarks get 0.
+
+        Returns:
+            (k,) dimensionless.
+        """
+        slots = np.asarray(slots, dtype=np.intp)
+        out = np.zeros(len(slots))
+        inv = self.inverse_depth[slots] & (self.params[slots, 2] > _MIN_INV_DEPTH)
+        if np.any(inv):
+            s = slots[inv]
+            m, _ = self.points(s)
+            rho = self.params[s, 2]
+            var_rho = self.P[POSE_DIM + 3 * s + 2, POSE_DIM + 3 * s + 2]
+            sigma_z = np.sqrt(np.maximum(var_rho, 0.0)) / rho**2
+            ray_a, ray_c = m - self.anchor_p[s], m - self.p
+            d = np.linalg.norm(ray_c, axis=1)
+            cos_a = np.einsum("ki,ki->k", ray_a, ray_c) / np.maximum(np.linalg.norm(ray_a, axis=1) * d, 1e-12)
+            out[inv] = 4.0 * sigma_z * np.abs(cos_a) / np.maximum(d, 1e-12)
+        out[self.inverse_depth[slots] & ~inv] = np.inf
+        return out
+
+    def to_cartesian(self, slots: NDArray[np.intp]) -> None:
+        """Re-parametrise inverse-depth landmarks as map points: ``y ← m(y)``, ``P ← D P D^T`` on their rows.
+
+        ``D`` is the identity except ``∂m/∂y`` on the blocks of ``slots`` (first order); Cartesian landmarks in
+        ``slots`` are left as they are.
+        """
+        slots = np.asarray(slots, dtype=np.intp)
+        slots = slots[self.inverse_depth[slots]]
+        if len(slots) == 0:
+            return
+        m, J = self.points(slots)
+        idx = _state_index(slots)  # (k, 3)
+        N = self.P.shape[0]
+        rows = np.einsum("kij,kjc->kic", J, self.P[idx.reshape(-1)].reshape(len(slots), 3, N))
+        self.P[idx.reshape(-1)] = rows.reshape(-1, N)
+        cols = np.einsum("rkj,kij->rki", self.P[:, idx.reshape(-1)].reshape(N, len(slots), 3), J)
+        self.P[:, idx.reshape(-1)] = cols.reshape(N, -1)
+        self.params[slots] = m
+        self.anchor_R[slots] = 0.0
+        self.anchor_p[slots] = 0.0
+        self.inverse_depth[slots] = False
+
+    def _set_landmarks(
+        self,
+        params: Array,
+        anchor_R: Array | None = None,
+        anchor_p: Array | None = None,
+        inverse_depth: NDArray[np.bool_] | None = None,
+    ) -> None:
+        """Replace the landmark parameters (Cartesian when no anchors are given); ``P`` is left alone."""
+        n = params.shape[0]
+        self.params = params
+        self.anchor_R = np.zeros((n, 3, 3)) if anchor_R is None else anchor_R
+        self.anchor_p = np.zeros((n, 3)) if anchor_p is None else anchor_p
+        self.inverse_depth = np.zeros(n, dtype=bool) if inverse_depth is None else inverse_depth
 
     def reanchor(self, slots: NDArray[np.intp]) -> StereoEkf:
         """A new filter whose map frame is the current camera, holding the landmarks in ``slots``.
 
-        Landmarks are re-expressed as ``m' = R^T (m - p)``; their joint covariance is
-        ``J P_sub J^T`` with ``J = ∂m'/∂(δθ, δp, m)`` (:func:`change_frame_jacobians`) applied to the joint
-        covariance of the pose and those landmarks. The new camera pose is the identity with zero covariance
-        and zero cross-covariance (it *is* the new frame).
+        A landmark's map point becomes ``m' = R^T (m - p)``. A Cartesian landmark's parameters are ``m'``; an
+        inverse-depth landmark keeps its parameters with its anchor moved into the new frame,
+        ``(R̂^T R_a, R̂^T (p_a - p̂))``. With ``G = (∂m'/∂y')^-1`` (``I`` for Cartesian, ``(R̂^T ∂m/∂y)^-1``
+        for inverse depth) the Jacobian of the new parameters is
+        ``∂y'/∂(δθ, δp, δy) = G [[m']x, -R^T, R^T ∂m/∂y]`` (:func:`change_frame_jacobians`), and their joint
+        covariance is ``J P_sub J^T`` over the joint covariance of the pose and those landmarks. The new camera
+        pose is the identity with zero covariance and zero cross-covariance (it *is* the new frame).
         """
         slots = np.asarray(slots, dtype=np.intp)
         k = slots.shape[0]
-        m_new = (self.landmarks[slots] - self.p) @ self.R
+        m, J_my = self.points(slots)
+        m_new = (m - self.p) @ self.R
+        inv = self.inverse_depth[slots]
+        G = np.broadcast_to(np.eye(3), (k, 3, 3)).copy()
+        if np.any(inv):
+            G[inv] = np.linalg.inv(self.R.T @ J_my[inv])
         idx = np.concatenate([np.arange(POSE_DIM), _state_index(slots).reshape(-1)]).astype(np.intp)
         P_sub = self.P[np.ix_(idx, idx)]
         J_theta, J_p, J_m = change_frame_jacobians(self.R, m_new)
         J = np.zeros((3 * k, POSE_DIM + 3 * k))
         for i in range(k):
-            J[3 * i : 3 * i + 3, :3] = J_theta[i]
-            J[3 * i : 3 * i + 3, 3:6] = J_p
-            J[3 * i : 3 * i + 3, POSE_DIM + 3 * i : POSE_DIM + 3 * i + 3] = J_m
+            J[3 * i : 3 * i + 3, :3] = G[i] @ J_theta[i]
+            J[3 * i : 3 * i + 3, 3:6] = G[i] @ J_p
+            J[3 * i : 3 * i + 3, POSE_DIM + 3 * i : POSE_DIM + 3 * i + 3] = G[i] @ J_m @ J_my[i]
         P_mm = J @ P_sub @ J.T
         P_new = np.zeros((POSE_DIM + 3 * k, POSE_DIM + 3 * k))
         P_new[POSE_DIM:, POSE_DIM:] = 0.5 * (P_mm + P_mm.T)
-        return StereoEkf.from_state(np.eye(3), np.zeros(3), m_new, P_new)
+        params = np.where(inv[:, None], self.params[slots], m_new)
+        anchor_R = np.where(inv[:, None, None], self.R.T @ self.anchor_R[slots], 0.0)
+        anchor_p = np.where(inv[:, None], (self.anchor_p[slots] - self.p) @ self.R, 0.0)
+        out = StereoEkf.from_state(np.eye(3), np.zeros(3), m_new, P_new)
+        out._set_landmarks(params, anchor_R, anchor_p, inv.copy())
+        return out
 
     def set_pose(self, R_map_cam: Array, p_map_cam: Array, pose_cov: Array, clear_cross: bool = True) -> None:
         """Overwrite the camera pose and its covariance (relocalisation); cross-covariances are zeroed."""

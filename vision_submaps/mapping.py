@@ -2,9 +2,12 @@
 
 Per frame (:meth:`LocalMapper.process`):
 
-1. **Prediction** from stereo visual odometry against the previous frame (:mod:`vision_submaps.odometry`); when
-   it fails (few matches, low inlier ratio, implausible jump) a constant-velocity model with process noise
-   ``diag(σ_ω² Δt², σ_v² Δt²)`` is used instead (``vo_ok`` False).
+1. **Prediction** from stereo visual odometry against the previous frame (:mod:`vision_submaps.odometry`): it
+   gives the predicted pose, and its covariance sets the association gates; the filter's prediction noise is
+   the motion model's ``diag(σ_ω² Δt², σ_v² Δt²)`` (``odometry_gates_only``), because the odometry is computed
+   from the pixels of this frame and the previous one, which the update and the map use too (counting them
+   twice made the stage overconfident; docs/ekf.md). When the odometry fails (few matches, low inlier ratio,
+   implausible jump) the constant-velocity prediction is used instead (``vo_ok`` False).
 2. **Data association**: every map landmark is predicted into the frame; an observation is a candidate for a
    landmark when the Mahalanobis distance of its stereo innovation passes the χ²(3) gate and its descriptor
    is close; among candidates the pair must be the mutual best by descriptor distance and pass a ratio test
@@ -22,9 +25,11 @@ Per frame (:meth:`LocalMapper.process`):
    predicted visible in at least ``removal_min_visible`` frames (after the one that created it) and found in
    less than ``removal_min_found_ratio`` of them. The map is capped at ``max_landmarks``: the weakest
    landmarks (not seen in this frame first, then lowest found/visible ratio, then fewest detections) go.
-   At its first re-observation a landmark's initial pixel covariance, which was evaluated at its own noisy
-   disparity, is re-evaluated at the independent disparity of that observation (inflation only; see
-   :meth:`LocalMapper._recheck_initial_cov`): without it the stage is overconfident (docs/ekf.md).
+   New landmarks are anchored inverse-depth points (:mod:`vision_submaps.ekf`): their initial covariance is
+   exact in the pixels and does not depend on the measured disparity. A re-observed landmark whose linearity
+   index (Civera et al., T-RO 2008) is below ``cartesian_linearity_index`` is switched to a Cartesian point. (Cartesian landmarks,
+   ``inverse_depth=False``, instead get their initial pixel covariance re-evaluated at the independent disparity
+   of their first re-observation, :meth:`LocalMapper._recheck_initial_cov`.)
 
 Local maps (for the area detector): :meth:`LocalMapper.start_new_map` closes the current map and opens one
 whose frame is the current camera, carrying landmarks over; :meth:`LocalMapper.switch_to_map` re-enters a
@@ -91,9 +96,14 @@ class MapperConfig:
     max_update_obs: int = 50  # at most this many associations enter the update (seeded random subset; 0: all)
     recover_below_matches: int = 6  # fewer associations (with landmarks in view): try relocalisation
     ransac_check_below: int = 20  # smaller batches (and all after constant velocity) get a P3P RANSAC check
-    recheck_init_cov: bool = (
-        True  # re-evaluate a landmark's initial pixel covariance at its 1st re-observation
-    )
+    # The odometry covariance only sets the association gates; the prediction noise is the motion model's.
+    odometry_gates_only: bool = True
+    inverse_depth: bool = True  # new landmarks in anchored inverse depth (False: Cartesian map points)
+    # Re-observed inverse-depth landmarks whose linearity index (Civera et al. 2008) is below this become
+    # Cartesian points (0 keeps them in inverse depth).
+    cartesian_linearity_index: float = 0.1
+    # Cartesian landmarks: re-evaluate the initial pixel covariance at the first re-observation.
+    recheck_init_cov: bool = True
     cv_rot_sigma_rad_s: float = 0.5  # constant-velocity angular-velocity noise σ_ω, rad/s
     cv_trans_sigma_m_s: float = 0.5  # constant-velocity linear-velocity noise σ_v, m/s
     blas_threads: int = 1  # BLAS threads while processing a frame (0 leaves the process setting alone)
@@ -202,7 +212,8 @@ class LocalMapState:
         T_world_map: (4, 4) the map frame in the world.
         R_map_cam: (3, 3), p_map_cam: (3,) the camera pose in the map when the map was closed.
         landmarks_m: (n, 3) landmark positions in the map frame, metres.
-        P: (6 + 3n, 6 + 3n) full error-state covariance (pose first).
+        P: (6 + 3n, 6 + 3n) full covariance of the pose error and the landmark points ``[δθ, δp, δm_1, ...]``
+            (pose first; every landmark as a Cartesian map point, see :meth:`StereoEkf.cartesian_cov`).
         ids: (n,) int64, descriptor: (n, D) float32, n_found: (n,) int64, n_visible: (n,) int64,
         last_found: (n,) int64 frame index of the latest association (-1 never).
         frame_index: the last frame processed in this map.
@@ -324,8 +335,8 @@ class LocalMapper:
             T_world_map=self.T_world_map.copy(),
             R_map_cam=e.R.copy(),
             p_map_cam=e.p.copy(),
-            landmarks_m=e.landmarks.copy(),
-            P=e.P.copy(),
+            landmarks_m=e.landmarks,
+            P=e.cartesian_cov(),
             ids=self._ids.copy(),
             descriptor=self._desc.copy(),
             n_found=self._n_found.copy(),
@@ -503,6 +514,7 @@ class LocalMapper:
         T_before = self.ekf.T_map_cam
 
         predicted_only = False
+        gate_pose_cov: Array | None = None
         if self._started:
             dt_s = t_s - float(self._prev_time)  # type: ignore[arg-type]
             # 1. prediction
@@ -514,7 +526,19 @@ class LocalMapper:
             t0 = time.perf_counter()
             if vo is not None and vo.ok:
                 vo_ok = True
-                self.ekf.predict(vo.T_prev_cur[:3, :3], vo.T_prev_cur[:3, 3], vo.cov)
+                dR, dt = vo.T_prev_cur[:3, :3], vo.T_prev_cur[:3, 3]
+                if cfg.odometry_gates_only:
+                    # The odometry's information comes from the pixels of this frame and the previous one, which
+                    # the update (and the map) use as well: it gives the mean of the prediction, its covariance
+                    # only the association gates; the filter's prediction noise is the motion model's.
+                    _, Q = constant_velocity_motion(
+                        self._last_motion, self._last_dt, dt_s, cfg.cv_rot_sigma_rad_s, cfg.cv_trans_sigma_m_s
+                    )
+                    G = compose_pose(self.ekf.R, self.ekf.p, dR, dt)[3]
+                    gate_pose_cov = G @ (vo.cov - Q) @ G.T
+                    self.ekf.predict(dR, dt, Q)
+                else:
+                    self.ekf.predict(dR, dt, vo.cov)
             else:
                 T_cv, Q = constant_velocity_motion(
                     self._last_motion, self._last_dt, dt_s, cfg.cv_rot_sigma_rad_s, cfg.cv_trans_sigma_m_s
@@ -529,7 +553,7 @@ class LocalMapper:
 
             # 2. association (and 4. recovery)
             t0 = time.perf_counter()
-            assoc = self._associate(obs, z_obs, weak_prior=not vo_ok)
+            assoc = self._associate(obs, z_obs, weak_prior=not vo_ok, gate_pose_cov=gate_pose_cov)
             if len(assoc.slots) < cfg.recover_below_matches and self.n_landmarks >= self._odo_cfg.min_inliers:
                 if self._relocalise(obs, z_obs):
                     recovered = True
@@ -578,12 +602,15 @@ class LocalMapper:
         self._last_found[matched_slots] = frame_index
         if len(matched_slots):
             self._desc[matched_slots] = obs.descriptor[matched_obs]
+            if cfg.cartesian_linearity_index > 0:
+                lin = self.ekf.linearity_index(matched_slots)
+                self.ekf.to_cartesian(matched_slots[lin < cfg.cartesian_linearity_index])
         matched_now = np.zeros(self.n_landmarks, dtype=bool)
         matched_now[matched_slots] = True
         ratio = self._n_found / np.maximum(self._n_vis, 1)
         failing = (
             (self._n_vis >= cfg.removal_min_visible) & (ratio < cfg.removal_min_found_ratio) & ~matched_now
-        )
+        ) | self.ekf.beyond_infinity()
         new_ids, new_obs = self._initialise(frame_index, obs, z_obs, matched_obs, candidate_obs)
         failing = np.concatenate([failing, np.zeros(len(new_ids), dtype=bool)])
         # One removal per frame (each costs a copy of P): the failing landmarks and, above the cap, the weakest.
@@ -626,11 +653,15 @@ class LocalMapper:
             ),
         )
 
-    def _associate(self, obs: StereoLandmarks, z_obs: Array, weak_prior: bool) -> _Association:
+    def _associate(
+        self, obs: StereoLandmarks, z_obs: Array, weak_prior: bool, gate_pose_cov: Array | None = None
+    ) -> _Association:
         """Individual gating, descriptor choice (mutual best + ratio), RANSAC and joint-compatibility checks.
 
         ``weak_prior`` (the prediction came from constant velocity) forces the RANSAC check: wide gates let
         look-alike regions through, and a wrong pair among few is jointly compatible with a wrong pose.
+        ``gate_pose_cov`` (6, 6), when given, is added to the pose covariance in the gates only (the
+        innovation covariances of the individual and joint tests), not in the returned ``S`` of the update.
         """
         cfg = self.config
         n, k = self.n_landmarks, len(obs)
@@ -657,6 +688,8 @@ class LocalMapper:
                 empty, empty, np.zeros(k, bool), vslots, np.zeros((0, 3)), np.zeros((0, 0)), np.zeros((0, 0))
             )
         S = self.ekf.innovation_cov_blocks(vslots, H_pose, H_point, self._meas_cov)
+        if gate_pose_cov is not None:
+            S = S + H_pose @ gate_pose_cov @ H_pose.transpose(0, 2, 1)
         S_inv = np.linalg.inv(S)
         nu = z_obs[None, :, :] - z_hat[:, None, :]  # (v, k, 3)
         d2 = np.einsum("vki,vij,vkj->vk", nu, S_inv, nu)
@@ -683,13 +716,16 @@ class LocalMapper:
             rows, cols = self._ransac_check(vslots, rows, cols, z_obs)
         self._recheck_initial_cov(vslots[rows], z_obs[cols])
         rows, cols, PHt, S_joint = self._joint_compatibility(
-            vslots, rows, cols, z_obs, z_hat, H_pose, H_point
+            vslots, rows, cols, z_obs, z_hat, H_pose, H_point, gate_pose_cov
         )
         nu_joint = z_obs[cols] - z_hat[rows]
         return _Association(vslots[rows], cols.astype(np.intp), candidate_obs, vslots, nu_joint, PHt, S_joint)
 
     def _recheck_initial_cov(self, slots: NDArray[np.intp], z_new: Array) -> None:
         """At a landmark's first re-observation, re-evaluate its initial pixel covariance at an independent depth.
+
+        Only for Cartesian landmarks (``MapperConfig.inverse_depth`` False); an anchored inverse-depth
+        landmark's initial pixel covariance is exact and needs no re-check.
 
         A new landmark's covariance ``J_z(z) σ² J_z(z)^T`` is evaluated at its own noisy disparity ``d``: the
         depth variance scales as ``1/d⁴``, so a landmark whose disparity noise made it look closer is also
@@ -748,8 +784,12 @@ class LocalMapper:
         z_hat: Array,
         H_pose: Array,
         H_point: Array,
+        gate_pose_cov: Array | None = None,
     ) -> tuple[NDArray[np.intp], NDArray[np.intp], Array, Array]:
         """Drop pairs until the batch's joint NIS passes χ²(3k): always the worst leave-one-out pair.
+
+        ``gate_pose_cov`` (6, 6), when given, is added to the pose covariance of the test (see
+        :meth:`_associate`); the returned ``S`` is the filter's.
 
         Returns:
             The kept ``rows`` (into the visible landmarks) and ``cols`` (into the observations), and the
@@ -759,10 +799,14 @@ class LocalMapper:
         if len(rows) < 2:
             return rows, cols, PHt, S
         nu = (z_obs[cols] - z_hat[rows]).reshape(-1)
+        S_test = S
+        if gate_pose_cov is not None:
+            Hp = H_pose[rows].reshape(-1, 6)
+            S_test = S + Hp @ gate_pose_cov @ Hp.T
         keep = np.arange(len(rows))
         while len(keep) >= 2:
             idx = (3 * keep[:, None] + np.arange(3)).reshape(-1)
-            S_k = S[np.ix_(idx, idx)]
+            S_k = S_test[np.ix_(idx, idx)]
             nu_k = nu[idx]
             try:
                 S_inv = np.linalg.inv(S_k)
@@ -834,7 +878,7 @@ class LocalMapper:
         idx = idx[np.argsort(-obs.quality[idx], kind="stable")][: cfg.max_new_per_frame]
         if len(idx) == 0:
             return np.zeros(0, dtype=np.int64), idx
-        self.ekf.augment(self.camera, z_obs[idx], self._meas_cov)
+        self.ekf.augment(self.camera, z_obs[idx], self._meas_cov, inverse_depth=cfg.inverse_depth)
         ids = np.arange(self._next_id, self._next_id + len(idx), dtype=np.int64)
         self._next_id += len(idx)
         self._ids = np.concatenate([self._ids, ids])
@@ -845,7 +889,8 @@ class LocalMapper:
         self._init_R = np.concatenate([self._init_R, np.broadcast_to(self.ekf.R, (len(idx), 3, 3))])
         self._init_p = np.concatenate([self._init_p, np.broadcast_to(self.ekf.p, (len(idx), 3))])
         self._init_z = np.concatenate([self._init_z, z_obs[idx]])
-        self._pending = np.concatenate([self._pending, np.full(len(idx), cfg.recheck_init_cov)])
+        recheck = cfg.recheck_init_cov and not cfg.inverse_depth  # the inverse-depth pixel term is exact
+        self._pending = np.concatenate([self._pending, np.full(len(idx), recheck)])
         return ids, idx
 
     def _weakest(self, frame_index: int, failing: NDArray[np.bool_]) -> NDArray[np.bool_]:

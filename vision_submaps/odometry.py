@@ -9,7 +9,8 @@ pixels ``(u_left, v, u_right)``. Each residual is weighted by its full first-ord
 
 so the triangulation noise of the previous frame is marginalised out. The relative-pose covariance is the
 inverse of the Gauss-Newton normal matrix at the optimum, multiplied by ``cov_inflation`` because the EKF
-later uses the same current-frame pixels in its update (the two are not independent).
+later uses the same current-frame pixels in its update (the two are not independent). By default the map stage
+uses this covariance only for its association gates (``MapperConfig.odometry_gates_only``).
 
 The relative pose is ``T_prev_cur`` (maps points of the current left camera into the previous one) and its
 error is ``dR = dR̂ exp([δφ]x)``, ``dt = dt̂ + δt``; covariances are ordered ``(δφ rad, δt m)``, as
