@@ -4,9 +4,11 @@ Usage::
 
     python benchmarks/bench_frontend.py [--data DIR] [--repeats 20] [--what speed,middlebury,variants] [--sequence DIR]
 
-* speed: ms per step (detect left, detect right, describe, match, triangulate; CPU and wall time) on
+* speed: ms per step (detect left, detect right, describe, match, triangulate; CPU and wall time, and the
+  CPU time of the sub-steps: MSER, moments, filters, suppression, patches, SIFT, descriptor matching, NCC) on
   rectified EuRoC V1_01 frames cropped to 640x480 or on a sequence (``--sequence DIR``, e.g. a cached
-  synthetic world), two threads and serial, median over the repeats after two warm-up runs;
+  synthetic world), two threads and serial, median over the repeats after two warm-up runs, with OpenCV's,
+  OpenMP's and BLAS's own thread pools limited to one thread as in the pipeline (``run``);
 * middlebury: at the matched region centres, |disparity - truth| for the NCC and centroid refinements, and
   OpenCV StereoSGBM's error at the same points;
 * variants: detector variants on EuRoC (regions per frame, frame-to-frame repeatability of the static
@@ -77,8 +79,17 @@ def bench_speed(data: Path, repeats: int, cfg: StereoConfig, sequence: Path | No
         what = f"{sequence.name}, {pairs[0][0].shape[1]}x{pairs[0][0].shape[0]}, every 40th frame"
     steps = ["detect_left", "detect_right", "describe", "detect_wall", "describe_wall", "match", "triangulate",
              "total", "cpu_total"]  # fmt: skip
+    steps += [f"{side}_{k}" for side in ("left", "right") for k in ("mser", "moments", "filters", "suppress",
+                                                                     "patches", "sift")]  # fmt: skip
+    steps += ["match_descriptors", "match_ncc"]
     rows: dict[str, dict[str, float]] = {}
     counts = []
+    load0 = os.getloadavg()[0]
+    from threadpoolctl import threadpool_limits
+
+    cv2_threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    limits = threadpool_limits(limits=1)
     for mode, par in (("two threads", True), ("serial", False)):
         times: dict[str, list[float]] = {s: [] for s in steps}
         with StereoFrontend(cam, replace(cfg, parallel_detect=par)) as fe:
@@ -91,14 +102,20 @@ def bench_speed(data: Path, repeats: int, cfg: StereoConfig, sequence: Path | No
                 counts.append((len(res.regions_left), len(res.regions_right), len(res.landmarks),
                                res.timings_ms["described_left"], res.timings_ms["described_right"]))  # fmt: skip
         rows[mode] = {s: statistics.median(v) for s, v in times.items()}
-    print(f"\nspeed: {what}, {repeats} runs, torch threads {torch.get_num_threads()}; median ms")
-    print("(detect_*, describe: CPU time of the thread that ran the step; *_wall, match, triangulate, total: wall;"
-          " cpu_total: process CPU time per pair)")  # fmt: skip
+    limits.restore_original_limits()
+    cv2.setNumThreads(cv2_threads)
+    print(
+        f"\nspeed: {what}, {repeats} runs, torch threads {torch.get_num_threads()}, "
+        f"cores {sorted(os.sched_getaffinity(0))}; median ms"
+    )
+    print("(detect_*, describe, left_*, right_*: CPU time of the thread that ran the step; *_wall, match, match_*,"
+          " triangulate, total: wall; cpu_total: process CPU time per pair)")  # fmt: skip
     print("| step | two threads | serial |")
     print("|---|---|---|")
     for s in steps:
         print(f"| {s} | {rows['two threads'][s]:.1f} | {rows['serial'][s]:.1f} |")
-    print(f"load average during the run: {os.getloadavg()[0]:.1f} (2 cores)")
+    print(f"load average (1 min) before / after the runs: {load0:.1f} / {os.getloadavg()[0]:.1f}"
+          f" ({os.cpu_count()} cores)")  # fmt: skip
     c = np.asarray(counts)
     print(f"regions left/right {c[:, 0].mean():.0f}/{c[:, 1].mean():.0f} (described {c[:, 3].mean():.0f}/"
           f"{c[:, 4].mean():.0f}), landmarks {c[:, 2].mean():.0f} per pair")  # fmt: skip

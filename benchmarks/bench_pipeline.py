@@ -3,13 +3,15 @@
     python benchmarks/bench_pipeline.py [--world office_corridor] [--trajectory room_to_corridor] [--frames 300]
     python benchmarks/bench_pipeline.py --sequence PATH      # any supported sequence (e.g. EuRoC)
 
-Prints the median and mean ms per frame of each stage (front end, map, area detection) and the frames/s of
-the whole run (including image reading and rectification).
+Prints the median and mean ms per frame of each stage (front end, map, area detection), the frames/s of
+the whole run (including image reading and rectification) and the load average before and after the run
+(wall times on a shared machine are only comparable at the same load; the CPU time per frame is steadier).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -33,6 +35,7 @@ def main() -> None:
         seq = cached_sequence(args.world, args.trajectory)
     else:
         seq = args.sequence
+    load0 = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
         t0, c0 = time.perf_counter(), time.process_time()
         summary = run_sequence(seq, Path(tmp) / "run", max_frames=args.frames, plots=False)
@@ -49,6 +52,9 @@ def main() -> None:
         print(f"{col[2:-3]:<14}{np.median(v):>10.1f}{np.mean(v):>10.1f}{np.percentile(v, 95):>10.1f}")
     landmarks = np.array([float(r["n_stereo"]) for r in rows])
     print(f"stereo landmarks per frame: median {np.median(landmarks):.0f}")
+    print(
+        f"load average (1 min) before / after: {load0:.1f} / {os.getloadavg()[0]:.1f} ({os.cpu_count()} cores)"
+    )
 
 
 if __name__ == "__main__":

@@ -89,3 +89,30 @@ def test_oriented_descriptor_handles_rotation() -> None:
     assert same_or < 0.45
     assert same_or < same_up
     assert other_or > 1.5 * same_or
+
+
+def test_sift_histograms_equal_kornia_sift_descriptor() -> None:
+    # The faster RootSIFT must give kornia's SIFTDescriptor output (float32 rounding only), on real patches,
+    # on noise, and on flat patches (zero gradient everywhere).
+    import torch
+    from kornia.feature import SIFTDescriptor
+
+    from vision_submaps.descriptors import SiftHistograms, affine_patches
+
+    img = textured(3)
+    reg = detect_regions(img)
+    d = RegionDescriptor()
+    rng = np.random.default_rng(0)
+    for ps in (32, 41, 16):
+        patches = np.concatenate(
+            [
+                affine_patches(img, d.lafs(reg.center_px, reg.shape_px2), ps),
+                rng.integers(0, 256, (5, ps, ps), dtype=np.uint8),
+                np.full((2, ps, ps), 77, np.uint8),
+            ]
+        )
+        with torch.inference_mode():
+            ref = SIFTDescriptor(ps, rootsift=True)(torch.from_numpy(patches).float().div(255.0)[:, None])
+            ours = SiftHistograms(ps, torch.device("cpu"))(patches)
+        assert ours.shape == (len(patches), 128)
+        np.testing.assert_allclose(ours.numpy(), ref.numpy(), atol=1e-6, rtol=0)

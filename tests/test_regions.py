@@ -137,3 +137,26 @@ def test_config_validation() -> None:
         RegionConfig(nms_iou=0.0)
     with pytest.raises(ConfigError):
         RegionConfig(nms_keep="random")
+
+
+def test_moments_of_nested_point_lists_equal_direct_sums() -> None:
+    # Nested MSER point lists share their prefixes; the moments must equal those of each list on its own.
+    from vision_submaps.regions import _chained_tails, _moments_from_point_lists
+
+    img, _ = drawn_ellipses(3)
+    rng = np.random.default_rng(1)
+    img = cv2.GaussianBlur(np.clip(img + rng.normal(0, 12, img.shape), 0, 255).astype(np.uint8), (5, 5), 2.0)
+    regions, _ = cv2.MSER_create(delta=3, max_variation=0.5).detectRegions(img)
+    regions = list(regions) + [regions[0][:5], regions[0][:5][::-1]]  # a repeated prefix, then not a prefix
+    assert len(regions) > 50
+    lens = np.array([len(r) for r in regions], dtype=np.int64)
+    assert _chained_tails(regions, lens).sum() > 20  # the shared-prefix path is exercised
+    assert not _chained_tails(regions, lens)[-1]
+    center, shape, area, mean_grey = _moments_from_point_lists(regions, img)
+    for k, r in enumerate(regions):
+        p = r.reshape(-1, 2).astype(np.float64)
+        assert area[k] == len(p)
+        np.testing.assert_allclose(center[k], p.mean(axis=0), rtol=0, atol=1e-9)
+        cov = np.cov(p.T, bias=True) + np.eye(2) / 12.0
+        np.testing.assert_allclose(shape[k], 4.0 * cov, rtol=0, atol=1e-6)
+        assert mean_grey[k] == pytest.approx(img[r[:, 1], r[:, 0]].mean(), abs=1e-9)

@@ -351,3 +351,20 @@ def test_synthetic_world_disparity_and_repeatability() -> None:
         same = (dist[np.arange(len(a)), j] < 2.0) & (np.abs(np.log(a.area_px / b.area_px[j])) < np.log(1.5))
         assert inside.sum() >= 30
         assert np.mean(same[inside]) >= 0.7
+
+
+def test_two_threads_give_the_serial_result_and_step_timings() -> None:
+    # With two threads the NCC refinement of many matches (>= 64) is split between them: same output.
+    left, right, _ = rendered_pair(seed=3)
+    with StereoFrontend(CAM) as fe:
+        par = fe.process(left, right)
+    with StereoFrontend(CAM, StereoConfig(parallel_detect=False)) as fe:
+        ser = fe.process(left, right)
+    assert len(par.landmarks) >= 64
+    for name in ("center_px", "disparity_px", "point_cam_m", "point_cov_m2", "descriptor", "quality"):
+        np.testing.assert_array_equal(getattr(par.landmarks, name), getattr(ser.landmarks, name))
+    steps = {f"{side}_{k}" for side in ("left", "right") for k in ("mser", "moments", "filters", "suppress")}
+    steps |= {"left_patches", "left_sift", "right_patches", "right_sift", "match_descriptors", "match_ncc"}
+    assert steps <= set(par.timings_ms)
+    assert all(par.timings_ms[k] >= 0.0 for k in steps)
+    assert par.timings_ms["left_mser"] > 0.0

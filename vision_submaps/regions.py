@@ -24,6 +24,7 @@ Ellipse convention (shared with :class:`vision_submaps.types.StereoLandmarks`): 
 from __future__ import annotations
 
 import logging
+import time
 from dataclasses import dataclass, field
 
 import cv2
@@ -229,20 +230,29 @@ def ellipse_iou(
     if ca.shape[0] == 0:
         return np.zeros((0,))
     u = unit_disk_samples(n_samples)
+    u0, u1 = np.ascontiguousarray(u[None, :, 0]), np.ascontiguousarray(u[None, :, 1])
 
     def frac_inside(
         c1: NDArray[np.float64], s1: NDArray[np.float64], c2: NDArray[np.float64], s2: NDArray[np.float64]
     ) -> NDArray[np.float64]:
         l1 = _chol2(s1)
-        # Samples of ellipse 1 relative to centre 2: (M, n) per coordinate.
-        dx = (c1[:, 0] - c2[:, 0])[:, None] + l1[:, 0, 0, None] * u[None, :, 0]
-        dy = (
-            (c1[:, 1] - c2[:, 1])[:, None]
-            + l1[:, 1, 0, None] * u[None, :, 0]
-            + l1[:, 1, 1, None] * u[None, :, 1]
-        )
+        # Samples of ellipse 1 relative to centre 2: (M, n) per coordinate (in place, fewer temporaries).
+        dx = l1[:, 0, 0, None] * u0
+        dx += (c1[:, 0] - c2[:, 0])[:, None]
+        dy = l1[:, 1, 0, None] * u0
+        dy += (c1[:, 1] - c2[:, 1])[:, None]
+        tmp = l1[:, 1, 1, None] * u1
+        dy += tmp
         i2 = _inv2(s2)
-        q = i2[:, 0, 0, None] * dx * dx + 2.0 * i2[:, 0, 1, None] * dx * dy + i2[:, 1, 1, None] * dy * dy
+        # q = i00 dx² + 2 i01 dx dy + i11 dy², the terms added left to right.
+        q = i2[:, 0, 0, None] * dx
+        q *= dx
+        np.multiply(2.0 * i2[:, 0, 1, None], dx, out=tmp)
+        tmp *= dy
+        q += tmp
+        np.multiply(i2[:, 1, 1, None], dy, out=tmp)
+        tmp *= dy
+        q += tmp
         return np.asarray(np.count_nonzero(q <= 1.0, axis=1) / u.shape[0], dtype=np.float64)
 
     area_a = np.pi * np.sqrt(np.maximum(np.linalg.det(sa), 0.0))
@@ -282,35 +292,80 @@ def as_grey_u8(image: NDArray[np.generic], name: str = "image") -> NDArray[np.ui
     raise InputError(name, f"unsupported image dtype {img.dtype}")
 
 
+def _chained_tails(
+    regions: list[NDArray[np.int32]] | tuple[NDArray[np.int32], ...], lens: NDArray[np.int64]
+) -> NDArray[np.bool_]:
+    """(N,) bool: region ``i`` is region ``i - 1``'s point list followed by more points.
+
+    ``cv2.MSER`` grows a component by appending pixels to its list, and reports a nest of stable regions
+    one after the other, so most point lists start with the whole previous list (checked exactly, byte for
+    byte).
+    """
+    raw = [r.tobytes() for r in regions]
+    chained = np.zeros(len(raw), dtype=bool)
+    for i in range(1, len(raw)):
+        chained[i] = lens[i] > lens[i - 1] and raw[i].startswith(raw[i - 1])
+    return chained
+
+
 def _moments_from_point_lists(
     regions: list[NDArray[np.int32]] | tuple[NDArray[np.int32], ...], grey: NDArray[np.uint8]
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """Centroid, ellipse matrix, area and mean grey of each point list, vectorised with reduceat."""
-    lens = np.fromiter((len(r) for r in regions), dtype=np.int64, count=len(regions))
-    pts = np.concatenate(regions).reshape(-1, 2)
+    """Centroid, ellipse matrix, area and mean grey of each point list (exact integer sums).
+
+    A region that extends the previous region's list (:func:`_chained_tails`) only sums its new points and
+    adds the previous region's sums; on MSER output that reads each pixel of a nest once instead of once per
+    nested region (4-5x fewer points), with the same integer sums.
+    """
+    n_reg = len(regions)
+    lens = np.fromiter((len(r) for r in regions), dtype=np.int64, count=n_reg)
+    chained = _chained_tails(regions, lens)
+    prev = np.concatenate([[0], lens[:-1]])
+    tails = [r[prev[i] :] if chained[i] else r for i, r in enumerate(regions)]
+    tail_lens = np.where(chained, lens - prev, lens)
+    pts = np.concatenate(tails).reshape(-1, 2)
     # Exact integer sums: the per-pixel products fit int32 (coordinates < 46341), the sums are int64.
     x = np.ascontiguousarray(pts[:, 0], dtype=np.int32)
     y = np.ascontiguousarray(pts[:, 1], dtype=np.int32)
-    starts = np.concatenate([[0], np.cumsum(lens)[:-1]])
+    starts = np.concatenate([[0], np.cumsum(tail_lens)[:-1]])
+    # Sums along a chain: cumulative sums of the tails minus the cumulative sum before the chain's head.
+    head = np.flatnonzero(~chained)
+    chain = np.cumsum(~chained) - 1
     n = lens.astype(np.float64)
 
-    def sums(v: NDArray[np.int32]) -> NDArray[np.float64]:
-        return np.add.reduceat(v, starts, dtype=np.int64).astype(np.float64)
+    def sums(v: NDArray[np.int32] | NDArray[np.uint8]) -> NDArray[np.float64]:
+        cs = np.cumsum(np.add.reduceat(v, starts, dtype=np.int64))
+        before = np.concatenate([[0], cs])[head]
+        return (cs - before[chain]).astype(np.float64)
 
     mx, my = sums(x) / n, sums(y) / n
     # Centred second moments; the 1/12 term is the variance of a uniform pixel footprint (unit square).
     cxx = sums(x * x) / n - mx * mx + 1.0 / 12.0
     cyy = sums(y * y) / n - my * my + 1.0 / 12.0
     cxy = sums(x * y) / n - mx * my
-    shape = np.empty((len(lens), 2, 2))
+    shape = np.empty((n_reg, 2, 2))
     shape[:, 0, 0], shape[:, 1, 1] = 4.0 * cxx, 4.0 * cyy
     shape[:, 0, 1] = shape[:, 1, 0] = 4.0 * cxy
-    grey_sum = np.add.reduceat(np.take(grey.ravel(), y * grey.shape[1] + x), starts, dtype=np.int64)
+    grey_sum = sums(np.take(grey.ravel(), y * grey.shape[1] + x))
     return np.stack([mx, my], axis=1), shape, n, grey_sum / n
 
 
+class _StepClock:
+    """CPU time (``time.thread_time``) of consecutive steps, in ms, added to a dict; inert without a dict."""
+
+    def __init__(self, out: dict[str, float] | None) -> None:
+        self.out = out
+        self.t = time.thread_time() if out is not None else 0.0
+
+    def step(self, name: str) -> None:
+        if self.out is not None:
+            now = time.thread_time()
+            self.out[name] = self.out.get(name, 0.0) + 1e3 * (now - self.t)
+            self.t = now
+
+
 def _mser_candidates(
-    grey: NDArray[np.uint8], cfg: RegionConfig
+    grey: NDArray[np.uint8], cfg: RegionConfig, clock: _StepClock | None = None
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     h, w = grey.shape
     max_area = max(cfg.min_area_px + 1, int(cfg.max_area_frac * h * w))
@@ -323,6 +378,8 @@ def _mser_candidates(
         min_diversity=cfg.mser_min_diversity,
     )
     regions, _ = mser.detectRegions(grey)
+    if clock is not None:
+        clock.step("mser")
     if len(regions) == 0:
         z = np.zeros((0,))
         return np.zeros((0, 2)), np.zeros((0, 2, 2)), z, z
@@ -361,10 +418,11 @@ def _ring_mean(
 ) -> NDArray[np.float64]:
     """Mean grey on the ellipse scaled by ``scale`` (bilinear samples at ``n_angles`` angles)."""
     th = np.linspace(0.0, 2.0 * np.pi, n_angles, endpoint=False)
-    circle = np.stack([np.cos(th), np.sin(th)], axis=1) * scale
-    pts = center[:, None, :] + np.einsum("mij,nj->mni", _chol2(shape), circle)
-    mapx = pts[:, :, 0].astype(np.float32)
-    mapy = pts[:, :, 1].astype(np.float32)
+    cx, cy = np.cos(th)[None, :] * scale, np.sin(th)[None, :] * scale
+    chol = _chol2(shape)
+    # Points c + L (cos, sin)·scale, (M, n_angles) per coordinate (explicit products: einsum is slower).
+    mapx = (center[:, 0, None] + (chol[:, 0, 0, None] * cx + chol[:, 0, 1, None] * cy)).astype(np.float32)
+    mapy = (center[:, 1, None] + (chol[:, 1, 0, None] * cx + chol[:, 1, 1, None] * cy)).astype(np.float32)
     vals = cv2.remap(grey, mapx, mapy, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     return np.asarray(vals, dtype=np.float64).mean(axis=1)
 
@@ -398,22 +456,24 @@ def suppress_nested(
     major = ellipse_axes(shape_px2)[0][:, 0]
     # Candidate pairs (i < j): IoU <= small/large area, so the log areas differ by less than -log(iou_max),
     # and the centres of overlapping ellipses are closer than major_i + major_j. Regions sorted by log area
-    # make the first condition a band, scanned by offset k between sorted positions.
+    # make the first condition a band: for sorted position p, the positions q > p up to the first one with
+    # la[q] - la[p] >= max_gap (a slightly wider range from searchsorted, then the exact test).
     log_area = np.log(np.maximum(area, 1e-300))
     by_area = np.argsort(log_area, kind="stable")
     la = log_area[by_area]
     max_gap = -np.log(iou_max)
-    pi_list, pj_list = [], []
-    for k in range(1, n):
-        band = la[k:] - la[:-k] < max_gap
-        if not band.any():
-            break
-        i_s, j_s = by_area[:-k][band], by_area[k:][band]
-        near = np.sum((center_px[i_s] - center_px[j_s]) ** 2, axis=1) < (major[i_s] + major[j_s]) ** 2
-        pi_list.append(i_s[near])
-        pj_list.append(j_s[near])
-    ii = np.concatenate(pi_list) if pi_list else np.zeros((0,), dtype=np.intp)
-    jj = np.concatenate(pj_list) if pj_list else np.zeros((0,), dtype=np.intp)
+    pos = np.arange(n)
+    hi = np.searchsorted(la, la + max_gap * (1.0 + 1e-9) + 1e-9, side="right")
+    count = np.maximum(hi - pos - 1, 0)
+    p_s = np.repeat(pos, count)
+    q_s = p_s + 1 + (np.arange(p_s.size) - np.repeat(np.cumsum(count) - count, count))
+    band = la[q_s] - la[p_s] < max_gap
+    p_s, q_s = p_s[band], q_s[band]
+    # Centre distance test on the area-sorted coordinates (contiguous gathers).
+    xs, ys, ms = center_px[by_area, 0], center_px[by_area, 1], major[by_area]
+    dx, dy, reach = xs[p_s] - xs[q_s], ys[p_s] - ys[q_s], ms[p_s] + ms[q_s]
+    near = dx * dx + dy * dy < reach * reach
+    ii, jj = by_area[p_s[near]], by_area[q_s[near]]
     # Necessary condition before the sampled IoU: two discs of radius r offset by δ have IoU < t once
     # δ > 2 (1 - t) r; measured in the metric of the larger ellipse (the smaller Mahalanobis offset).
     big = np.where(area[ii] >= area[jj], ii, jj)
@@ -434,21 +494,28 @@ def suppress_nested(
     rank = np.empty(n, dtype=np.intp)
     rank[order] = np.arange(n)
     better, worse = np.where(rank[ii] < rank[jj], ii, jj), np.where(rank[ii] < rank[jj], jj, ii)
-    beaten_by: dict[int, list[int]] = {}
-    for w_i, b_i in zip(worse.tolist(), better.tolist(), strict=True):
-        beaten_by.setdefault(w_i, []).append(b_i)
-    kept = np.ones(n, dtype=bool)
-    for i in sorted(beaten_by, key=lambda r: rank[r]):
-        kept[i] = not any(kept[j] for j in beaten_by[i])
-    return order[kept[order]].astype(np.intp)
+    # Pairs by the rank of their worse region: when a region's pairs come up, every better region's fate is
+    # already settled (it was the worse region of earlier pairs, or of none and kept).
+    by_rank = np.argsort(rank[worse], kind="stable")
+    kept = [True] * n
+    for w_i, b_i in zip(worse[by_rank].tolist(), better[by_rank].tolist(), strict=True):
+        if kept[b_i]:
+            kept[w_i] = False
+    keep = np.asarray(kept, dtype=bool)
+    return order[keep[order]].astype(np.intp)
 
 
-def detect_regions(image: NDArray[np.generic], cfg: RegionConfig | None = None) -> EllipseRegions:
+def detect_regions(
+    image: NDArray[np.generic], cfg: RegionConfig | None = None, *, timings_ms: dict[str, float] | None = None
+) -> EllipseRegions:
     """Detect distinguished regions in one (rectified) image and describe them as moment ellipses.
 
     Args:
         image: (H, W) grey or (H, W, 3) BGR image; uint8, uint16 or float in [0, 1].
         cfg: detection parameters; defaults to ``RegionConfig()``.
+        timings_ms: when given, the CPU time of the calling thread per step is added to it, ms: ``mser``
+            (the detector itself; ``graph`` for the graph segmentation), ``moments`` (ellipses of the point
+            lists), ``filters`` (size, shape, border and ring contrast), ``suppress`` (nested suppression).
 
     Returns:
         The kept regions, sorted by decreasing |contrast|. A flat (e.g. black) image gives no regions.
@@ -457,14 +524,17 @@ def detect_regions(image: NDArray[np.generic], cfg: RegionConfig | None = None) 
         InputError: the array is not an image.
     """
     cfg = cfg or RegionConfig()
+    clock = _StepClock(timings_ms)
     grey = as_grey_u8(image)
     h, w = grey.shape
     if int(grey.max()) - int(grey.min()) < 2:
         return EllipseRegions.empty((w, h))
     if cfg.detector == "mser":
-        center, shape, area, mean_in = _mser_candidates(grey, cfg)
+        center, shape, area, mean_in = _mser_candidates(grey, cfg, clock)
+        clock.step("moments")
     else:
         center, shape, area, mean_in = _graph_candidates(grey, cfg)
+        clock.step("graph")
     n_cand = center.shape[0]
     if n_cand == 0:
         return EllipseRegions.empty((w, h))
@@ -493,10 +563,12 @@ def detect_regions(image: NDArray[np.generic], cfg: RegionConfig | None = None) 
     )
     strong = np.abs(contrast) >= cfg.min_contrast
     center, shape, area, contrast = center[strong], shape[strong], area[strong], contrast[strong]
+    clock.step("filters")
     score = {"largest": area, "smallest": -area}.get(cfg.nms_keep, np.abs(contrast))
     idx = suppress_nested(center, shape, score, cfg.nms_iou)
     # Cap the count by contrast, whatever decided within nests.
     idx = idx[np.argsort(-np.abs(contrast[idx]), kind="stable")][: cfg.max_regions]
+    clock.step("suppress")
     logger.debug("regions: %d candidates, %d after filters, %d kept", n_cand, int(strong.sum()), idx.size)
     return EllipseRegions(
         center_px=center[idx],

@@ -24,7 +24,7 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Executor, ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 from typing import Protocol, TypeVar
 
@@ -321,11 +321,12 @@ def _ncc_refine(
     lw = cv2.remap(left, lmap_x, lmap_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     lw = lw.astype(np.float64).reshape(m, g, g)
     # Right windows for every shift: (M, S, g, g) via one remap on a (M*g, S*g) map.
-    rx = xs[:, None, :, :] - (disparity0[:, None, None, None] + shifts[None, :, None, None])
-    rmap_x = np.transpose(rx, (0, 2, 1, 3)).reshape(m * g, shifts.size * g).astype(np.float32)
-    rmap_y = (
-        np.repeat(ys[:, :, None, :], shifts.size, axis=2).reshape(m * g, shifts.size * g).astype(np.float32)
-    )
+    # Maps laid out (M, g, S, g), computed in float64 and rounded once to float32.
+    rx4 = np.empty((m, g, shifts.size, g), dtype=np.float32)
+    np.subtract(xs[:, :, None, :], (disparity0[:, None] + shifts[None, :])[:, None, :, None], out=rx4)
+    ry4 = np.empty((m, g, shifts.size, g), dtype=np.float32)
+    ry4[...] = ys[:, :, None, :]
+    rmap_x, rmap_y = rx4.reshape(m * g, shifts.size * g), ry4.reshape(m * g, shifts.size * g)
     rw = cv2.remap(right, rmap_x, rmap_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     rw = np.transpose(rw.astype(np.float64).reshape(m, g, shifts.size, g), (0, 2, 1, 3))  # (M, S, g, g)
     wl = w[:, None]
@@ -392,6 +393,9 @@ def match_regions(
     desc_r: NDArray[np.float32],
     cfg: StereoConfig | None = None,
     candidates: NDArray[np.bool_] | None = None,
+    *,
+    executor: Executor | None = None,
+    timings_ms: dict[str, float] | None = None,
 ) -> StereoMatches:
     """Match left and right regions of a rectified pair (see the module docstring for the constraints).
 
@@ -404,6 +408,11 @@ def match_regions(
         desc_r: (N_r, D) float32 right descriptors.
         cfg: stereo parameters.
         candidates: (N_l, N_r) bool mask of :func:`candidate_pairs`, computed here when None.
+        executor: when given and there are at least 64 matches, the NCC refinement of half of them runs on it
+            while the calling thread refines the other half (each match is refined on its own: the results
+            are the same).
+        timings_ms: when given, the wall time of the steps is added to it, ms: ``match_descriptors``
+            (distances, ratio and mutual tests) and ``match_ncc`` (sub-pixel refinement).
 
     Returns:
         The accepted matches with sub-pixel disparities.
@@ -414,6 +423,7 @@ def match_regions(
         e = np.zeros((0,), dtype=np.intp)
         z = np.zeros((0,))
         return StereoMatches(e, e.copy(), z, z.copy(), z.copy(), z.copy())
+    t0 = time.perf_counter()
     valid = candidate_pairs(regions_l, regions_r, cfg) if candidates is None else candidates
     cl, cr = regions_l.center_px, regions_r.center_px
     dist = _descriptor_distances(desc_l, desc_r)
@@ -422,13 +432,28 @@ def match_regions(
         dist, valid, cr, minor_r, cfg.max_descriptor_dist, cfg.ratio, cfg.mutual
     )
     d0 = cl[il, 0] - cr[ir, 0]
+    t1 = time.perf_counter()
     if cfg.refine == "ncc":
-        disparity, ncc = _ncc_refine(left, right, cl[il], regions_l.shape_px2[il], d0, cfg)
+        c_m, s_m = cl[il], regions_l.shape_px2[il]
+        # Worth a hand-over only for many matches (≈ 60-80 µs each): a small job mostly waits for the
+        # other thread to be scheduled when the cores are busy.
+        if executor is not None and il.size >= 64:
+            h = il.size // 2
+            rest = executor.submit(_ncc_refine, left, right, c_m[h:], s_m[h:], d0[h:], cfg)
+            d_a, ncc_a = _ncc_refine(left, right, c_m[:h], s_m[:h], d0[:h], cfg)
+            d_b, ncc_b = rest.result()
+            disparity, ncc = np.concatenate([d_a, d_b]), np.concatenate([ncc_a, ncc_b])
+        else:
+            disparity, ncc = _ncc_refine(left, right, c_m, s_m, d0, cfg)
         ok = np.isfinite(disparity) & (ncc >= cfg.min_ncc)
     else:
         disparity, ncc = d0, np.full(d0.shape, np.nan)
         ok = np.ones(d0.shape, dtype=bool)
     ok &= (disparity >= cfg.min_disparity_px) & (disparity <= cfg.max_disparity_px)
+    if timings_ms is not None:
+        t2 = time.perf_counter()
+        timings_ms["match_descriptors"] = timings_ms.get("match_descriptors", 0.0) + 1e3 * (t1 - t0)
+        timings_ms["match_ncc"] = timings_ms.get("match_ncc", 0.0) + 1e3 * (t2 - t1)
     return StereoMatches(il[ok], ir[ok], disparity[ok], d1[ok], r[ok], ncc[ok])
 
 
@@ -539,6 +564,9 @@ class FrontendResult:
             images run in parallel with ``parallel_detect``), detect_describe_wall, match, triangulate, total.
             cpu_total: CPU time of the whole process during the call (all threads, including unrelated ones).
             described_left, described_right: numbers of regions described (those with a stereo candidate).
+            Steps, CPU time of the thread that ran them: left_mser, left_moments, left_filters, left_suppress
+            (detection, :func:`~vision_submaps.regions.detect_regions`), left_patches, left_sift
+            (description), and the same for right_*; wall time: match_descriptors, match_ncc.
     """
 
     landmarks: StereoLandmarks
@@ -594,17 +622,21 @@ class StereoFrontend:
         t0 = time.perf_counter()
         c0 = time.process_time()
         # 1. Regions of both images; the right image on the other core (OpenCV releases the GIL).
-        (rl, tdl), (rr, tdr) = self._both(self._detect, gl, gr)
+        steps: dict[str, float] = {}
+        (rl, tdl, sl), (rr, tdr, sr) = self._both(self._detect, gl, gr)
         t1 = time.perf_counter()
         # 2. Only regions that take part in a geometric candidate pair need a descriptor.
         valid = candidate_pairs(rl, rr, cfg) if len(rl) and len(rr) else np.zeros((len(rl), len(rr)), bool)
         use_l, use_r = np.nonzero(valid.any(axis=1))[0], np.nonzero(valid.any(axis=0))[0]
-        (dl_sub, tsl), (dr_sub, tsr) = self._both(self._describe, (gl, rl, use_l), (gr, rr, use_r))
+        (dl_sub, tsl, pl), (dr_sub, tsr, pr) = self._both(self._describe, (gl, rl, use_l), (gr, rr, use_r))
+        for side, d in (("left", sl), ("right", sr), ("left", pl), ("right", pr)):
+            steps.update({f"{side}_{k}": v for k, v in d.items()})
         t2 = time.perf_counter()
         # 3. Matching among the described regions (the ratio and mutual tests only ever look at candidates).
         sub = match_regions(
-            gl, gr, rl.subset(use_l), rr.subset(use_r), dl_sub, dr_sub, cfg, valid[np.ix_(use_l, use_r)]
-        )
+            gl, gr, rl.subset(use_l), rr.subset(use_r), dl_sub, dr_sub, cfg, valid[np.ix_(use_l, use_r)],
+            executor=self._pool, timings_ms=steps,
+        )  # fmt: skip
         matches = replace(sub, left_index=use_l[sub.left_index], right_index=use_r[sub.right_index])
         t3 = time.perf_counter()
         desc_l = np.zeros((len(rl), DESCRIPTOR_DIM), dtype=np.float32)
@@ -624,6 +656,7 @@ class StereoFrontend:
             "cpu_total": 1e3 * (time.process_time() - c0),
             "described_left": float(use_l.size),
             "described_right": float(use_r.size),
+            **steps,
         }
         logger.debug(
             "front end: %d/%d regions (%d/%d described), %d landmarks, %.1f ms",
@@ -631,29 +664,32 @@ class StereoFrontend:
         )  # fmt: skip
         return FrontendResult(landmarks, rl, rr, matches, t)
 
-    def _both(
-        self, fn: Callable[[_A], tuple[_R, float]], a: _A, b: _A
-    ) -> tuple[tuple[_R, float], tuple[_R, float]]:
+    def _both(self, fn: Callable[[_A], _R], a: _A, b: _A) -> tuple[_R, _R]:
         """``(fn(a), fn(b))``, with ``fn(b)`` in the second thread when ``parallel_detect`` is on."""
         if self._pool is None:
             return fn(a), fn(b)
         fut = self._pool.submit(fn, b)
         return fn(a), fut.result()
 
-    def _detect(self, grey: NDArray[np.uint8]) -> tuple[EllipseRegions, float]:
-        """Regions of one image and the CPU time of the calling thread, ms."""
+    def _detect(self, grey: NDArray[np.uint8]) -> tuple[EllipseRegions, float, dict[str, float]]:
+        """Regions of one image, the CPU time of the calling thread (ms) and that of each step (ms)."""
+        steps: dict[str, float] = {}
         t0 = time.thread_time()
-        regions = detect_regions(grey, self.cfg.regions)
-        return regions, 1e3 * (time.thread_time() - t0)
+        regions = detect_regions(grey, self.cfg.regions, timings_ms=steps)
+        return regions, 1e3 * (time.thread_time() - t0), steps
 
     def _describe(
         self, job: tuple[NDArray[np.uint8], EllipseRegions, NDArray[np.intp]]
-    ) -> tuple[NDArray[np.float32], float]:
-        """Descriptors of the regions ``index`` of one image and the CPU time of the calling thread, ms."""
+    ) -> tuple[NDArray[np.float32], float, dict[str, float]]:
+        """Descriptors of the regions ``index`` of one image, the CPU time of the calling thread (ms) and that
+        of each step (ms)."""
         grey, regions, index = job
+        steps: dict[str, float] = {}
         t0 = time.thread_time()
-        desc = self.describer.describe(grey, regions.center_px[index], regions.shape_px2[index])
-        return desc, 1e3 * (time.thread_time() - t0)
+        desc = self.describer.describe(
+            grey, regions.center_px[index], regions.shape_px2[index], timings_ms=steps
+        )
+        return desc, 1e3 * (time.thread_time() - t0), steps
 
     def landmarks_from_matches(
         self, rl: EllipseRegions, rr: EllipseRegions, desc_l: NDArray[np.float32], matches: StereoMatches
