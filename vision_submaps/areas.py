@@ -69,7 +69,7 @@ marks the robot's entry into a new area. Two detectors are registered (:func:`ma
        the door) gave earlier decisions but splits in the single room: 6 → F1 0.72, 3 → 0.64 in the replay.
 
 Measured with ``benchmarks/replay_areas.py`` on the rendered cases and EuRoC V1_01 micro (see
-``docs/area_detection.md``): these defaults find 9 of the 10 true transitions with 4 false splits, none in the
+``docs/area_detection.md``): these defaults find 9 of the 10 true transitions with 5 false splits, none in the
 single room and none on the static real sequence; without the persistence and the paper thresholds, a single
 room whose walls form clean graph cuts (the camera sees one wall at a time) is split when the camera walks from
 one wall group's region into the other's.
@@ -264,6 +264,7 @@ class Candidate:
         ncut: Ncut of the split new cluster | rest on the whole graph (Eqs. 4-6).
         lambda2: second eigenvalue of the (sub)graph whose bisection produced the new cluster (Eq. 2).
         level: 0 for the bisection of the whole graph, k for the k-th recursive bisection of the view's side.
+        members: (s,) rows of ``sim`` that this level's bisection partitioned (its subgraph).
     """
 
     frame: int
@@ -278,6 +279,7 @@ class Candidate:
     ncut: float
     lambda2: float
     level: int
+    members: NDArray[np.intp] = field(default_factory=lambda: np.zeros(0, dtype=np.intp))
 
 
 def _empty_ids() -> NDArray[np.int64]:
@@ -507,6 +509,7 @@ class AreaDetector(ABC):
                 ncut=float(ncut),
                 lambda2=float(sub.lambda2),
                 level=level,
+                members=members,
             )
             members = members[sub_labels == new_side]
 
