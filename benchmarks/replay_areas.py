@@ -36,6 +36,7 @@ from vision_submaps.topology import TopologicalMap, TopologyConfig
 #: The rendered cameras are level (yaw and a mild wobble only), so the image-down axis stays the first
 #: camera's y axis; the cache keeps camera centres only.
 DOWN = np.array([0.0, 1.0, 0.0])
+DATED = os.environ.get("REPLAY_DATED", "1") == "1"
 CACHE = Path(os.environ.get("VISION_SUBMAPS_REPLAY", "/tmp/vision_submaps_replay"))
 #: The real static sequence (shared data folder, as the tests find it: $VISION_SUBMAPS_DATA or ../shared/data).
 EUROC = (
@@ -171,6 +172,7 @@ def replay(rep: Replay, detector: str, area_cfg: AreaConfig | None = None) -> di
     topo = TopologicalMap(TopologyConfig())
     closed: set[int] = set()  # landmarks that left with a closed local map
     events: list[tuple[int, str]] = []
+    entered: dict[int, int] = {}  # decision frame -> estimated frame of entry into the new area
     t_total = 0.0
     for f in range(rep.n_frames):
         matched, ids, pts, removed = rep.frame(f)
@@ -207,6 +209,10 @@ def replay(rep: Replay, detector: str, area_cfg: AreaConfig | None = None) -> di
         else:
             det.restart(f, carry)
             events.append((f, f"new{ev.active_map_id}"))
+        if d.entered_frame >= 0:
+            entered[f] = d.entered_frame
+    if DATED:
+        events = [(entered.get(f, f), k) for f, k in events]
     return {"events": events, "ms_per_frame": 1e3 * t_total / max(rep.n_frames, 1), "n_maps": len(topo.maps)}
 
 

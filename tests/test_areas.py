@@ -189,3 +189,14 @@ def test_geometric_tests_work_on_the_floor_plan_when_the_vertical_is_known() -> 
     det.update(0, ids, ids, np.vstack([high, low]), np.zeros(3), cam_down_world=np.array([0.0, 1.0, 0.0]))
     # ... which is no area boundary: on the floor plan the two groups overlap.
     assert det._graph_evidence(cand, np.zeros(0)) == "not_separated"
+
+
+def test_split_dates_the_entry_before_the_decision() -> None:
+    s = make_stream("room_corridor", seed=0)
+    det = make_area_detector(AreaConfig())
+    decisions = [d for d in (det.update(**s.frame_inputs(f)) for f in range(len(s))) if d.split]
+    assert decisions, "no split on the room -> corridor stream"
+    d = decisions[0]
+    # The decision waits for the evidence to persist; the entry is dated at the crossing, earlier.
+    assert d.entered_frame < d.frame
+    assert d.frame - d.entered_frame >= AreaConfig().persist_runs - 1

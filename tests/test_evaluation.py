@@ -131,7 +131,7 @@ def test_recognition_of_a_young_map_is_not_a_transition(tmp_path: Path) -> None:
     (res / "frames.csv").write_text("\n".join(rows) + "\n")
     eye = np.eye(4).tolist()
     edges = [
-        {"from": 0, "to": 1, "frame": 42, "kind": "new", "T_from_to": eye},
+        {"from": 0, "to": 1, "frame": 42, "kind": "new", "entered_frame": 40, "T_from_to": eye},
         {"from": 1, "to": 2, "frame": 91, "kind": "new", "T_from_to": eye},
         {"from": 2, "to": 0, "frame": 96, "kind": "recognised", "T_from_to": eye},
     ]
@@ -141,7 +141,12 @@ def test_recognition_of_a_young_map_is_not_a_transition(tmp_path: Path) -> None:
     report = evaluate_results(res, ann, cfg)
     t = report["transitions"]
     assert report["recognitions"] == [96]
-    assert [e["detected_frame"] for e in t["per_transition"]] == [42, 91]
+    # The split decided at 42 dated its entry at 40; an edge without a dating counts at its decision frame.
+    assert [e["detected_frame"] for e in t["per_transition"]] == [40, 91]
+    assert report["decisions"] == [
+        {"decided_frame": 42, "entered_frame": 40},
+        {"decided_frame": 91, "entered_frame": 91},
+    ]
     assert t["false_splits"] == [] and t["f1"] == pytest.approx(1.0)
     # The same change recorded as an ordinary re-entry counts as a detection (here a false split).
     edges[2]["kind"] = "revisit"

@@ -161,6 +161,7 @@ class AreaConfig:
     adaptive_min_history: int = 30  # partitions of the map needed before the adaptive test applies
     adaptive_window: int = 300  # partitions kept for the running median
     max_depth: int = 3  # persistent detector: levels of recursive bisection of the current view's cluster
+    entry_gap_fraction: float = 0.5  # where between the old and new clusters' boundaries the entry is dated
     persist_runs: int = 12  # consecutive partitions that must agree before a split is accepted
     persist_overlap: float = 0.6  # Jaccard overlap of the new cluster between consecutive partitions
     crossing_runs: int = 12  # of those, the last partitions in which the camera tests must hold too
@@ -189,7 +190,13 @@ class AreaConfig:
                 raise ConfigError(f"area config: {name} must be >= 1, got {getattr(self, name)}")
         if not float(self.motion_window_m) >= 0.0:
             raise ConfigError(f"area config: motion_window_m must be >= 0, got {self.motion_window_m}")
-        for name in ("view_min_new", "separation_max_overlap", "persist_overlap", "extent_quantile"):
+        for name in (
+            "view_min_new",
+            "separation_max_overlap",
+            "persist_overlap",
+            "extent_quantile",
+            "entry_gap_fraction",
+        ):
             if not 0.0 <= float(getattr(self, name)) <= 1.0:
                 raise ConfigError(f"area config: {name} must be in [0, 1], got {getattr(self, name)}")
         for name in (
@@ -235,6 +242,10 @@ class AreaDecision:
         new_map_ids: (k,) int64 landmarks that form the new local map (empty unless ``split``).
         closed_map_ids: (c,) int64 landmarks of the closed local map (empty unless ``split``).
         reason: why the split was accepted or rejected (short, machine-greppable words).
+        entered_frame: for a split, the frame at which the camera entered the new area as the detector
+            estimates it (the persistent detector: the first frame of the camera track past the old area's
+            boundary, which the split's evidence needed to persist beyond); ``frame`` when not estimated,
+            -1 when there is no split.
     """
 
     frame: int
@@ -245,6 +256,7 @@ class AreaDecision:
     new_map_ids: NDArray[np.int64]
     closed_map_ids: NDArray[np.int64]
     reason: str
+    entered_frame: int = -1
 
 
 @dataclass(frozen=True)
@@ -416,12 +428,21 @@ class AreaDetector(ABC):
             cand.new_ids.size,
             cand.closed_ids.size,
         )
+        entered = self._entered_frame(frame)
         self.restart(frame, cand.new_ids)
         self._track_frames.append(int(frame))
         self._track_pos.append(cam.copy())
         self._track_ids.append(matched)
         return AreaDecision(
-            frame, n_nodes, cand.ncut, cand.lambda2, True, cand.new_ids, cand.closed_ids, reason
+            frame,
+            n_nodes,
+            cand.ncut,
+            cand.lambda2,
+            True,
+            cand.new_ids,
+            cand.closed_ids,
+            reason,
+            entered_frame=entered,
         )
 
     # ------------------------------------------------------------------------------------- internals
@@ -516,6 +537,10 @@ class AreaDetector(ABC):
     def _max_depth(self) -> int:
         return 1
 
+    def _entered_frame(self, frame: int) -> int:
+        """Frame at which the camera entered the new area of the split accepted at ``frame``."""
+        return frame
+
     def _horizontal(self, P: Array) -> Array:
         """Points (or vectors) with their vertical component removed; unchanged while no vertical is known."""
         norm = float(np.linalg.norm(self._down_sum))
@@ -560,11 +585,15 @@ class PersistentAreaDetector(AreaDetector):
     def _reset_validation(self) -> None:
         self._streak = 0
         self._crossed = 0
+        self._entered = -1
         self._streak_ids: NDArray[np.int64] = _empty_ids()
         self._ncut_history: deque[float] = deque(maxlen=self.config.adaptive_window)
 
     def _max_depth(self) -> int:
         return self.config.max_depth
+
+    def _entered_frame(self, frame: int) -> int:
+        return self._entered if 0 <= self._entered <= frame else frame
 
     def _on_no_candidate(self) -> None:
         self._streak = self._crossed = 0
@@ -687,6 +716,15 @@ class PersistentAreaDetector(AreaDetector):
         before = np.flatnonzero(s_track <= -cfg.cross_margin_m)
         if before.size == 0:
             return "no_crossing"
+        # Dating the entry: the boundary between the areas lies in the gap between the old area's far
+        # boundary and the new cluster's near one (a door between a room's last landmarks and a corridor's
+        # first); the camera entered the new area where its track last passed the point ``entry_gap_fraction``
+        # of the way across that gap (the old boundary itself when the clusters overlap along the motion).
+        near_new = float(np.quantile(P_new @ normal, 1.0 - cfg.extent_quantile)) - boundary
+        gate = max(0.0, cfg.entry_gap_fraction * near_new)
+        inside = np.flatnonzero(s_track < gate)
+        k_in = int(inside[-1]) + 1 if inside.size else 0
+        self._entered = int(self._track_frames[min(k_in, len(self._track_frames) - 1)])
         if not cfg.require_passage:
             return ""
         k = int(before[-1])

@@ -9,7 +9,10 @@ Definitions (documented once, used by ``evaluate`` and ``compare``):
       **recognition** (``local_maps.json`` edge of kind ``recognised``), when a map created at a recent split
       is identified as a closed map of the same place and the robot continues in that one — the active map
       changes (``frames.csv`` flags it) but the area does not; the split that created the young map was the
-      area change. ``evaluation.json`` lists these frames under ``recognitions``.
+      area change. ``evaluation.json`` lists these frames under ``recognitions``. The frame of a detected
+      transition is the detector's dating of the entry into the new area (``entered_frame`` of the
+      ``local_maps.json`` edge; the decision comes later, once the evidence has persisted, and is the frame
+      flagged in ``frames.csv``); ``evaluation.json`` lists both under ``decisions``.
     * A **true transition** is the first frame whose camera centre lies in a new area (``transitions.csv``).
     * Detections and truths are matched one-to-one, nearest first, when they are at most ``tolerance_m``
       metres of travel apart along the *true* path (or ``tolerance_frames`` frames when no true poses exist).
@@ -385,6 +388,11 @@ def evaluate_results(
         sorted(int(e["frame"]) for e in edges if e.get("kind") == "recognised"), dtype=np.int64
     )
     detected = detected[~np.isin(detected, recognised)]
+    # A split is decided once its evidence has persisted; the detector dates the entry into the new area
+    # earlier (edge field ``entered_frame``). The dated frame is the detected area change.
+    dated = {int(e["frame"]): int(e.get("entered_frame", e["frame"])) for e in edges}
+    decided = detected
+    detected = np.array([dated.get(int(f), int(f)) for f in decided], dtype=np.int64)
     travelled = truth.travelled_m
     report: dict[str, Any] = {
         "results": str(results),
@@ -392,6 +400,9 @@ def evaluate_results(
         "n_frames": int(len(frames)),
         "n_local_maps": int(len(np.unique(res["local_map"]))),
         "recognitions": recognised.tolist(),
+        "decisions": [
+            {"decided_frame": int(a), "entered_frame": int(b)} for a, b in zip(decided, detected, strict=True)
+        ],
         "transitions": match_transitions(
             detected, np.array([t[0] for t in truth.transitions], dtype=np.int64), travelled, cfg
         ),

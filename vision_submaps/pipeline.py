@@ -244,6 +244,7 @@ class Pipeline:
             descriptors[now],
             pts_world[now],
             T_world_cam,
+            entered_frame=decision.entered_frame,
         )
         if ev.kind == "revisit" and ev.revisit is not None and ev.active_map_id in self.closed:
             state = self.closed.pop(ev.active_map_id)

@@ -91,6 +91,8 @@ class MapEdge:
         kind: "new" (the map entered was created), "revisit" (a closed map was re-entered) or "recognised"
             (a map created at a recent split was recognised as a closed map of the same place and the robot
             continues in that one: the active map changes, the area does not).
+        entered_frame: the frame at which the camera entered the area, as the area detector dates it (the
+            decision ``frame`` comes later, once the evidence has persisted); ``frame`` when not dated.
     """
 
     from_id: int
@@ -98,6 +100,11 @@ class MapEdge:
     T_from_to: Array
     frame: int
     kind: str
+    entered_frame: int = -1
+
+    def __post_init__(self) -> None:
+        if self.entered_frame < 0:
+            object.__setattr__(self, "entered_frame", int(self.frame))
 
 
 @dataclass(frozen=True)
@@ -321,6 +328,7 @@ class TopologicalMap:
         T_world_new: ArrayLike,
         exclude: tuple[int, ...] = (),
         recognition: bool = False,
+        entered_frame: int = -1,
     ) -> TransitionEvent:
         """Close the active map and enter a new or a revisited one (call on every detected new area).
 
@@ -336,6 +344,7 @@ class TopologicalMap:
             exclude: closed maps not to consider for a revisit (besides the map being closed).
             recognition: the active map is a young map being recognised as a closed one (see
                 :class:`MapEdge`); a revisit is then recorded with the edge kind "recognised".
+            entered_frame: the detector's dating of the entry into the area (``frame`` when negative).
 
         Returns:
             The :class:`TransitionEvent`; ``active`` is updated.
@@ -361,7 +370,9 @@ class TopologicalMap:
             T_now_map = np.linalg.inv(match.T_stored_now) @ target.T_world_map
             T_from_to = np.linalg.inv(closed.T_world_map) @ T_now_map
             kind = "recognised" if recognition else "revisit"
-            self._edges.append(MapEdge(closed.id, match.map_id, T_from_to, int(frame), kind))
+            self._edges.append(
+                MapEdge(closed.id, match.map_id, T_from_to, int(frame), kind, int(entered_frame))
+            )
             self._active = match.map_id
             logger.info(
                 "frame %d: re-entered local map %d (%d inliers)", frame, match.map_id, match.n_inliers
@@ -371,7 +382,14 @@ class TopologicalMap:
         new_id = len(self._maps)
         self._maps.append(LocalMap(new_id, int(frame), int(frame), np.unique(new_ids), T_new))
         self._edges.append(
-            MapEdge(closed.id, new_id, np.linalg.inv(closed.T_world_map) @ T_new, int(frame), "new")
+            MapEdge(
+                closed.id,
+                new_id,
+                np.linalg.inv(closed.T_world_map) @ T_new,
+                int(frame),
+                "new",
+                int(entered_frame),
+            )
         )
         self._active = new_id
         logger.info("frame %d: new local map %d", frame, new_id)
@@ -408,6 +426,7 @@ class TopologicalMap:
                     "to": e.to_id,
                     "frame": e.frame,
                     "kind": e.kind,
+                    "entered_frame": e.entered_frame,
                     "T_from_to": e.T_from_to.tolist(),
                 }
                 for e in self._edges
