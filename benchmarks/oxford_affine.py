@@ -164,6 +164,31 @@ def variants() -> dict[str, tuple[Detector, DescriptorConfig]]:
     """The detector/descriptor variants compared in docs/frontend.md."""
     default = RegionConfig()
     upright, oriented = DescriptorConfig(upright=True), DescriptorConfig(upright=False)
+    unfiltered = replace(
+        default,
+        min_area_px=60,
+        max_area_frac=0.0281,
+        min_fill=0.0,
+        min_axis_ratio=0.0,
+        min_minor_px=0.0,
+        min_contrast=0.0,
+        border_px=0.0,
+        nms_iou=1.0,
+        max_regions=100_000,
+    )
+    search_60 = replace(
+        default,
+        min_area_px=60,
+        max_area_frac=0.05,
+        min_fill=0.45,
+        min_axis_ratio=0.0,
+        min_contrast=15.0,
+        ring_scale=1.7,
+        nms_keep="largest",
+    )
+    search_30 = replace(
+        default, max_area_frac=0.05, min_axis_ratio=0.0, min_contrast=20.0, ring_scale=1.7, nms_iou=0.9
+    )
     return {
         "plain_mser": (plain_mser_regions, upright),
         "default": (lambda g: detect_regions(g, default), upright),
@@ -178,6 +203,20 @@ def variants() -> dict[str, tuple[Detector, DescriptorConfig]]:
         "nms_0.9": (lambda g: detect_regions(g, replace(default, nms_iou=0.9)), upright),
         "nms_0.95": (lambda g: detect_regions(g, replace(default, nms_iou=0.95)), upright),
         "keep_largest": (lambda g: detect_regions(g, replace(default, nms_keep="largest")), upright),
+        "max_area_0.05": (lambda g: detect_regions(g, replace(default, max_area_frac=0.05)), upright),
+        "max_area_0.1": (lambda g: detect_regions(g, replace(default, max_area_frac=0.1)), upright),
+        "min_fill_0.35": (lambda g: detect_regions(g, replace(default, min_fill=0.35)), upright),
+        "no_axis_ratio": (lambda g: detect_regions(g, replace(default, min_axis_ratio=0.0)), upright),
+        "min_minor_3": (lambda g: detect_regions(g, replace(default, min_minor_px=3.0)), upright),
+        "min_contrast_20": (lambda g: detect_regions(g, replace(default, min_contrast=20.0)), upright),
+        "border_0": (lambda g: detect_regions(g, replace(default, border_px=0.0)), upright),
+        "max_regions_300": (lambda g: detect_regions(g, replace(default, max_regions=300)), upright),
+        # OpenCV's MSER sizes (60 px to 14400 px on 800x640) through detect_regions, no filter, no suppression.
+        "unfiltered_min_area_60": (lambda g: detect_regions(g, unfiltered), upright),
+        "unfiltered_nms_0.9": (lambda g: detect_regions(g, replace(unfiltered, nms_iou=0.9)), upright),
+        # Best of the coordinate search on graf + wall (docs/frontend.md), with and without the 60 px floor.
+        "search_min_area_60": (lambda g: detect_regions(g, search_60), upright),
+        "search_min_area_30": (lambda g: detect_regions(g, search_30), upright),
     }
 
 
