@@ -200,3 +200,41 @@ def test_split_dates_the_entry_before_the_decision() -> None:
     # The decision waits for the evidence to persist; the entry is dated at the crossing, earlier.
     assert d.entered_frame < d.frame
     assert d.frame - d.entered_frame >= AreaConfig().persist_runs - 1
+
+
+def test_a_cluster_beside_the_path_is_not_left_by_walking_past_it() -> None:
+    from dataclasses import replace as dc_replace
+
+    from vision_submaps.areas import Candidate, PersistentAreaDetector
+
+    rng = np.random.default_rng(11)
+    # Camera frame of the first pose (x right, y down, z forward): the camera walks 3 m along +x at 1.2 m
+    # height; one wall's landmarks lie beside the path (z = +3 m), the others ahead and across (z = -1 m).
+    beside = np.column_stack([rng.uniform(-1.0, 2.0, 30), rng.uniform(-1.0, 0.5, 30), np.full(30, 3.0)])
+    ahead = np.column_stack([rng.uniform(2.0, 8.0, 30), rng.uniform(-1.0, 0.5, 30), np.full(30, -1.0)])
+    cand = Candidate(
+        frame=30,
+        bisection=None,  # type: ignore[arg-type]
+        sim=None,  # type: ignore[arg-type]
+        new_side=1,
+        view_fraction_new=1.0,
+        new_ids=np.arange(30, 60),
+        closed_ids=np.arange(30),
+        points_old=beside,
+        points_new=ahead,
+        ncut=0.1,
+        lambda2=0.05,
+        level=0,
+    )
+    cfg = AreaConfig(min_cluster_size=10)
+    for config, expected in ((cfg, True), (dc_replace(cfg, motion_alignment_min=0.0), False)):
+        det = PersistentAreaDetector(config)
+        pts, ids = np.vstack([beside, ahead]), np.arange(60)
+        for f in range(31):
+            cam = np.array([-1.5 + 0.15 * f, 0.0, 0.0])
+            det.update(
+                f, ids[:30] if f < 15 else ids[30:], ids, pts, cam, cam_down_world=np.array([0.0, 1.0, 0.0])
+            )
+        reason = det._position_evidence(cand, cam)
+        # The cut runs along the path (separating normal across it): walking past the wall is not leaving.
+        assert (reason == "not_moving_into_new") == expected, reason

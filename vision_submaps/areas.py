@@ -23,8 +23,10 @@ marks the robot's entry into a new area. Two detectors are registered (:func:`ma
        and the difference of the clusters' medians) and the one misclassifying fewest landmarks wins (ties:
        Fisher's); at most ``separation_max_overlap`` of the landmarks may lie on the wrong side.
     3. *Crossing*: boundaries are measured along the camera's direction of travel over the last
-       ``motion_window_m`` of its path (which must point into the new cluster's side of the separating
-       plane): two clusters seen from afar are separated by many planes, whose normals can tilt by tens of
+       ``motion_window_m`` of its path, which must point into the new cluster's side of the separating
+       plane within 60° of its normal (``motion_alignment_min`` 0.5, the cosine): a camera walking along
+       a cut — past one wall of the room it is in, with the cut running beside the path — does not leave the
+       old cluster's region, however far it walks past its end. Two clusters seen from afar are separated by many planes, whose normals can tilt by tens of
        degrees, but the boundary that matters is the one across the camera's path. The old area's far
        boundary along that direction is the ``extent_quantile`` quantile of the contiguous bulk of its
        landmarks' projections (:func:`far_boundary`: a wall containing a door bounds the room there whatever
@@ -161,6 +163,7 @@ class AreaConfig:
     adaptive_min_history: int = 30  # partitions of the map needed before the adaptive test applies
     adaptive_window: int = 300  # partitions kept for the running median
     max_depth: int = 3  # persistent detector: levels of recursive bisection of the current view's cluster
+    motion_alignment_min: float = 0.5  # least cosine between the recent motion and the separating normal
     entry_gap_fraction: float = 0.5  # where between the old and new clusters' boundaries the entry is dated
     persist_runs: int = 12  # consecutive partitions that must agree before a split is accepted
     persist_overlap: float = 0.6  # Jaccard overlap of the new cluster between consecutive partitions
@@ -690,7 +693,7 @@ class PersistentAreaDetector(AreaDetector):
             if float(np.linalg.norm(move)) < 1e-6:
                 return "no_motion"
             normal = move / np.linalg.norm(move)
-            if float(normal @ n_sep) <= 0.0:
+            if float(normal @ n_sep) <= max(0.0, cfg.motion_alignment_min):
                 return "not_moving_into_new"
         # The old area's far boundary along the normal: a high quantile of its landmarks' projections (robust
         # to a few mis-triangulated points). The camera has left the old area when it is past that boundary.
