@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 
@@ -16,6 +18,27 @@ def _run(case: str, detector: str) -> tuple[list[int], Stream]:
     det = make_area_detector(AreaConfig(detector=detector))
     splits = [f for f in range(len(s)) if det.update(**s.frame_inputs(f)).split]
     return splits, s
+
+
+def _candidate(points_old: np.ndarray, points_new: np.ndarray, frame: int = 0) -> Any:
+    """A level-0 candidate whose cut passes Eq. (8), with old landmarks 0.. and new ones after them."""
+    from vision_submaps.areas import Candidate
+
+    n_old, n_new = len(points_old), len(points_new)
+    return Candidate(
+        frame=frame,
+        bisection=None,  # type: ignore[arg-type]
+        sim=None,  # type: ignore[arg-type]
+        new_side=1,
+        view_fraction_new=1.0,
+        new_ids=np.arange(n_old, n_old + n_new),
+        closed_ids=np.arange(n_old),
+        points_old=points_old,
+        points_new=points_new,
+        ncut=0.1,
+        lambda2=0.05,
+        level=0,
+    )
 
 
 def test_config_rejects_unknown_keys_and_detectors() -> None:
@@ -162,26 +185,13 @@ def test_far_boundary_ignores_far_points_beyond_a_gap() -> None:
 
 
 def test_geometric_tests_work_on_the_floor_plan_when_the_vertical_is_known() -> None:
-    from vision_submaps.areas import Candidate, PersistentAreaDetector
+    from vision_submaps.areas import PersistentAreaDetector
 
     rng = np.random.default_rng(5)
     xz = rng.uniform(-3.0, 3.0, (40, 2))
     high = np.column_stack([xz[:20, 0], np.full(20, -1.8), xz[:20, 1]])  # camera frame: y down
     low = np.column_stack([xz[20:, 0], np.full(20, -0.2), xz[20:, 1]])
-    cand = Candidate(
-        frame=0,
-        bisection=None,  # type: ignore[arg-type]
-        sim=None,  # type: ignore[arg-type]
-        new_side=1,
-        view_fraction_new=1.0,
-        new_ids=np.arange(20, 40),
-        closed_ids=np.arange(20),
-        points_old=high,
-        points_new=low,
-        ncut=0.1,
-        lambda2=0.05,
-        level=0,
-    )
+    cand = _candidate(high, low, frame=0)
     det = PersistentAreaDetector(AreaConfig(min_cluster_size=10))
     # Without a vertical the high and low landmarks are cleanly separated by a horizontal plane ...
     assert det._graph_evidence(cand, np.zeros(0)) == ""
@@ -205,27 +215,14 @@ def test_split_dates_the_entry_before_the_decision() -> None:
 def test_a_cluster_beside_the_path_is_not_left_by_walking_past_it() -> None:
     from dataclasses import replace as dc_replace
 
-    from vision_submaps.areas import Candidate, PersistentAreaDetector
+    from vision_submaps.areas import PersistentAreaDetector
 
     rng = np.random.default_rng(11)
     # Camera frame of the first pose (x right, y down, z forward): the camera walks 3 m along +x at 1.2 m
     # height; one wall's landmarks lie beside the path (z = +3 m), the others ahead and across (z = -1 m).
     beside = np.column_stack([rng.uniform(-1.0, 2.0, 30), rng.uniform(-1.0, 0.5, 30), np.full(30, 3.0)])
     ahead = np.column_stack([rng.uniform(2.0, 8.0, 30), rng.uniform(-1.0, 0.5, 30), np.full(30, -1.0)])
-    cand = Candidate(
-        frame=30,
-        bisection=None,  # type: ignore[arg-type]
-        sim=None,  # type: ignore[arg-type]
-        new_side=1,
-        view_fraction_new=1.0,
-        new_ids=np.arange(30, 60),
-        closed_ids=np.arange(30),
-        points_old=beside,
-        points_new=ahead,
-        ncut=0.1,
-        lambda2=0.05,
-        level=0,
-    )
+    cand = _candidate(beside, ahead, frame=30)
     cfg = AreaConfig(min_cluster_size=10)
     for config, expected in ((cfg, True), (dc_replace(cfg, motion_alignment_min=0.0), False)):
         det = PersistentAreaDetector(config)
