@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import typer
@@ -27,14 +28,14 @@ def _run_with_bar(
     rerun: Path | None = None,
     skip_unreadable: bool = False,
 ) -> RunSummary:
-    bar = tqdm(total=0, desc=desc, unit="frame")
+    # In a log file (no terminal) a line every few seconds instead of a redraw per frame.
+    bar = tqdm(total=0, desc=desc, unit="frame", mininterval=0.2 if sys.stderr.isatty() else 5.0)
 
     def progress(done: int, total: int, fps: float) -> None:
         if bar.total != total:
             bar.reset(total=total)
-        bar.n = done
-        bar.set_postfix(fps=f"{fps:.1f}")
-        bar.refresh()
+        bar.set_postfix(fps=f"{fps:.1f}", refresh=False)
+        bar.update(done - bar.n)
 
     try:
         return run_sequence(
