@@ -169,3 +169,102 @@ def test_prefetching_iteration_yields_the_same_frames(tmp_path: Path) -> None:
     strict = open_sequence(root)
     with pytest.raises(InputError, match="000002.png"):
         list(strict.iter_from(0, prefetch=True))
+
+
+def test_rendered_world_round_trips_through_the_euroc_layout(tmp_path: Path) -> None:
+    """A rendered world written as EuRoC reads back with the same frames, rig, poses and area truth."""
+    from vision_submaps.evaluation import read_truth
+    from vision_submaps.geometry import so3_log
+    from vision_submaps.sequence import write_euroc
+    from vision_submaps.synthetic import CameraConfig, RenderConfig, cached_sequence
+
+    # Every 40th frame of ring/loop: the camera leaves the lab for the north corridor at kept frame 4.
+    src_dir = cached_sequence(
+        "ring",
+        "loop",
+        frames=6,
+        stride=40,
+        camera=CameraConfig(width=320, height=240, focal_px=200.0),
+        render=RenderConfig(wall_texels_per_m=120.0, floor_texels_per_m=60.0, ceiling_texels_per_m=40.0),
+    )
+    src = open_sequence(src_dir)
+    out = write_euroc(src, tmp_path / "euroc")
+    seq = open_sequence(out)
+
+    # (a) layout, pairs, timestamps, pixels.
+    assert seq.layout == "euroc" and not seq.skipped
+    assert len(seq) == len(src) == 6
+    assert np.allclose(
+        [f.timestamp_s for f in seq.frames], [f.timestamp_s for f in src.frames], rtol=0, atol=1e-12
+    )
+    a, b = next(iter(seq)), next(iter(src))
+    assert np.array_equal(a.left, b.left) and np.array_equal(a.right, b.right)
+    # (b) the imported rig is the source's ideal pinhole pair (still a pass-through, not re-rectified).
+    assert seq.rig.is_rectified and seq.rig.allclose(src.rig, atol=1e-12)
+    assert seq.rectified_rig.focal_px == pytest.approx(200.0, rel=1e-6)
+    assert seq.rectified_rig.baseline_m == pytest.approx(0.12, rel=1e-6)
+    assert seq.rectified_rig.focal_px == pytest.approx(src.rectified_rig.focal_px, rel=1e-6)
+    assert seq.rectified_rig.baseline_m == pytest.approx(src.rectified_rig.baseline_m, rel=1e-6)
+    # (c) left-camera ground truth through T_BS(cam0) = I.
+    assert seq.groundtruth is not None and src.groundtruth is not None
+    assert np.allclose(seq.groundtruth.timestamps_s, src.groundtruth.timestamps_s, rtol=0, atol=1e-12)
+    T_a, T_b = seq.groundtruth.T_world_cam, src.groundtruth.T_world_cam
+    assert np.max(np.linalg.norm(T_a[:, :3, 3] - T_b[:, :3, 3], axis=1)) < 1e-9
+    assert (
+        max(np.linalg.norm(so3_log(Ra.T @ Rb)) for Ra, Rb in zip(T_a[:, :3, :3], T_b[:, :3, :3], strict=True))
+        < 1e-9
+    )
+    # (d) the area annotation gives the source's transitions.
+    assert (
+        read_truth(out / "areas.csv").transitions
+        == read_truth(src_dir).transitions
+        == [(4, "lab", "north_corridor")]
+    )
+    with pytest.raises(OutputError, match="exists"):
+        write_euroc(src, out)
+
+
+def test_raw_rig_round_trips_through_the_euroc_layout(tmp_path: Path) -> None:
+    """A distorted, rotated rig survives sensor.yaml (T_BS of cam1 = T_left_right) and is rectified alike."""
+    from vision_submaps.sequence import write_euroc
+
+    K = np.array([[110.0, 0.0, 81.0], [0.0, 108.0, 58.5], [0.0, 0.0, 1.0]])
+    K2 = np.array([[112.0, 0.0, 79.0], [0.0, 111.0, 61.0], [0.0, 0.0, 1.0]])
+    R = so3_exp([0.01, -0.02, 0.005])
+    rig = StereoRig(
+        K,
+        np.array([-0.2, 0.05, 1e-3, -2e-4]),
+        K2,
+        np.array([-0.18, 0.04, 0.0, 1e-4, 0.01]),
+        R,
+        np.array([-0.11, 0.002, 0.001]),
+        (160, 120),
+    )
+    with SequenceWriter(tmp_path / "raw", rig) as w:
+        for k in range(3):
+            w.add(0.05 * k, textured(k), textured(k + 7))
+    src = open_sequence(tmp_path / "raw")
+    seq = open_sequence(write_euroc(src, tmp_path / "euroc"))
+    assert not seq.rig.is_rectified and seq.rig.allclose(rig, atol=1e-12)
+    assert seq.groundtruth is None and not (tmp_path / "euroc" / "areas.csv").exists()
+    for a, b in zip(seq, src, strict=True):
+        assert a.timestamp_s == pytest.approx(b.timestamp_s, abs=1e-12)
+        assert np.array_equal(a.left, b.left) and np.array_equal(a.right, b.right)
+
+
+def test_generate_cli_writes_the_euroc_layout(tmp_path: Path) -> None:
+    from typer.testing import CliRunner
+
+    from vision_submaps.cli import app
+
+    out = tmp_path / "studio"
+    args = ["generate", "studio", "-t", "tour", "--frames", "2", "--workers", "1", "--out", str(out)]
+    result = CliRunner().invoke(app, [*args, "--layout", "euroc"])
+    assert result.exit_code == 0, result.output
+    seq = open_sequence(out)
+    assert seq.layout == "euroc" and len(seq) == 2 and seq.rig.is_rectified
+    assert seq.groundtruth is not None and len(seq.groundtruth.timestamps_s) == 2
+    assert (out / "areas.csv").read_text().splitlines() == ["frame,area", "0,studio", "1,studio"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["studio"]  # the intermediate render is gone
+    assert CliRunner().invoke(app, [*args, "--layout", "euroc"]).exit_code == 1  # exists, no --overwrite
+    assert CliRunner().invoke(app, [*args, "--layout", "kitti", "--overwrite"]).exit_code == 1

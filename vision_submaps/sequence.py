@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -526,3 +526,231 @@ class SequenceWriter:
     def __exit__(self, exc_type: object, exc: object, tb: object) -> None:
         if exc_type is None:
             self.close()
+
+
+# ---------------------------------------------------------------------- writing the EuRoC / ASL layout
+
+#: Header of ``mav0/state_groundtruth_estimate0/data.csv`` (EuRoC's column names and order).
+EUROC_GROUNDTRUTH_COLUMNS = (
+    "#timestamp",
+    "p_RS_R_x [m]",
+    "p_RS_R_y [m]",
+    "p_RS_R_z [m]",
+    "q_RS_w []",
+    "q_RS_x []",
+    "q_RS_y []",
+    "q_RS_z []",
+    "v_RS_R_x [m s^-1]",
+    "v_RS_R_y [m s^-1]",
+    "v_RS_R_z [m s^-1]",
+    "b_w_RS_S_x [rad s^-1]",
+    "b_w_RS_S_y [rad s^-1]",
+    "b_w_RS_S_z [rad s^-1]",
+    "b_a_RS_S_x [m s^-2]",
+    "b_a_RS_S_y [m s^-2]",
+    "b_a_RS_S_z [m s^-2]",
+)
+
+
+def _yaml_list(values: NDArray[np.float64] | list[float], per_line: int = 0, indent: int = 0) -> str:
+    """A flow-style YAML list of floats printed with 17 significant digits (exact float64 round trip)."""
+    items = [repr(float(v)) for v in np.asarray(values, dtype=np.float64).ravel()]
+    if not per_line:
+        return "[" + ", ".join(items) + "]"
+    lines = [", ".join(items[k : k + per_line]) for k in range(0, len(items), per_line)]
+    return "[" + (",\n" + " " * indent).join(lines) + "]"
+
+
+def euroc_sensor_yaml(
+    K: NDArray[np.float64],
+    dist: NDArray[np.float64],
+    image_size: tuple[int, int],
+    T_body_cam: NDArray[np.float64],
+    rate_hz: float | None,
+    comment: str = "",
+) -> str:
+    """The text of one EuRoC/ASL camera ``sensor.yaml`` (pinhole, radial-tangential).
+
+    Args:
+        K: (3, 3) camera matrix (zero skew).
+        dist: radial-tangential coefficients ``k1 k2 p1 p2 [k3]`` (4 or 5 values; all zero for an ideal camera).
+        image_size: (width, height), pixels.
+        T_body_cam: (4, 4) ``T_BS``, the camera (sensor) pose in the body frame.
+        rate_hz: frame rate written as ``rate_hz`` (omitted when None or not finite).
+        comment: one line written as the ``comment`` field.
+
+    Raises:
+        CalibrationError: ``K`` has skew or ``dist`` does not have 4 or 5 coefficients.
+    """
+    from .errors import CalibrationError
+
+    K = np.asarray(K, dtype=np.float64)
+    d = np.asarray(dist, dtype=np.float64).ravel()
+    if abs(K[0, 1]) > 1e-12:
+        raise CalibrationError(comment or "<rig>", f"skew {K[0, 1]} cannot be written as EuRoC intrinsics")
+    if d.size == 0:
+        d = np.zeros(4)
+    if d.size == 5 and d[4] == 0.0:
+        d = d[:4]
+    if d.size not in (4, 5):
+        raise CalibrationError(
+            comment or "<rig>", f"{d.size} distortion coefficients; EuRoC radial-tangential takes 4 or 5"
+        )
+    lines = [
+        "%YAML:1.0",
+        "# General sensor definitions.",
+        "sensor_type: camera",
+        f"comment: {yaml.safe_dump(comment, default_style=chr(34)).strip()}",
+        "",
+        "# Sensor extrinsics wrt. the body-frame.",
+        "T_BS:",
+        "  cols: 4",
+        "  rows: 4",
+        f"  data: {_yaml_list(T_body_cam, per_line=4, indent=9)}",
+        "",
+        "# Camera specific definitions.",
+    ]
+    if rate_hz is not None and math.isfinite(rate_hz):
+        lines.append(f"rate_hz: {float(rate_hz)!r}")
+    lines += [
+        f"resolution: [{int(image_size[0])}, {int(image_size[1])}]",
+        "camera_model: pinhole",
+        f"intrinsics: {_yaml_list([K[0, 0], K[1, 1], K[0, 2], K[1, 2]])} # fu, fv, cu, cv",
+        "distortion_model: radial-tangential",
+        f"distortion_coefficients: {_yaml_list(d)}",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def write_euroc(
+    sequence: Sequence | str | Path,
+    out_dir: str | Path,
+    overwrite: bool = False,
+    areas_csv: str | Path | None = None,
+    rate_hz: float | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> Path:
+    """Write a sequence in the EuRoC/ASL layout, with its ground truth; readable again by :func:`open_sequence`.
+
+    The body frame is the left camera: cam0's ``T_BS`` is the identity and cam1's is the right camera's pose
+    in the left camera frame, ``T_left_right = (T_right_left)^-1``. The raw images are written as stored
+    (PNG files are copied byte for byte, other formats re-encoded as PNG), and ``sensor.yaml`` holds the raw
+    rig, so the EuRoC reader rectifies exactly as the source's reader does (an ideal rectified rig stays a
+    pass-through). Output::
+
+        OUT/mav0/cam0/data.csv                         #timestamp [ns],filename
+        OUT/mav0/cam0/data/<timestamp_ns>.png
+        OUT/mav0/cam0/sensor.yaml                      T_BS = I, intrinsics [fu, fv, cu, cv], radial-tangential
+        OUT/mav0/cam1/...                              the same for the right camera, T_BS = T_left_right
+        OUT/mav0/state_groundtruth_estimate0/data.csv  T_world_leftcam per pose: ns, p xyz, q wxyz, then
+                                                       velocity and IMU biases (zeros; not known)
+        OUT/areas.csv                                  frame,area (when the source has an area annotation)
+
+    Timestamps are rounded to integer nanoseconds. ``OUT/areas.csv`` is an annotation file for
+    ``vision-submaps evaluate RESULTS --truth OUT/areas.csv``; its frame indices are those of the written
+    sequence, which keeps every frame of the source in order (so they equal the source's). The folder is
+    written as ``<out>.partial`` and renamed at the end, so an interrupted write never looks complete.
+
+    Args:
+        sequence: an open :class:`Sequence` or a sequence folder (any layout :func:`open_sequence` reads).
+        out_dir: the output folder.
+        overwrite: replace ``out_dir`` if it exists.
+        areas_csv: a ``frame,area`` annotation of the source frames to copy to ``OUT/areas.csv``; default:
+            the source's ``groundtruth/areas.csv`` when present (project layout, synthetic worlds).
+        rate_hz: frame rate written to ``sensor.yaml``; default: the median rate of the timestamps.
+        progress: called as ``progress(frames_done, frames_total)`` while images are written.
+
+    Returns:
+        ``out_dir``.
+
+    Raises:
+        OutputError: ``out_dir`` exists and ``overwrite`` is False, or cannot be written.
+        SequenceError: two frames share a timestamp after rounding to nanoseconds.
+        CalibrationError: the rig cannot be expressed as EuRoC pinhole/radial-tangential cameras.
+        InputError: ``areas_csv`` is missing or lacks the columns ``frame,area``.
+    """
+    import shutil
+
+    from .errors import OutputError
+    from .formats import write_csv, write_image
+    from .geometry import matrix_to_quat_xyzw, se3_inverse
+
+    seq = sequence if isinstance(sequence, Sequence) else open_sequence(sequence)
+    out = Path(out_dir)
+    if out.exists() and not overwrite:
+        raise OutputError(out, "output folder exists (use --overwrite to replace it)")
+    if areas_csv is None and (seq.path / "groundtruth" / "areas.csv").is_file():
+        areas_csv = seq.path / "groundtruth" / "areas.csv"
+    area_rows: list[tuple[int, str]] = []
+    if areas_csv is not None:
+        rows = read_csv(areas_csv, required=("frame", "area"))
+        try:
+            area_rows = [(int(r["frame"]), r["area"]) for r in rows]
+        except ValueError:
+            raise InputError(Path(areas_csv), "column 'frame' must hold integers") from None
+        dropped = [k for k, _ in area_rows if not 0 <= k < len(seq)]
+        if dropped:
+            log.warning(
+                "%s: %d annotated frame(s) outside 0..%d dropped", areas_csv, len(dropped), len(seq) - 1
+            )
+            area_rows = [(k, a) for k, a in area_rows if 0 <= k < len(seq)]
+    stamps_ns = [round(f.timestamp_s * 1e9) for f in seq.frames]
+    if len(set(stamps_ns)) != len(stamps_ns):
+        raise SequenceError(seq.path, "two frames share a timestamp after rounding to nanoseconds")
+    rig = seq.rig
+    T_right_left = se3(rig.R_right_left, rig.t_right_left_m)
+    rate = rate_hz if rate_hz is not None else seq.rate_hz
+    sensor_texts = [
+        euroc_sensor_yaml(rig.K_left, rig.dist_left, rig.image_size, np.eye(4), rate, "left camera"),
+        euroc_sensor_yaml(
+            rig.K_right, rig.dist_right, rig.image_size, se3_inverse(T_right_left), rate, "right camera"
+        ),
+    ]
+
+    tmp = out.with_name(out.name + ".partial")
+    try:
+        if tmp.exists():
+            shutil.rmtree(tmp)
+        mav0 = tmp / "mav0"
+        cams = [mav0 / "cam0", mav0 / "cam1"]
+        for cam, text in zip(cams, sensor_texts, strict=True):
+            (cam / "data").mkdir(parents=True)
+            (cam / "sensor.yaml").write_text(text)
+    except OSError as exc:
+        raise OutputError(tmp, f"cannot create folder ({exc})") from exc
+    try:
+        for k, (ref, ns) in enumerate(zip(seq.frames, stamps_ns, strict=True)):
+            for src, cam in ((ref.left_path, cams[0]), (ref.right_path, cams[1])):
+                dst = cam / "data" / f"{ns}.png"
+                if src.suffix.lower() == ".png":
+                    shutil.copyfile(src, dst)
+                else:
+                    write_image(dst, read_image(src, grey=False))
+            if progress:
+                progress(k + 1, len(seq))
+        for cam in cams:
+            with (cam / "data.csv").open("w") as f:
+                f.write("#timestamp [ns],filename\n")
+                f.writelines(f"{ns},{ns}.png\n" for ns in stamps_ns)
+        gt = seq.groundtruth
+        if gt is not None:
+            (mav0 / "state_groundtruth_estimate0").mkdir()
+            with (mav0 / "state_groundtruth_estimate0" / "data.csv").open("w") as f:
+                f.write(",".join(EUROC_GROUNDTRUTH_COLUMNS) + "\n")
+                for t, T in zip(gt.timestamps_s, gt.T_world_cam, strict=True):
+                    qx, qy, qz, qw = matrix_to_quat_xyzw(T[:3, :3])
+                    vals = [*T[:3, 3], qw, qx, qy, qz] + [0.0] * 9
+                    f.write(f"{round(float(t) * 1e9)}," + ",".join(repr(float(v)) for v in vals) + "\n")
+        if area_rows:
+            write_csv(tmp / "areas.csv", ("frame", "area"), area_rows)
+        if out.exists():
+            shutil.rmtree(out)
+        tmp.rename(out)
+    except OSError as exc:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise OutputError(out, f"cannot write the EuRoC sequence ({exc})") from exc
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    log.info("wrote %d stereo pairs in the EuRoC layout to %s", len(seq), out)
+    return out

@@ -2,19 +2,23 @@
 
 from __future__ import annotations
 
+import shutil
+import uuid
 from pathlib import Path
 
 import typer
 from rich.table import Table
 from tqdm import tqdm
 
-from ..errors import ConfigError
+from ..errors import ConfigError, OutputError
+from ..sequence import open_sequence, write_euroc
 from ..synthetic.generate import list_cases, render_sequence
 from ..synthetic.render import RenderConfig
 from ..synthetic.world import load_world
 from .app import app, console, handle_errors
 
 _WORLD_PANEL = "Synthetic worlds"
+_OUT_LAYOUTS = ("vision_submaps", "euroc")
 
 
 def _print_cases() -> None:
@@ -37,7 +41,12 @@ def _generate_world(
     colour: bool,
     workers: int | None,
     overwrite: bool,
+    layout: str = "vision_submaps",
 ) -> Path:
+    if layout not in _OUT_LAYOUTS:
+        raise ConfigError(f"--layout must be one of {', '.join(_OUT_LAYOUTS)}, got {layout!r}")
+    if out.exists() and not overwrite:
+        raise OutputError(out, "output folder exists (use --overwrite to replace it)")
     w = load_world(world)
     traj = trajectory or w.trajectories[0].name
     w.trajectory(traj)
@@ -49,11 +58,15 @@ def _generate_world(
         bar.n = done
         bar.refresh()
 
+    # The EuRoC layout is converted from a project-layout render in a hidden sibling folder.
+    target = (
+        out if layout == "vision_submaps" else out.with_name(f".{out.name}.project-{uuid.uuid4().hex[:8]}")
+    )
     try:
-        return render_sequence(
+        path = render_sequence(
             world,
             traj,
-            out,
+            target,
             frames=frames,
             seed=seed,
             overwrite=overwrite,
@@ -63,6 +76,20 @@ def _generate_world(
         )
     finally:
         bar.close()
+    if layout == "vision_submaps":
+        return path
+    try:
+        with tqdm(total=0, desc="EuRoC layout", unit="pair") as conv:
+
+            def conv_progress(done: int, total: int) -> None:
+                if conv.total != total:
+                    conv.reset(total=total)
+                conv.n = done
+                conv.refresh()
+
+            return write_euroc(open_sequence(path), out, overwrite=overwrite, progress=conv_progress)
+    finally:
+        shutil.rmtree(path, ignore_errors=True)
 
 
 @app.command("generate")
@@ -79,7 +106,14 @@ def generate(
         help="Trajectory of the world (default: its first).",
         rich_help_panel=_WORLD_PANEL,
     ),
-    out: Path = typer.Option(None, "--out", help="Output sequence folder (project layout)."),
+    out: Path = typer.Option(None, "--out", help="Output sequence folder."),
+    layout: str = typer.Option(
+        "vision_submaps",
+        "--layout",
+        help="Output layout: vision_submaps (the project's, ground truth under groundtruth/) or euroc "
+        "(mav0/cam0|cam1 + sensor.yaml with body = left camera, poses in "
+        "mav0/state_groundtruth_estimate0/data.csv, area annotation OUT/areas.csv for `evaluate --truth`).",
+    ),
     frames: int = typer.Option(None, "--frames", min=1, help="Render only the first N frames."),
     seed: int = typer.Option(
         0, "--seed", help="Seed of camera wobble and image noise.", rich_help_panel=_WORLD_PANEL
@@ -91,7 +125,7 @@ def generate(
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace the output folder if it exists."),
 ) -> None:
     """Render a synthetic indoor world along a trajectory: rectified stereo + ground truth (poses, areas,
-    transitions, landmarks, depth)."""
+    transitions, landmarks, depth; with --layout euroc: poses and areas)."""
     if list_:
         _print_cases()
         return
@@ -99,5 +133,5 @@ def generate(
         raise ConfigError("give a WORLD to render (or --list to see them)")
     if out is None:
         raise ConfigError("--out DIR is required")
-    path = _generate_world(world, trajectory, out, frames, seed, colour, workers, overwrite)
+    path = _generate_world(world, trajectory, out, frames, seed, colour, workers, overwrite, layout)
     console.print(f"wrote {path}")
