@@ -153,3 +153,29 @@ def test_recognition_of_a_young_map_is_not_a_transition(tmp_path: Path) -> None:
     lm_path.write_text(json.dumps({"active_map": 0, "local_maps": [], "edges": edges}))
     t = evaluate_results(res, ann, cfg)["transitions"]
     assert t["false_splits"] == [96]
+
+
+def test_truth_of_a_euroc_recording_with_an_area_annotation(tmp_path: Path) -> None:
+    from vision_submaps.sequence import open_sequence, write_euroc
+    from vision_submaps.synthetic import CameraConfig, RenderConfig, cached_sequence
+
+    src_dir = cached_sequence(
+        "ring",
+        "loop",
+        frames=6,
+        stride=40,
+        camera=CameraConfig(width=320, height=240, focal_px=200.0),
+        render=RenderConfig(wall_texels_per_m=120.0, floor_texels_per_m=60.0, ceiling_texels_per_m=40.0),
+    )
+    out = write_euroc(open_sequence(src_dir), tmp_path / "euroc")
+    truth, ref = read_truth(out), read_truth(src_dir)
+    assert truth.transitions == ref.transitions == [(4, "lab", "north_corridor")]
+    assert truth.positions_m is not None and ref.positions_m is not None
+    assert np.allclose(truth.positions_m, ref.positions_m, atol=1e-9)
+    assert np.allclose(truth.timestamps_s, ref.timestamps_s, atol=1e-9)
+    assert truth.frame_areas is not None and list(truth.frame_areas[3:5]) == ["lab", "north_corridor"]
+    (out / "areas.csv").unlink()
+    with pytest.raises(InputError, match="no area annotation"):
+        read_truth(out)
+    with pytest.raises(InputError, match="not a recording"):
+        read_truth(tmp_path)

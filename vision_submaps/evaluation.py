@@ -271,11 +271,18 @@ def partition_scores(
 
 
 def read_truth(path: str | Path) -> Truth:
-    """Truth from a sequence folder in the project's layout (``groundtruth/``) or from an annotation file.
+    """Truth from a sequence folder or from an annotation file.
 
-    The annotation file is a CSV with a header ``frame,area`` (the area of each annotated frame; a transition
-    is every frame whose area differs from the previous annotated frame's) or ``frame,from_area,to_area``
-    (transitions listed directly). Frame indices are those of ``frames.csv`` of the results.
+    * A sequence in the project's layout: everything in its ``groundtruth/`` folder.
+    * A recording in another layout :func:`vision_submaps.sequence.open_sequence` reads (EuRoC/ASL, KITTI):
+      the camera poses from its own ground truth (the nearest pose within 50 ms of each frame) and the areas
+      from an annotation file ``areas.csv`` in the sequence folder (as ``vision-submaps generate --layout
+      euroc`` writes it).
+    * An annotation file: a CSV with a header ``frame,area`` (the area of each annotated frame; a transition
+      is every frame whose area differs from the previous annotated frame's) or ``frame,from_area,to_area``
+      (transitions listed directly).
+
+    Frame indices are those of ``frames.csv`` of the results.
     """
     path = Path(path)
     if not path.exists():
@@ -284,9 +291,7 @@ def read_truth(path: str | Path) -> Truth:
         return _truth_from_annotation(path)
     gt_dir = path / "groundtruth"
     if not gt_dir.is_dir():
-        raise InputError(
-            path, "no groundtruth/ folder (expected a sequence in the project's layout or an annotation CSV)"
-        )
+        return _truth_from_recording(path)
     times, poses = read_tum(gt_dir / "poses.tum")
     trans_rows = read_csv(gt_dir / "transitions.csv", required=("frame", "from_area", "to_area"))
     transitions = [(int(r["frame"]), r["from_area"], r["to_area"]) for r in trans_rows]
@@ -300,6 +305,57 @@ def read_truth(path: str | Path) -> Truth:
         lm_pos = np.array([[float(r["x_m"]), float(r["y_m"]), float(r["z_m"])] for r in rows]).reshape(-1, 3)
         lm_area = np.array([r["area"] for r in rows])
     return Truth(times, poses[:, :3, 3].copy(), poses, transitions, frame_areas, lm_pos, lm_area, gt_dir)
+
+
+#: Largest gap between a frame and the ground-truth pose taken for it, seconds.
+MAX_POSE_GAP_S = 0.05
+
+
+def _truth_from_recording(path: Path) -> Truth:
+    """Truth of a recording in a layout ``open_sequence`` reads: its poses plus ``areas.csv`` (see read_truth)."""
+    from .errors import SequenceError
+    from .sequence import open_sequence
+
+    try:
+        seq = open_sequence(path)
+    except SequenceError as exc:
+        raise InputError(
+            path,
+            "no groundtruth/ folder and not a recording with ground truth "
+            f"(expected a sequence in the project's layout, a EuRoC/KITTI recording or an annotation CSV): {exc}",
+        ) from None
+    ann = path / "areas.csv"
+    if not ann.is_file():
+        raise InputError(ann, "no area annotation (a CSV frame,area naming the area of the annotated frames)")
+    areas = _truth_from_annotation(ann)
+    times = np.array([f.timestamp_s for f in seq.frames], dtype=np.float64)
+    n = times.size
+    rows = read_csv(ann, required=("frame",))
+    frame_areas = None
+    if rows and "area" in rows[0]:
+        frame_areas = np.empty(n, dtype=object)
+        marks = sorted((int(r["frame"]), r["area"]) for r in rows)
+        for k, (f0, area) in enumerate(marks):
+            f1 = marks[k + 1][0] if k + 1 < len(marks) else n
+            frame_areas[max(f0, 0) : min(f1, n)] = area
+        frame_areas = frame_areas.astype(str) if marks[0][0] <= 0 else None
+    if seq.groundtruth is None:
+        return Truth(times, None, None, areas.transitions, frame_areas, source=ann)
+    gt = seq.groundtruth
+    ts, m = gt.timestamps_s, len(gt.timestamps_s)
+    j = np.searchsorted(ts, times)
+    lo, hi = np.clip(j - 1, 0, m - 1), np.clip(j, 0, m - 1)
+    take = np.where(np.abs(ts[lo] - times) <= np.abs(ts[hi] - times), lo, hi)
+    gap = np.abs(gt.timestamps_s[take] - times)
+    if np.any(gap > MAX_POSE_GAP_S):
+        k = int(np.argmax(gap))
+        raise InputError(
+            gt.source,
+            f"no ground-truth pose within {1e3 * MAX_POSE_GAP_S:.0f} ms of frame {k} ({times[k]:.6f} s); "
+            f"the nearest is {gap[k]:.3f} s away",
+        )
+    poses = gt.T_world_cam[take]
+    return Truth(times, poses[:, :3, 3].copy(), poses, areas.transitions, frame_areas, source=ann)
 
 
 def _truth_from_annotation(path: Path) -> Truth:
