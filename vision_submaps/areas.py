@@ -31,7 +31,7 @@ marks the robot's entry into a new area. Two detectors are registered (:func:`ma
        boundary along that direction is the ``extent_quantile`` quantile of the contiguous bulk of its
        landmarks' projections (:func:`far_boundary`: a wall containing a door bounds the room there whatever
        cluster the door wall fell into; the quantile ignores a few mis-triangulated points, and the bulk
-       ends at the first gap wider than ``extent_gap_m`` above the median, so that far landmarks seen
+       ends at the first gap wider than ``extent_gap_m`` (2 m) above the median, so that far landmarks seen
        through the door from inside the room — assigned to the room's cluster because they were seen
        together with it — do not push the room's boundary metres down the next corridor). The camera must now lie at least
        ``cross_margin_m`` beyond that boundary and, since the local map began, have been at least
@@ -152,7 +152,7 @@ class AreaConfig:
     motion_window_m: float = (
         1.0  # metres of recent travel whose direction sets the boundaries' normal (0: separating normal)
     )
-    extent_gap_m: float = 1.0  # metres; a wider gap along the normal ends the old cluster's bulk
+    extent_gap_m: float = 2.0  # metres; a wider gap along the normal ends the old cluster's bulk
     extent_quantile: float = (
         0.95  # quantile of the old cluster's landmarks along the normal = its far boundary
     )
