@@ -71,7 +71,7 @@ marks the robot's entry into a new area. Two detectors are registered (:func:`ma
        the door) gave earlier decisions but splits in the single room: 6 → F1 0.72, 3 → 0.64 in the replay.
 
 Measured with ``benchmarks/replay_areas.py`` on the rendered cases and EuRoC V1_01 micro (see
-``docs/area_detection.md``): these defaults find 9 of the 10 true transitions with 4 false splits, none in the
+``docs/area_detection.md``): these defaults find 9 of the 10 true transitions with 2 false splits, none in the
 single room and none on the static real sequence; without the persistence and the paper thresholds, a single
 room whose walls form clean graph cuts (the camera sees one wall at a time) is split when the camera walks from
 one wall group's region into the other's.
