@@ -53,6 +53,7 @@ def plot_cut_series(
     lambda2_max: float,
     events: NDArray[np.int64],
     true_transitions: NDArray[np.int64] | None = None,
+    entries: NDArray[np.int64] | None = None,
 ) -> Path:
     """Ncut and λ2 of the best bisection per frame with the thresholds of Eq. (8), like Fig. 4.
 
@@ -64,7 +65,9 @@ def plot_cut_series(
         ncut_max: Ncut threshold.
         lambda2_max: λ2 threshold.
         events: frames where the active local map changed.
-        true_transitions: optional true transition frames (dashed).
+        true_transitions: optional true transition frames (dotted).
+        entries: optional frames at which the detector dated the entries into new areas (dashed green),
+            when they differ from the decision frames in ``events``.
     """
     path = Path(path)
     fig, ax = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
@@ -76,6 +79,9 @@ def plot_cut_series(
         a.axhline(thr, color="C3", lw=1.0, ls="--", label=f"threshold {thr:g}")
         for e in events:
             a.axvline(e, color="C2", lw=1.2)
+        if entries is not None:
+            for e in np.setdiff1d(entries, events):
+                a.axvline(e, color="C2", lw=1.0, ls="--")
         if true_transitions is not None:
             for t in true_transitions:
                 a.axvline(t, color="k", lw=1.0, ls=":")
@@ -84,7 +90,9 @@ def plot_cut_series(
         a.grid(alpha=0.3)
     ax[0].legend(loc="upper right", fontsize=8)
     ax[1].set_xlabel("frame")
-    title = "green: area change detected"
+    title = "green: area change decided"
+    if entries is not None and np.setdiff1d(entries, events).size:
+        title += " (dashed: dated entry)"
     if true_transitions is not None:
         title += ", dotted: true transition"
     ax[0].set_title(title, fontsize=9)

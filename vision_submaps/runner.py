@@ -96,6 +96,7 @@ def _write_plots(pipe: Pipeline, series: _Series, out: Path, cfg: PipelineConfig
             cfg.areas.ncut_max,
             cfg.areas.lambda2_max,
             np.array(series.events, dtype=np.int64),
+            entries=np.array([e.entered_frame for e in pipe.topology.edges], dtype=np.int64),
         )
     )
     pts, _, maps = pipe.landmarks_world()

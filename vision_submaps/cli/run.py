@@ -129,6 +129,10 @@ def _plot_with_truth(results: Path, rep: dict[str, object]) -> Path | None:
         float(areas.get("lambda2_max", 0.25)),
         res["frames"][res["new_area"] == 1],
         np.array([e["true_frame"] for e in tr["per_transition"]], dtype=np.int64),
+        entries=np.array(
+            [d["entered_frame"] for d in rep.get("decisions", [])],  # type: ignore[attr-defined]
+            dtype=np.int64,
+        ),
     )
 
 
