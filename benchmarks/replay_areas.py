@@ -36,7 +36,6 @@ from vision_submaps.topology import TopologicalMap, TopologyConfig
 #: The rendered cameras are level (yaw and a mild wobble only), so the image-down axis stays the first
 #: camera's y axis; the cache keeps camera centres only.
 DOWN = np.array([0.0, 1.0, 0.0])
-DATED = os.environ.get("REPLAY_DATED", "1") == "1"
 CACHE = Path(os.environ.get("VISION_SUBMAPS_REPLAY", "/tmp/vision_submaps_replay"))
 #: The real static sequence (shared data folder, as the tests find it: $VISION_SUBMAPS_DATA or ../shared/data).
 EUROC = (
@@ -211,8 +210,8 @@ def replay(rep: Replay, detector: str, area_cfg: AreaConfig | None = None) -> di
             events.append((f, f"new{ev.active_map_id}"))
         if d.entered_frame >= 0:
             entered[f] = d.entered_frame
-    if DATED:
-        events = [(entered.get(f, f), k) for f, k in events]
+    # Scored like ``evaluate``: at the dated entry of each split.
+    events = [(entered.get(f, f), k) for f, k in events]
     return {"events": events, "ms_per_frame": 1e3 * t_total / max(rep.n_frames, 1), "n_maps": len(topo.maps)}
 
 

@@ -24,3 +24,21 @@ def shared_data(*parts: str) -> Path:
 def euroc_micro() -> Path:
     """The 95-frame EuRoC V1_01 snippet (raw, unrectified stereo)."""
     return shared_data("sequences", "euroc_v101_micro")
+
+
+@pytest.fixture(scope="session")
+def small_ring_loop() -> Path:
+    """Every 40th frame of the rendered ring/loop case at 320x240 (6 frames; the camera leaves the lab for
+    the north corridor at frame 4), rendered once into the world cache."""
+    from vision_submaps.synthetic import CameraConfig, RenderConfig, cached_sequence
+
+    return Path(
+        cached_sequence(
+            "ring",
+            "loop",
+            frames=6,
+            stride=40,
+            camera=CameraConfig(width=320, height=240, focal_px=200.0),
+            render=RenderConfig(wall_texels_per_m=120.0, floor_texels_per_m=60.0, ceiling_texels_per_m=40.0),
+        )
+    )

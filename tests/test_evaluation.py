@@ -155,18 +155,10 @@ def test_recognition_of_a_young_map_is_not_a_transition(tmp_path: Path) -> None:
     assert t["false_splits"] == [96]
 
 
-def test_truth_of_a_euroc_recording_with_an_area_annotation(tmp_path: Path) -> None:
+def test_truth_of_a_euroc_recording_with_an_area_annotation(tmp_path: Path, small_ring_loop: Path) -> None:
     from vision_submaps.sequence import open_sequence, write_euroc
-    from vision_submaps.synthetic import CameraConfig, RenderConfig, cached_sequence
 
-    src_dir = cached_sequence(
-        "ring",
-        "loop",
-        frames=6,
-        stride=40,
-        camera=CameraConfig(width=320, height=240, focal_px=200.0),
-        render=RenderConfig(wall_texels_per_m=120.0, floor_texels_per_m=60.0, ceiling_texels_per_m=40.0),
-    )
+    src_dir = small_ring_loop
     out = write_euroc(open_sequence(src_dir), tmp_path / "euroc")
     truth, ref = read_truth(out), read_truth(src_dir)
     assert truth.transitions == ref.transitions == [(4, "lab", "north_corridor")]

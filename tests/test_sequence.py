@@ -171,22 +171,14 @@ def test_prefetching_iteration_yields_the_same_frames(tmp_path: Path) -> None:
         list(strict.iter_from(0, prefetch=True))
 
 
-def test_rendered_world_round_trips_through_the_euroc_layout(tmp_path: Path) -> None:
+def test_rendered_world_round_trips_through_the_euroc_layout(tmp_path: Path, small_ring_loop: Path) -> None:
     """A rendered world written as EuRoC reads back with the same frames, rig, poses and area truth."""
     from vision_submaps.evaluation import read_truth
     from vision_submaps.geometry import so3_log
     from vision_submaps.sequence import write_euroc
-    from vision_submaps.synthetic import CameraConfig, RenderConfig, cached_sequence
 
     # Every 40th frame of ring/loop: the camera leaves the lab for the north corridor at kept frame 4.
-    src_dir = cached_sequence(
-        "ring",
-        "loop",
-        frames=6,
-        stride=40,
-        camera=CameraConfig(width=320, height=240, focal_px=200.0),
-        render=RenderConfig(wall_texels_per_m=120.0, floor_texels_per_m=60.0, ceiling_texels_per_m=40.0),
-    )
+    src_dir = small_ring_loop
     src = open_sequence(src_dir)
     out = write_euroc(src, tmp_path / "euroc")
     seq = open_sequence(out)

@@ -279,7 +279,6 @@ class Candidate:
         ncut: Ncut of the split new cluster | rest on the whole graph (Eqs. 4-6).
         lambda2: second eigenvalue of the (sub)graph whose bisection produced the new cluster (Eq. 2).
         level: 0 for the bisection of the whole graph, k for the k-th recursive bisection of the view's side.
-        members: (s,) rows of ``sim`` that this level's bisection partitioned (its subgraph).
     """
 
     frame: int
@@ -294,7 +293,21 @@ class Candidate:
     ncut: float
     lambda2: float
     level: int
-    members: NDArray[np.intp] = field(default_factory=lambda: np.zeros(0, dtype=np.intp))
+
+
+@dataclass(frozen=True)
+class _Geometry:
+    """A candidate's landmark clusters as the geometric tests see them (floor plan when the vertical is known).
+
+    Attributes:
+        P_old: (a, 3) old cluster's positions, metres.
+        P_new: (b, 3) new cluster's positions, metres.
+        plane: :func:`separating_plane` of the two, or None (medians coincide, or a cluster too small).
+    """
+
+    P_old: Array
+    P_new: Array
+    plane: tuple[Array, float, float] | None
 
 
 def _empty_ids() -> NDArray[np.int64]:
@@ -533,7 +546,6 @@ class AreaDetector(ABC):
                 ncut=float(ncut),
                 lambda2=float(sub.lambda2),
                 level=level,
-                members=members,
             )
             members = members[sub_labels == new_side]
 
@@ -614,22 +626,23 @@ class PersistentAreaDetector(AreaDetector):
         """
         cfg = self.config
         history = np.asarray(self._ncut_history, dtype=np.float64)
-        passing: list[Candidate] = []
+        passing: list[tuple[Candidate, _Geometry]] = []
         first_reason, first = "", None
         for cand in candidates:
             if first is None:
                 first = cand
             if cand.level == 0 and math.isfinite(cand.ncut):
                 self._ncut_history.append(float(cand.ncut))
-            reason = self._graph_evidence(cand, history)
+            geo = self._geometry(cand)
+            reason = self._graph_evidence(cand, history, geo)
             if reason:
                 first_reason = first_reason or f"L{cand.level}:{reason}"
                 continue
-            passing.append(cand)
+            passing.append((cand, geo))
         if not passing:
             self._streak = self._crossed = 0
             return False, first_reason, first
-        best = passing[-1]
+        best, best_geo = passing[-1]
         same = False
         if self._streak > 0:
             inter = np.intersect1d(best.new_ids, self._streak_ids, assume_unique=True).size
@@ -639,7 +652,7 @@ class PersistentAreaDetector(AreaDetector):
         self._streak_ids = np.asarray(best.new_ids)
         if not same:
             self._crossed = 0
-        reason = self._position_evidence(best, cam)
+        reason = self._position_evidence(best, cam, best_geo)
         self._crossed = 0 if reason else self._crossed + 1
         if reason and self._streak >= cfg.persist_runs:
             return False, f"L{best.level}:{reason}", best
@@ -647,7 +660,13 @@ class PersistentAreaDetector(AreaDetector):
             return False, f"L{best.level}:persisting_{self._streak}_{self._crossed}", best
         return True, f"L{best.level}:eq8+evidence", best
 
-    def _graph_evidence(self, cand: Candidate, history: Array) -> str:
+    def _geometry(self, cand: Candidate) -> _Geometry:
+        """The candidate's clusters on the floor plan and the plane separating them (computed once)."""
+        P_old, P_new = self._horizontal(cand.points_old), self._horizontal(cand.points_new)
+        enough = min(P_old.shape[0], P_new.shape[0]) >= self.config.min_cluster_size
+        return _Geometry(P_old, P_new, separating_plane(P_old, P_new) if enough else None)
+
+    def _graph_evidence(self, cand: Candidate, history: Array, geo: _Geometry | None = None) -> str:
         """Tests on the cut itself (Eq. 8, adaptive, view, separation): empty string when all pass."""
         cfg = self.config
         if not (cand.ncut <= cfg.evidence_ncut_max and cand.lambda2 <= cfg.evidence_lambda2_max):
@@ -660,24 +679,21 @@ class PersistentAreaDetector(AreaDetector):
             return "adaptive_failed"
         if cand.view_fraction_new < cfg.view_min_new:
             return "view_not_dominated"
-        P_old, P_new = self._horizontal(cand.points_old), self._horizontal(cand.points_new)
-        if P_old.shape[0] < cfg.min_cluster_size or P_new.shape[0] < cfg.min_cluster_size:
+        geo = geo or self._geometry(cand)
+        if min(geo.P_old.shape[0], geo.P_new.shape[0]) < cfg.min_cluster_size:
             return "no_geometry"
-        plane = separating_plane(P_old, P_new)
-        if plane is None:
-            return "not_separated"
-        if plane[2] > cfg.separation_max_overlap:
+        if geo.plane is None or geo.plane[2] > cfg.separation_max_overlap:
             return "not_separated"
         return ""
 
-    def _position_evidence(self, cand: Candidate, cam: Array) -> str:
+    def _position_evidence(self, cand: Candidate, cam: Array, geo: _Geometry | None = None) -> str:
         """Tests on where the camera is (motion, crossing, view region, passage): empty string when all pass."""
         cfg = self.config
-        P_old, P_new = self._horizontal(cand.points_old), self._horizontal(cand.points_new)
-        plane = separating_plane(P_old, P_new)
-        if plane is None:
+        geo = geo or self._geometry(cand)
+        if geo.plane is None:
             return "not_separated"
-        n_sep, offset, _ = plane
+        P_old, P_new = geo.P_old, geo.P_new
+        n_sep = geo.plane[0]
         cam = self._horizontal(cam)
         track = self._horizontal(np.asarray(self._track_pos, dtype=np.float64))
         normal = n_sep

@@ -1203,15 +1203,40 @@ def detect_pairs(
                     f"; a {guess[0]}x{guess[1]} chessboard was found: try --cols {guess[0]} --rows {guess[1]}"
                 )
         raise CalibrationError(pairs[0].left.parent, message)
-    missing = [
+    missing = images_without_board(pairs, dets_l, dets_r)
+    if missing:
+        logger.warning("board not found in %d image(s): %s", len(missing), ", ".join(missing))
+    return dets_l, dets_r
+
+
+def images_without_board(
+    pairs: Sequence[ImagePair],
+    dets_l: Sequence[BoardDetection | None],
+    dets_r: Sequence[BoardDetection | None],
+) -> list[str]:
+    """File names of the images (left and right of every pair) in which the board was not found."""
+    return [
         p.name
         for pair, dl, dr in zip(pairs, dets_l, dets_r, strict=True)
         for p, d in ((pair.left, dl), (pair.right, dr))
         if d is None
     ]
-    if missing:
-        logger.warning("board not found in %d image(s): %s", len(missing), ", ".join(missing))
-    return dets_l, dets_r
+
+
+def note_missing_boards(
+    result: StereoCalibrationResult,
+    pairs: Sequence[ImagePair],
+    dets_l: Sequence[BoardDetection | None],
+    dets_r: Sequence[BoardDetection | None],
+) -> StereoCalibrationResult:
+    """The result with a leading warning naming the images without a board (unchanged when there are none)."""
+    missing = images_without_board(pairs, dets_l, dets_r)
+    if not missing:
+        return result
+    from dataclasses import replace
+
+    warning = f"board not found in {len(missing)} of {2 * len(pairs)} images: {', '.join(missing)}"
+    return replace(result, warnings=(warning, *result.warnings))
 
 
 def calibrate_folder(
@@ -1239,25 +1264,10 @@ def calibrate_folder(
     dets_l, dets_r = detect_pairs(
         pairs, images, board, config, None if on_pair is None else (lambda k: on_pair(k + 1, n))
     )
-    missing = [
-        p.name
-        for pair, dl, dr in zip(pairs, dets_l, dets_r, strict=True)
-        for p, d in ((pair.left, dl), (pair.right, dr))
-        if d is None
-    ]
     result = calibrate_from_detections(
         [p.name for p in pairs], dets_l, dets_r, size, board, config, source=str(folder)
     )
-    if missing:
-        extra = f"board not found in {len(missing)} of {2 * n} images: {', '.join(missing)}"
-        result = _with_warning(result, extra)
-    return result
-
-
-def _with_warning(result: StereoCalibrationResult, warning: str) -> StereoCalibrationResult:
-    from dataclasses import replace
-
-    return replace(result, warnings=(warning, *result.warnings))
+    return note_missing_boards(result, pairs, dets_l, dets_r)
 
 
 # ---------------------------------------------------------------------------------------------- plain recipe

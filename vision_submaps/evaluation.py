@@ -327,18 +327,9 @@ def _truth_from_recording(path: Path) -> Truth:
     ann = path / "areas.csv"
     if not ann.is_file():
         raise InputError(ann, "no area annotation (a CSV frame,area naming the area of the annotated frames)")
-    areas = _truth_from_annotation(ann)
     times = np.array([f.timestamp_s for f in seq.frames], dtype=np.float64)
-    n = times.size
-    rows = read_csv(ann, required=("frame",))
-    frame_areas = None
-    if rows and "area" in rows[0]:
-        frame_areas = np.empty(n, dtype=object)
-        marks = sorted((int(r["frame"]), r["area"]) for r in rows)
-        for k, (f0, area) in enumerate(marks):
-            f1 = marks[k + 1][0] if k + 1 < len(marks) else n
-            frame_areas[max(f0, 0) : min(f1, n)] = area
-        frame_areas = frame_areas.astype(str) if marks[0][0] <= 0 else None
+    areas = _truth_from_annotation(ann, n_frames=times.size)
+    frame_areas = areas.frame_areas
     if seq.groundtruth is None:
         return Truth(times, None, None, areas.transitions, frame_areas, source=ann)
     gt = seq.groundtruth
@@ -358,7 +349,9 @@ def _truth_from_recording(path: Path) -> Truth:
     return Truth(times, poses[:, :3, 3].copy(), poses, areas.transitions, frame_areas, source=ann)
 
 
-def _truth_from_annotation(path: Path) -> Truth:
+def _truth_from_annotation(path: Path, n_frames: int | None = None) -> Truth:
+    """Transitions of an annotation file; with ``n_frames`` and a ``frame,area`` file annotated from frame 0,
+    also the area of every frame (each row's area holds until the next row)."""
     rows = read_csv(path, required=("frame",))
     if not rows:
         raise InputError(path, "annotation file has no rows")
@@ -375,7 +368,11 @@ def _truth_from_annotation(path: Path) -> Truth:
     transitions = [
         (frames[k], areas[k - 1], areas[k]) for k in range(1, len(rows)) if areas[k] != areas[k - 1]
     ]
-    return Truth(np.zeros(0), None, None, transitions, source=path)
+    frame_areas = None
+    if n_frames is not None and frames[0] == 0:
+        starts = np.asarray(frames)
+        frame_areas = np.asarray(areas)[np.searchsorted(starts, np.arange(n_frames), side="right") - 1]
+    return Truth(np.zeros(0), None, None, transitions, frame_areas, source=path)
 
 
 def read_results(results: str | Path) -> dict[str, Any]:

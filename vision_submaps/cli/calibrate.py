@@ -21,6 +21,7 @@ from ..calibration import (
     detect_pairs,
     find_image_pairs,
     load_pairs,
+    note_missing_boards,
     write_report,
 )
 from ..errors import ConfigError, OutputError
@@ -179,16 +180,7 @@ def calibrate(
         dets_l, dets_r = detect_pairs(pairs, imgs, spec, config, on_pair=lambda _k: progress.advance(task))
     names = [p.name for p in pairs]
     result = calibrate_from_detections(names, dets_l, dets_r, size, spec, config, source=str(images))
-    missing = [
-        p.name
-        for pair, dl, dr in zip(pairs, dets_l, dets_r, strict=True)
-        for p, d in ((pair.left, dl), (pair.right, dr))
-        if d is None
-    ]
-    if missing:
-        from dataclasses import replace
-
-        result = replace(result, warnings=(f"board not found in: {', '.join(missing)}", *result.warnings))
+    result = note_missing_boards(result, pairs, dets_l, dets_r)
     comparison = compare_with_plain(result, imgs, dets_l, dets_r, names) if compare_opencv else None
     write_rig(out, result.rig)
     report_dir = report if report is not None else out.with_name(out.stem + "_report")
