@@ -15,8 +15,11 @@ Protocol (as in the reference repeatability code and VLBenchmarks' homography co
 Usage::
 
     python benchmarks/oxford_affine.py [--data DIR] [--scenes graf,wall,boat,bikes,leuven] [--variants ...]
+    python benchmarks/oxford_affine.py --landmarks [--worlds DIR] [--variants ...]
 
-Prints one table per measure (rows: scene and image pair, columns: detector variants).
+Prints one table per measure (rows: scene and image pair, columns: detector variants). With ``--landmarks``
+it prints instead, per variant, the mean regions and stereo landmarks per frame and the median CPU time of
+``detect_regions`` on 36 rendered frames (the first 9 of every 60th frame of four cached synthetic worlds).
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ import sys
 import time
 from collections.abc import Callable
 from dataclasses import replace
+from functools import partial
 from pathlib import Path
 
 import cv2
@@ -43,6 +47,9 @@ from vision_submaps.regions import (
     ellipse_iou,
     plain_mser_regions,
 )
+from vision_submaps.rig import StereoRig
+from vision_submaps.sequence import open_sequence
+from vision_submaps.stereo import StereoCamera, StereoConfig, StereoFrontend
 
 DEFAULT_DATA = Path(
     os.environ.get("VISION_SUBMAPS_DATA", Path(__file__).resolve().parents[2] / "shared" / "data")
@@ -160,8 +167,8 @@ def evaluate_pair(
 Detector = Callable[[NDArray[np.uint8]], EllipseRegions]
 
 
-def variants() -> dict[str, tuple[Detector, DescriptorConfig]]:
-    """The detector/descriptor variants compared in docs/frontend.md."""
+def variant_configs() -> dict[str, tuple[RegionConfig, DescriptorConfig]]:
+    """The ``detect_regions`` variants compared in docs/frontend.md: name -> (region config, descriptor)."""
     default = RegionConfig()
     upright, oriented = DescriptorConfig(upright=True), DescriptorConfig(upright=False)
     unfiltered = replace(
@@ -189,35 +196,95 @@ def variants() -> dict[str, tuple[Detector, DescriptorConfig]]:
     search_30 = replace(
         default, max_area_frac=0.05, min_axis_ratio=0.0, min_contrast=20.0, ring_scale=1.7, nms_iou=0.9
     )
+    persistence = replace(default, suppression="persistence")
     return {
-        "plain_mser": (plain_mser_regions, upright),
-        "default": (lambda g: detect_regions(g, default), upright),
-        "default_oriented": (lambda g: detect_regions(g, default), oriented),
-        "min_area_60": (lambda g: detect_regions(g, replace(default, min_area_px=60)), upright),
-        "no_nms_min_area_60": (
-            lambda g: detect_regions(g, replace(default, min_area_px=60, nms_iou=1.0)),
-            upright,
-        ),
-        "no_nms": (lambda g: detect_regions(g, replace(default, nms_iou=1.0)), upright),
-        "nms_0.6": (lambda g: detect_regions(g, replace(default, nms_iou=0.6)), upright),
-        "nms_0.9": (lambda g: detect_regions(g, replace(default, nms_iou=0.9)), upright),
-        "nms_0.95": (lambda g: detect_regions(g, replace(default, nms_iou=0.95)), upright),
-        "keep_largest": (lambda g: detect_regions(g, replace(default, nms_keep="largest")), upright),
-        "max_area_0.05": (lambda g: detect_regions(g, replace(default, max_area_frac=0.05)), upright),
-        "max_area_0.1": (lambda g: detect_regions(g, replace(default, max_area_frac=0.1)), upright),
-        "min_fill_0.35": (lambda g: detect_regions(g, replace(default, min_fill=0.35)), upright),
-        "no_axis_ratio": (lambda g: detect_regions(g, replace(default, min_axis_ratio=0.0)), upright),
-        "min_minor_3": (lambda g: detect_regions(g, replace(default, min_minor_px=3.0)), upright),
-        "min_contrast_20": (lambda g: detect_regions(g, replace(default, min_contrast=20.0)), upright),
-        "border_0": (lambda g: detect_regions(g, replace(default, border_px=0.0)), upright),
-        "max_regions_300": (lambda g: detect_regions(g, replace(default, max_regions=300)), upright),
+        "default": (default, upright),
+        "default_oriented": (default, oriented),
+        "min_area_60": (replace(default, min_area_px=60), upright),
+        "no_nms_min_area_60": (replace(default, min_area_px=60, nms_iou=1.0), upright),
+        "no_nms": (replace(default, nms_iou=1.0), upright),
+        "nms_0.6": (replace(default, nms_iou=0.6), upright),
+        "nms_0.9": (replace(default, nms_iou=0.9), upright),
+        "nms_0.95": (replace(default, nms_iou=0.95), upright),
+        "keep_largest": (replace(default, nms_keep="largest"), upright),
+        "max_area_0.05": (replace(default, max_area_frac=0.05), upright),
+        "max_area_0.1": (replace(default, max_area_frac=0.1), upright),
+        "min_fill_0.35": (replace(default, min_fill=0.35), upright),
+        "no_axis_ratio": (replace(default, min_axis_ratio=0.0), upright),
+        "min_minor_3": (replace(default, min_minor_px=3.0), upright),
+        "min_contrast_20": (replace(default, min_contrast=20.0), upright),
+        "border_0": (replace(default, border_px=0.0), upright),
+        "max_regions_300": (replace(default, max_regions=300), upright),
         # OpenCV's MSER sizes (60 px to 14400 px on 800x640) through detect_regions, no filter, no suppression.
-        "unfiltered_min_area_60": (lambda g: detect_regions(g, unfiltered), upright),
-        "unfiltered_nms_0.9": (lambda g: detect_regions(g, replace(unfiltered, nms_iou=0.9)), upright),
+        "unfiltered_min_area_60": (unfiltered, upright),
+        "unfiltered_nms_0.9": (replace(unfiltered, nms_iou=0.9), upright),
         # Best of the coordinate search on graf + wall (docs/frontend.md), with and without the 60 px floor.
-        "search_min_area_60": (lambda g: detect_regions(g, search_60), upright),
-        "search_min_area_30": (lambda g: detect_regions(g, search_30), upright),
+        "search_min_area_60": (search_60, upright),
+        "search_min_area_30": (search_30, upright),
+        # Suppression ordered by nest persistence instead of contrast (RegionConfig.suppression).
+        "persistence": (persistence, upright),
+        "persistence_nms_0.6": (replace(persistence, nms_iou=0.6), upright),
+        "persistence_nms_0.9": (replace(persistence, nms_iou=0.9), upright),
     }
+
+
+def variants() -> dict[str, tuple[Detector, DescriptorConfig]]:
+    """The detector/descriptor variants compared in docs/frontend.md (plain MSER and the configs above)."""
+    out: dict[str, tuple[Detector, DescriptorConfig]] = {
+        "plain_mser": (plain_mser_regions, DescriptorConfig(upright=True))
+    }
+    for name, (rcfg, dcfg) in variant_configs().items():
+        out[name] = (partial(detect_regions, cfg=rcfg), dcfg)
+    return out
+
+
+WORLDS = (
+    "office_corridor-room_to_corridor",
+    "two_rooms-through",
+    "studio-tour",
+    "ring-loop",
+)
+
+
+def rendered_pairs(
+    worlds_dir: Path, per_world: int = 9, stride: int = 60
+) -> list[tuple[StereoRig, NDArray[np.uint8], NDArray[np.uint8]]]:
+    """The first ``per_world`` of every ``stride``-th rectified pair of each cached world of :data:`WORLDS`.
+
+    A world is cached as ``<world>-<hash>``; when several renders of one world are cached the longest is used.
+    """
+    pairs = []
+    for world in WORLDS:
+        folders = sorted(
+            worlds_dir.glob(f"{world}-*"), key=lambda f: (-len(list((f / "left").iterdir())), f.name)
+        )
+        if not folders:
+            raise FileNotFoundError(f"no cached render of {world} in {worlds_dir}")
+        seq = open_sequence(folders[0])
+        n = 0
+        for frame in seq:
+            if frame.index % stride == 0:
+                pairs.append((seq.rectified_rig, frame.left, frame.right))
+                n += 1
+            if n >= per_world:
+                break
+    return pairs
+
+
+def rendered_landmarks(
+    rcfg: RegionConfig, pairs: list[tuple[StereoRig, NDArray[np.uint8], NDArray[np.uint8]]]
+) -> tuple[float, float, float]:
+    """Mean regions (left), stereo landmarks per frame and CPU ms of ``detect_regions`` per image on ``pairs``."""
+    regions, landmarks, ms = [], [], []
+    cfg = StereoConfig(regions=rcfg, parallel_detect=False)
+    with StereoFrontend(None, cfg) as fe:
+        for rig, left, right in pairs:
+            fe.camera = StereoCamera.from_rig(rig)
+            res = fe.process(left, right)
+            regions.append(len(res.regions_left))
+            landmarks.append(len(res.landmarks))
+            ms += [res.timings_ms["detect_left"], res.timings_ms["detect_right"]]
+    return float(np.mean(regions)), float(np.mean(landmarks)), float(np.median(ms))
 
 
 def run(
@@ -280,6 +347,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--data", type=Path, default=DEFAULT_DATA / "region_benchmarks_oxford_affine")
     parser.add_argument("--scenes", default=",".join(SCENES))
     parser.add_argument("--variants", default="plain_mser,default,default_oriented")
+    parser.add_argument(
+        "--landmarks",
+        action="store_true",
+        help="instead: regions, stereo landmarks per frame and detection ms on 36 rendered frames",
+    )
+    parser.add_argument("--worlds", type=Path, default=Path.home() / ".cache" / "vision_submaps" / "worlds")
     args = parser.parse_args(argv)
     if not args.data.is_dir():
         print(f"data folder not found: {args.data}", file=sys.stderr)
@@ -289,6 +362,19 @@ def main(argv: list[str] | None = None) -> int:
     if unknown:
         print(f"unknown variants {sorted(unknown)}; known: {sorted(variants())}", file=sys.stderr)
         return 1
+    if args.landmarks:
+        configs = variant_configs()
+        pairs = rendered_pairs(args.worlds)
+        print(f"rendered frames: {len(pairs)} (first 9 of every 60th frame of {', '.join(WORLDS)})")
+        print("| variant | regions (left) | landmarks per frame | detect_regions CPU ms per image (median) |")
+        print("|---|---|---|---|")
+        for name in names:
+            if name not in configs:
+                print(f"| {name} | (not a RegionConfig variant) | | |")
+                continue
+            n_reg, n_lm, ms = rendered_landmarks(configs[name][0], pairs)
+            print(f"| {name} | {n_reg:.1f} | {n_lm:.2f} | {ms:.1f} |")
+        return 0
     print_tables(run(args.data, args.scenes.split(","), names))
     return 0
 

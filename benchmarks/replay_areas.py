@@ -13,6 +13,7 @@ for re-observed old-area surfaces, which the cache cannot provide. Revisits go t
 
 Usage:
     python benchmarks/replay_areas.py build [CASE ...]           # CASE: world/trajectory or "euroc"
+    python benchmarks/replay_areas.py widths [CASE ...]          # recompute the free widths only
     python benchmarks/replay_areas.py table [--detector NAME ...] [--set KEY=VALUE ...] [--markdown]
 
 The cache folder is ``$VISION_SUBMAPS_REPLAY`` (default ``/tmp/vision_submaps_replay``).
@@ -73,7 +74,7 @@ def build(case: str) -> Path:
     seq_path = _sequence_path(case)
     seq = open_sequence(seq_path)
     pipe = Pipeline(seq.rectified_rig, PipelineConfig(checkpoint_every=0))
-    matched, map_ids, map_pts, removed, cams, stamps = [], [], [], [], [], []
+    matched, map_ids, map_pts, removed, cams, stamps, poses = [], [], [], [], [], [], []
     desc: dict[int, np.ndarray] = {}
     t0 = time.perf_counter()
     try:
@@ -95,6 +96,7 @@ def build(case: str) -> Path:
             map_pts.append(np.asarray(pts, dtype=np.float64))
             removed.append(np.asarray(mf.removed_ids, dtype=np.int64))
             cams.append(np.asarray(mf.T_world_cam[:3, 3], dtype=np.float64))
+            poses.append(np.asarray(mf.T_world_cam, dtype=np.float64))
             stamps.append(fr.timestamp_s)
             if fr.index % 100 == 0:
                 print(f"{case}: frame {fr.index} ({time.perf_counter() - t0:.0f} s)", flush=True)
@@ -118,11 +120,35 @@ def build(case: str) -> Path:
         removed=np.concatenate(removed),
         removed_ptr=ptr(removed),
         cam=np.array(cams),
+        T_world_cam=np.array(poses),
         timestamps=np.array(stamps),
         desc_ids=did,
         desc=np.array([desc[i] for i in did.tolist()], dtype=np.float32).reshape(len(did), -1),
     )
     print(f"{case}: {len(cams)} frames in {time.perf_counter() - t0:.0f} s -> {out}", flush=True)
+    return out
+
+
+def widths(case: str) -> Path:
+    """Free widths at the camera per frame (:mod:`vision_submaps.freespace`), from the images and cached poses."""
+    from vision_submaps.freespace import FreeSpace, FreeSpaceConfig, range_scan
+    from vision_submaps.sequence import open_sequence
+
+    z = np.load(_cache_file(case))
+    poses = z["T_world_cam"]
+    seq = open_sequence(Path(str(z["sequence"])))
+    cfg = FreeSpaceConfig()
+    fs = FreeSpace(cfg)
+    w = np.full(poses.shape[0], np.nan)
+    t0 = time.perf_counter()
+    for fr in seq:
+        if fr.index >= poses.shape[0]:
+            break
+        scan = range_scan(fr.left, fr.right, seq.rectified_rig, cfg)
+        w[fr.index] = fs.update(scan, poses[fr.index], poses[fr.index][:3, 1])
+    out = CACHE / (case.replace("/", "-") + "-widths.npy")
+    np.save(out, w)
+    print(f"{case}: free widths of {w.size} frames in {time.perf_counter() - t0:.0f} s -> {out}", flush=True)
     return out
 
 
@@ -137,6 +163,8 @@ class Replay:
         self.cam = self._z["cam"]
         self.desc_ids = self._z["desc_ids"]
         self.desc = self._z["desc"]
+        wpath = path.with_name(path.stem + "-widths.npy")
+        self.width = np.load(wpath) if wpath.is_file() else np.full(self.n_frames, np.nan)
 
     def _get(self, name: str, f: int) -> np.ndarray:
         p = self._z[name + "_ptr"]
@@ -181,7 +209,9 @@ def replay(rep: Replay, detector: str, area_cfg: AreaConfig | None = None) -> di
             matched = matched[np.isin(matched, ids)]
         topo.observe(f, matched)
         t0 = time.perf_counter()
-        d = det.update(f, matched, ids, pts, rep.cam[f], removed, cam_down_world=DOWN)
+        d = det.update(
+            f, matched, ids, pts, rep.cam[f], removed, cam_down_world=DOWN, free_width_m=float(rep.width[f])
+        )
         t_total += time.perf_counter() - t0
         if not d.split:
             continue
@@ -279,12 +309,17 @@ def table(detectors: list[str], markdown: bool, overrides: dict[str, Any] | None
 
 
 def main(argv: list[str]) -> None:
-    if not argv or argv[0] not in ("build", "table"):
+    if not argv or argv[0] not in ("build", "widths", "table"):
         print(__doc__)
         raise SystemExit(2)
     if argv[0] == "build":
         for case in argv[1:] or _case_names():
             build(case)
+            widths(case)
+        return
+    if argv[0] == "widths":
+        for case in argv[1:] or _case_names():
+            widths(case)
         return
     detectors: list[str] = []
     markdown = False

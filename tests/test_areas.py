@@ -133,17 +133,56 @@ def test_separating_plane_follows_an_elongated_cluster() -> None:
     assert float(np.max(corridor @ d)) > float(np.min(room @ d)) + 1.0
 
 
+def test_doorway_evidence_dates_the_entry() -> None:
+    # Free widths from exact range scans of the floor plan; the default needs the landmark boundary crossing
+    # and a doorway, and dates the entry at the doorway. (The whole two-door walk: the slow test below.)
+    s = make_stream("room_corridor", seed=0, density_per_m=3.0)
+    entries = _doorway_run(s, stop=s.transitions[0][0] + 80)
+    assert len(entries) == 1
+    # Measured: -0.04 m of travel from the first frame inside the corridor.
+    assert abs(float(s.travelled_m[entries[0]] - s.travelled_m[s.transitions[0][0]])) <= 0.3
+
+
+def _doorway_run(s: Stream, stop: int | None = None) -> list[int]:
+    from vision_submaps.freespace import FreeSpace
+
+    fs = FreeSpace()
+    det = make_area_detector(AreaConfig())
+    entries = []
+    for f in range(len(s) if stop is None else min(stop, len(s))):
+        T = s.T_world_cam(f)
+        w = fs.update(s.range_scan(f) if f % 2 == 0 else None, T, T[:3, 1])  # integrated every 2nd frame
+        d = det.update(**s.frame_inputs(f), cam_down_world=T[:3, 1], free_width_m=w)
+        if d.split:
+            entries.append(d.entered_frame)
+    return entries
+
+
+@pytest.mark.slow
+def test_doorway_evidence_dates_both_entries() -> None:
+    s = make_stream("room_corridor_room", seed=0)
+    entries = _doorway_run(s)
+    true = [t for t, _, _ in s.transitions]
+    assert len(entries) == len(true) == 2
+    # Measured: -0.04 and -0.07 m of travel from the first frame inside the new area.
+    for e, t in zip(entries, true, strict=True):
+        assert abs(float(s.travelled_m[e] - s.travelled_m[t])) <= 0.3
+
+
 def test_candidates_with_isolated_nodes() -> None:
     # An isolated node (label -1) used to make the level-0 view-side count fail on mismatched shapes.
     rng = np.random.default_rng(3)
     ids = rng.choice(1 << 40, 81, replace=False).astype(np.int64)
     pts = np.column_stack([np.linspace(0, 8, 81), np.zeros(81), np.ones(81)])
-    # The passage test keeps this straight-line walk from splitting, so node 80 stays in the graph.
-    det = make_area_detector(AreaConfig(min_graph_nodes=20, require_passage=True))
-    det.update(0, ids[80:], ids, pts, np.zeros(3))  # node 80: seen alone, zero degree
+    # The doorway test keeps this straight walk along a way of constant width (no doorway) from splitting,
+    # so node 80 stays in the graph.
+    det = make_area_detector(AreaConfig(min_graph_nodes=20))
+    det.update(0, ids[80:], ids, pts, np.zeros(3), free_width_m=2.0)  # node 80: seen alone, zero degree
     for f in range(1, 60):
         c = min(75, f)
-        d = det.update(f, ids[max(0, c - 10) : c + 5], ids, pts, np.array([0.1 * f, 0.0, 1.0]))
+        d = det.update(
+            f, ids[max(0, c - 10) : c + 5], ids, pts, np.array([0.1 * f, 0.0, 1.0]), free_width_m=2.0
+        )
         assert d.n_nodes >= 1
     assert int(np.sum(det.graph.similarity().last_seen == 0)) == 1
 

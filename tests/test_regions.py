@@ -13,6 +13,7 @@ from vision_submaps.regions import (
     ellipse_axes,
     ellipse_from_axes,
     ellipse_iou,
+    nest_persistence,
     plain_mser_regions,
     suppress_nested,
     unit_disk_samples,
@@ -160,3 +161,57 @@ def test_moments_of_nested_point_lists_equal_direct_sums() -> None:
         cov = np.cov(p.T, bias=True) + np.eye(2) / 12.0
         np.testing.assert_allclose(shape[k], 4.0 * cov, rtol=0, atol=1e-6)
         assert mean_grey[k] == pytest.approx(img[r[:, 1], r[:, 0]].mean(), abs=1e-9)
+
+
+def test_nest_persistence_counts_same_polarity_near_duplicates() -> None:
+    # Three concentric circles of radius 20-21 (pairwise IoU >= 0.9), a radius-30 circle (IoU <= 0.49 with
+    # them) and a dark radius-20.5 circle on the same centre: persistences 3, 3, 3, 1, 1.
+    radii = np.array([20.0, 20.5, 21.0, 30.0, 20.5])
+    center = np.tile([100.0, 100.0], (5, 1))
+    shape = ellipse_from_axes(radii, radii, np.zeros(5))
+    polarity = np.array([1, 1, 1, 1, -1], dtype=np.int8)
+    np.testing.assert_array_equal(nest_persistence(center, shape, polarity, 0.8), [3, 3, 3, 1, 1])
+
+
+def staircase_blobs(seed: int = 0):
+    """A 480x640 image of six two-level blobs: a bright disc of radius 12 on a plateau disc of radius 30."""
+    rng = np.random.default_rng(seed)
+    img = np.full((480, 640), 60.0)
+    centres = np.array([(160 + 160 * (k % 3), 140 + 200 * (k // 3)) for k in range(6)], dtype=np.float64)
+    for cx, cy in centres.astype(int):
+        cv2.circle(img, (cx * 16, cy * 16), 30 * 16, 130.0, -1, cv2.LINE_AA, shift=4)
+        cv2.circle(img, (cx * 16, cy * 16), 12 * 16, 200.0, -1, cv2.LINE_AA, shift=4)
+    img = cv2.GaussianBlur(img, (0, 0), 1.5) + rng.normal(0.0, 2.0, img.shape)
+    return np.clip(img + 0.5, 0, 255).astype(np.uint8), centres
+
+
+def test_persistence_suppression_keeps_both_levels_of_each_blob() -> None:
+    img, centres = staircase_blobs()
+    counts = {}
+    for method in ("iou", "persistence"):
+        reg = detect_regions(img, RegionConfig(suppression=method))
+        radius = np.sqrt(np.prod(reg.axes_px, axis=1))
+        owner = np.argmin(np.linalg.norm(reg.center_px[:, None] - centres[None], axis=2), axis=1)
+        assert np.all(np.linalg.norm(reg.center_px - centres[owner], axis=1) < 0.5)
+        outer, inner = np.abs(radius - 30.0) < 1.0, np.abs(radius - 12.0) < 2.0
+        assert np.all(outer | inner)
+        # Both nest levels (area ratio 6) of every blob survive; the plateau is kept once per blob.
+        np.testing.assert_array_equal(np.bincount(owner[outer], minlength=6), np.ones(6))
+        assert np.all(np.bincount(owner[inner], minlength=6) >= 1)
+        counts[method] = int(inner.sum())
+    # Contrast-first suppression keeps 13 members of the six inner nests (the highest-contrast member hugs the
+    # inside of the blurred edge and a second one survives outside it); the most persistent member, which most
+    # of the nest agrees with, suppresses more of its nest: 9.
+    assert counts == {"iou": 13, "persistence": 9}
+
+
+def test_default_suppression_unchanged_by_the_persistence_option() -> None:
+    img, _ = drawn_ellipses()
+    a = detect_regions(img, RegionConfig())
+    b = detect_regions(img, RegionConfig(suppression="iou", nest_iou=0.5))
+    np.testing.assert_array_equal(a.center_px, b.center_px)
+    np.testing.assert_array_equal(a.shape_px2, b.shape_px2)
+    with pytest.raises(ConfigError):
+        RegionConfig(suppression="stable")
+    with pytest.raises(ConfigError):
+        RegionConfig(nest_iou=1.0)

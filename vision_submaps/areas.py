@@ -122,6 +122,9 @@ logger = logging.getLogger(__name__)
 Array = NDArray[np.float64]
 
 
+_CROSSING_EVIDENCE = ("boundary", "doorway", "both", "either")
+
+
 @dataclass(frozen=True)
 class AreaConfig:
     """Parameters of new-area detection (paper values are the defaults of Eq. (8))."""
@@ -139,13 +142,12 @@ class AreaConfig:
     view_min_new: float = 0.85  # least fraction of the current view in the new cluster
     separation_max_overlap: float = 0.15  # largest fraction of landmarks on the wrong side of the plane
     cross_margin_m: float = 0.4  # metres the camera must be past the plane (and was before it)
-    passage_radius_m: float = 1.25  # metres around the crossing point searched for the opening's landmarks
-    passage_depth_m: float = 0.6  # metres along the motion within which those landmarks must lie
-    passage_min_landmarks: int = 4  # least number of landmarks around the opening
-    passage_planarity_m: float = (
-        math.inf
-    )  # metres, RMS distance of the opening's landmarks to a plane (inf: off)
-    require_passage: bool = False  # persistent detector: also require the passage (door frame) test
+    crossing_evidence: str = "both"  # "boundary", "doorway", "both" or "either" (see the module doc)
+    doorway_max_width_m: float = 1.6  # metres; the narrowest free width of a doorway passage
+    doorway_widening: float = 0.25  # the free width must grow by this fraction before and after the doorway
+    doorway_span_m: float = 1.5  # metres of track before the doorway searched for the wider way
+    doorway_window_m: float = 4.0  # metres of recent travel searched for the doorway
+    doorway_margin_m: float = 0.3  # metres the camera must have walked past the doorway
     require_left_view_region: bool = (
         True  # persistent detector: camera beyond where the old area was seen from
     )
@@ -182,7 +184,6 @@ class AreaConfig:
             "max_graph_nodes",
             "max_track_frames",
             "view_window",
-            "passage_min_landmarks",
             "persist_runs",
             "crossing_runs",
             "max_depth",
@@ -193,6 +194,13 @@ class AreaConfig:
                 raise ConfigError(f"area config: {name} must be >= 1, got {getattr(self, name)}")
         if not float(self.motion_window_m) >= 0.0:
             raise ConfigError(f"area config: motion_window_m must be >= 0, got {self.motion_window_m}")
+        if self.crossing_evidence not in _CROSSING_EVIDENCE:
+            raise ConfigError(
+                f"area config: crossing_evidence must be one of {', '.join(_CROSSING_EVIDENCE)}, "
+                f"got {self.crossing_evidence!r}"
+            )
+        if not float(self.doorway_widening) >= 0.0 or not float(self.doorway_margin_m) >= 0.0:
+            raise ConfigError("area config: doorway_widening and doorway_margin_m must be >= 0")
         for name in (
             "view_min_new",
             "separation_max_overlap",
@@ -206,8 +214,9 @@ class AreaConfig:
             "ncut_max",
             "lambda2_max",
             "cross_margin_m",
-            "passage_radius_m",
-            "passage_depth_m",
+            "doorway_max_width_m",
+            "doorway_span_m",
+            "doorway_window_m",
             "adaptive_ratio",
             "evidence_ncut_max",
             "evidence_lambda2_max",
@@ -331,6 +340,8 @@ class AreaDetector(ABC):
         self._track_frames: deque[int] = deque(maxlen=self.config.max_track_frames)
         self._track_pos: deque[Array] = deque(maxlen=self.config.max_track_frames)
         self._track_ids: deque[NDArray[np.int64]] = deque(maxlen=self.config.max_track_frames)
+        self._track_width: deque[float] = deque(maxlen=self.config.max_track_frames)
+        self._has_widths = False  # a finite free width was given once: the doorway test has evidence
         self._last_fiedler: dict[int, float] = {}
         self._frames_since_partition = 0
         self._down_sum = np.zeros(3)
@@ -350,6 +361,7 @@ class AreaDetector(ABC):
         self._track_frames.clear()
         self._track_pos.clear()
         self._track_ids.clear()
+        self._track_width.clear()
         self._last_fiedler.clear()
         self._reset_validation()
         logger.debug("frame %d: covisibility graph restarted on %d landmarks", frame, len(self.graph))
@@ -363,6 +375,7 @@ class AreaDetector(ABC):
         cam_position_world: ArrayLike,
         removed_ids: ArrayLike | None = None,
         cam_down_world: ArrayLike | None = None,
+        free_width_m: float | None = None,
     ) -> AreaDecision:
         """Add one frame and decide whether the robot entered a new area.
 
@@ -378,6 +391,10 @@ class AreaDetector(ABC):
                 world frame. Its running mean estimates the vertical, and the geometric tests then work in
                 the horizontal plane (areas are separated on the floor plan; a cut between landmarks high on
                 the walls and low ones is no boundary). Without it the tests use the full 3D positions.
+            free_width_m: optional free width of the way at the camera, across its direction of travel,
+                metres (:class:`vision_submaps.freespace.FreeSpace`; NaN: unknown). It gives the doorway
+                test its evidence; while no finite width has been given, the detector uses the landmark
+                boundary test alone.
 
         Returns:
             The frame's :class:`AreaDecision`.
@@ -404,6 +421,10 @@ class AreaDetector(ABC):
         self._track_frames.append(int(frame))
         self._track_pos.append(cam.copy())
         self._track_ids.append(matched)
+        width = math.nan if free_width_m is None else float(free_width_m)
+        self._track_width.append(width)
+        if math.isfinite(width):
+            self._has_widths = True
         n_nodes = len(self.graph)
         self._frames_since_partition += 1
         if self._frames_since_partition < cfg.partition_every:
@@ -449,6 +470,7 @@ class AreaDetector(ABC):
         self._track_frames.append(int(frame))
         self._track_pos.append(cam.copy())
         self._track_ids.append(matched)
+        self._track_width.append(width)
         return AreaDecision(
             frame,
             n_nodes,
@@ -711,6 +733,27 @@ class PersistentAreaDetector(AreaDetector):
             normal = move / np.linalg.norm(move)
             if float(normal @ n_sep) <= max(0.0, cfg.motion_alignment_min):
                 return "not_moving_into_new"
+        mode = cfg.crossing_evidence if self._has_widths else "boundary"
+        door = self._doorway(track) if mode != "boundary" else None
+        if mode == "doorway" or (mode == "either" and door is not None):
+            if door is None:
+                return "no_doorway"
+            self._entered = door
+            return ""
+        reason = self._boundary_crossing(cand, cam, track, normal, P_old, P_new)
+        if reason:
+            return reason
+        if mode == "both":
+            if door is None:
+                return "no_doorway"
+            self._entered = door
+        return ""
+
+    def _boundary_crossing(
+        self, cand: Candidate, cam: Array, track: Array, normal: Array, P_old: Array, P_new: Array
+    ) -> str:
+        """The landmark boundary test: the camera left the old cluster's region along ``normal``."""
+        cfg = self.config
         # The old area's far boundary along the normal: a high quantile of its landmarks' projections (robust
         # to a few mis-triangulated points). The camera has left the old area when it is past that boundary.
         boundary = far_boundary(P_old @ normal, cfg.extent_quantile, cfg.extent_gap_m)
@@ -744,25 +787,41 @@ class PersistentAreaDetector(AreaDetector):
         inside = np.flatnonzero(s_track < gate)
         k_in = int(inside[-1]) + 1 if inside.size else 0
         self._entered = int(self._track_frames[min(k_in, len(self._track_frames) - 1)])
-        if not cfg.require_passage:
-            return ""
-        k = int(before[-1])
-        after = k + int(np.argmax(s_track[k:] >= 0.0))
-        if s_track[after] < 0.0:
-            return "no_crossing"
-        a, b = track[after - 1], track[after]
-        sa, sb = s_track[after - 1], s_track[after]
-        x_c = a + (b - a) * (0.0 - sa) / (sb - sa) if sb != sa else b
-        j0, j1 = max(0, after - 5), min(track.shape[0] - 1, after + 5)
-        motion = track[j1] - track[j0]
-        if float(np.linalg.norm(motion)) < 1e-6:
-            return "no_crossing"
-        P = np.concatenate([P_old, P_new])
-        if not passage_encloses(
-            P, x_c, motion, cfg.passage_radius_m, cfg.passage_depth_m, cfg.passage_min_landmarks
-        ):
-            return "no_passage"
         return ""
+
+    def _doorway(self, track: Array) -> int | None:
+        """Frame at which the camera walked through a doorway in the recent track, or None.
+
+        A doorway is where the free width of the way (``free_width_m`` of :meth:`update`) has a narrow
+        minimum: in the last ``doorway_window_m`` of travel, the camera at least ``doorway_margin_m`` past
+        it, the narrowest width is at most ``doorway_max_width_m`` and the way is wider by the factor
+        ``1 + doorway_widening`` somewhere within ``doorway_span_m`` before it and somewhere between it and
+        the camera. A corridor keeps its width (no minimum); the first metre of a track, where the grid
+        holds only the first views' cone, has no wider way before it.
+        """
+        cfg = self.config
+        w = np.asarray(self._track_width, dtype=np.float64)
+        if track.shape[0] < 3 or w.size != track.shape[0]:
+            return None
+        steps = np.linalg.norm(np.diff(track, axis=0), axis=1)
+        s = np.concatenate([[0.0], np.cumsum(steps)])  # distance travelled along the track
+        now = s[-1]
+        window = (s >= now - cfg.doorway_window_m) & (s <= now - cfg.doorway_margin_m) & np.isfinite(w)
+        if not np.any(window):
+            return None
+        idx = np.flatnonzero(window)
+        k = int(idx[np.argmin(w[idx])])
+        w_k = float(w[k])
+        if w_k > cfg.doorway_max_width_m:
+            return None
+        wider = w_k * (1.0 + cfg.doorway_widening)
+        before = (s >= s[k] - cfg.doorway_span_m) & (np.arange(s.size) < k)
+        after = np.arange(s.size) > k
+        # Unknown widths (NaN) are no evidence; an infinite width (open space beyond the search) is wider.
+        w_valid = np.where(np.isnan(w), -np.inf, w)
+        if not (np.any(w_valid[before] >= wider) and np.any(w_valid[after] >= wider)):
+            return None
+        return int(self._track_frames[k])
 
 
 def far_boundary(s: Array, quantile: float, gap_m: float) -> float:
@@ -840,59 +899,6 @@ def separating_plane(P_old: Array, P_new: Array) -> tuple[Array, float, float] |
             best = (overlap, n, offset, overlap)
     assert best is not None
     return best[1], best[2], best[3]
-
-
-def passage_encloses(
-    points: Array,
-    x_c: Array,
-    motion: Array,
-    radius_m: float,
-    depth_m: float,
-    min_landmarks: int,
-    planarity_m: float = math.inf,
-) -> bool:
-    """Whether landmarks around a crossing point form the frame of an opening the camera went through.
-
-    The landmarks within ``radius_m`` of ``x_c`` and within ``depth_m`` of it along the motion are fitted with
-    projected onto the plane orthogonal to the motion; they frame an opening when they number at least
-    ``min_landmarks`` and ``x_c`` lies inside their convex hull in that plane (largest angular gap between
-    them, seen from ``x_c``, below 180°): a single wall beside the path does not enclose the crossing point.
-    With a finite ``planarity_m`` they must also be planar (RMS distance to their principal plane at most
-    ``planarity_m``, plane normal within 60° of the motion) and the projection uses that plane; this rejects
-    corridor side walls but also openings whose frame continues into walls along the path, so it is off
-    by default.
-
-    Args:
-        points: (N, 3) landmark positions, metres.
-        x_c: (3,) crossing point of the camera path, metres.
-        motion: (3,) direction of motion at the crossing (any length).
-        radius_m: search radius, metres.
-        depth_m: largest distance along the motion, metres.
-        min_landmarks: least number of landmarks.
-        planarity_m: largest RMS distance of those landmarks to their plane, metres (inf: no test).
-    """
-    t = motion / np.linalg.norm(motion)
-    rel = points - x_c
-    along = rel @ t
-    near = (np.linalg.norm(rel, axis=1) <= radius_m) & (np.abs(along) <= depth_m)
-    if int(near.sum()) < max(min_landmarks, 3):
-        return False
-    q = rel[near]
-    if math.isfinite(planarity_m):
-        centred = q - q.mean(axis=0)
-        _, sv, Vt = np.linalg.svd(centred, full_matrices=False)
-        rms = float(sv[-1]) / math.sqrt(q.shape[0])
-        if rms > planarity_m or abs(float(Vt[-1] @ t)) < 0.5:
-            return False
-        e1, e2 = Vt[0], Vt[1]
-    else:
-        helper = np.array([0.0, 0.0, 1.0]) if abs(t[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
-        e1 = np.cross(t, helper)
-        e1 /= np.linalg.norm(e1)
-        e2 = np.cross(t, e1)
-    ang = np.sort(np.arctan2(q @ e2, q @ e1))
-    gaps = np.diff(np.concatenate([ang, [ang[0] + 2.0 * math.pi]]))
-    return bool(gaps.max() < math.pi)
 
 
 _REGISTRY: dict[str, type[AreaDetector]] = {

@@ -99,6 +99,7 @@ class FixedSizeDetector(_BaselineDetector):
         cam_position_world: ArrayLike,
         removed_ids: ArrayLike | None = None,
         cam_down_world: ArrayLike | None = None,
+        free_width_m: float | None = None,
     ) -> AreaDecision:
         matched = self._observe(frame, matched_ids, removed_ids)
         ids = np.asarray(map_ids, dtype=np.int64)
@@ -161,6 +162,7 @@ class FrameSpectralDetector(_BaselineDetector):
         cam_position_world: ArrayLike,
         removed_ids: ArrayLike | None = None,
         cam_down_world: ArrayLike | None = None,
+        free_width_m: float | None = None,
     ) -> AreaDecision:
         cfg, b = self.config, self.baseline
         matched = self._observe(frame, matched_ids, removed_ids)

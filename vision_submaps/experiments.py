@@ -96,7 +96,10 @@ def _stereo_key(cfg: PipelineConfig) -> str:
     from . import __version__
     from .config import to_dict
 
-    text = json.dumps({"stereo": to_dict(cfg.stereo), "version": __version__}, sort_keys=True)
+    text = json.dumps(
+        {"stereo": to_dict(cfg.stereo), "freespace": to_dict(cfg.freespace), "version": __version__},
+        sort_keys=True,
+    )
     return hashlib.sha256(text.encode()).hexdigest()[:10]
 
 

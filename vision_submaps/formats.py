@@ -256,24 +256,37 @@ def read_json(path: str | Path) -> Any:
 # ---------------------------------------------------------------------- per-frame stereo landmarks (cache)
 
 
-def write_landmarks_npz(path: str | Path, landmarks: Any, n_regions: int, t_frontend_ms: float) -> Path:
-    """Store one frame's :class:`~vision_submaps.types.StereoLandmarks` (all fields) as a compressed ``.npz``."""
+def write_landmarks_npz(
+    path: str | Path, landmarks: Any, n_regions: int, t_frontend_ms: float, scan_m: Any = None
+) -> Path:
+    """Store one frame's front-end output as a compressed ``.npz``.
+
+    Args:
+        path: the file.
+        landmarks: the :class:`~vision_submaps.types.StereoLandmarks` (all fields are stored).
+        n_regions: number of left-image regions.
+        t_frontend_ms: front-end time, milliseconds.
+        scan_m: optional (M, 3) range scan of :func:`vision_submaps.freespace.range_scan`.
+    """
     path = Path(path)
     tmp = _atomic_path(path).with_suffix(".npz")
     arrays = {name: getattr(landmarks, name) for name in landmarks.__dataclass_fields__}
+    if scan_m is not None:
+        arrays["range_scan_m"] = np.asarray(scan_m, dtype=np.float64).reshape(-1, 3)
     np.savez_compressed(tmp, n_regions=np.int64(n_regions), t_frontend_ms=np.float64(t_frontend_ms), **arrays)
     tmp.replace(path)
     return path
 
 
-def read_landmarks_npz(path: str | Path) -> tuple[Any, int, float]:
-    """Read what :func:`write_landmarks_npz` wrote: (landmarks, n_regions, t_frontend_ms)."""
+def read_landmarks_npz(path: str | Path) -> tuple[Any, int, float, Any]:
+    """Read what :func:`write_landmarks_npz` wrote: (landmarks, n_regions, t_frontend_ms, scan_m or None)."""
     from .types import StereoLandmarks
 
     path = Path(path)
     try:
         with np.load(path) as data:
             fields = {name: data[name] for name in StereoLandmarks.__dataclass_fields__}
-            return StereoLandmarks(**fields), int(data["n_regions"]), float(data["t_frontend_ms"])
+            scan = data["range_scan_m"] if "range_scan_m" in data.files else None
+            return StereoLandmarks(**fields), int(data["n_regions"]), float(data["t_frontend_ms"]), scan
     except (OSError, KeyError, ValueError) as exc:
         raise InputError(path, f"not a landmark cache file ({exc})") from None

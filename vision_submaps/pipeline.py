@@ -2,6 +2,7 @@
 
     frames → regions/descriptors/stereo (:mod:`stereo`) → EKF local map (:mod:`mapping`)
            → covisibility graph + area detector (:mod:`areas`) → local maps and topological map
+    frames → dense-stereo range scan (:mod:`freespace`) ─┘ (free width of the way, with the map's pose)
 
 Per frame: the front end gives the pair's stereo landmarks; the mapper predicts (visual odometry), associates
 them with the active local map and updates the EKF, returning the ids of the map landmarks matched in this
@@ -19,6 +20,7 @@ camera pose.
 from __future__ import annotations
 
 import logging
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -30,6 +32,7 @@ from .areas import AreaConfig, AreaDecision, make_area_detector
 from .baselines import BASELINES, BaselineConfig, make_baseline
 from .ekf import StereoCamera as MapCamera
 from .errors import ConfigError, VisionSubmapsError
+from .freespace import FreeSpace, FreeSpaceConfig, range_scan
 from .geometry import se3_inverse, transform_points
 from .mapping import LocalMapper, LocalMapState, MapperConfig
 from .rig import StereoRig
@@ -48,6 +51,9 @@ class PipelineConfig:
     """All settings of a run, one section per stage (a YAML file with these sections, see ``docs/config.md``)."""
 
     stereo: StereoConfig = field(default_factory=StereoConfig)  # front end: regions, descriptors, stereo
+    freespace: FreeSpaceConfig = field(
+        default_factory=FreeSpaceConfig
+    )  # dense-stereo range scans and free widths (doorway evidence)
     mapping: MapperConfig = field(default_factory=MapperConfig)  # EKF local map and data association
     areas: AreaConfig = field(default_factory=AreaConfig)  # covisibility graph and new-area detector
     revisit: TopologyConfig = field(
@@ -113,6 +119,7 @@ class Pipeline:
         self.mapper = LocalMapper(MapCamera.from_rig(rig), self.cfg.mapping)
         self.detector = make_detector(self.cfg)
         self.topology = TopologicalMap(self.cfg.revisit)
+        self.freespace = FreeSpace(self.cfg.freespace)
         self.closed: dict[int, LocalMapState] = {}
         self.frames_done = 0
         # Where the active map came from, for the revisit checks of its first frames: (first frame, parent map).
@@ -138,18 +145,23 @@ class Pipeline:
         self, frame_index: int, timestamp_s: float, left: NDArray[np.uint8], right: NDArray[np.uint8]
     ) -> FrameRecord:
         """Run every stage on one rectified pair."""
-        landmarks, n_regions, t_frontend_ms = self.front_end(left, right)
-        return self.process_landmarks(frame_index, timestamp_s, landmarks, n_regions, t_frontend_ms)
+        landmarks, n_regions, t_frontend_ms, scan = self.front_end(left, right)
+        return self.process_landmarks(frame_index, timestamp_s, landmarks, n_regions, t_frontend_ms, scan)
 
     def front_end(
         self, left: NDArray[np.uint8], right: NDArray[np.uint8]
-    ) -> tuple[StereoLandmarks, int, float]:
-        """The front end alone: (stereo landmarks, number of left regions, milliseconds)."""
+    ) -> tuple[StereoLandmarks, int, float, Array | None]:
+        """The per-pair stages alone: (stereo landmarks, number of left regions, milliseconds, range scan).
+
+        The range scan (:func:`vision_submaps.freespace.range_scan`, (M, 3) camera frame) is None when
+        ``freespace.enabled`` is off.
+        """
         if self.frontend is None:
             self.frontend = StereoFrontend(self.rig, self.cfg.stereo)
         t0 = time.perf_counter()
         fe = self.frontend.process(left, right)
-        return fe.landmarks, len(fe.regions_left), 1e3 * (time.perf_counter() - t0)
+        scan = range_scan(left, right, self.rig, self.cfg.freespace) if self.cfg.freespace.enabled else None
+        return fe.landmarks, len(fe.regions_left), 1e3 * (time.perf_counter() - t0), scan
 
     def process_landmarks(
         self,
@@ -158,11 +170,12 @@ class Pipeline:
         landmarks: StereoLandmarks,
         n_regions: int,
         t_frontend_ms: float,
+        scan: Array | None = None,
     ) -> FrameRecord:
-        """Every stage after the front end, on the frame's stereo landmarks.
+        """Every stage after the front end, on the frame's stereo landmarks and range scan.
 
-        The front end depends only on the images and the ``stereo`` configuration, so its output can be
-        computed once and reused by runs that differ in later stages (``compare``).
+        The front end depends only on the images and the ``stereo`` and ``freespace`` configurations, so its
+        output can be computed once and reused by runs that differ in later stages (``compare``).
         """
         t1 = time.perf_counter()
         mf = self.mapper.process(frame_index, timestamp_s, landmarks)
@@ -172,6 +185,9 @@ class Pipeline:
             transform_points(self.mapper.T_world_map, lm.position_map_m) if len(lm.ids) else np.zeros((0, 3))
         )
         self.topology.observe(frame_index, mf.new_ids)
+        width = (
+            self.freespace.update(scan, mf.T_world_cam, mf.T_world_cam[:3, 1]) if scan is not None else None
+        )
         decision = self.detector.update(
             frame_index,
             mf.matched_ids,
@@ -180,6 +196,7 @@ class Pipeline:
             mf.T_world_cam[:3, 3],
             mf.removed_ids,
             cam_down_world=mf.T_world_cam[:3, 1],
+            free_width_m=width,
         )
         event = ""
         if decision.split:
@@ -203,6 +220,7 @@ class Pipeline:
             "vo_ok": mf.vo_ok,
             "predicted_only": mf.predicted_only,
             "recovered": mf.recovered,
+            "free_width_m": math.nan if width is None else width,
             "n_graph_nodes": decision.n_nodes,
             "ncut": decision.ncut,
             "lambda2": decision.lambda2,

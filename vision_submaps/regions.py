@@ -36,6 +36,7 @@ from .errors import ConfigError, InputError
 logger = logging.getLogger(__name__)
 
 DETECTORS = ("mser", "graph")
+SUPPRESSION_METHODS = ("iou", "persistence")
 
 
 @dataclass(frozen=True)
@@ -61,6 +62,10 @@ class RegionConfig:
     border_px: float = 2.0  # the ellipse's bounding box must stay this far inside the image, pixels
     nms_iou: float = 0.8  # suppress a region overlapping a better one by more than this intersection/union
     nms_keep: str = "contrast"  # which region of a nest survives: "contrast" (highest), "largest", "smallest"
+    suppression: str = "iou"  # "iou" (greedy by the nms_keep score) or "persistence" (most persistent first)
+    nest_iou: float = (
+        0.8  # "persistence": IoU above which two regions of one polarity are the same nest level
+    )
     max_regions: int = 1500  # keep at most this many regions per image (highest contrast first)
 
     def __post_init__(self) -> None:
@@ -74,6 +79,12 @@ class RegionConfig:
             raise ConfigError(
                 f"RegionConfig.nms_keep must be contrast, largest or smallest, got {self.nms_keep!r}"
             )
+        if self.suppression not in SUPPRESSION_METHODS:
+            raise ConfigError(
+                f"RegionConfig.suppression must be one of {SUPPRESSION_METHODS}, got {self.suppression!r}"
+            )
+        if not (0.0 < self.nest_iou < 1.0):
+            raise ConfigError(f"RegionConfig.nest_iou must be in (0, 1), got {self.nest_iou}")
         if self.mser_delta < 1:
             raise ConfigError(f"RegionConfig.mser_delta must be >= 1, got {self.mser_delta}")
 
@@ -427,41 +438,36 @@ def _ring_mean(
     return np.asarray(vals, dtype=np.float64).mean(axis=1)
 
 
-def suppress_nested(
-    center_px: NDArray[np.float64], shape_px2: NDArray[np.float64], score: NDArray[np.float64], iou_max: float
-) -> NDArray[np.intp]:
-    """Greedy non-maximum suppression of overlapping ellipses.
+def overlapping_pairs(
+    center_px: NDArray[np.float64], shape_px2: NDArray[np.float64], iou_min: float
+) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.float64]]:
+    """All pairs of ellipses whose intersection over union exceeds ``iou_min``.
 
-    Regions are visited by decreasing ``score``; a region is kept unless a kept region overlaps it with an
-    intersection over union above ``iou_max``. Only pairs that can reach that IoU are tested: the area ratio
-    must exceed ``iou_max`` (IoU <= small/large area) and the centres must be closer than the sum of the
-    major axes.
+    Only pairs that can reach that IoU are sampled: the area ratio must exceed ``iou_min`` (IoU <= small/large
+    area), the centres must be closer than the sum of the major axes, and their Mahalanobis offset in the larger
+    ellipse's metric must be below ``2 (1 - iou_min)``; the IoU itself is sampled (:func:`ellipse_iou`, 64
+    samples).
 
     Args:
         center_px: (N, 2) centres, pixels.
         shape_px2: (N, 2, 2) ellipse matrices, pixels².
-        score: (N,) larger is better.
-        iou_max: IoU above which the worse region is dropped.
+        iou_min: IoU threshold in (0, 1).
 
     Returns:
-        (K,) indices of the kept regions, in decreasing score order.
+        ``(i, j, iou)``: (P,) indices of the two ellipses of each pair (each unordered pair once) and (P,) their
+        IoU, every one above ``iou_min``.
     """
     n = center_px.shape[0]
-    if n == 0:
-        return np.zeros((0,), dtype=np.intp)
-    order = np.argsort(-score, kind="stable")
-    if iou_max >= 1.0:
-        return order.astype(np.intp)
     area = np.sqrt(np.maximum(shape_px2[:, 0, 0] * shape_px2[:, 1, 1] - shape_px2[:, 0, 1] ** 2, 0.0))
     major = ellipse_axes(shape_px2)[0][:, 0]
-    # Candidate pairs (i < j): IoU <= small/large area, so the log areas differ by less than -log(iou_max),
+    # Candidate pairs (i < j): IoU <= small/large area, so the log areas differ by less than -log(iou_min),
     # and the centres of overlapping ellipses are closer than major_i + major_j. Regions sorted by log area
     # make the first condition a band: for sorted position p, the positions q > p up to the first one with
     # la[q] - la[p] >= max_gap (a slightly wider range from searchsorted, then the exact test).
     log_area = np.log(np.maximum(area, 1e-300))
     by_area = np.argsort(log_area, kind="stable")
     la = log_area[by_area]
-    max_gap = -np.log(iou_max)
+    max_gap = -np.log(iou_min)
     pos = np.arange(n)
     hi = np.searchsorted(la, la + max_gap * (1.0 + 1e-9) + 1e-9, side="right")
     count = np.maximum(hi - pos - 1, 0)
@@ -484,13 +490,18 @@ def suppress_nested(
         + 2 * inv[:, 0, 1] * dlt[:, 0] * dlt[:, 1]
         + inv[:, 1, 1] * dlt[:, 1] ** 2
     )
-    close = maha2 <= (2.0 * (1.0 - iou_max)) ** 2
+    close = maha2 <= (2.0 * (1.0 - iou_min)) ** 2
     ii, jj = ii[close], jj[close]
     iou = ellipse_iou(center_px[ii], shape_px2[ii], center_px[jj], shape_px2[jj], n_samples=64)
-    over = iou > iou_max
-    ii, jj = ii[over], jj[over]
-    # Greedy by score: a region is dropped iff an overlapping region of better rank was kept. Only regions
-    # with a better-ranked overlapping neighbour need the sequential pass.
+    over = iou > iou_min
+    return ii[over].astype(np.intp), jj[over].astype(np.intp), iou[over]
+
+
+def _greedy_keep(order: NDArray[np.intp], ii: NDArray[np.intp], jj: NDArray[np.intp]) -> NDArray[np.intp]:
+    """Greedy suppression over conflicting pairs: visiting ``order`` (best first), a region is dropped iff a
+    region it conflicts with (``ii[k]``, ``jj[k]``) was visited before it and kept. Returns the kept indices in
+    visiting order."""
+    n = order.shape[0]
     rank = np.empty(n, dtype=np.intp)
     rank[order] = np.arange(n)
     better, worse = np.where(rank[ii] < rank[jj], ii, jj), np.where(rank[ii] < rank[jj], jj, ii)
@@ -503,6 +514,101 @@ def suppress_nested(
             kept[w_i] = False
     keep = np.asarray(kept, dtype=bool)
     return order[keep[order]].astype(np.intp)
+
+
+def suppress_nested(
+    center_px: NDArray[np.float64], shape_px2: NDArray[np.float64], score: NDArray[np.float64], iou_max: float
+) -> NDArray[np.intp]:
+    """Greedy non-maximum suppression of overlapping ellipses.
+
+    Regions are visited by decreasing ``score``; a region is kept unless a kept region overlaps it with an
+    intersection over union above ``iou_max`` (pairs from :func:`overlapping_pairs`).
+
+    Args:
+        center_px: (N, 2) centres, pixels.
+        shape_px2: (N, 2, 2) ellipse matrices, pixels².
+        score: (N,) larger is better.
+        iou_max: IoU above which the worse region is dropped.
+
+    Returns:
+        (K,) indices of the kept regions, in decreasing score order.
+    """
+    n = center_px.shape[0]
+    if n == 0:
+        return np.zeros((0,), dtype=np.intp)
+    order = np.argsort(-score, kind="stable")
+    if iou_max >= 1.0:
+        return order.astype(np.intp)
+    ii, jj, _ = overlapping_pairs(center_px, shape_px2, iou_max)
+    return _greedy_keep(order, ii, jj)
+
+
+def nest_persistence(
+    center_px: NDArray[np.float64],
+    shape_px2: NDArray[np.float64],
+    polarity: NDArray[np.int8],
+    nest_iou: float,
+    pairs: tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.float64]] | None = None,
+) -> NDArray[np.int64]:
+    """Persistence of each extremal region: how many regions of its nest are nearly the same region.
+
+    MSER reports a blob once per stable threshold range, as a chain of nested regions; a blob whose region
+    barely changes over many grey levels comes out as many near-identical members. The persistence of region
+    ``i`` is ``1 + #{j : polarity_j = polarity_i, IoU(i, j) > nest_iou}``: 1 for a region stable at one level
+    only, large for a blob that keeps its shape over a long range of thresholds (a discrete measure of the
+    stability that MSER maximises, Matas et al. 2002).
+
+    Args:
+        center_px: (N, 2) centres, pixels.
+        shape_px2: (N, 2, 2) ellipse matrices, pixels².
+        polarity: (N,) +1 bright / -1 dark regions.
+        nest_iou: IoU above which two regions of one polarity count as the same region.
+        pairs: precomputed :func:`overlapping_pairs` output at an IoU threshold <= ``nest_iou`` (optional).
+
+    Returns:
+        (N,) int64 persistence >= 1.
+    """
+    n = center_px.shape[0]
+    ii, jj, iou = pairs if pairs is not None else overlapping_pairs(center_px, shape_px2, nest_iou)
+    same = (iou > nest_iou) & (polarity[ii] == polarity[jj])
+    return 1 + np.bincount(ii[same], minlength=n) + np.bincount(jj[same], minlength=n)
+
+
+def suppress_by_persistence(
+    center_px: NDArray[np.float64],
+    shape_px2: NDArray[np.float64],
+    contrast: NDArray[np.float64],
+    iou_max: float,
+    nest_iou: float,
+) -> NDArray[np.intp]:
+    """Greedy suppression of overlapping ellipses, most persistent region first.
+
+    Regions are visited by decreasing :func:`nest_persistence` (ties by decreasing |contrast|); a region is
+    kept unless a kept region overlaps it with an IoU above ``iou_max``. So each nest is represented by the
+    member that most regions of the nest agree with, and where nests compete the longer-lived one wins.
+
+    Args:
+        center_px: (N, 2) centres, pixels.
+        shape_px2: (N, 2, 2) ellipse matrices, pixels².
+        contrast: (N,) signed ring contrast, grey levels (sign = polarity, magnitude = tie-break).
+        iou_max: IoU above which the later region is dropped.
+        nest_iou: IoU above which two regions of one polarity count as the same region (persistence).
+
+    Returns:
+        (K,) indices of the kept regions, in visiting order.
+    """
+    n = center_px.shape[0]
+    if n == 0:
+        return np.zeros((0,), dtype=np.intp)
+    pairs = overlapping_pairs(center_px, shape_px2, min(iou_max, nest_iou))
+    polarity = np.where(contrast >= 0.0, 1, -1).astype(np.int8)
+    persistence = nest_persistence(center_px, shape_px2, polarity, nest_iou, pairs)
+    order = np.lexsort((-np.abs(contrast), -persistence)).astype(np.intp)
+    if iou_max >= 1.0:
+        return order
+    ii, jj, iou = pairs
+    over = iou > iou_max
+    return _greedy_keep(order, ii[over], jj[over])
 
 
 def detect_regions(
@@ -564,8 +670,11 @@ def detect_regions(
     strong = np.abs(contrast) >= cfg.min_contrast
     center, shape, area, contrast = center[strong], shape[strong], area[strong], contrast[strong]
     clock.step("filters")
-    score = {"largest": area, "smallest": -area}.get(cfg.nms_keep, np.abs(contrast))
-    idx = suppress_nested(center, shape, score, cfg.nms_iou)
+    if cfg.suppression == "persistence":
+        idx = suppress_by_persistence(center, shape, contrast, cfg.nms_iou, cfg.nest_iou)
+    else:
+        score = {"largest": area, "smallest": -area}.get(cfg.nms_keep, np.abs(contrast))
+        idx = suppress_nested(center, shape, score, cfg.nms_iou)
     # Cap the count by contrast, whatever decided within nests.
     idx = idx[np.argsort(-np.abs(contrast[idx]), kind="stable")][: cfg.max_regions]
     clock.step("suppress")

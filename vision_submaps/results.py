@@ -38,6 +38,7 @@ FRAME_COLUMNS = (
     "vo_ok",
     "predicted_only",
     "recovered",
+    "free_width_m",
     "n_graph_nodes",
     "ncut",
     "lambda2",

@@ -213,7 +213,7 @@ def run_sequence(
         for frame in _frames(seq, start, total, frontend_cache, need_images=recorder is not None):
             if frame.landmarks is None:
                 assert frame.left is not None and frame.right is not None
-                frame.landmarks, frame.n_regions, frame.t_frontend_ms = pipe.front_end(
+                frame.landmarks, frame.n_regions, frame.t_frontend_ms, frame.scan = pipe.front_end(
                     frame.left, frame.right
                 )
                 if frontend_cache is not None:
@@ -222,9 +222,15 @@ def run_sequence(
                         frame.landmarks,
                         frame.n_regions,
                         frame.t_frontend_ms,
+                        frame.scan,
                     )
             rec = pipe.process_landmarks(
-                frame.index, frame.timestamp_s, frame.landmarks, frame.n_regions, frame.t_frontend_ms
+                frame.index,
+                frame.timestamp_s,
+                frame.landmarks,
+                frame.n_regions,
+                frame.t_frontend_ms,
+                frame.scan,
             )
             writer.add_frame(rec.row, format_tum_line(frame.timestamp_s, rec.T_world_cam))
             series.add(rec)
@@ -328,6 +334,7 @@ class _Frame:
     landmarks: StereoLandmarks | None = None
     n_regions: int = 0
     t_frontend_ms: float = 0.0
+    scan: NDArray[np.float64] | None = None
 
 
 def _frames(
@@ -340,8 +347,8 @@ def _frames(
     cached = [cache is not None and (Path(cache) / f"{r.index:06d}.npz").is_file() for r in refs]
     if all(cached) and not need_images:
         for ref in refs:
-            lm, n_regions, ms = read_landmarks_npz(Path(cache) / f"{ref.index:06d}.npz")  # type: ignore[arg-type]
-            yield _Frame(ref.index, ref.timestamp_s, None, None, lm, n_regions, ms)
+            lm, n_regions, ms, scan = read_landmarks_npz(Path(cache) / f"{ref.index:06d}.npz")  # type: ignore[arg-type]
+            yield _Frame(ref.index, ref.timestamp_s, None, None, lm, n_regions, ms, scan)
         return
     for frame in seq.iter_from(start, prefetch=True):
         if frame.index >= total:
@@ -349,7 +356,7 @@ def _frames(
         item = _Frame(frame.index, frame.timestamp_s, frame.left, frame.right)
         path = Path(cache) / f"{frame.index:06d}.npz" if cache is not None else None
         if path is not None and path.is_file():
-            item.landmarks, item.n_regions, item.t_frontend_ms = read_landmarks_npz(path)
+            item.landmarks, item.n_regions, item.t_frontend_ms, item.scan = read_landmarks_npz(path)
         yield item
 
 

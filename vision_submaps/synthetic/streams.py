@@ -148,6 +148,37 @@ class Stream:
             "cam_position_world": self.cam_positions[frame],
         }
 
+    def range_scan(self, frame: int, fov_deg: float = 77.3, n_rays: int = 160, max_range_m: float = 8.0) -> Array:
+        """Exact virtual range scan of one frame (the input of :class:`vision_submaps.freespace.FreeSpace`).
+
+        Rays at camera height across the horizontal field of view hit the floor plan's wall faces (door gaps
+        open); rays that hit nothing within ``max_range_m`` are left out.
+
+        Returns:
+            (M, 3) float64 hit points in the camera frame (OpenCV axes, y = 0), metres, left to right.
+        """
+        segs = _wall_segments(self.plan)
+        a = np.array([q0 for _, q0, _, _ in segs])
+        b = np.array([q1 for _, _, q1, _ in segs])
+        c = self.cam_positions[frame, :2]
+        yaw = float(self.cam_yaw[frame])
+        half = math.radians(0.5 * fov_deg)
+        ang = yaw + np.linspace(half, -half, n_rays)  # left of the image first (counter-clockwise is left)
+        r = np.stack([np.cos(ang), np.sin(ang)], axis=1) * max_range_m  # (n, 2)
+        s = b - a
+        qp = a - c
+        denom = r[:, None, 0] * s[None, :, 1] - r[:, None, 1] * s[None, :, 0]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (qp[None, :, 0] * s[None, :, 1] - qp[None, :, 1] * s[None, :, 0]) / denom
+            u = (qp[None, :, 0] * r[:, None, 1] - qp[None, :, 1] * r[:, None, 0]) / denom
+        hit = (np.abs(denom) > 1e-12) & (t > 0.0) & (t <= 1.0) & (u >= 0.0) & (u <= 1.0)
+        t = np.where(hit, t, np.inf).min(axis=1)
+        keep = np.isfinite(t)
+        pts_world = c + r[keep] * t[keep, None]
+        T = self.T_world_cam(frame)
+        P = np.column_stack([pts_world, np.full(int(keep.sum()), self.cam_positions[frame, 2])])
+        return (P - T[:3, 3]) @ T[:3, :3]
+
     def observe_descriptors(
         self, frame: int, ids: NDArray[np.int64], noise: float = 0.05
     ) -> NDArray[np.float32]:

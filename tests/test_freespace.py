@@ -1,0 +1,107 @@
+"""Free space from dense stereo: range scans against known depth, free widths against the floor plan."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vision_submaps.errors import ConfigError, InputError
+from vision_submaps.freespace import FreeSpace, FreeSpaceConfig, FreeSpaceMap, range_scan
+from vision_submaps.rig import StereoRig
+from vision_submaps.synthetic.streams import make_stream
+
+DOWN_STREAM = np.array([0.0, 0.0, -1.0])  # the streams' world z is up
+
+
+def _wall_pair(disparity_px: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """A fronto-parallel textured wall: the right image is the left one shifted by ``disparity_px``."""
+    import cv2
+
+    rng = np.random.default_rng(seed)
+    tex = cv2.GaussianBlur(rng.integers(0, 256, (480, 640 + disparity_px)).astype(np.uint8), (0, 0), 1.5)
+    left = np.ascontiguousarray(tex[:, :640])
+    right = np.ascontiguousarray(tex[:, disparity_px : disparity_px + 640])
+    return left, right
+
+
+def test_range_scan_of_a_fronto_parallel_wall() -> None:
+    rig = StereoRig.rectified(640, 480, focal_px=400.0, baseline_m=0.12)
+    left, right = _wall_pair(16)  # z = f b / d = 3 m
+    scan = range_scan(left, right, rig)
+    assert scan.shape[1] == 3 and scan.shape[0] >= 100  # most of the 160 columns
+    assert abs(float(np.median(scan[:, 2])) - 3.0) <= 0.06
+    assert float(np.percentile(np.abs(scan[:, 2] - 3.0), 90)) <= 0.25
+    # Bearings: x = (u - cx) z / f spans the visible part of the wall, left to right.
+    assert np.all(np.diff(scan[:, 0]) > 0.0)
+    assert float(scan[-1, 0]) > 1.5 and float(scan[0, 0]) < -0.5
+    flat = np.full((480, 640), 128, np.uint8)
+    assert range_scan(flat, flat, rig).shape == (0, 3)
+
+
+def test_range_scan_rejects_bad_input_and_config() -> None:
+    rig = StereoRig.rectified(640, 480, focal_px=400.0, baseline_m=0.12)
+    with pytest.raises(InputError, match="one size"):
+        range_scan(np.zeros((480, 640), np.uint8), np.zeros((240, 320), np.uint8), rig)
+    with pytest.raises(ConfigError, match="block_px"):
+        FreeSpaceConfig(block_px=4)
+    with pytest.raises(ConfigError, match="free_margin"):
+        FreeSpaceConfig(free_margin=1.0)
+
+
+def test_free_width_at_the_door_and_along_the_corridor() -> None:
+    # Exact scans of the room -> corridor floor plan (door 1.0 m wide, corridor 2.0 m wide).
+    s = make_stream("room_corridor", seed=0)
+    fs = FreeSpace()
+    scans = [s.range_scan(f) if f % 2 == 0 else None for f in range(len(s))]  # integrated every 2nd frame
+    w = np.array([fs.update(scans[f], s.T_world_cam(f), DOWN_STREAM) for f in range(len(s))])
+    t = s.transitions[0][0]  # first frame inside the corridor: the camera is in the door gap
+    door = s.plan.doors[0]
+    assert door.width_m == pytest.approx(1.0)
+    # The walls have no thickness: the narrowest width is met in the door's plane (frames t-1, t).
+    at_door = w[t - 1 : t + 1]
+    assert np.all(np.abs(at_door - door.width_m) <= 0.1), at_door
+    # Along the corridor (from 1 m to 5 m past the door) the width is the corridor's, less the free margin.
+    d = s.travelled_m - s.travelled_m[t]
+    corridor = w[(d > 1.0) & (d < 5.0)]
+    assert np.all(np.abs(corridor - 2.0) <= 0.3), corridor
+    # In the room no point of the walk is as narrow as the door (past the first 2 m, where the grid holds
+    # only the cone of the first views).
+    room = w[(d < -1.0) & (s.travelled_m > 2.0) & np.isfinite(w)]
+    assert room.size > 100 and float(room.min()) > 1.5 * door.width_m
+
+
+def test_free_space_map_grows_and_marks_rays() -> None:
+    m = FreeSpaceMap(DOWN_STREAM, FreeSpaceConfig(cell_m=0.1, free_margin=0.0))
+    # One ray along +x from the origin to a wall at 3 m, then one far outside the first grid's extent.
+    m.integrate(np.array([[3.0, 0.0, 0.0]]), np.zeros(3))
+    q_free = m.to_plan(np.array([[1.5, 0.0, 0.0]]))
+    q_unknown = m.to_plan(np.array([[1.5, 1.0, 0.0]]))
+    assert bool(m.is_free(q_free)[0]) and not bool(m.is_free(q_unknown)[0])
+    m.integrate(np.array([[30.0, 20.0, 0.0]]), np.array([28.0, 20.0, 0.0]))
+    assert bool(m.is_free(q_free)[0])  # kept through the growth
+    assert bool(m.is_free(m.to_plan(np.array([[29.0, 20.0, 0.0]])))[0])
+    assert math.isnan(m.free_width(np.array([1.5, 1.0, 0.0]), np.array([1.0, 0.0, 0.0])))
+
+
+@pytest.mark.slow
+def test_rendered_doorway_is_the_narrowest_point(tmp_path: Path) -> None:
+    # Real dense stereo on rendered frames (ground-truth poses): the lab -> north corridor door of ring/loop.
+    from vision_submaps.formats import read_tum
+    from vision_submaps.sequence import open_sequence
+    from vision_submaps.synthetic import cached_sequence
+
+    seq_dir = Path(cached_sequence("ring", "loop", frames=80, stride=2))
+    seq = open_sequence(seq_dir)
+    _, T = read_tum(seq_dir / "groundtruth" / "poses.tum")
+    fs = FreeSpace(FreeSpaceConfig(every_frames=1))
+    w = np.array([fs.update(range_scan(f.left, f.right, seq.rectified_rig), T[f.index], T[0][:3, 1]) for f in seq])
+    centres = T[: w.size, :3, 3]
+    door_x = 6.0  # the lab's east wall (world file ring.yaml), door 1.4 m wide
+    travelled = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(centres, axis=0), axis=1))])
+    w[travelled < 2.0] = np.nan  # the first views' cone
+    k = int(np.nanargmin(w))
+    assert abs(float(centres[k, 0]) - door_x) <= 0.3
+    assert abs(float(w[k]) - 1.4) <= 0.25

@@ -1,0 +1,322 @@
+"""Free space on the floor plan from dense stereo: range scans, an occupancy grid, the width of the way.
+
+Region landmarks lie on textured surfaces and say little about where one can walk; a doorway has no landmark
+on it. This stage gives the area detector the free-space cue of a doorway: the free width across the
+camera's path, which narrows to the opening's width where the camera walks through a door and stays at the
+corridor's width along a corridor.
+
+1. :func:`range_scan` (per stereo pair, camera frame). Dense disparity of the rectified pair at a reduced
+   resolution (``cv2.StereoSGBM``, ``scale`` 4: 160x120 for 640x480, ≈ 1.5 ms), kept in a horizontal band
+   of heights around the camera's (``band_below_m``, ``band_above_m``; heights along the camera's image-down
+   axis, so the camera is assumed roughly level: within ~15° the band still holds walls and excludes floor
+   and ceiling up to a few metres). Per image column the nearest point of the band (the third largest
+   disparity of the column, robust to speckle) is the obstacle in that bearing: a virtual 2D laser scan.
+2. :class:`FreeSpaceMap` (world frame, floor plan). A log-odds occupancy grid of ``cell_m`` cells on the
+   plane orthogonal to the vertical given at the first scan. Each scan ray marks the cells it crosses as
+   free up to ``1 - free_margin`` of its range (stereo depth error grows with range: the margin keeps a
+   wall's cells from being cleared by rays that overshoot it) and its end cell as occupied. The grid grows
+   as the camera moves.
+3. :meth:`FreeSpaceMap.free_width` (world frame). Through a point, across a direction of travel: the length
+   of the contiguous run of free cells on the line orthogonal to the direction (a one-cell gap is bridged).
+   At a door it is the door's width (the wall beside the opening was seen from the approach; its cells are
+   not free); in a corridor the corridor's width.
+
+:class:`FreeSpace` runs 2-3 per frame for the pipeline: it integrates every ``every_frames``-th scan with
+the frame's camera pose and reports the free width at the camera, across its direction of travel over the
+last ``heading_window_m`` (NaN while the camera has not moved that far, or when its cell was never seen
+free). The widths are causal: each uses only the scans up to its frame.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from .errors import ConfigError, InputError
+from .rig import StereoRig
+
+logger = logging.getLogger(__name__)
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class FreeSpaceConfig:
+    """Dense-stereo range scans and the free-space grid (see the module docstring)."""
+
+    enabled: bool = True  # compute scans and free widths (off: the area detector uses landmarks only)
+    scale: int = 4  # image downsampling factor for dense stereo (4: 160x120 for 640x480)
+    min_depth_m: float = 0.4  # nearest depth resolved, metres (sets the disparity search range)
+    block_px: int = 5  # SGBM block size at the reduced scale, pixels (odd)
+    band_below_m: float = 0.6  # scan band: metres below the camera's height
+    band_above_m: float = 0.6  # scan band: metres above the camera's height
+    max_range_m: float = 8.0  # scan points farther away are ignored, metres
+    every_frames: int = 2  # frames between two scans integrated into the grid
+    cell_m: float = 0.05  # grid cell size, metres
+    free_margin: float = 0.1  # fraction of a ray's range before its hit not marked free (depth error)
+    hit_logodds: float = 0.85  # log-odds added to a ray's end cell
+    miss_logodds: float = 0.4  # log-odds removed from the cells a ray crosses
+    clamp_logodds: float = 4.0  # log-odds are kept in [-clamp, clamp]
+    free_logodds: float = -0.3  # a cell is free below this log-odds
+    max_width_m: float = 8.0  # free widths are searched up to this many metres (wider: inf)
+    heading_window_m: float = 0.5  # metres of recent travel whose direction the width is measured across
+
+    def __post_init__(self) -> None:
+        if int(self.scale) < 1 or int(self.every_frames) < 1:
+            raise ConfigError("freespace config: scale and every_frames must be >= 1")
+        if int(self.block_px) < 3 or int(self.block_px) % 2 == 0:
+            raise ConfigError(f"freespace config: block_px must be odd and >= 3, got {self.block_px}")
+        for name in ("min_depth_m", "max_range_m", "cell_m", "max_width_m", "hit_logodds", "miss_logodds"):
+            if not float(getattr(self, name)) > 0.0:
+                raise ConfigError(f"freespace config: {name} must be > 0, got {getattr(self, name)}")
+        if not 0.0 <= float(self.free_margin) < 1.0:
+            raise ConfigError(f"freespace config: free_margin must be in [0, 1), got {self.free_margin}")
+
+
+def range_scan(
+    left: NDArray[np.uint8], right: NDArray[np.uint8], rig: StereoRig, cfg: FreeSpaceConfig | None = None
+) -> Array:
+    """Virtual 2D range scan of a rectified pair: the nearest point of the height band per image column.
+
+    Args:
+        left: (H, W) uint8 rectified left image.
+        right: (H, W) uint8 rectified right image.
+        rig: the rectified rig (``focal_px``, ``cx_px``, ``cy_px``, ``baseline_m``).
+        cfg: parameters.
+
+    Returns:
+        (M, 3) float64 points in the left camera frame, metres, ordered by image column (left to right);
+        their y is the band point's height coordinate (image-down axis). Columns without a valid disparity
+        in the band are left out; a flat image gives (0, 3).
+    """
+    cfg = cfg or FreeSpaceConfig()
+    if left.shape != right.shape or left.ndim != 2:
+        raise InputError(
+            "stereo pair", f"range scan needs two grey images of one size, got {left.shape} and {right.shape}"
+        )
+    s = int(cfg.scale)
+    f = rig.focal_px / s
+    cx = (rig.cx_px + 0.5) / s - 0.5
+    cy = (rig.cy_px + 0.5) / s - 0.5
+    b = rig.baseline_m
+    size = (left.shape[1] // s, left.shape[0] // s)
+    if s > 1:
+        l_img = cv2.resize(left, size, interpolation=cv2.INTER_AREA)
+        r_img = cv2.resize(right, size, interpolation=cv2.INTER_AREA)
+    else:
+        l_img, r_img = left, right
+    n_disp = 16 * max(1, math.ceil(f * b / cfg.min_depth_m / 16.0))
+    n_disp = min(n_disp, 16 * max(1, (size[0] // 2) // 16))
+    bs = int(cfg.block_px)
+    sgbm = cv2.StereoSGBM_create(
+        minDisparity=0,
+        numDisparities=n_disp,
+        blockSize=bs,
+        P1=8 * bs * bs,
+        P2=32 * bs * bs,
+        disp12MaxDiff=1,
+        uniquenessRatio=10,
+        speckleWindowSize=50,
+        speckleRange=2,
+        mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY,
+    )
+    disp = sgbm.compute(l_img, r_img).astype(np.float32) / 16.0
+    valid = disp > 0.5
+    if not np.any(valid):
+        return np.zeros((0, 3))
+    rows = np.arange(disp.shape[0], dtype=np.float32)[:, None] - cy
+    # Height coordinate of each pixel's point: y = (v - cy) z / f = (v - cy) b / d.
+    y = rows * b / np.maximum(disp, 0.5)
+    band = valid & (y >= -cfg.band_above_m) & (y <= cfg.band_below_m)
+    d_band = np.where(band, disp, 0.0)
+    k = min(3, d_band.shape[0])
+    d_col = np.partition(d_band, d_band.shape[0] - k, axis=0)[d_band.shape[0] - k]
+    cols = np.flatnonzero(d_col > 0.5)
+    if cols.size == 0:
+        return np.zeros((0, 3))
+    z = f * b / d_col[cols].astype(np.float64)
+    x = (cols - cx) * z / f
+    keep = z <= cfg.max_range_m
+    return np.stack([x[keep], np.zeros(int(keep.sum())), z[keep]], axis=1)
+
+
+class FreeSpaceMap:
+    """Log-odds occupancy grid of the floor plan, grown as needed (see the module docstring).
+
+    Args:
+        down_world: (3,) the vertical (downwards) in the world frame; the grid lies in the plane orthogonal
+            to it through the world origin.
+        cfg: parameters.
+    """
+
+    def __init__(self, down_world: Array, cfg: FreeSpaceConfig | None = None) -> None:
+        self.cfg = cfg or FreeSpaceConfig()
+        d = np.asarray(down_world, dtype=np.float64).reshape(3)
+        d = d / np.linalg.norm(d)
+        helper = np.array([0.0, 0.0, 1.0]) if abs(d[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+        e1 = np.cross(d, helper)
+        e1 /= np.linalg.norm(e1)
+        self.basis = np.stack([e1, np.cross(d, e1)])  # (2, 3) world -> floor plan
+        self.origin = np.zeros(2)  # floor-plan coordinates of cell (0, 0)'s corner
+        self.logodds: NDArray[np.float32] = np.zeros((0, 0), dtype=np.float32)
+
+    def to_plan(self, P: Array) -> Array:
+        """World points (..., 3) -> floor-plan coordinates (..., 2), metres."""
+        return np.asarray(P, dtype=np.float64) @ self.basis.T
+
+    def _ensure(self, lo: Array, hi: Array) -> None:
+        """Grow the grid to cover the floor-plan box [lo, hi] (with a margin)."""
+        c = self.cfg.cell_m
+        if self.logodds.size:
+            cur_lo = self.origin
+            cur_hi = self.origin + np.array(self.logodds.shape) * c
+            if np.all(lo >= cur_lo) and np.all(hi <= cur_hi):
+                return
+            lo = np.minimum(lo, cur_lo)
+            hi = np.maximum(hi, cur_hi)
+        margin = 4.0
+        new_lo = np.floor((lo - margin) / c) * c
+        new_shape = tuple(int(v) for v in np.ceil((hi + margin - new_lo) / c))
+        grid = np.zeros(new_shape, dtype=np.float32)
+        if self.logodds.size:
+            off = np.round((self.origin - new_lo) / c).astype(int)
+            h, w = self.logodds.shape
+            grid[off[0] : off[0] + h, off[1] : off[1] + w] = self.logodds
+        self.origin, self.logodds = new_lo, grid
+
+    def integrate(self, points_world: Array, cam_world: Array) -> None:
+        """Add one scan: rays from the camera centre to the scan points (both world frame, metres)."""
+        cfg = self.cfg
+        c = self.to_plan(np.asarray(cam_world, dtype=np.float64).reshape(3))
+        p = self.to_plan(np.asarray(points_world, dtype=np.float64).reshape(-1, 3))
+        v = p - c
+        r = np.linalg.norm(v, axis=1)
+        keep = (r > 2.0 * cfg.cell_m) & (r <= cfg.max_range_m)
+        if not np.any(keep):
+            return
+        v, r = v[keep], r[keep]
+        self._ensure(np.minimum(c, (c + v).min(axis=0)), np.maximum(c, (c + v).max(axis=0)))
+        u = v / r[:, None]
+        steps = np.arange(0.0, float(r.max()), 0.5 * cfg.cell_m)
+        free_to = r * (1.0 - cfg.free_margin) - cfg.cell_m
+        mask = steps[None, :] < free_to[:, None]
+        pts = c + u[:, None, :] * steps[None, :, None]
+        shape = self.logodds.shape
+        flat = self.logodds.reshape(-1)
+        free = self._flat_index(pts[mask], shape)
+        hits = self._flat_index(c + v, shape)
+        free = np.setdiff1d(np.unique(free), hits, assume_unique=False)
+        flat[free] -= cfg.miss_logodds
+        flat[np.unique(hits)] += cfg.hit_logodds
+        np.clip(self.logodds, -cfg.clamp_logodds, cfg.clamp_logodds, out=self.logodds)
+
+    def _flat_index(self, q: Array, shape: tuple[int, ...]) -> NDArray[np.int64]:
+        ij = np.floor((q - self.origin) / self.cfg.cell_m).astype(np.int64)
+        ij[:, 0] = np.clip(ij[:, 0], 0, shape[0] - 1)
+        ij[:, 1] = np.clip(ij[:, 1], 0, shape[1] - 1)
+        return ij[:, 0] * shape[1] + ij[:, 1]
+
+    def is_free(self, q_plan: Array) -> NDArray[np.bool_]:
+        """Whether floor-plan points (n, 2) lie in free cells (outside the grid: not free)."""
+        q = np.asarray(q_plan, dtype=np.float64).reshape(-1, 2)
+        if not self.logodds.size:
+            return np.zeros(q.shape[0], dtype=bool)
+        ij = np.floor((q - self.origin) / self.cfg.cell_m).astype(np.int64)
+        inside = (
+            (ij[:, 0] >= 0)
+            & (ij[:, 1] >= 0)
+            & (ij[:, 0] < self.logodds.shape[0])
+            & (ij[:, 1] < self.logodds.shape[1])
+        )
+        out = np.zeros(q.shape[0], dtype=bool)
+        out[inside] = self.logodds[ij[inside, 0], ij[inside, 1]] < self.cfg.free_logodds
+        return out
+
+    def free_width(self, position_world: Array, direction_world: Array) -> float:
+        """Free width through a point across a direction, metres (see the module docstring).
+
+        Args:
+            position_world: (3,) the point, world frame, metres.
+            direction_world: (3,) the direction of travel (any length; only its horizontal part is used).
+
+        Returns:
+            The length of the free run through the point orthogonal to the direction (inf when it is longer
+            than ``max_width_m``), or NaN when the point's cell is not free or the direction is vertical.
+        """
+        cfg = self.cfg
+        q = self.to_plan(np.asarray(position_world, dtype=np.float64).reshape(3))
+        t = self.to_plan(np.asarray(direction_world, dtype=np.float64).reshape(3))
+        if float(np.linalg.norm(t)) < 1e-9:
+            return math.nan
+        t = t / np.linalg.norm(t)
+        n = np.array([-t[1], t[0]])
+        step = 0.5 * cfg.cell_m
+        s = np.arange(step, 0.5 * cfg.max_width_m + step, step)
+        if not bool(self.is_free(q)[0]):
+            return math.nan
+        total = 0.0
+        for sign in (1.0, -1.0):
+            blocked = ~self.is_free(q + sign * s[:, None] * n[None, :])
+            # The run ends at three blocked samples in a row: a single unobserved cell (two samples) inside
+            # free space is bridged.
+            stop = blocked[:-2] & blocked[1:-1] & blocked[2:]
+            if not np.any(stop):
+                return math.inf
+            run = int(np.argmax(stop))
+            total += float(s[run]) - 0.5 * step
+        return total
+
+
+class FreeSpace:
+    """The per-frame free-space stage of the pipeline: grid plus the free width at the camera.
+
+    Args:
+        cfg: parameters.
+    """
+
+    def __init__(self, cfg: FreeSpaceConfig | None = None) -> None:
+        self.cfg = cfg or FreeSpaceConfig()
+        self.map: FreeSpaceMap | None = None
+        self._since_scan = 0
+        self._track: deque[Array] = deque()
+        self._track_len = 0.0
+
+    def update(self, scan_cam: Array | None, T_world_cam: Array, down_world: Array) -> float:
+        """Integrate the frame's scan (every ``every_frames`` frames) and return the free width at the camera.
+
+        Args:
+            scan_cam: (M, 3) the frame's :func:`range_scan`, camera frame, metres (None: no scan).
+            T_world_cam: (4, 4) the camera pose.
+            down_world: (3,) the vertical (downwards) in the world frame; fixes the grid's plane at the
+                first scan.
+
+        Returns:
+            The free width across the recent direction of travel at the camera, metres (NaN: unknown).
+        """
+        T = np.asarray(T_world_cam, dtype=np.float64)
+        cam = T[:3, 3].copy()
+        if self.map is None:
+            self.map = FreeSpaceMap(down_world, self.cfg)
+        if scan_cam is not None and self._since_scan % self.cfg.every_frames == 0 and len(scan_cam):
+            P = np.asarray(scan_cam, dtype=np.float64)
+            self.map.integrate(P @ T[:3, :3].T + cam, cam)
+        self._since_scan += 1
+        if self._track:
+            self._track_len += float(np.linalg.norm(cam - self._track[-1]))
+        self._track.append(cam)
+        while (
+            len(self._track) > 2
+            and self._track_len - float(np.linalg.norm(self._track[1] - self._track[0]))
+            >= self.cfg.heading_window_m
+        ):
+            self._track_len -= float(np.linalg.norm(self._track[1] - self._track[0]))
+            self._track.popleft()
+        if self._track_len < self.cfg.heading_window_m:
+            return math.nan
+        return self.map.free_width(cam, cam - self._track[0])
