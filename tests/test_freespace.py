@@ -97,7 +97,9 @@ def test_rendered_doorway_is_the_narrowest_point(tmp_path: Path) -> None:
     seq = open_sequence(seq_dir)
     _, T = read_tum(seq_dir / "groundtruth" / "poses.tum")
     fs = FreeSpace(FreeSpaceConfig(every_frames=1))
-    w = np.array([fs.update(range_scan(f.left, f.right, seq.rectified_rig), T[f.index], T[0][:3, 1]) for f in seq])
+    w = np.array(
+        [fs.update(range_scan(f.left, f.right, seq.rectified_rig), T[f.index], T[0][:3, 1]) for f in seq]
+    )
     centres = T[: w.size, :3, 3]
     door_x = 6.0  # the lab's east wall (world file ring.yaml), door 1.4 m wide
     travelled = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(centres, axis=0), axis=1))])

@@ -43,18 +43,26 @@ marks the robot's entry into a new area. Two detectors are registered (:func:`ma
        matches were old landmarks: walking across a room does not leave the region its walls were seen
        from, going through a door does. Old landmarks never seen during the map's track (carried over from
        a previous map) give no such evidence and block the split.
-    The geometric tests (2, 3 and 4) work on the floor plan when the caller gives the camera's image-down
+    The geometric tests (2 and 3) work on the floor plan when the caller gives the camera's image-down
     axis (``cam_down_world``, the pipeline does): its running mean estimates the vertical and every position
     loses its vertical component. Areas are separated horizontally; without this, a cut between landmarks
     high on the walls and low ones, or a tilted separating plane, could pass for an area boundary.
 
-    4. *Passage* (``require_passage``, off by default): where the camera path crossed the boundary, the
-       mapped landmarks within ``passage_radius_m`` and within ``passage_depth_m`` along the motion surround
-       the crossing point in the plane across the motion: the camera went through an opening in a surface
-       (a door, an arch), not across open floor between two wall groups of one room. It needs mapped
-       landmarks on the opening's frame; region landmarks are found on textured surfaces, rarely on door
-       frames (on the rendered sequences none lies within 2 m of a doorway), so by default the decision
-       rests on the other tests, and the passage test is kept for landmark sets that do map openings.
+    4. *Doorway* (``crossing_evidence``, default ``"both"``): where the caller gives the free width of the
+       way at the camera (``free_width_m``, from the dense-stereo occupancy grid of
+       :mod:`vision_submaps.freespace`), the camera must also have walked through a doorway in its last
+       ``doorway_window_m`` (4 m) of travel, and be ``doorway_margin_m`` (0.3 m) past it: a narrow minimum
+       of the free width (at most ``doorway_max_width_m``, 1.6 m), with the way wider by 25 % within
+       1.5 m before it and again between it and the camera (:meth:`PersistentAreaDetector._doorway`). The
+       entry is then dated at the doorway. This is the free-space cue the landmarks cannot give: region
+       landmarks lie on textured surfaces, never on a door frame, and the covisibility graph of a long
+       corridor is a chain whose middle is as valid a cut as a doorway (the camera never sees both ends
+       together) — but the corridor keeps its width. ``"boundary"`` uses the landmark tests alone (what
+       the detector does while no finite width has been given, e.g. on covisibility streams), ``"doorway"``
+       the doorway instead of the landmark boundary, ``"either"`` whichever holds first. Measured on the
+       replay (``docs/area_detection.md``): boundary F1 0.857, doorway 0.870 (splits inside rooms where the
+       way narrows between furniture), either 0.800, both 1.000. An environment whose areas meet without
+       any narrowing (an open-plan hall) is then one area; set ``crossing_evidence="boundary"`` there.
     5. *Adaptive Ncut* (the paper's future work): once ``adaptive_min_history`` partitions of this map
        are known, the cut's Ncut must also be at most ``adaptive_ratio`` times the median Ncut of the recent
        partitions of the same map, so that the threshold follows how cohesive the environment's graph is
@@ -71,8 +79,10 @@ marks the robot's entry into a new area. Two detectors are registered (:func:`ma
        the door) gave earlier decisions but splits in the single room: 6 → F1 0.72, 3 → 0.64 in the replay.
 
 Measured with ``benchmarks/replay_areas.py`` on the rendered cases and EuRoC V1_01 micro (see
-``docs/area_detection.md``): these defaults find 9 of the 10 true transitions with 2 false splits, none in the
-single room and none on the static real sequence; without the persistence and the paper thresholds, a single
+``docs/area_detection.md``): these defaults find the 10 true transitions with no false split (median entry
+error 0.12 m), none in the single room and none on the static real sequence; without the doorway, 9 of 10
+with 2 false splits (a long corridor cut in two, a sparsely mapped room left unnoticed until 2.7 m past its
+door); without the persistence and the paper thresholds, a single
 room whose walls form clean graph cuts (the camera sees one wall at a time) is split when the camera walks from
 one wall group's region into the other's.
 
@@ -615,7 +625,7 @@ class PaperAreaDetector(AreaDetector):
 
 
 class PersistentAreaDetector(AreaDetector):
-    """Eq. (8) plus view dominance, geometric separation, crossing, passage, adaptive Ncut and persistence."""
+    """Eq. (8) plus view dominance, geometric separation, crossing, doorway, adaptive Ncut and persistence."""
 
     name = "persistent"
 
@@ -709,7 +719,7 @@ class PersistentAreaDetector(AreaDetector):
         return ""
 
     def _position_evidence(self, cand: Candidate, cam: Array, geo: _Geometry | None = None) -> str:
-        """Tests on where the camera is (motion, crossing, view region, passage): empty string when all pass."""
+        """Tests on where the camera is (motion, crossing, view region, doorway): empty string when all pass."""
         cfg = self.config
         geo = geo or self._geometry(cand)
         if geo.plane is None:

@@ -148,7 +148,9 @@ class Stream:
             "cam_position_world": self.cam_positions[frame],
         }
 
-    def range_scan(self, frame: int, fov_deg: float = 77.3, n_rays: int = 160, max_range_m: float = 8.0) -> Array:
+    def range_scan(
+        self, frame: int, fov_deg: float = 77.3, n_rays: int = 160, max_range_m: float = 8.0
+    ) -> Array:
         """Exact virtual range scan of one frame (the input of :class:`vision_submaps.freespace.FreeSpace`).
 
         Rays at camera height across the horizontal field of view hit the floor plan's wall faces (door gaps
