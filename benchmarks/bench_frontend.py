@@ -242,9 +242,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeats", type=int, default=20)
     parser.add_argument("--what", default="speed,middlebury,variants")
     parser.add_argument("--sequence", type=Path, default=None, help="speed on this sequence instead of EuRoC")
-    parser.add_argument(
-        "--suppression", default=None, help="RegionConfig.suppression (default: the config's)"
-    )
+    parser.add_argument("--nms-keep", default=None, help="RegionConfig.nms_keep (default: the config's)")
     parser.add_argument(
         "--nms-iou", type=float, default=None, help="RegionConfig.nms_iou (default: the config's)"
     )
@@ -253,8 +251,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"data folder not found: {args.data}", file=sys.stderr)
         return 1
     cfg = StereoConfig()
-    if args.suppression is not None:
-        cfg = replace(cfg, regions=replace(cfg.regions, suppression=args.suppression))
+    if args.nms_keep is not None:
+        cfg = replace(cfg, regions=replace(cfg.regions, nms_keep=args.nms_keep))
     if args.nms_iou is not None:
         cfg = replace(cfg, regions=replace(cfg.regions, nms_iou=args.nms_iou))
     what = args.what.split(",")

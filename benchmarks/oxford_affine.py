@@ -196,7 +196,7 @@ def variant_configs() -> dict[str, tuple[RegionConfig, DescriptorConfig]]:
     search_30 = replace(
         default, max_area_frac=0.05, min_axis_ratio=0.0, min_contrast=20.0, ring_scale=1.7, nms_iou=0.9
     )
-    persistence = replace(default, suppression="persistence")
+    persistence = replace(default, nms_keep="persistence")
     return {
         "default": (default, upright),
         "default_oriented": (default, oriented),
@@ -221,7 +221,7 @@ def variant_configs() -> dict[str, tuple[RegionConfig, DescriptorConfig]]:
         # Best of the coordinate search on graf + wall (docs/frontend.md), with and without the 60 px floor.
         "search_min_area_60": (search_60, upright),
         "search_min_area_30": (search_30, upright),
-        # Suppression ordered by nest persistence instead of contrast (RegionConfig.suppression).
+        # Suppression ordered by nest persistence instead of contrast (RegionConfig.nms_keep).
         "persistence": (persistence, upright),
         "persistence_nms_0.6": (replace(persistence, nms_iou=0.6), upright),
         "persistence_nms_0.9": (replace(persistence, nms_iou=0.9), upright),

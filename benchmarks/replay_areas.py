@@ -144,7 +144,11 @@ def widths(case: str) -> Path:
     for fr in seq:
         if fr.index >= poses.shape[0]:
             break
-        scan = range_scan(fr.left, fr.right, seq.rectified_rig, cfg)
+        scan = (
+            range_scan(fr.left, fr.right, seq.rectified_rig, cfg)
+            if fr.index % cfg.every_frames == 0
+            else None
+        )
         w[fr.index] = fs.update(scan, poses[fr.index], poses[fr.index][:3, 1])
     out = CACHE / (case.replace("/", "-") + "-widths.npy")
     np.save(out, w)

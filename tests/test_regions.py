@@ -188,8 +188,8 @@ def staircase_blobs(seed: int = 0):
 def test_persistence_suppression_keeps_both_levels_of_each_blob() -> None:
     img, centres = staircase_blobs()
     counts = {}
-    for method in ("iou", "persistence"):
-        reg = detect_regions(img, RegionConfig(suppression=method))
+    for method in ("contrast", "persistence"):
+        reg = detect_regions(img, RegionConfig(nms_keep=method))
         radius = np.sqrt(np.prod(reg.axes_px, axis=1))
         owner = np.argmin(np.linalg.norm(reg.center_px[:, None] - centres[None], axis=2), axis=1)
         assert np.all(np.linalg.norm(reg.center_px - centres[owner], axis=1) < 0.5)
@@ -202,16 +202,16 @@ def test_persistence_suppression_keeps_both_levels_of_each_blob() -> None:
     # Contrast-first suppression keeps 13 members of the six inner nests (the highest-contrast member hugs the
     # inside of the blurred edge and a second one survives outside it); the most persistent member, which most
     # of the nest agrees with, suppresses more of its nest: 9.
-    assert counts == {"iou": 13, "persistence": 9}
+    assert counts == {"contrast": 13, "persistence": 9}
 
 
 def test_default_suppression_unchanged_by_the_persistence_option() -> None:
     img, _ = drawn_ellipses()
     a = detect_regions(img, RegionConfig())
-    b = detect_regions(img, RegionConfig(suppression="iou", nest_iou=0.5))
+    b = detect_regions(img, RegionConfig(nest_iou=0.5))
     np.testing.assert_array_equal(a.center_px, b.center_px)
     np.testing.assert_array_equal(a.shape_px2, b.shape_px2)
     with pytest.raises(ConfigError):
-        RegionConfig(suppression="stable")
+        RegionConfig(nms_keep="stable")
     with pytest.raises(ConfigError):
         RegionConfig(nest_iou=1.0)

@@ -745,18 +745,14 @@ class PersistentAreaDetector(AreaDetector):
                 return "not_moving_into_new"
         mode = cfg.crossing_evidence if self._has_widths else "boundary"
         door = self._doorway(track) if mode != "boundary" else None
-        if mode == "doorway" or (mode == "either" and door is not None):
-            if door is None:
-                return "no_doorway"
-            self._entered = door
-            return ""
-        reason = self._boundary_crossing(cand, cam, track, normal, P_old, P_new)
-        if reason:
-            return reason
-        if mode == "both":
-            if door is None:
-                return "no_doorway"
-            self._entered = door
+        if mode in ("boundary", "both") or (mode == "either" and door is None):
+            reason = self._boundary_crossing(cand, cam, track, normal, P_old, P_new)
+            if reason:
+                return reason
+        if door is not None:
+            self._entered = door  # the doorway dates the entry
+        elif mode in ("doorway", "both"):
+            return "no_doorway"
         return ""
 
     def _boundary_crossing(
@@ -811,7 +807,7 @@ class PersistentAreaDetector(AreaDetector):
         """
         cfg = self.config
         w = np.asarray(self._track_width, dtype=np.float64)
-        if track.shape[0] < 3 or w.size != track.shape[0]:
+        if track.shape[0] < 3:
             return None
         steps = np.linalg.norm(np.diff(track, axis=0), axis=1)
         s = np.concatenate([[0.0], np.cumsum(steps)])  # distance travelled along the track

@@ -21,18 +21,20 @@ corridor's width along a corridor.
    At a door it is the door's width (the wall beside the opening was seen from the approach; its cells are
    not free); in a corridor the corridor's width.
 
-:class:`FreeSpace` runs 2-3 per frame for the pipeline: it integrates every ``every_frames``-th scan with
-the frame's camera pose and reports the free width at the camera, across its direction of travel over the
+:class:`FreeSpace` runs 2-3 per frame for the pipeline: it integrates the frame's scan (the pipeline scans
+every ``every_frames``-th pair) with the camera pose and reports the free width at the camera, across its direction of travel over the
 last ``heading_window_m`` (NaN while the camera has not moved that far, or when its cell was never seen
 free). The widths are causal: each uses only the scans up to its frame.
 """
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 from collections import deque
 from dataclasses import dataclass
+from typing import Any
 
 import cv2
 import numpy as np
@@ -57,7 +59,7 @@ class FreeSpaceConfig:
     band_below_m: float = 0.6  # scan band: metres below the camera's height
     band_above_m: float = 0.6  # scan band: metres above the camera's height
     max_range_m: float = 8.0  # scan points farther away are ignored, metres
-    every_frames: int = 2  # frames between two scans integrated into the grid
+    every_frames: int = 2  # frames between two range scans (the pipeline scans frames 0, every_frames, ...)
     cell_m: float = 0.05  # grid cell size, metres
     free_margin: float = 0.1  # fraction of a ray's range before its hit not marked free (depth error)
     hit_logodds: float = 0.85  # log-odds added to a ray's end cell
@@ -113,20 +115,7 @@ def range_scan(
         l_img, r_img = left, right
     n_disp = 16 * max(1, math.ceil(f * b / cfg.min_depth_m / 16.0))
     n_disp = min(n_disp, 16 * max(1, (size[0] // 2) // 16))
-    bs = int(cfg.block_px)
-    sgbm = cv2.StereoSGBM_create(
-        minDisparity=0,
-        numDisparities=n_disp,
-        blockSize=bs,
-        P1=8 * bs * bs,
-        P2=32 * bs * bs,
-        disp12MaxDiff=1,
-        uniquenessRatio=10,
-        speckleWindowSize=50,
-        speckleRange=2,
-        mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY,
-    )
-    disp = sgbm.compute(l_img, r_img).astype(np.float32) / 16.0
+    disp = _matcher(n_disp, int(cfg.block_px)).compute(l_img, r_img).astype(np.float32) / 16.0
     valid = disp > 0.5
     if not np.any(valid):
         return np.zeros((0, 3))
@@ -144,6 +133,23 @@ def range_scan(
     x = (cols - cx) * z / f
     keep = z <= cfg.max_range_m
     return np.stack([x[keep], np.zeros(int(keep.sum())), z[keep]], axis=1)
+
+
+@functools.lru_cache(maxsize=4)
+def _matcher(n_disp: int, block_px: int) -> Any:
+    """The dense matcher of :func:`range_scan` (built once per disparity range and block size)."""
+    return cv2.StereoSGBM_create(
+        minDisparity=0,
+        numDisparities=n_disp,
+        blockSize=block_px,
+        P1=8 * block_px * block_px,
+        P2=32 * block_px * block_px,
+        disp12MaxDiff=1,
+        uniquenessRatio=10,
+        speckleWindowSize=50,
+        speckleRange=2,
+        mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY,
+    )
 
 
 class FreeSpaceMap:
@@ -207,34 +213,29 @@ class FreeSpaceMap:
         free_to = r * (1.0 - cfg.free_margin) - cfg.cell_m
         mask = steps[None, :] < free_to[:, None]
         pts = c + u[:, None, :] * steps[None, :, None]
-        shape = self.logodds.shape
+        # The grid covers every ray (``_ensure``): all cells are inside.
+        width = self.logodds.shape[1]
+        free_ij, hit_ij = self._cells(pts[mask]), self._cells(c + v)
+        hits = np.unique(hit_ij[:, 0] * width + hit_ij[:, 1])
+        free = np.setdiff1d(free_ij[:, 0] * width + free_ij[:, 1], hits)
         flat = self.logodds.reshape(-1)
-        free = self._flat_index(pts[mask], shape)
-        hits = self._flat_index(c + v, shape)
-        free = np.setdiff1d(np.unique(free), hits, assume_unique=False)
         flat[free] -= cfg.miss_logodds
-        flat[np.unique(hits)] += cfg.hit_logodds
+        flat[hits] += cfg.hit_logodds
         np.clip(self.logodds, -cfg.clamp_logodds, cfg.clamp_logodds, out=self.logodds)
 
-    def _flat_index(self, q: Array, shape: tuple[int, ...]) -> NDArray[np.int64]:
-        ij = np.floor((q - self.origin) / self.cfg.cell_m).astype(np.int64)
-        ij[:, 0] = np.clip(ij[:, 0], 0, shape[0] - 1)
-        ij[:, 1] = np.clip(ij[:, 1], 0, shape[1] - 1)
-        return ij[:, 0] * shape[1] + ij[:, 1]
+    def _cells(self, q: Array) -> NDArray[np.int64]:
+        """(n, 2) grid indices of floor-plan points (n, 2)."""
+        return np.floor((q - self.origin) / self.cfg.cell_m).astype(np.int64)
 
     def is_free(self, q_plan: Array) -> NDArray[np.bool_]:
         """Whether floor-plan points (n, 2) lie in free cells (outside the grid: not free)."""
         q = np.asarray(q_plan, dtype=np.float64).reshape(-1, 2)
-        if not self.logodds.size:
-            return np.zeros(q.shape[0], dtype=bool)
-        ij = np.floor((q - self.origin) / self.cfg.cell_m).astype(np.int64)
-        inside = (
-            (ij[:, 0] >= 0)
-            & (ij[:, 1] >= 0)
-            & (ij[:, 0] < self.logodds.shape[0])
-            & (ij[:, 1] < self.logodds.shape[1])
-        )
         out = np.zeros(q.shape[0], dtype=bool)
+        if not self.logodds.size:
+            return out
+        ij = self._cells(q)
+        h, w = self.logodds.shape
+        inside = (ij[:, 0] >= 0) & (ij[:, 1] >= 0) & (ij[:, 0] < h) & (ij[:, 1] < w)
         out[inside] = self.logodds[ij[inside, 0], ij[inside, 1]] < self.cfg.free_logodds
         return out
 
@@ -283,18 +284,17 @@ class FreeSpace:
     def __init__(self, cfg: FreeSpaceConfig | None = None) -> None:
         self.cfg = cfg or FreeSpaceConfig()
         self.map: FreeSpaceMap | None = None
-        self._since_scan = 0
-        self._track: deque[Array] = deque()
-        self._track_len = 0.0
+        # The last ``heading_window_m`` of the camera track: (distance travelled, position) per frame.
+        self._track: deque[tuple[float, Array]] = deque()
 
     def update(self, scan_cam: Array | None, T_world_cam: Array, down_world: Array) -> float:
-        """Integrate the frame's scan (every ``every_frames`` frames) and return the free width at the camera.
+        """Integrate the frame's scan (if any) and return the free width at the camera.
 
         Args:
-            scan_cam: (M, 3) the frame's :func:`range_scan`, camera frame, metres (None: no scan).
+            scan_cam: (M, 3) the frame's :func:`range_scan`, camera frame, metres (None: not scanned).
             T_world_cam: (4, 4) the camera pose.
             down_world: (3,) the vertical (downwards) in the world frame; fixes the grid's plane at the
-                first scan.
+                first call.
 
         Returns:
             The free width across the recent direction of travel at the camera, metres (NaN: unknown).
@@ -303,20 +303,13 @@ class FreeSpace:
         cam = T[:3, 3].copy()
         if self.map is None:
             self.map = FreeSpaceMap(down_world, self.cfg)
-        if scan_cam is not None and self._since_scan % self.cfg.every_frames == 0 and len(scan_cam):
-            P = np.asarray(scan_cam, dtype=np.float64)
-            self.map.integrate(P @ T[:3, :3].T + cam, cam)
-        self._since_scan += 1
-        if self._track:
-            self._track_len += float(np.linalg.norm(cam - self._track[-1]))
-        self._track.append(cam)
-        while (
-            len(self._track) > 2
-            and self._track_len - float(np.linalg.norm(self._track[1] - self._track[0]))
-            >= self.cfg.heading_window_m
-        ):
-            self._track_len -= float(np.linalg.norm(self._track[1] - self._track[0]))
+        if scan_cam is not None and len(scan_cam):
+            self.map.integrate(np.asarray(scan_cam, dtype=np.float64) @ T[:3, :3].T + cam, cam)
+        s = self._track[-1][0] + float(np.linalg.norm(cam - self._track[-1][1])) if self._track else 0.0
+        self._track.append((s, cam))
+        while len(self._track) > 2 and s - self._track[1][0] >= self.cfg.heading_window_m:
             self._track.popleft()
-        if self._track_len < self.cfg.heading_window_m:
+        s0, start = self._track[0]
+        if s - s0 < self.cfg.heading_window_m:
             return math.nan
-        return self.map.free_width(cam, cam - self._track[0])
+        return self.map.free_width(cam, cam - start)

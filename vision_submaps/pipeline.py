@@ -145,22 +145,27 @@ class Pipeline:
         self, frame_index: int, timestamp_s: float, left: NDArray[np.uint8], right: NDArray[np.uint8]
     ) -> FrameRecord:
         """Run every stage on one rectified pair."""
-        landmarks, n_regions, t_frontend_ms, scan = self.front_end(left, right)
+        landmarks, n_regions, t_frontend_ms, scan = self.front_end(left, right, frame_index)
         return self.process_landmarks(frame_index, timestamp_s, landmarks, n_regions, t_frontend_ms, scan)
 
     def front_end(
-        self, left: NDArray[np.uint8], right: NDArray[np.uint8]
+        self, left: NDArray[np.uint8], right: NDArray[np.uint8], frame_index: int
     ) -> tuple[StereoLandmarks, int, float, Array | None]:
         """The per-pair stages alone: (stereo landmarks, number of left regions, milliseconds, range scan).
 
-        The range scan (:func:`vision_submaps.freespace.range_scan`, (M, 3) camera frame) is None when
-        ``freespace.enabled`` is off.
+        The range scan (:func:`vision_submaps.freespace.range_scan`, (M, 3) camera frame) is made on every
+        ``freespace.every_frames``-th frame; it is None on the others and when ``freespace.enabled`` is off.
         """
         if self.frontend is None:
             self.frontend = StereoFrontend(self.rig, self.cfg.stereo)
         t0 = time.perf_counter()
         fe = self.frontend.process(left, right)
-        scan = range_scan(left, right, self.rig, self.cfg.freespace) if self.cfg.freespace.enabled else None
+        fs = self.cfg.freespace
+        scan = (
+            range_scan(left, right, self.rig, fs)
+            if fs.enabled and frame_index % fs.every_frames == 0
+            else None
+        )
         return fe.landmarks, len(fe.regions_left), 1e3 * (time.perf_counter() - t0), scan
 
     def process_landmarks(

@@ -36,7 +36,7 @@ from .errors import ConfigError, InputError
 logger = logging.getLogger(__name__)
 
 DETECTORS = ("mser", "graph")
-SUPPRESSION_METHODS = ("iou", "persistence")
+NMS_KEEP = ("contrast", "largest", "smallest", "persistence")
 
 
 @dataclass(frozen=True)
@@ -61,10 +61,9 @@ class RegionConfig:
     ring_scale: float = 1.4  # radius of the contrast ring, in units of the ellipse
     border_px: float = 2.0  # the ellipse's bounding box must stay this far inside the image, pixels
     nms_iou: float = 0.8  # suppress a region overlapping a better one by more than this intersection/union
-    nms_keep: str = "contrast"  # which region of a nest survives: "contrast" (highest), "largest", "smallest"
-    suppression: str = "iou"  # "iou" (greedy by the nms_keep score) or "persistence" (most persistent first)
+    nms_keep: str = "contrast"  # which region of a nest survives: "contrast" (highest), "largest", "smallest", "persistence"
     nest_iou: float = (
-        0.8  # "persistence": IoU above which two regions of one polarity are the same nest level
+        0.8  # nms_keep "persistence": IoU above which two regions of one polarity are the same nest level
     )
     max_regions: int = 1500  # keep at most this many regions per image (highest contrast first)
 
@@ -75,13 +74,9 @@ class RegionConfig:
             raise ConfigError("RegionConfig: need min_area_px >= 1 and 0 < max_area_frac <= 1")
         if not (0.0 < self.nms_iou <= 1.0):
             raise ConfigError(f"RegionConfig.nms_iou must be in (0, 1], got {self.nms_iou}")
-        if self.nms_keep not in ("contrast", "largest", "smallest"):
+        if self.nms_keep not in NMS_KEEP:
             raise ConfigError(
-                f"RegionConfig.nms_keep must be contrast, largest or smallest, got {self.nms_keep!r}"
-            )
-        if self.suppression not in SUPPRESSION_METHODS:
-            raise ConfigError(
-                f"RegionConfig.suppression must be one of {SUPPRESSION_METHODS}, got {self.suppression!r}"
+                f"RegionConfig.nms_keep must be one of {', '.join(NMS_KEEP)}, got {self.nms_keep!r}"
             )
         if not (0.0 < self.nest_iou < 1.0):
             raise ConfigError(f"RegionConfig.nest_iou must be in (0, 1), got {self.nest_iou}")
@@ -517,7 +512,11 @@ def _greedy_keep(order: NDArray[np.intp], ii: NDArray[np.intp], jj: NDArray[np.i
 
 
 def suppress_nested(
-    center_px: NDArray[np.float64], shape_px2: NDArray[np.float64], score: NDArray[np.float64], iou_max: float
+    center_px: NDArray[np.float64],
+    shape_px2: NDArray[np.float64],
+    score: NDArray[np.float64],
+    iou_max: float,
+    pairs: tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.float64]] | None = None,
 ) -> NDArray[np.intp]:
     """Greedy non-maximum suppression of overlapping ellipses.
 
@@ -529,6 +528,7 @@ def suppress_nested(
         shape_px2: (N, 2, 2) ellipse matrices, pixels².
         score: (N,) larger is better.
         iou_max: IoU above which the worse region is dropped.
+        pairs: precomputed :func:`overlapping_pairs` output at an IoU threshold <= ``iou_max`` (optional).
 
     Returns:
         (K,) indices of the kept regions, in decreasing score order.
@@ -539,8 +539,9 @@ def suppress_nested(
     order = np.argsort(-score, kind="stable")
     if iou_max >= 1.0:
         return order.astype(np.intp)
-    ii, jj, _ = overlapping_pairs(center_px, shape_px2, iou_max)
-    return _greedy_keep(order, ii, jj)
+    ii, jj, iou = pairs if pairs is not None else overlapping_pairs(center_px, shape_px2, iou_max)
+    over = iou > iou_max
+    return _greedy_keep(order, ii[over], jj[over])
 
 
 def nest_persistence(
@@ -572,43 +573,6 @@ def nest_persistence(
     ii, jj, iou = pairs if pairs is not None else overlapping_pairs(center_px, shape_px2, nest_iou)
     same = (iou > nest_iou) & (polarity[ii] == polarity[jj])
     return 1 + np.bincount(ii[same], minlength=n) + np.bincount(jj[same], minlength=n)
-
-
-def suppress_by_persistence(
-    center_px: NDArray[np.float64],
-    shape_px2: NDArray[np.float64],
-    contrast: NDArray[np.float64],
-    iou_max: float,
-    nest_iou: float,
-) -> NDArray[np.intp]:
-    """Greedy suppression of overlapping ellipses, most persistent region first.
-
-    Regions are visited by decreasing :func:`nest_persistence` (ties by decreasing |contrast|); a region is
-    kept unless a kept region overlaps it with an IoU above ``iou_max``. So each nest is represented by the
-    member that most regions of the nest agree with, and where nests compete the longer-lived one wins.
-
-    Args:
-        center_px: (N, 2) centres, pixels.
-        shape_px2: (N, 2, 2) ellipse matrices, pixels².
-        contrast: (N,) signed ring contrast, grey levels (sign = polarity, magnitude = tie-break).
-        iou_max: IoU above which the later region is dropped.
-        nest_iou: IoU above which two regions of one polarity count as the same region (persistence).
-
-    Returns:
-        (K,) indices of the kept regions, in visiting order.
-    """
-    n = center_px.shape[0]
-    if n == 0:
-        return np.zeros((0,), dtype=np.intp)
-    pairs = overlapping_pairs(center_px, shape_px2, min(iou_max, nest_iou))
-    polarity = np.where(contrast >= 0.0, 1, -1).astype(np.int8)
-    persistence = nest_persistence(center_px, shape_px2, polarity, nest_iou, pairs)
-    order = np.lexsort((-np.abs(contrast), -persistence)).astype(np.intp)
-    if iou_max >= 1.0:
-        return order
-    ii, jj, iou = pairs
-    over = iou > iou_max
-    return _greedy_keep(order, ii[over], jj[over])
 
 
 def detect_regions(
@@ -670,11 +634,17 @@ def detect_regions(
     strong = np.abs(contrast) >= cfg.min_contrast
     center, shape, area, contrast = center[strong], shape[strong], area[strong], contrast[strong]
     clock.step("filters")
-    if cfg.suppression == "persistence":
-        idx = suppress_by_persistence(center, shape, contrast, cfg.nms_iou, cfg.nest_iou)
+    pairs = None
+    if cfg.nms_keep == "persistence" and center.shape[0]:
+        # Most persistent first (nest_persistence), ties by |contrast| (the second term stays below 1): each
+        # nest is represented by the member most of its members agree with. One pair search serves both.
+        pairs = overlapping_pairs(center, shape, min(cfg.nms_iou, cfg.nest_iou))
+        polarity = np.where(contrast >= 0.0, 1, -1).astype(np.int8)
+        persistence = nest_persistence(center, shape, polarity, cfg.nest_iou, pairs)
+        score = persistence + np.abs(contrast) / (1.0 + float(np.abs(contrast).max()))
     else:
         score = {"largest": area, "smallest": -area}.get(cfg.nms_keep, np.abs(contrast))
-        idx = suppress_nested(center, shape, score, cfg.nms_iou)
+    idx = suppress_nested(center, shape, score, cfg.nms_iou, pairs)
     # Cap the count by contrast, whatever decided within nests.
     idx = idx[np.argsort(-np.abs(contrast[idx]), kind="stable")][: cfg.max_regions]
     clock.step("suppress")

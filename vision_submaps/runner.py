@@ -214,7 +214,7 @@ def run_sequence(
             if frame.landmarks is None:
                 assert frame.left is not None and frame.right is not None
                 frame.landmarks, frame.n_regions, frame.t_frontend_ms, frame.scan = pipe.front_end(
-                    frame.left, frame.right
+                    frame.left, frame.right, frame.index
                 )
                 if frontend_cache is not None:
                     write_landmarks_npz(
