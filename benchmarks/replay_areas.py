@@ -2,7 +2,7 @@
 
 The expensive part of a run (regions, descriptors, stereo, EKF) does not depend on the area detector until the
 first split. ``build`` runs it once per case with no area detection and saves, per frame, what the detector
-sees (matched ids, the map's ids and world positions, the camera centre, removed ids) plus every landmark's
+sees (matched ids, the map's ids and world positions, the camera pose, removed ids) plus every landmark's
 descriptor, to ``<cache>/<case>.npz``. ``table`` replays any detector over those files in seconds and scores it
 with :func:`vision_submaps.evaluation.match_transitions` (tolerance 1 m of true travel).
 
@@ -34,9 +34,6 @@ from vision_submaps.baselines import BaselineConfig, make_baseline
 from vision_submaps.evaluation import EvaluationConfig, match_transitions, read_truth
 from vision_submaps.topology import TopologicalMap, TopologyConfig
 
-#: The rendered cameras are level (yaw and a mild wobble only), so the image-down axis stays the first
-#: camera's y axis; the cache keeps camera centres only.
-DOWN = np.array([0.0, 1.0, 0.0])
 CACHE = Path(os.environ.get("VISION_SUBMAPS_REPLAY", "/tmp/vision_submaps_replay"))
 #: The real static sequence (shared data folder, as the tests find it: $VISION_SUBMAPS_DATA or ../shared/data).
 EUROC = (
@@ -74,7 +71,7 @@ def build(case: str) -> Path:
     seq_path = _sequence_path(case)
     seq = open_sequence(seq_path)
     pipe = Pipeline(seq.rectified_rig, PipelineConfig(checkpoint_every=0))
-    matched, map_ids, map_pts, removed, cams, stamps, poses = [], [], [], [], [], [], []
+    matched, map_ids, map_pts, removed, stamps, poses = [], [], [], [], [], []
     desc: dict[int, np.ndarray] = {}
     t0 = time.perf_counter()
     try:
@@ -95,7 +92,6 @@ def build(case: str) -> Path:
             map_ids.append(np.asarray(lm.ids, dtype=np.int64))
             map_pts.append(np.asarray(pts, dtype=np.float64))
             removed.append(np.asarray(mf.removed_ids, dtype=np.int64))
-            cams.append(np.asarray(mf.T_world_cam[:3, 3], dtype=np.float64))
             poses.append(np.asarray(mf.T_world_cam, dtype=np.float64))
             stamps.append(fr.timestamp_s)
             if fr.index % 100 == 0:
@@ -119,13 +115,12 @@ def build(case: str) -> Path:
         map_ptr=ptr(map_ids),
         removed=np.concatenate(removed),
         removed_ptr=ptr(removed),
-        cam=np.array(cams),
         T_world_cam=np.array(poses),
         timestamps=np.array(stamps),
         desc_ids=did,
         desc=np.array([desc[i] for i in did.tolist()], dtype=np.float32).reshape(len(did), -1),
     )
-    print(f"{case}: {len(cams)} frames in {time.perf_counter() - t0:.0f} s -> {out}", flush=True)
+    print(f"{case}: {len(poses)} frames in {time.perf_counter() - t0:.0f} s -> {out}", flush=True)
     return out
 
 
@@ -163,8 +158,8 @@ class Replay:
         z = np.load(path)
         self.sequence = Path(str(z["sequence"]))
         self._z = {k: z[k] for k in z.files}
-        self.n_frames = int(self._z["cam"].shape[0])
-        self.cam = self._z["cam"]
+        self.poses = self._z["T_world_cam"]  # (F, 4, 4) the mapper's camera poses
+        self.n_frames = int(self.poses.shape[0])
         self.desc_ids = self._z["desc_ids"]
         self.desc = self._z["desc"]
         wpath = path.with_name(path.stem + "-widths.npy")
@@ -214,7 +209,14 @@ def replay(rep: Replay, detector: str, area_cfg: AreaConfig | None = None) -> di
         topo.observe(f, matched)
         t0 = time.perf_counter()
         d = det.update(
-            f, matched, ids, pts, rep.cam[f], removed, cam_down_world=DOWN, free_width_m=float(rep.width[f])
+            f,
+            matched,
+            ids,
+            pts,
+            rep.poses[f][:3, 3],
+            removed,
+            cam_down_world=rep.poses[f][:3, 1],  # as the pipeline passes them
+            free_width_m=float(rep.width[f]),
         )
         t_total += time.perf_counter() - t0
         if not d.split:

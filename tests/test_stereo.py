@@ -366,5 +366,11 @@ def test_two_threads_give_the_serial_result_and_step_timings() -> None:
     steps = {f"{side}_{k}" for side in ("left", "right") for k in ("mser", "moments", "filters", "suppress")}
     steps |= {"left_patches", "left_sift", "right_patches", "right_sift", "match_descriptors", "match_ncc"}
     assert steps <= set(par.timings_ms)
-    assert all(par.timings_ms[k] >= 0.0 for k in steps)
+    # The sub-steps are CPU time of the thread that ran the enclosing step: they add up to at most that step.
+    t = par.timings_ms
+    for side in ("left", "right"):
+        parts = sum(t[f"{side}_{k}"] for k in ("mser", "moments", "filters", "suppress"))
+        assert 0.5 * t[f"detect_{side}"] <= parts <= t[f"detect_{side}"] + 0.5
+    described = t["left_patches"] + t["left_sift"] + t["right_patches"] + t["right_sift"]
+    assert 0.5 * t["describe"] <= described <= t["describe"] + 0.5
     assert par.timings_ms["left_mser"] > 0.0

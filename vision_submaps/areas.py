@@ -851,8 +851,8 @@ def far_boundary(s: Array, quantile: float, gap_m: float) -> float:
     return float(np.quantile(ss, quantile))
 
 
-def _best_threshold(s: Array, is_new: NDArray[np.bool_]) -> tuple[float, float, float]:
-    """Threshold on projections ``s`` that misclassifies the fewest points; ``(offset, overlap, gap)``."""
+def _best_threshold(s: Array, is_new: NDArray[np.bool_]) -> tuple[float, float]:
+    """Threshold on projections ``s`` that misclassifies the fewest points; ``(offset, overlap)``."""
     order = np.argsort(s, kind="stable")
     s_sorted, new_sorted = s[order], is_new[order]
     # Threshold after the first k sorted values: errors = new ones among them + old ones after them.
@@ -863,7 +863,7 @@ def _best_threshold(s: Array, is_new: NDArray[np.bool_]) -> tuple[float, float, 
     k = int(np.argmin(errors))
     lo = s_sorted[k - 1] if k > 0 else s_sorted[0] - 1.0
     hi = s_sorted[k] if k < s_sorted.size else s_sorted[-1] + 1.0
-    return float(0.5 * (lo + hi)), float(errors[k]) / s.size, float(hi - lo)
+    return float(0.5 * (lo + hi)), float(errors[k]) / s.size
 
 
 def separating_plane(P_old: Array, P_new: Array) -> tuple[Array, float, float] | None:
@@ -900,7 +900,7 @@ def separating_plane(P_old: Array, P_new: Array) -> tuple[Array, float, float] |
     best: tuple[float, Array, float, float] | None = None
     for v in normals:
         n = v / np.linalg.norm(v)
-        offset, overlap, _ = _best_threshold(np.concatenate([P_old @ n, P_new @ n]), is_new)
+        offset, overlap = _best_threshold(np.concatenate([P_old @ n, P_new @ n]), is_new)
         if best is None or overlap < best[0]:
             best = (overlap, n, offset, overlap)
     assert best is not None

@@ -30,7 +30,7 @@ import torch.nn.functional as F
 from kornia.feature import LAFOrienter, SIFTDescriptor
 from numpy.typing import NDArray
 
-from .errors import ConfigError, InputError
+from .errors import ConfigError, InputError, VisionSubmapsError
 
 logger = logging.getLogger(__name__)
 
@@ -171,6 +171,10 @@ class SiftHistograms:
         ref = SIFTDescriptor(patch_size=patch_size, rootsift=True)
         self.patch_size = patch_size
         self.n_angles = int(ref.num_ang_bins)
+        if self.n_angles & (self.n_angles - 1):  # the orientation binning below uses a bit mask
+            raise VisionSubmapsError(
+                f"SIFTDescriptor has {self.n_angles} orientation bins; a power of two is needed"
+            )
         self.n_cells = int(ref.num_spatial_bins) ** 2
         self.eps = float(ref.eps)
         self.clip = float(ref.clipval)
@@ -203,15 +207,10 @@ class SiftHistograms:
         o_big = float(na) * ori / (2.0 * math.pi)
         bin0_f = torch.floor(o_big)
         frac = o_big - bin0_f
-        # Bins modulo na of the non-negative integers bin0_f (cheaper than torch.remainder): a bit mask for a
-        # power of two (kornia's 8), else one subtraction (o_big lies in [na/2, 3 na/2]).
-        bin0 = bin0_f.to(torch.int64)
-        if na & (na - 1) == 0:
-            bin0.bitwise_and_(na - 1)
-            bin1 = (bin0 + 1).bitwise_and_(na - 1)
-        else:
-            bin0 = torch.where(bin0 >= na, bin0 - na, bin0)
-            bin1 = torch.where(bin0 + 1 >= na, bin0 + 1 - na, bin0 + 1)
+        # Bins modulo na of the non-negative integers bin0_f: a bit mask (na is kornia's 8, a power of two;
+        # cheaper than torch.remainder).
+        bin0 = bin0_f.to(torch.int64).bitwise_and_(na - 1)
+        bin1 = (bin0 + 1).bitwise_and_(na - 1)
         size = b * na * ps * ps
         buf = getattr(self._local, "hist", None)
         if buf is None or buf.numel() < size:

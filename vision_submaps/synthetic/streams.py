@@ -167,13 +167,8 @@ class Stream:
         half = math.radians(0.5 * fov_deg)
         ang = yaw + np.linspace(half, -half, n_rays)  # left of the image first (counter-clockwise is left)
         r = np.stack([np.cos(ang), np.sin(ang)], axis=1) * max_range_m  # (n, 2)
-        s = b - a
-        qp = a - c
-        denom = r[:, None, 0] * s[None, :, 1] - r[:, None, 1] * s[None, :, 0]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = (qp[None, :, 0] * s[None, :, 1] - qp[None, :, 1] * s[None, :, 0]) / denom
-            u = (qp[None, :, 0] * r[:, None, 1] - qp[None, :, 1] * r[:, None, 0]) / denom
-        hit = (np.abs(denom) > 1e-12) & (t > 0.0) & (t <= 1.0) & (u >= 0.0) & (u <= 1.0)
+        t, u, ok = _ray_segment_params(c, r, a, b)
+        hit = ok & (t > 0.0) & (t <= 1.0) & (u >= 0.0) & (u <= 1.0)
         t = np.where(hit, t, np.inf).min(axis=1)
         keep = np.isfinite(t)
         pts_world = c + r[keep] * t[keep, None]
@@ -243,21 +238,29 @@ def _wall_segments(plan: FloorPlan) -> list[tuple[int, Array, Array, Array]]:
     return out
 
 
-def _segments_block(cam_xy: Array, pts_xy: Array, seg_a: Array, seg_b: Array) -> NDArray[np.bool_]:
-    """(n,) whether the segment cam -> pts[i] properly crosses any wall segment (a_j, b_j)."""
-    if pts_xy.shape[0] == 0 or seg_a.shape[0] == 0:
-        return np.zeros(pts_xy.shape[0], dtype=bool)
-    r = pts_xy - cam_xy  # (n, 2)
+def _ray_segment_params(
+    origin: Array, r: Array, seg_a: Array, seg_b: Array
+) -> tuple[Array, Array, NDArray[np.bool_]]:
+    """Where rays ``origin + t r_i`` meet the lines of segments ``a_j + u (b_j - a_j)``: ``(t, u, ok)``, (n, m).
+
+    ``ok`` is False for parallel pairs (their ``t``, ``u`` are not finite).
+    """
     s = seg_b - seg_a  # (m, 2)
-    qp = seg_a - cam_xy  # (m, 2)
+    qp = seg_a - origin  # (m, 2)
     denom = r[:, None, 0] * s[None, :, 1] - r[:, None, 1] * s[None, :, 0]  # (n, m)
     t_num = qp[None, :, 0] * s[None, :, 1] - qp[None, :, 1] * s[None, :, 0]
     u_num = qp[None, :, 0] * r[:, None, 1] - qp[None, :, 1] * r[:, None, 0]
     with np.errstate(divide="ignore", invalid="ignore"):
-        t = t_num / denom
-        u = u_num / denom
+        return t_num / denom, u_num / denom, np.abs(denom) > 1e-9
+
+
+def _segments_block(cam_xy: Array, pts_xy: Array, seg_a: Array, seg_b: Array) -> NDArray[np.bool_]:
+    """(n,) whether the segment cam -> pts[i] properly crosses any wall segment (a_j, b_j)."""
+    if pts_xy.shape[0] == 0 or seg_a.shape[0] == 0:
+        return np.zeros(pts_xy.shape[0], dtype=bool)
+    t, u, ok = _ray_segment_params(cam_xy, pts_xy - cam_xy, seg_a, seg_b)
     eps = 1e-9
-    hit = (np.abs(denom) > eps) & (t > eps) & (t < 1.0 - eps) & (u >= -eps) & (u <= 1.0 + eps)
+    hit = ok & (t > eps) & (t < 1.0 - eps) & (u >= -eps) & (u <= 1.0 + eps)
     return np.any(hit, axis=1)
 
 
