@@ -9,13 +9,24 @@ For each map size a filter is filled with landmarks seen from the origin, then a
 60 frames (the simulation of ``tests/test_mapping.py``, seeds ``--seed0`` on) and their average pose NEES
 against the two-sided 95 % χ²(6) bounds. ``--set FIELD=VALUE`` (repeatable) changes a ``MapperConfig`` field
 for the ablations of docs/ekf.md, e.g. ``--set inverse_depth=False --set odometry_gates_only=False`` (the former
-design) or ``--set cartesian_linearity_index=0``; ``--long RUNS`` runs the 240-frame room → corridor path
-instead (seeds 7, 21, 22, ...) and prints the mean pose NEES of the last 60 frames and the ATE.
+design) or ``--set cartesian_linearity_index=0``; ``--set odometry.FIELD=VALUE`` changes a field of its
+``OdometryConfig``; ``--sim FIELD=VALUE`` changes an argument of the simulation (``sigma_px``, ``p_detect``,
+``n_clutter``, ``repeated_share``). ``--long RUNS`` runs the 240-frame room → corridor path instead (seeds 7,
+21, 22, ...) and prints the mean pose NEES of the last 60 frames, the ATE and the association counts.
+
+``--filter-nees RUNS`` runs the filter-maths Monte Carlo of ``tests/test_ekf.py`` (true association, odometry
+noise drawn from its covariance, σ = 0.8 px; seeds 100 on) and prints its pose ANEES; ``--filter-cartesian``
+creates Cartesian landmarks instead of inverse-depth ones. ``--rendered`` runs the rendered
+``office_corridor/room_to_corridor`` sequence (100 frames, stride 2) through the real front end and the map
+stage with ``MapperConfig()`` (and the ``--set`` overrides) and prints the ATE (slow: renders on first use,
+then about 30 s).
 
 Usage:
     python benchmarks/bench_ekf.py [--obs 50] [--repeats 50] [--threads 1] [--mapper]
-    python benchmarks/bench_ekf.py --nees 14 [--seed0 100] [--set FIELD=VALUE ...]
+    python benchmarks/bench_ekf.py --nees 14 [--seed0 100] [--set FIELD=VALUE ...] [--sim FIELD=VALUE ...]
     python benchmarks/bench_ekf.py --long 6 [--set FIELD=VALUE ...]
+    python benchmarks/bench_ekf.py --filter-nees 12 [--filter-cartesian]
+    python benchmarks/bench_ekf.py --rendered [--set FIELD=VALUE ...]
 """
 
 from __future__ import annotations
@@ -121,34 +132,46 @@ def bench_mapper(n_frames: int = 120, seed: int = 0) -> dict[str, float]:
     return {k: float(np.median(v)) for k, v in times.items()}
 
 
-def _config(overrides: list[str]) -> Any:
-    """The simulation's ``MapperConfig`` with ``FIELD=VALUE`` overrides (values parsed as Python literals)."""
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the simulation lives in the tests
-    from tests.test_mapping import SIM_CONFIG
-
+def _parse(overrides: list[str]) -> dict[str, Any]:
+    """``FIELD=VALUE`` items as a dict (values parsed as Python literals)."""
     changes = {}
     for item in overrides:
         name, _, value = item.partition("=")
         changes[name] = ast.literal_eval(value)
-    return dataclasses.replace(SIM_CONFIG, **changes)
+    return changes
 
 
-def bench_nees(runs: int, seed0: int, overrides: list[str]) -> None:
+def _config(overrides: list[str], base: Any = None) -> Any:
+    """``base`` (default: the simulation's ``MapperConfig``) with ``FIELD=VALUE`` / ``odometry.FIELD=VALUE``
+    overrides."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the simulation lives in the tests
+    from tests.test_mapping import SIM_CONFIG
+
+    config = SIM_CONFIG if base is None else base
+    changes = _parse(overrides)
+    odometry = {k.partition(".")[2]: v for k, v in changes.items() if k.startswith("odometry.")}
+    changes = {k: v for k, v in changes.items() if not k.startswith("odometry.")}
+    if odometry:
+        changes["odometry"] = dataclasses.replace(config.odometry, **odometry)
+    return dataclasses.replace(config, **changes)
+
+
+def bench_nees(runs: int, seed0: int, overrides: list[str], sim_overrides: list[str]) -> None:
     """Print the per-run and average pose NEES of the map stage on the simulated room (60 frames per run)."""
     from scipy.stats import chi2
 
     config = _config(overrides)
+    sim_args = _parse(sim_overrides)
     from tests.test_mapping import run_mapper, simulate
 
     per_run, ate = [], []
     for r in range(runs):
-        stats = run_mapper(simulate(seed=seed0 + r, n_frames=60), config)
+        stats = run_mapper(simulate(seed=seed0 + r, n_frames=60, **sim_args), config)
         per_run.append(float(np.mean(stats.nees)))
         ate.append(stats.ate_rmse_m)
     lo, hi = chi2.ppf([0.025, 0.975], 6 * runs) / runs
-    print(
-        f"pose NEES per run ({' '.join(overrides) or 'defaults'}): " + " ".join(f"{v:.1f}" for v in per_run)
-    )
+    label = " ".join(overrides + [f"sim:{item}" for item in sim_overrides]) or "defaults"
+    print(f"pose NEES per run ({label}): " + " ".join(f"{v:.1f}" for v in per_run))
     print(
         f"ANEES {np.mean(per_run):.2f} over {runs} runs x 60 frames (seeds {seed0}-{seed0 + runs - 1}), "
         f"95 % bounds [{lo:.2f}, {hi:.2f}]; mean ATE {100 * np.mean(ate):.2f} cm"
@@ -162,11 +185,23 @@ def bench_long(runs: int, overrides: list[str]) -> None:
 
     seeds = [7] + list(range(21, 20 + runs))  # 7 is the run of tests/test_mapping.py
     last, ate, prec = [], [], []
+    counts = []
     for seed in seeds:
         stats = run_mapper(simulate(seed=seed), config)
         last.append(float(np.mean(stats.nees[-60:])))
         ate.append(stats.ate_rmse_m)
         prec.append(stats.precision)
+        later = stats.outputs[1:]  # the first frame creates the map
+        counts.append(
+            (
+                stats.n_assoc,
+                min(o.n_matched for o in later),
+                sum(not o.vo_ok for o in later),
+                len(later),
+                sum(o.predicted_only for o in later),
+                sum(o.recovered for o in later),
+            )
+        )
     print(f"240-frame runs ({' '.join(overrides) or 'defaults'}), seeds {seeds}:")
     print(
         "  pose NEES of the last 60 frames: "
@@ -174,6 +209,63 @@ def bench_long(runs: int, overrides: list[str]) -> None:
         + f"  (mean {np.mean(last):.1f})"
     )
     print("  ATE cm: " + " ".join(f"{100 * v:.2f}" for v in ate) + f"; lowest precision {min(prec):.4f}")
+    for seed, (n_assoc, fewest, vo_failed, n, no_update, reloc) in zip(seeds, counts, strict=True):
+        print(
+            f"  seed {seed}: {n_assoc} associations, fewest in a frame {fewest}, odometry failures "
+            f"{vo_failed} of {n}, frames without update {no_update}, relocalised {reloc}"
+        )
+
+
+def bench_filter_nees(runs: int, cartesian: bool) -> None:
+    """Print the pose ANEES of the filter-maths Monte Carlo of ``tests/test_ekf.py`` (60 frames per run)."""
+    from scipy.stats import chi2
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from tests.test_ekf import _simulate_filter_run
+
+    per_run = [
+        float(np.mean(_simulate_filter_run(100 + r, 60, check_every_step=False, inverse_depth=not cartesian)))
+        for r in range(runs)
+    ]
+    lo, hi = chi2.ppf([0.025, 0.975], 6 * runs) / runs
+    kind = "Cartesian" if cartesian else "inverse-depth"
+    print(
+        f"filter maths, {kind} landmarks: ANEES {np.mean(per_run):.2f} over {runs} runs x 60 frames "
+        f"(seeds 100-{99 + runs}), 95 % bounds [{lo:.2f}, {hi:.2f}]"
+    )
+
+
+def bench_rendered(overrides: list[str]) -> None:
+    """Print the ATE of the map stage on the rendered room → corridor sequence through the real front end."""
+    from vision_submaps.geometry import se3_inverse
+    from vision_submaps.mapping import LocalMapper, MapperConfig
+    from vision_submaps.sequence import open_sequence
+    from vision_submaps.stereo import StereoFrontend
+    from vision_submaps.synthetic.generate import cached_sequence
+
+    config = _config(overrides, base=MapperConfig())
+    seq = open_sequence(cached_sequence("office_corridor", "room_to_corridor", frames=100, stride=2))
+    if seq.groundtruth is None:
+        raise SystemExit("the rendered sequence has no ground truth")
+    rig = seq.rectified_rig
+    mapper = LocalMapper(StereoCamera.from_rig(rig), config)
+    outputs, n_detected = [], []
+    with StereoFrontend(rig) as frontend:
+        for frame in seq:
+            landmarks = frontend.process(frame.left, frame.right).landmarks
+            n_detected.append(len(landmarks))
+            outputs.append(mapper.process(frame.index, frame.timestamp_s, landmarks))
+    T_gt = seq.groundtruth.T_world_cam
+    T0_inv = se3_inverse(T_gt[0])
+    err = np.array([o.T_map_cam[:3, 3] - (T0_inv @ T)[:3, 3] for o, T in zip(outputs, T_gt, strict=True)])
+    ate = float(np.sqrt(np.mean(np.sum(err**2, axis=1))))
+    distance = float(np.sum(np.linalg.norm(np.diff(T_gt[:, :3, 3], axis=0), axis=1)))
+    print(
+        f"rendered office_corridor/room_to_corridor ({' '.join(overrides) or 'defaults'}): {len(outputs)} frames, "
+        f"{distance:.2f} m, ATE {100 * ate:.2f} cm ({100 * ate / distance:.2f} % of the path); fewest "
+        f"landmarks in a frame {min(n_detected)}, fewest associations {min(o.n_matched for o in outputs[1:])}, "
+        f"odometry failures {sum(not o.vo_ok for o in outputs[1:])}"
+    )
 
 
 def main() -> None:
@@ -192,15 +284,27 @@ def main() -> None:
         action="append",
         default=[],
         metavar="FIELD=VALUE",
-        help="MapperConfig override (--nees/--long)",
+        help="MapperConfig override, odometry.FIELD for its OdometryConfig (--nees/--long/--rendered)",
     )
+    parser.add_argument(
+        "--sim", action="append", default=[], metavar="FIELD=VALUE", help="simulation argument (--nees)"
+    )
+    parser.add_argument("--filter-nees", type=int, default=0, help="filter-maths NEES Monte Carlo runs")
+    parser.add_argument(
+        "--filter-cartesian", action="store_true", help="--filter-nees with Cartesian landmarks"
+    )
+    parser.add_argument("--rendered", action="store_true", help="the rendered sequence through the front end")
     args = parser.parse_args()
-    if args.nees > 0 or args.long > 0:
+    if args.nees > 0 or args.long > 0 or args.filter_nees > 0 or args.rendered:
         with threadpool_limits(args.threads):
             if args.nees > 0:
-                bench_nees(args.nees, args.seed0, args.set)
+                bench_nees(args.nees, args.seed0, args.set, args.sim)
             if args.long > 0:
                 bench_long(args.long, args.set)
+            if args.filter_nees > 0:
+                bench_filter_nees(args.filter_nees, args.filter_cartesian)
+            if args.rendered:
+                bench_rendered(args.set)
         return
     with threadpool_limits(args.threads):
         print(

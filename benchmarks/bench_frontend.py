@@ -32,6 +32,7 @@ import torch
 
 from vision_submaps.regions import detect_regions
 from vision_submaps.rig import read_euroc_rig
+from vision_submaps.runner import single_threaded_libraries
 from vision_submaps.sequence import open_sequence
 from vision_submaps.stereo import StereoCamera, StereoConfig, StereoFrontend
 
@@ -85,25 +86,19 @@ def bench_speed(data: Path, repeats: int, cfg: StereoConfig, sequence: Path | No
     rows: dict[str, dict[str, float]] = {}
     counts = []
     load0 = os.getloadavg()[0]
-    from threadpoolctl import threadpool_limits
-
-    cv2_threads = cv2.getNumThreads()
-    cv2.setNumThreads(1)
-    limits = threadpool_limits(limits=1)
-    for mode, par in (("two threads", True), ("serial", False)):
-        times: dict[str, list[float]] = {s: [] for s in steps}
-        with StereoFrontend(cam, replace(cfg, parallel_detect=par)) as fe:
-            for k in range(2):
-                fe.process(*pairs[k % len(pairs)])
-            for k in range(repeats):
-                res = fe.process(*pairs[k % len(pairs)])
-                for s in steps:
-                    times[s].append(res.timings_ms[s])
-                counts.append((len(res.regions_left), len(res.regions_right), len(res.landmarks),
-                               res.timings_ms["described_left"], res.timings_ms["described_right"]))  # fmt: skip
-        rows[mode] = {s: statistics.median(v) for s, v in times.items()}
-    limits.restore_original_limits()
-    cv2.setNumThreads(cv2_threads)
+    with single_threaded_libraries():  # as in a run: the front end's own threads only
+        for mode, par in (("two threads", True), ("serial", False)):
+            times: dict[str, list[float]] = {s: [] for s in steps}
+            with StereoFrontend(cam, replace(cfg, parallel_detect=par)) as fe:
+                for k in range(2):
+                    fe.process(*pairs[k % len(pairs)])
+                for k in range(repeats):
+                    res = fe.process(*pairs[k % len(pairs)])
+                    for s in steps:
+                        times[s].append(res.timings_ms[s])
+                    counts.append((len(res.regions_left), len(res.regions_right), len(res.landmarks),
+                                   res.timings_ms["described_left"], res.timings_ms["described_right"]))  # fmt: skip
+            rows[mode] = {s: statistics.median(v) for s, v in times.items()}
     print(
         f"\nspeed: {what}, {repeats} runs, torch threads {torch.get_num_threads()}, "
         f"cores {sorted(os.sched_getaffinity(0))}; median ms"

@@ -6,6 +6,9 @@
 Prints the median and mean ms per frame of each stage (front end, map, area detection), the frames/s of
 the whole run (including image reading and rectification) and the load average before and after the run
 (wall times on a shared machine are only comparable at the same load; the CPU time per frame is steadier).
+The free-space stage is timed on its own afterwards over the run's first 60 frames and poses: the range scan
+(part of the front end's time, on every ``every_frames``-th frame) and the grid update (part of the area
+detection's time, every frame).
 """
 
 from __future__ import annotations
@@ -18,8 +21,30 @@ from pathlib import Path
 
 import numpy as np
 
-from vision_submaps.formats import read_csv
+from vision_submaps.formats import read_csv, read_tum
+from vision_submaps.freespace import FreeSpace, FreeSpaceConfig, range_scan
 from vision_submaps.runner import run_sequence
+from vision_submaps.sequence import open_sequence
+
+
+def _time_free_space(seq: Path, poses: np.ndarray) -> tuple[float, float]:
+    """Median ms of :func:`range_scan` per scanned pair and of :meth:`FreeSpace.update` per frame."""
+    sequence = open_sequence(seq)
+    cfg = FreeSpaceConfig()
+    fs = FreeSpace(cfg)
+    scan_ms, grid_ms = [], []
+    for frame in sequence:
+        if frame.index >= len(poses):
+            break
+        scan = None
+        if frame.index % cfg.every_frames == 0:
+            t0 = time.perf_counter()
+            scan = range_scan(frame.left, frame.right, sequence.rectified_rig, cfg)
+            scan_ms.append(1e3 * (time.perf_counter() - t0))
+        t0 = time.perf_counter()
+        fs.update(scan, poses[frame.index], poses[0][:3, 1])
+        grid_ms.append(1e3 * (time.perf_counter() - t0))
+    return float(np.median(scan_ms)), float(np.median(grid_ms))
 
 
 def main() -> None:
@@ -41,6 +66,7 @@ def main() -> None:
         summary = run_sequence(seq, Path(tmp) / "run", max_frames=args.frames, plots=False)
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
         rows = read_csv(Path(tmp) / "run" / "frames.csv")
+        _, poses = read_tum(Path(tmp) / "run" / "trajectory.tum")
     n = summary.n_frames
     print(
         f"{seq}: {n} frames, {n / wall:.1f} frames/s wall ({1e3 * wall / n:.0f} ms/frame), "
@@ -50,6 +76,8 @@ def main() -> None:
     for col in ("t_frontend_ms", "t_map_ms", "t_areas_ms", "t_total_ms"):
         v = np.array([float(r[col]) for r in rows])
         print(f"{col[2:-3]:<14}{np.median(v):>10.1f}{np.mean(v):>10.1f}{np.percentile(v, 95):>10.1f}")
+    scan_ms, grid_ms = _time_free_space(seq, poses[:60])
+    print(f"free space: range scan {scan_ms:.2f} ms per scanned pair, grid update {grid_ms:.2f} ms per frame")
     landmarks = np.array([float(r["n_stereo"]) for r in rows])
     print(f"stereo landmarks per frame: median {np.median(landmarks):.0f}")
     print(

@@ -164,7 +164,7 @@ def test_doorway_evidence_dates_both_entries() -> None:
     entries = _doorway_run(s)
     true = [t for t, _, _ in s.transitions]
     assert len(entries) == len(true) == 2
-    # Measured: -0.04 and -0.07 m of travel from the first frame inside the new area.
+    # Measured: -0.04 and -0.08 m of travel from the first frame inside the new area.
     for e, t in zip(entries, true, strict=True):
         assert abs(float(s.travelled_m[e] - s.travelled_m[t])) <= 0.3
 

@@ -16,6 +16,7 @@ from vision_submaps.calibration import (
     CalibrationConfig,
     CharucoSpec,
     ChessboardSpec,
+    ImagePair,
     StereoCalibrationResult,
     calibrate_folder,
     calibrate_from_detections,
@@ -24,6 +25,7 @@ from vision_submaps.calibration import (
     detect_pairs,
     find_image_pairs,
     load_pairs,
+    note_missing_boards,
     rectified_epipolar_errors,
     write_report,
 )
@@ -475,3 +477,20 @@ def test_calibrated_rig_file_drives_rectify_and_run(
     )
     assert res.exit_code == 0, res.output
     assert (results / "frames.csv").is_file()
+
+
+def test_images_without_a_board_are_noted_once(
+    chess_result: StereoCalibrationResult,
+    chess_detections,  # type: ignore[no-untyped-def]
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    names, dl, dr = chess_detections
+    pairs = [ImagePair(n, Path(f"left{n}.png"), Path(f"right{n}.png")) for n in names]
+    dl, dr = list(dl), list(dr)
+    dl[2] = dr[5] = None
+    with caplog.at_level("WARNING", logger="vision_submaps.calibration"):
+        noted = note_missing_boards(chess_result, pairs, dl, dr)
+    expected = f"board not found in 2 of {2 * len(pairs)} images: left{names[2]}.png, right{names[5]}.png"
+    assert noted.warnings[0] == expected and noted.warnings[1:] == chess_result.warnings
+    assert [r.getMessage() for r in caplog.records if "board not found" in r.getMessage()] == [expected]
+    assert note_missing_boards(chess_result, pairs, *chess_detections[1:]) is chess_result

@@ -265,13 +265,6 @@ def test_switch_to_cartesian_keeps_the_innovations_and_the_linearity_index() -> 
     S0 = ekf.joint_terms(slots, Hp0, Hm0, np.eye(3))[1]
     lin = ekf.linearity_index(slots)
     assert np.all(lin[5:] == 0.0) and np.all(lin[:5] > 0.0)  # Cartesian landmarks: 0
-    # L = 4 σ_Z |cos a| / d with σ_Z = σ_ρ / ρ² along the anchor ray.
-    k = 2
-    m_k, rho = ekf.points(np.array([k]))[0][0], ekf.params[k, 2]
-    sigma_z = np.sqrt(ekf.P[6 + 3 * k + 2, 6 + 3 * k + 2]) / rho**2
-    ray_a, ray_c = m_k - ekf.anchor_p[k], m_k - ekf.p
-    cos_a = ray_a @ ray_c / (np.linalg.norm(ray_a) * np.linalg.norm(ray_c))
-    assert lin[k] == pytest.approx(4 * sigma_z * abs(cos_a) / np.linalg.norm(ray_c), rel=1e-12)
     points_before = ekf.landmarks
     ekf.to_cartesian(np.array([1, 3, 6]))  # slot 6 is Cartesian already
     assert ekf.inverse_depth.tolist() == [True, False, True, False, True] + [False] * 4
@@ -281,6 +274,46 @@ def test_switch_to_cartesian_keeps_the_innovations_and_the_linearity_index() -> 
     np.testing.assert_allclose(z1, z0, atol=1e-9)
     np.testing.assert_allclose(S1, S0, rtol=1e-8, atol=1e-10)
     _assert_spd(ekf.P)
+
+
+def test_linearity_index_on_hand_worked_geometry() -> None:
+    """``L = 4 σ_Z |cos a| / d`` with ``σ_Z = σ_ρ / ρ²`` (depth std along the anchor's optical axis), by hand.
+
+    Exact pose (no pose term): ``ρ = d_px / (f b)`` has ``σ_ρ = √2 σ / (f b)``. Seen from the anchor
+    (``a = 0``) a point on the optical axis is at ``d = 1/ρ``, so ``L = 4 σ_ρ / ρ = 4 √2 σ / d_px``. An
+    off-axis point of the same disparity is ``‖(α, β, 1)‖`` times farther, with the same ``σ_Z``: ``L`` is
+    ``‖(α, β, 1)‖`` times smaller (the index of Civera et al., with the std along the ray, would be the
+    on-axis value).
+    """
+    sigma, d_px = 0.5, 20.0
+    f, b = CAM.focal_px, CAM.baseline_m
+    du, dv = 200.0, 150.0
+    z = np.array(
+        [
+            [CAM.cx_px, CAM.cy_px, CAM.cx_px - d_px],  # on the optical axis
+            [CAM.cx_px + du, CAM.cy_px + dv, CAM.cx_px + du - d_px],  # off axis, same disparity
+            [CAM.cx_px - 50.0, CAM.cy_px, CAM.cx_px - 50.0 - d_px],  # pushed beyond infinity below
+        ]
+    )
+    ekf = StereoEkf()
+    ekf.augment(CAM, z, sigma**2 * np.eye(3))
+    ekf.augment(CAM, z[:1], sigma**2 * np.eye(3), inverse_depth=False)
+    ekf.params[2, 2] = -0.01
+    rho = d_px / (f * b)
+    sigma_rho = np.sqrt(2.0) * sigma / (f * b)
+    assert ekf.param_cov(np.array([0]))[0, 2, 2] == pytest.approx(sigma_rho**2, rel=1e-12)
+    lin = ekf.linearity_index(np.arange(4))
+    assert lin[0] == pytest.approx(4 * sigma_rho / rho, rel=1e-12)
+    assert lin[0] == pytest.approx(4 * np.sqrt(2.0) * sigma / d_px, rel=1e-12)
+    ray_norm = np.sqrt(1.0 + (du / f) ** 2 + (dv / f) ** 2)
+    assert lin[1] == pytest.approx(4 * sigma_rho / (rho * ray_norm), rel=1e-12)
+    assert lin[2] == np.inf and lin[3] == 0.0  # beyond infinity; Cartesian
+    # The camera moved sideways by X (still exact): the on-axis point at depth Z = 1/ρ is seen at distance
+    # √(X² + Z²) under cos a = Z / √(X² + Z²), so L = 4 σ_ρ Z² · Z / (X² + Z²).
+    X, Z = 1.0, 1.0 / rho
+    ekf.predict(np.eye(3), np.array([X, 0.0, 0.0]), np.zeros((6, 6)))
+    lin = ekf.linearity_index(np.arange(4))
+    assert lin[0] == pytest.approx(4 * sigma_rho * Z**3 / (X**2 + Z**2), rel=1e-12)
 
 
 # -- the filter ----------------------------------------------------------------------------------------------
@@ -315,11 +348,15 @@ def test_joint_terms_equal_dense_formulas() -> None:
         np.testing.assert_allclose(blocks[k], S[3 * k : 3 * k + 3, 3 * k : 3 * k + 3], rtol=1e-10, atol=1e-10)
 
 
-def _simulate_filter_run(seed: int, n_frames: int, check_every_step: bool) -> list[float]:
+def _simulate_filter_run(
+    seed: int, n_frames: int, check_every_step: bool, inverse_depth: bool = True
+) -> list[float]:
     """Drive the filter with ground-truth association; return the pose NEES of every frame.
 
     Points are scattered around a circular trajectory; odometry is the true relative pose plus noise drawn
-    from its stated covariance; observations have Gaussian pixel noise of the stated covariance.
+    from its stated covariance; observations have Gaussian pixel noise of the stated covariance. New landmarks
+    are anchored inverse-depth points, or Cartesian ones when ``inverse_depth`` is False
+    (``benchmarks/bench_ekf.py --filter-nees``).
     """
     rng = np.random.default_rng(seed)
     sigma_px = 0.8
@@ -368,7 +405,7 @@ def _simulate_filter_run(seed: int, n_frames: int, check_every_step: bool) -> li
                 _assert_spd(ekf.P)
         new = np.flatnonzero(visible & ~in_map)[:15]
         if len(new) and ekf.n_landmarks < 120:
-            ekf.augment(CAM, z[new], meas_cov)
+            ekf.augment(CAM, z[new], meas_cov, inverse_depth=inverse_depth)
             ids.extend(int(i) for i in new)
             if check_every_step:
                 _assert_spd(ekf.P)

@@ -18,11 +18,11 @@ from vision_submaps.evaluation import (
     trajectory_errors,
     umeyama_alignment,
 )
-from vision_submaps.geometry import se3, so3_exp
+from vision_submaps.geometry import se3, so3_exp, so3_log
 
 
 def test_transition_matching_in_metres() -> None:
-    travelled = np.arange(200) * 0.05  # 5 cm per frame
+    travelled = np.arange(200, dtype=np.float64) * 0.05  # 5 cm per frame
     out = match_transitions(
         np.array([48, 120, 190]), np.array([40, 100]), travelled, EvaluationConfig(tolerance_m=1.0)
     )
@@ -37,7 +37,7 @@ def test_transition_matching_in_metres() -> None:
 
 
 def test_transition_matching_is_one_to_one_and_handles_empty() -> None:
-    travelled = np.arange(100) * 0.1
+    travelled = np.arange(100, dtype=np.float64) * 0.1
     out = match_transitions(np.array([50, 51]), np.array([50]), travelled)
     assert out["per_transition"][0]["detected_frame"] == 50 and out["false_splits"] == [51]
     none = match_transitions(np.array([], dtype=np.int64), np.array([], dtype=np.int64), travelled)
@@ -124,11 +124,16 @@ def test_recognition_of_a_young_map_is_not_a_transition(tmp_path: Path) -> None:
     res = tmp_path / "results"
     res.mkdir()
     change = {42: 1, 91: 2, 96: 0}  # split into the corridor, split back into the lab, lab map recognised
-    rows, active = ["frame,timestamp_s,new_area,local_map"], 0
-    for f in range(120):
-        active = change.get(f, active)
-        rows.append(f"{f},{0.05 * f:.3f},{int(f in change)},{active}")
-    (res / "frames.csv").write_text("\n".join(rows) + "\n")
+    events = {42: "split", 91: "split", 96: "recognised"}
+
+    def write_frames() -> None:
+        rows, active = ["frame,timestamp_s,new_area,event,local_map"], 0
+        for f in range(120):
+            active = change.get(f, active)
+            rows.append(f"{f},{0.05 * f:.3f},{int(f in change)},{events.get(f, 'no_cut')},{active}")
+        (res / "frames.csv").write_text("\n".join(rows) + "\n")
+
+    write_frames()
     eye = np.eye(4).tolist()
     edges = [
         {"from": 0, "to": 1, "frame": 42, "kind": "new", "entered_frame": 40, "T_from_to": eye},
@@ -150,9 +155,18 @@ def test_recognition_of_a_young_map_is_not_a_transition(tmp_path: Path) -> None:
     assert t["false_splits"] == [] and t["f1"] == pytest.approx(1.0)
     # The same change recorded as an ordinary re-entry counts as a detection (here a false split).
     edges[2]["kind"] = "revisit"
+    events[96] = "reenter"
+    write_frames()
     lm_path.write_text(json.dumps({"active_map": 0, "local_maps": [], "edges": edges}))
     t = evaluate_results(res, ann, cfg)["transitions"]
     assert t["false_splits"] == [96]
+    # Recognitions are told by the event column: without local_maps.json (no dating) the split frames count.
+    events[96] = "recognised"
+    write_frames()
+    lm_path.unlink()
+    report = evaluate_results(res, ann, cfg)
+    assert report["recognitions"] == [96] and report["transitions"]["false_splits"] == []
+    assert [e["detected_frame"] for e in report["transitions"]["per_transition"]] == [42, 91]
 
 
 def test_truth_of_a_euroc_recording_with_an_area_annotation(tmp_path: Path, small_ring_loop: Path) -> None:
@@ -171,3 +185,81 @@ def test_truth_of_a_euroc_recording_with_an_area_annotation(tmp_path: Path, smal
         read_truth(out)
     with pytest.raises(InputError, match="not a recording"):
         read_truth(tmp_path)
+
+
+def test_truth_of_a_raw_recording_is_the_rectified_left_camera(tmp_path: Path) -> None:
+    """A raw rig's ground truth (raw left camera) is scored as the rectified left camera of trajectory.tum."""
+    import cv2
+
+    from vision_submaps.evaluation import evaluate_results
+    from vision_submaps.formats import write_tum
+    from vision_submaps.geometry import se3_inverse
+    from vision_submaps.rig import StereoRig
+    from vision_submaps.sequence import SequenceWriter, open_sequence, write_euroc
+
+    K = np.array([[110.0, 0.0, 81.0], [0.0, 108.0, 58.5], [0.0, 0.0, 1.0]])
+    rig = StereoRig(
+        K,
+        np.zeros(4),
+        K,
+        np.zeros(4),
+        so3_exp([0.01, -0.02, 0.005]),
+        np.array([-0.11, 0.002, 0.001]),
+        (160, 120),
+    )
+    R1_deg = np.degrees(np.linalg.norm(so3_log(rig.T_rectleft_left[:3, :3])))
+    assert R1_deg > 0.5  # a rotation the truth must not ignore
+    n = 12
+    times = [0.05 * k for k in range(n)]
+    raw = [se3(so3_exp([0.0, 0.04 * k, 0.0]), [0.1 * k, 0.0, 0.03 * k]) for k in range(n)]
+    img = cv2.resize(np.random.default_rng(0).integers(0, 255, (15, 20), dtype=np.uint8), (160, 120))
+    with SequenceWriter(tmp_path / "raw", rig) as w:
+        for t in times:
+            w.add(t, img, img)
+        (w.root / "groundtruth").mkdir()
+        write_tum(w.root / "groundtruth" / "poses.tum", times, raw)
+        (w.root / "groundtruth" / "transitions.csv").write_text("frame,from_area,to_area\n6,lab,corridor\n")
+    out = write_euroc(open_sequence(tmp_path / "raw"), tmp_path / "euroc")
+    (out / "areas.csv").write_text("frame,area\n0,lab\n6,corridor\n")
+    rect = [T @ se3_inverse(rig.T_rectleft_left) for T in raw]
+    truth = read_truth(out)
+    assert truth.T_world_cam is not None and truth.transitions == [(6, "lab", "corridor")]
+    assert np.allclose(truth.T_world_cam, np.stack(rect), atol=1e-9)
+    # The same in the project's layout (poses.tum of the raw left camera beside a raw rig.yaml).
+    in_layout = read_truth(tmp_path / "raw").T_world_cam
+    assert in_layout is not None and np.allclose(in_layout, np.stack(rect), atol=1e-9)
+    # A run whose trajectory is exactly the rectified camera's (in its own world frame) scores zero errors.
+    res = tmp_path / "results"
+    res.mkdir()
+    rows = ["frame,timestamp_s,new_area,local_map"] + [
+        f"{k},{t:.9f},{int(k == 6)},{int(k >= 6)}" for k, t in enumerate(times)
+    ]
+    (res / "frames.csv").write_text("\n".join(rows) + "\n")
+    write_tum(res / "trajectory.tum", times, [se3_inverse(rect[0]) @ T for T in rect])
+    traj = evaluate_results(res, out, EvaluationConfig(rpe_delta_frames=2))["trajectory"]
+    assert traj["ate_rmse_m"] < 1e-9
+    assert traj["rpe_trans_rmse_m"] < 1e-9 and traj["rpe_rot_rmse_deg"] < 1e-6
+
+
+def test_annotation_rows_in_any_order_and_duplicates(tmp_path: Path) -> None:
+    from vision_submaps.evaluation import _truth_from_annotation
+
+    ann = tmp_path / "areas.csv"
+    ann.write_text("frame,area\n41,corridor\n0,lab\n90,office\n")
+    truth = _truth_from_annotation(ann, n_frames=100)
+    assert truth.transitions == [(41, "lab", "corridor"), (90, "corridor", "office")]
+    assert truth.frame_areas is not None
+    assert list(truth.frame_areas[[0, 40, 41, 89, 90, 99]]) == [
+        "lab",
+        "lab",
+        "corridor",
+        "corridor",
+        "office",
+        "office",
+    ]
+    listed = tmp_path / "transitions.csv"
+    listed.write_text("frame,from_area,to_area\n90,corridor,office\n41,lab,corridor\n")
+    assert read_truth(listed).transitions == [(41, "lab", "corridor"), (90, "corridor", "office")]
+    ann.write_text("frame,area\n0,lab\n41,corridor\n41,office\n")
+    with pytest.raises(InputError, match=r"areas.csv: frame 41 is annotated twice"):
+        read_truth(ann)

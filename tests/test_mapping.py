@@ -20,7 +20,7 @@ from scipy.interpolate import CubicSpline
 from scipy.stats import chi2
 from threadpoolctl import threadpool_limits
 
-from vision_submaps.ekf import StereoCamera, observe, triangulate_stereo
+from vision_submaps.ekf import StereoCamera, StereoEkf, observe, triangulate_stereo
 from vision_submaps.errors import VisionSubmapsError
 from vision_submaps.geometry import se3, se3_inverse, so3_log
 from vision_submaps.mapping import LocalMapper, MapFrame, MapperConfig
@@ -354,10 +354,27 @@ def test_new_local_map_and_switch_back() -> None:
     assert 0 < mapper.ekf.inverse_depth.sum() < len(ids)  # young in inverse depth, the others Cartesian
     carry = ids[::2]
     pos_before = mapper.landmark_positions()[::2]
+    # Joint innovation covariance of the live filter (mixed parametrisations) over the landmarks in front.
+    live = mapper.ekf
+    in_front = np.flatnonzero(live.observe(CAM, np.arange(live.n_landmarks))[3][:, 2] > 0.5)
+    assert len(in_front) >= 20
+    meas_cov = SIM_CONFIG.pixel_sigma_px**2 * np.eye(3)
+    z_live, Hp, Hm, _ = live.observe(CAM, in_front)
+    S_live = live.joint_terms(in_front, Hp, Hm, meas_cov)[1]
     closed = mapper.start_new_map(carry)
     assert mapper.map_id == 1 and closed.map_id == 0
-    # The stored map holds map points and their covariance (inverse-depth landmarks converted).
-    np.testing.assert_allclose(closed.landmarks_m, lm.position_map_m, rtol=0, atol=1e-12)
+    # The stored map holds map points and their covariance (inverse-depth landmarks converted) with all the
+    # cross-covariances: a filter rebuilt from it predicts the same measurements with the same joint S.
+    rebuilt = StereoEkf.from_state(closed.R_map_cam, closed.p_map_cam, closed.landmarks_m, closed.P)
+    z_re, Hp, Hm, _ = rebuilt.observe(CAM, in_front)
+    S_re = rebuilt.joint_terms(in_front, Hp, Hm, meas_cov)[1]
+    np.testing.assert_allclose(z_re, z_live, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(S_re, S_live, rtol=1e-8, atol=1e-10)
+    # ... and the cross terms matter here: without the pose-landmark and landmark-landmark blocks S differs.
+    block = np.concatenate([np.zeros(6, dtype=np.int64), 1 + np.repeat(np.arange(rebuilt.n_landmarks), 3)])
+    rebuilt.P = np.where(block[:, None] == block[None, :], rebuilt.P, 0.0)  # pose and per-landmark blocks
+    S_diag = rebuilt.joint_terms(in_front, Hp, Hm, meas_cov)[1]
+    assert np.abs(S_diag - S_live).max() > 0.01 * np.abs(S_live).max()
     blocks = np.stack([closed.P[6 + 3 * i : 9 + 3 * i, 6 + 3 * i : 9 + 3 * i] for i in range(len(ids))])
     np.testing.assert_allclose(blocks, lm.cov_m2, rtol=1e-9, atol=1e-15)
     np.testing.assert_allclose(mapper.T_map_cam, np.eye(4))
@@ -465,6 +482,8 @@ def test_initial_covariance_recheck_only_inflates_towards_the_independent_depth(
     mapper = LocalMapper(CAM, dataclasses.replace(SIM_CONFIG, inverse_depth=False))
     mapper.process(0, 0.0, sim.frames[0].landmarks)
     n = mapper.n_landmarks
+    assert mapper._init_z is not None and mapper._pending is not None  # kept only with the re-check on
+    assert LocalMapper(CAM, SIM_CONFIG)._pending is None  # inverse depth: no re-check, no creation pixels
     assert n >= 10 and np.all(mapper._pending)
     slots = np.arange(n)
     z0 = mapper._init_z.copy()

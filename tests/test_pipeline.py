@@ -121,6 +121,68 @@ def test_cli_run_and_evaluate(short_sequence: Path, tmp_path: Path) -> None:
     assert result.exit_code == 1 and "frames.csv not found" in result.output
 
 
+def test_evaluate_leaves_a_run_without_plots_alone(short_sequence: Path, tmp_path: Path) -> None:
+    out = tmp_path / "noplots"
+    run_sequence(short_sequence, out, PipelineConfig(checkpoint_every=0), max_frames=6, plots=False)
+    result = runner.invoke(app, ["evaluate", str(out), "--truth", str(short_sequence)])
+    assert result.exit_code == 0, result.output
+    assert (out / "evaluation.json").is_file() and not (out / "plots" / "ncut_lambda2.png").exists()
+
+
+def test_evaluate_redraws_the_cut_plot_with_the_truth(
+    short_run: Path, short_sequence: Path, tmp_path: Path
+) -> None:
+    import shutil
+
+    from vision_submaps.evaluation import read_results
+    from vision_submaps.runner import plot_with_truth
+
+    out = tmp_path / "copy"
+    shutil.copytree(short_run, out)
+    drawn_by_run = (out / "plots" / "ncut_lambda2.png").read_bytes()
+    res = read_results(out)
+    rep = evaluate_results(out, short_sequence, loaded=res)
+    assert rep == evaluate_results(out, short_sequence)  # the preloaded results give the same report
+    path = plot_with_truth(out, res, rep)
+    assert path == out / "plots" / "ncut_lambda2.png" and path.stat().st_size > 10_000
+    assert path.read_bytes() != drawn_by_run  # redrawn, with the true transitions
+
+
+def test_single_threaded_libraries_restores_the_limits() -> None:
+    import cv2
+    from threadpoolctl import threadpool_info
+
+    from vision_submaps.runner import single_threaded_libraries
+
+    before = cv2.getNumThreads()
+    cv2.setNumThreads(2)
+    blas = [p["num_threads"] for p in threadpool_info()]
+    try:
+        with pytest.raises(RuntimeError, match="inside"), single_threaded_libraries():
+            assert cv2.getNumThreads() == 1 and all(p["num_threads"] == 1 for p in threadpool_info())
+            raise RuntimeError("inside")
+        assert cv2.getNumThreads() == 2 and [p["num_threads"] for p in threadpool_info()] == blas
+    finally:
+        cv2.setNumThreads(before)
+
+
+def test_recognitions_are_map_changes_but_not_area_changes() -> None:
+    from types import SimpleNamespace
+
+    from vision_submaps.runner import _Series
+
+    series = _Series()
+    for frame, new_area, event in (
+        (0, 0, "no_cut"),
+        (1, 1, "split"),
+        (2, 1, "recognised"),
+        (3, 1, "reenter"),
+    ):
+        row = {"ncut": 0.1, "lambda2": 0.2, "local_map": frame, "new_area": bool(new_area), "event": event}
+        series.add(SimpleNamespace(frame=frame, row=row, T_world_cam=np.eye(4)))  # type: ignore[arg-type]
+    assert series.events == [1, 3] and series.recognitions == [2]
+
+
 def test_frontend_cache_gives_the_same_run(short_sequence: Path, short_run: Path, tmp_path: Path) -> None:
     """A run fed from the front-end cache (as ``compare`` does) equals a run that computes everything."""
     cache = tmp_path / "cache"
@@ -158,3 +220,24 @@ def test_real_static_euroc_no_split_and_no_drift(euroc_micro: Path, tmp_path: Pa
     assert summary.n_frames == 95 and summary.n_area_changes == 0
     _, T = read_tum(out / "trajectory.tum")
     assert np.max(np.linalg.norm(T[:, :3, 3] - T[0, :3, 3], axis=1)) < 0.02
+
+
+@pytest.mark.slow
+def test_loop_recognition_changes_the_map_but_is_not_an_area_change(tmp_path: Path) -> None:
+    """ring/loop: the lab, re-entered through its other door, is recognised a few metres after the split."""
+    from vision_submaps.synthetic import cached_sequence
+
+    seq = cached_sequence("ring", "loop")
+    out = tmp_path / "ring"
+    summary = run_sequence(seq, out, PipelineConfig(checkpoint_every=0))
+    rows = read_csv(out / "frames.csv")
+    changed = [int(r["frame"]) for r in rows if r["new_area"] == "1"]
+    recognised = [int(r["frame"]) for r in rows if r["event"] == "recognised"]
+    assert len(recognised) == 1 and set(recognised) <= set(changed)
+    run = json.loads((out / "run.json").read_text())
+    assert run["recognition_frames"] == recognised
+    assert run["area_change_frames"] == [f for f in changed if f not in recognised]
+    assert summary.n_area_changes == run["area_changes"] == 4
+    rep = evaluate_results(out, seq)
+    assert rep["recognitions"] == recognised
+    assert rep["transitions"]["false_splits"] == [] and rep["transitions"]["f1"] == pytest.approx(1.0)

@@ -17,6 +17,7 @@ from vision_submaps.rig import (
     read_kitti_rig,
     read_rig,
     row_misalignment_px,
+    write_euroc_rig,
     write_rig,
 )
 
@@ -73,6 +74,51 @@ def test_rig_yaml_round_trip(tmp_path: Path) -> None:
     assert np.allclose(fs.getNode("M1").mat(), rig.K_left)
     assert int(fs.getNode("image_width").real()) == 640
     fs.release()
+
+
+def test_euroc_rig_round_trip(tmp_path: Path) -> None:
+    rig = raw_rig()
+    cam0, cam1 = write_euroc_rig(
+        tmp_path / "cam0" / "sensor.yaml", tmp_path / "cam1" / "sensor.yaml", rig, 20.0
+    )
+    again = read_euroc_rig(cam0, cam1)
+    assert again.allclose(rig, atol=1e-12) and not again.is_rectified
+    assert np.allclose(again.R1, rig.R1, atol=1e-12) and again.baseline_m == pytest.approx(
+        rig.baseline_m, rel=1e-12
+    )
+    assert "rate_hz: 20.0" in cam0.read_text()
+    ideal = StereoRig.rectified(320, 240, 200.0, 0.12)
+    cam0, cam1 = write_euroc_rig(tmp_path / "i0.yaml", tmp_path / "i1.yaml", ideal)
+    again = read_euroc_rig(cam0, cam1)
+    assert again.is_rectified and again.allclose(ideal, atol=1e-12)
+    assert not np.any(again.dist_left) and "rate_hz" not in cam0.read_text()
+    eight = StereoRig(
+        rig.K_left,
+        np.full(8, 0.01),
+        rig.K_right,
+        rig.dist_right,
+        rig.R_right_left,
+        rig.t_right_left_m,
+        rig.image_size,
+    )
+    with pytest.raises(
+        CalibrationError, match=r"b0.yaml: radial-tangential distortion needs 4 or 5 coefficients, got 8"
+    ):
+        write_euroc_rig(tmp_path / "b0.yaml", tmp_path / "b1.yaml", eight)
+    K_skew = rig.K_right.copy()
+    K_skew[0, 1] = 0.5
+    skewed = StereoRig(
+        rig.K_left,
+        rig.dist_left,
+        K_skew,
+        rig.dist_right,
+        rig.R_right_left,
+        rig.t_right_left_m,
+        rig.image_size,
+    )
+    with pytest.raises(CalibrationError, match=r"b1.yaml: skew 0.5"):
+        write_euroc_rig(tmp_path / "b0.yaml", tmp_path / "b1.yaml", skewed)
+    assert not (tmp_path / "b0.yaml").exists()  # nothing written when the rig cannot be expressed
 
 
 @pytest.mark.parametrize(

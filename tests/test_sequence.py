@@ -76,6 +76,45 @@ def test_missing_listed_images_are_counted_and_skipped(
         open_sequence(root)
 
 
+def test_failed_write_leaves_nothing(tmp_path: Path) -> None:
+    rig = StereoRig.rectified(160, 120, 100.0, 0.1)
+    with pytest.raises(RuntimeError, match="stop"), SequenceWriter(tmp_path / "seq", rig) as w:
+        w.add(0.0, textured(0), textured(1))
+        raise RuntimeError("stop")
+    assert list(tmp_path.iterdir()) == []  # neither the folder nor its hidden partial sibling
+    make_project_sequence(tmp_path / "seq", n=2)
+    with (
+        pytest.raises(RuntimeError, match="stop"),
+        SequenceWriter(tmp_path / "seq", rig, overwrite=True) as w,
+    ):
+        raise RuntimeError("stop")
+    assert [p.name for p in tmp_path.iterdir()] == ["seq"] and len(open_sequence(tmp_path / "seq")) == 2
+
+
+def test_euroc_export_copies_the_area_annotation_only_when_frames_match(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    from vision_submaps.sequence import write_euroc
+
+    root = make_project_sequence(tmp_path / "seq")
+    (root / "groundtruth" / "areas.csv").write_text("frame,area\n0,lab\n3,hall\n")
+    out = write_euroc(open_sequence(root), tmp_path / "euroc")
+    assert (out / "areas.csv").read_text() == "frame,area\n0,lab\n3,hall\n"
+    assert (out / "mav0" / "cam0" / "data.csv").read_text().splitlines()[:2] == [
+        "#timestamp [ns],filename",
+        "0,0.png",
+    ]
+    gt_csv = out / "mav0" / "state_groundtruth_estimate0" / "data.csv"
+    assert gt_csv.read_text().splitlines()[0].split(",")[:2] == ["#timestamp", "p_RS_R_x [m]"]
+    gt, src_gt = open_sequence(out).groundtruth, open_sequence(root).groundtruth
+    assert gt is not None and src_gt is not None
+    assert np.allclose(gt.T_world_cam, src_gt.T_world_cam, atol=1e-12)
+    (root / "left" / "000001.png").unlink()  # frames 2.. now read as 1..: the annotation no longer fits
+    out = write_euroc(open_sequence(root), tmp_path / "euroc", overwrite=True)
+    assert len(open_sequence(out)) == 4 and not (out / "areas.csv").exists()
+    assert "areas.csv not copied" in caplog.text
+
+
 def test_size_mismatch_and_corrupt_image(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
     root = make_project_sequence(tmp_path / "seq")
     cv2.imwrite(str(root / "right" / "000002.png"), textured(1, (80, 60)))

@@ -1203,9 +1203,6 @@ def detect_pairs(
                     f"; a {guess[0]}x{guess[1]} chessboard was found: try --cols {guess[0]} --rows {guess[1]}"
                 )
         raise CalibrationError(pairs[0].left.parent, message)
-    missing = images_without_board(pairs, dets_l, dets_r)
-    if missing:
-        logger.warning("board not found in %d image(s): %s", len(missing), ", ".join(missing))
     return dets_l, dets_r
 
 
@@ -1229,13 +1226,17 @@ def note_missing_boards(
     dets_l: Sequence[BoardDetection | None],
     dets_r: Sequence[BoardDetection | None],
 ) -> StereoCalibrationResult:
-    """The result with a leading warning naming the images without a board (unchanged when there are none)."""
+    """The result with a leading warning naming the images without a board (unchanged when there are none).
+
+    The warning is also logged, like the warnings of :func:`calibrate_from_detections`.
+    """
     missing = images_without_board(pairs, dets_l, dets_r)
     if not missing:
         return result
     from dataclasses import replace
 
     warning = f"board not found in {len(missing)} of {2 * len(pairs)} images: {', '.join(missing)}"
+    logger.warning("%s", warning)
     return replace(result, warnings=(warning, *result.warnings))
 
 

@@ -328,8 +328,9 @@ class StereoEkf:
     Landmarks are addressed by *slot* ``0..n-1`` (their order in the state); the mapper keeps the map from
     slots to landmark ids. Removal compacts the slots (the order of the kept landmarks is preserved).
     ``params`` (n, 3) holds each landmark's state parameters, ``anchor_R`` (n, 3, 3) / ``anchor_p`` (n, 3) the
-    anchors of the inverse-depth ones and ``inverse_depth`` (n,) which parametrisation each landmark uses;
-    :attr:`landmarks` gives the map points.
+    anchors of the inverse-depth ones (a landmark created Cartesian by :meth:`augment` keeps the creating
+    camera pose there too; other Cartesian landmarks have zeros) and ``inverse_depth`` (n,) which
+    parametrisation each landmark uses; :attr:`landmarks` gives the map points.
 
     Args:
         R_map_cam: (3, 3) initial camera orientation (identity for a fresh local map).
@@ -383,7 +384,11 @@ class StereoEkf:
 
     def beyond_infinity(self) -> NDArray[np.bool_]:
         """(n,) True for inverse-depth landmarks whose inverse depth is not positive (no valid point)."""
-        return self.inverse_depth & (self.params[:, 2] <= _MIN_INV_DEPTH)
+        return self._beyond_infinity(np.arange(self.n_landmarks, dtype=np.intp))
+
+    def _beyond_infinity(self, slots: NDArray[np.intp]) -> NDArray[np.bool_]:
+        """(k,) True for the landmarks in ``slots`` in inverse depth with ``ρ <= 10⁻⁶`` 1/m (no valid point)."""
+        return self.inverse_depth[slots] & (self.params[slots, 2] <= _MIN_INV_DEPTH)
 
     @property
     def T_map_cam(self) -> Array:
@@ -397,27 +402,30 @@ class StereoEkf:
 
     def param_cov(self, slots: NDArray[np.intp]) -> Array:
         """(k, 3, 3) marginal covariances of the landmark parameters ``y`` in ``slots``."""
-        idx = _state_index(np.asarray(slots, dtype=np.intp))
-        return np.stack([self.P[np.ix_(i, i)] for i in idx]) if len(idx) else np.zeros((0, 3, 3))
+        idx = _state_index(np.asarray(slots, dtype=np.intp))  # (k, 3)
+        return self.P[idx[:, :, None], idx[:, None, :]]
+
+    def landmark_estimates(self, slots: NDArray[np.intp]) -> tuple[Array, Array]:
+        """Map points (k, 3), metres, and their marginal covariances (k, 3, 3), m², of the landmarks in ``slots``.
+
+        The covariance is first order, ``∂m/∂y P_yy ∂m/∂y^T``.
+        """
+        m, J = self.points(slots)
+        return m, J @ self.param_cov(slots) @ J.transpose(0, 2, 1)
 
     def landmark_cov(self, slots: NDArray[np.intp]) -> Array:
         """(k, 3, 3) marginal covariances of the map points of the landmarks in ``slots``, m² (first order)."""
-        _, J = self.points(slots)
-        return J @ self.param_cov(slots) @ J.transpose(0, 2, 1)
+        return self.landmark_estimates(slots)[1]
 
     def cartesian_cov(self) -> Array:
         """(6 + 3n, 6 + 3n) the covariance of ``[δθ, δp, δm_1, ..., δm_n]`` (all landmarks as map points).
 
         ``D P D^T`` with ``D = diag(I_6, ∂m_1/∂y_1, ..., ∂m_n/∂y_n)`` (first order).
         """
-        n = self.n_landmarks
-        _, J = self.points(np.arange(n, dtype=np.intp))
-        N = self.P.shape[0]
+        slots = np.arange(self.n_landmarks, dtype=np.intp)
+        _, J = self.points(slots)
         P = self.P.copy()
-        rows = P[POSE_DIM:].reshape(n, 3, N)
-        P[POSE_DIM:] = np.einsum("kij,kjc->kic", J, rows).reshape(3 * n, N)
-        cols = P[:, POSE_DIM:].reshape(N, n, 3)
-        P[:, POSE_DIM:] = np.einsum("rkj,kij->rki", cols, J).reshape(N, 3 * n)
+        _transform_landmark_blocks(P, slots, J)
         return 0.5 * (P + P.T)
 
     @classmethod
@@ -497,7 +505,7 @@ class StereoEkf:
         slots = np.asarray(slots, dtype=np.intp)
         m, J = self.points(slots)
         z, H_pose, H_m, c = observe(camera, self.R, self.p, m)
-        bad = self.inverse_depth[slots] & (self.params[slots, 2] <= _MIN_INV_DEPTH)
+        bad = self._beyond_infinity(slots)
         if np.any(bad):
             c[bad] = (0.0, 0.0, -1.0)
         return z, H_pose, H_m @ J, c
@@ -596,7 +604,8 @@ class StereoEkf:
           ``y = (α, β, ρ)`` from :func:`stereo_to_anchored` (``J_z`` constant, so the pixel term does not
           depend on the measured disparity). The true point seen from the true camera ``(R̂ exp([δθ]x),
           p̂ + δp)`` is, in the anchor frame, ``c_a = exp([δθ]x) c + R̂^T δp``, hence
-          ``J_x = ∂π/∂c [-[c]x, R̂^T]`` with ``π(c) = (c_x/c_z, c_y/c_z, 1/c_z)``;
+          ``J_x = ∂π/∂c [-[c]x, R̂^T]`` with ``π(c) = (c_x/c_z, c_y/c_z, 1/c_z) = A h(c)``, i.e.
+          ``J_x = -A ∂z/∂(δθ, δp)`` (the observation Jacobian of :func:`observe` at the new point);
         * Cartesian: ``y = m`` with ``J_x = ∂m/∂(δθ, δp)``, ``J_z = ∂m/∂z`` from :func:`inverse_observe`.
 
         Returns:
@@ -612,17 +621,9 @@ class StereoEkf:
         if inverse_depth:
             y, A = stereo_to_anchored(camera, z)
             c, _ = triangulate_stereo(camera, z)
-            inv_z = 1.0 / c[:, 2]
-            Jpi = np.zeros((k, 3, 3))
-            Jpi[:, 0, 0] = inv_z
-            Jpi[:, 1, 1] = inv_z
-            Jpi[:, 0, 2] = -c[:, 0] * inv_z * inv_z
-            Jpi[:, 1, 2] = -c[:, 1] * inv_z * inv_z
-            Jpi[:, 2, 2] = -inv_z * inv_z
-            Jc = np.concatenate(
-                [-np.stack([skew(ci) for ci in c]), np.broadcast_to(self.R.T, (k, 3, 3))], axis=2
-            )
-            Jx = Jpi @ Jc
+            # π(c) = A h(c), so J_x = ∂π/∂c [-[c]x, R̂^T] = -A ∂z/∂(δθ, δp) of :func:`observe` at m.
+            m = c @ self.R.T + self.p
+            Jx = -A @ observe(camera, self.R, self.p, m)[1]
             Jz = np.broadcast_to(A, (k, 3, 3))
         else:
             y, Jx, Jz = inverse_observe(camera, self.R, self.p, z)
@@ -664,16 +665,22 @@ class StereoEkf:
     def linearity_index(self, slots: NDArray[np.intp]) -> Array:
         """Linearity index of inverse-depth landmarks seen from the current camera (Civera et al., T-RO 2008).
 
-        ``L = 4 σ_Z |cos a| / d`` with ``σ_Z = σ_ρ / ρ²`` the depth std along the anchor ray, ``d`` the distance
-        of the point from the current camera and ``a`` the angle between the anchor ray and the current ray:
-        the relative error of a first-order (Cartesian) depth model over ±2σ. Cartesian landmarks get 0.
+        ``L = 4 σ_Z |cos a| / d`` with ``σ_Z = σ_ρ / ρ²`` the std of the point's depth along the anchor's
+        *optical axis* (``ρ`` is the inverse depth along that axis), ``d`` the distance of the point from the
+        current camera and ``a`` the angle between the anchor ray and the current ray. Civera et al. take the
+        std along the anchor *ray*, ``σ_ρ ‖(α, β, 1)‖ / ρ²``, so their index is ``‖(α, β, 1)‖`` times this
+        one (1 on the axis, about 1.4 in the corners of a 640x480 image at f = 400 px) and the switch at a
+        given threshold comes slightly earlier off the axis here; docs/ekf.md ("State and parametrisation")
+        gives the measured consistency of both. Seen from its anchor, ``L = 4 σ_ρ / (ρ ‖(α, β, 1)‖)``.
+        Cartesian landmarks get 0, landmarks beyond infinity ∞.
 
         Returns:
             (k,) dimensionless.
         """
         slots = np.asarray(slots, dtype=np.intp)
         out = np.zeros(len(slots))
-        inv = self.inverse_depth[slots] & (self.params[slots, 2] > _MIN_INV_DEPTH)
+        beyond = self._beyond_infinity(slots)
+        inv = self.inverse_depth[slots] & ~beyond
         if np.any(inv):
             s = slots[inv]
             m, _ = self.points(s)
@@ -684,7 +691,7 @@ class StereoEkf:
             d = np.linalg.norm(ray_c, axis=1)
             cos_a = np.einsum("ki,ki->k", ray_a, ray_c) / np.maximum(np.linalg.norm(ray_a, axis=1) * d, 1e-12)
             out[inv] = 4.0 * sigma_z * np.abs(cos_a) / np.maximum(d, 1e-12)
-        out[self.inverse_depth[slots] & ~inv] = np.inf
+        out[beyond] = np.inf
         return out
 
     def to_cartesian(self, slots: NDArray[np.intp]) -> None:
@@ -698,12 +705,7 @@ class StereoEkf:
         if len(slots) == 0:
             return
         m, J = self.points(slots)
-        idx = _state_index(slots)  # (k, 3)
-        N = self.P.shape[0]
-        rows = np.einsum("kij,kjc->kic", J, self.P[idx.reshape(-1)].reshape(len(slots), 3, N))
-        self.P[idx.reshape(-1)] = rows.reshape(-1, N)
-        cols = np.einsum("rkj,kij->rki", self.P[:, idx.reshape(-1)].reshape(N, len(slots), 3), J)
-        self.P[:, idx.reshape(-1)] = cols.reshape(N, -1)
+        _transform_landmark_blocks(self.P, slots, J)
         self.params[slots] = m
         self.anchor_R[slots] = 0.0
         self.anchor_p[slots] = 0.0
@@ -773,6 +775,24 @@ class StereoEkf:
 def _state_index(slots: NDArray[np.intp]) -> NDArray[np.intp]:
     """(k, 3) error-state indices of landmark slots."""
     return (POSE_DIM + 3 * slots[:, None] + np.arange(3)[None, :]).astype(np.intp)
+
+
+def _transform_landmark_blocks(P: Array, slots: NDArray[np.intp], J: Array) -> None:
+    """``P ← D P D^T`` in place, with ``D`` the identity except the blocks ``J`` (k, 3, 3) of ``slots`` (k,).
+
+    Only the 3k rows and 3k columns of the landmarks change: first their rows ``J_i P[y_i, :]``, then their
+    columns ``P[:, y_i] J_i^T`` (batched (k, 3, 3) @ (k, 3, N) matrix products).
+    """
+    k, N = len(slots), P.shape[0]
+    if k == 0:
+        return
+    idx: NDArray[np.intp] | slice = _state_index(slots).reshape(-1)
+    if slots[-1] - slots[0] == k - 1 and np.all(np.diff(slots) == 1):  # a run of slots: views, no gathers
+        idx = slice(POSE_DIM + 3 * int(slots[0]), POSE_DIM + 3 * int(slots[0]) + 3 * k)
+    P[idx] = (J @ P[idx].reshape(k, 3, N)).reshape(3 * k, N)
+    # Columns as rows: (P[:, y_i] J_i^T)^T = J_i P[:, y_i]^T, the same contiguous (k, 3, N) product.
+    cols_t = np.ascontiguousarray(P[:, idx].T).reshape(k, 3, N)
+    P[:, idx] = (J @ cols_t).reshape(3 * k, N).T
 
 
 def _orthonormalise(R: Array) -> Array:

@@ -6,10 +6,11 @@ a truth source (a sequence in the project's layout, or an annotation file), and 
 Definitions (documented once, used by ``evaluate`` and ``compare``):
     * A **detected transition** is a frame where the active local map changes (``new_area == 1`` in
       ``frames.csv``): a split that creates a map or the re-entry of an old one. Not counted: a
-      **recognition** (``local_maps.json`` edge of kind ``recognised``), when a map created at a recent split
-      is identified as a closed map of the same place and the robot continues in that one — the active map
-      changes (``frames.csv`` flags it) but the area does not; the split that created the young map was the
-      area change. ``evaluation.json`` lists these frames under ``recognitions``. The frame of a detected
+      **recognition** (``event`` ``recognised`` in ``frames.csv``; ``local_maps.json`` edge of kind
+      ``recognised``), when a map created at a recent split is identified as a closed map of the same place
+      and the robot continues in that one — the active map changes (``new_area`` is 1) but the area does
+      not; the split that created the young map was the area change. ``evaluation.json`` lists these frames
+      under ``recognitions``. The frame of a detected
       transition is the detector's dating of the entry into the new area (``entered_frame`` of the
       ``local_maps.json`` edge; the decision comes later, once the evidence has persisted, and is the frame
       flagged in ``frames.csv``); ``evaluation.json`` lists both under ``decisions``.
@@ -38,10 +39,15 @@ from sklearn.metrics import adjusted_rand_score, normalized_mutual_info_score
 from .errors import InputError
 from .formats import read_csv, read_json, read_tum
 from .geometry import se3_inverse, so3_log
+from .rig import StereoRig, read_rig
 
 log = logging.getLogger(__name__)
 
 Array = NDArray[np.float64]
+
+#: ``event`` of a ``frames.csv`` row where a young map was recognised as a closed map of the same place: the
+#: active map changes (``new_area`` 1) but the area does not.
+RECOGNISED_EVENT = "recognised"
 
 
 @dataclass(frozen=True)
@@ -63,7 +69,8 @@ class Truth:
     Attributes:
         timestamps_s: (F,) frame timestamps (seconds).
         positions_m: (F, 3) true camera centres in the truth's world frame, or None (annotation only).
-        T_world_cam: (F, 4, 4) true camera poses, or None.
+        T_world_cam: (F, 4, 4) true poses of the rectified left camera (the camera of ``trajectory.tum``), or
+            None.
         transitions: list of (frame, from_area, to_area).
         frame_areas: (F,) area name per frame, or None.
         landmark_positions_m: (L, 3) true landmark positions (world), or None.
@@ -275,7 +282,8 @@ def read_truth(path: str | Path) -> Truth:
 
     * A sequence in the project's layout: everything in its ``groundtruth/`` folder.
     * A recording in another layout :func:`vision_submaps.sequence.open_sequence` reads (EuRoC/ASL, KITTI):
-      the camera poses from its own ground truth (the nearest pose within 50 ms of each frame) and the areas
+      the camera poses from its own ground truth (the nearest pose within 50 ms of each frame, turned from the
+      raw into the rectified left camera, whose poses ``trajectory.tum`` holds) and the areas
       from an annotation file ``areas.csv`` in the sequence folder (as ``vision-submaps generate --layout
       euroc`` writes it).
     * An annotation file: a CSV with a header ``frame,area`` (the area of each annotated frame; a transition
@@ -293,12 +301,14 @@ def read_truth(path: str | Path) -> Truth:
     if not gt_dir.is_dir():
         return _truth_from_recording(path)
     times, poses = read_tum(gt_dir / "poses.tum")
+    if (path / "rig.yaml").is_file():
+        # The layout's poses are of the (raw) left camera; the run's trajectory is of the rectified one.
+        poses = _rectified_left(poses, read_rig(path / "rig.yaml"))
     trans_rows = read_csv(gt_dir / "transitions.csv", required=("frame", "from_area", "to_area"))
     transitions = [(int(r["frame"]), r["from_area"], r["to_area"]) for r in trans_rows]
     frame_areas = None
     if (gt_dir / "areas.csv").is_file():
-        rows = read_csv(gt_dir / "areas.csv", required=("frame", "area"))
-        frame_areas = np.array([r["area"] for r in rows])
+        frame_areas = _truth_from_annotation(gt_dir / "areas.csv", n_frames=len(times)).frame_areas
     lm_pos = lm_area = None
     if (gt_dir / "landmarks.csv").is_file():
         rows = read_csv(gt_dir / "landmarks.csv", required=("area", "x_m", "y_m", "z_m"))
@@ -311,8 +321,17 @@ def read_truth(path: str | Path) -> Truth:
 MAX_POSE_GAP_S = 0.05
 
 
+def _rectified_left(T_world_left: NDArray[np.float64], rig: StereoRig) -> NDArray[np.float64]:
+    """Ground-truth poses of the raw left camera as poses of the rectified left camera (the camera of the run's
+    ``trajectory.tum``), rotated by R1 from it: ``T_world_rectleft = T_world_left @ T_left_rectleft``."""
+    return T_world_left @ se3_inverse(rig.T_rectleft_left)
+
+
 def _truth_from_recording(path: Path) -> Truth:
-    """Truth of a recording in a layout ``open_sequence`` reads: its poses plus ``areas.csv`` (see read_truth)."""
+    """Truth of a recording in a layout ``open_sequence`` reads: its poses plus ``areas.csv`` (see read_truth).
+
+    The poses are those of the rectified left camera (the camera of the run's ``trajectory.tum``).
+    """
     from .errors import SequenceError
     from .sequence import open_sequence
 
@@ -345,25 +364,40 @@ def _truth_from_recording(path: Path) -> Truth:
             f"no ground-truth pose within {1e3 * MAX_POSE_GAP_S:.0f} ms of frame {k} ({times[k]:.6f} s); "
             f"the nearest is {gap[k]:.3f} s away",
         )
-    poses = gt.T_world_cam[take]
+    poses = _rectified_left(gt.T_world_cam[take], seq.rig)
     return Truth(times, poses[:, :3, 3].copy(), poses, areas.transitions, frame_areas, source=ann)
 
 
 def _truth_from_annotation(path: Path, n_frames: int | None = None) -> Truth:
     """Transitions of an annotation file; with ``n_frames`` and a ``frame,area`` file annotated from frame 0,
-    also the area of every frame (each row's area holds until the next row)."""
+    also the area of every frame (each row's area holds until the next row).
+
+    Rows may come in any order (they are sorted by frame).
+
+    Raises:
+        InputError: no rows, unknown columns, a non-integer frame, or a frame listed twice.
+    """
     rows = read_csv(path, required=("frame",))
     if not rows:
         raise InputError(path, "annotation file has no rows")
+    if "to_area" not in rows[0] and "area" not in rows[0]:
+        raise InputError(path, "expected columns frame,area or frame,from_area,to_area")
     try:
-        if "to_area" in rows[0]:
-            transitions = [(int(r["frame"]), r.get("from_area", ""), r["to_area"]) for r in rows]
-            return Truth(np.zeros(0), None, None, transitions, source=path)
-        if "area" not in rows[0]:
-            raise InputError(path, "expected columns frame,area or frame,from_area,to_area")
-        frames = [int(r["frame"]) for r in rows]
+        frame_of = [int(r["frame"]) for r in rows]
     except ValueError:
         raise InputError(path, "column 'frame' must hold integers") from None
+    # Rows in frame order (a hand-written file may list them in any order); a frame listed twice is ambiguous.
+    order = sorted(range(len(rows)), key=frame_of.__getitem__)
+    rows = [rows[k] for k in order]
+    frames = [frame_of[k] for k in order]
+    twice = sorted({a for a, b in zip(frames, frames[1:], strict=False) if a == b})
+    if twice:
+        raise InputError(
+            path, f"frame {twice[0]} is annotated twice ({len(twice)} frame(s) listed more than once)"
+        )
+    if "to_area" in rows[0]:
+        transitions = [(f, r.get("from_area", ""), r["to_area"]) for f, r in zip(frames, rows, strict=True)]
+        return Truth(np.zeros(0), None, None, transitions, source=path)
     areas = [r["area"] for r in rows]
     transitions = [
         (frames[k], areas[k - 1], areas[k]) for k in range(1, len(rows)) if areas[k] != areas[k - 1]
@@ -376,7 +410,14 @@ def _truth_from_annotation(path: Path, n_frames: int | None = None) -> Truth:
 
 
 def read_results(results: str | Path) -> dict[str, Any]:
-    """Read what ``run`` wrote: frames.csv, trajectory.tum, local_maps.json (landmarks.ply when present)."""
+    """Read what ``run`` wrote: frames.csv, trajectory.tum, local_maps.json (landmarks.ply when present).
+
+    Returns:
+        dict with ``frames``, ``timestamps_s``, ``new_area``, ``local_map``, ``event`` ((F,) arrays of the
+        ``frames.csv`` columns; ``event`` is empty when the column is absent), ``rows`` (the raw rows), and
+        when present ``traj_times_s`` and ``T_world_cam`` (trajectory.tum), ``local_maps``
+        (local_maps.json) and ``landmarks`` (landmarks.ply columns).
+    """
     results = Path(results)
     if not results.is_dir():
         raise InputError(results, "results folder not found")
@@ -392,6 +433,7 @@ def read_results(results: str | Path) -> dict[str, Any]:
         "timestamps_s": np.array([float(r["timestamp_s"]) for r in rows]),
         "new_area": np.array([int(r["new_area"]) for r in rows]),
         "local_map": np.array([int(r["local_map"]) for r in rows]),
+        "event": np.array([r.get("event", "") for r in rows], dtype=str),
         "rows": rows,
     }
     traj = results / "trajectory.tum"
@@ -408,14 +450,23 @@ def read_results(results: str | Path) -> dict[str, Any]:
 
 
 def evaluate_results(
-    results: str | Path, truth_path: str | Path, cfg: EvaluationConfig = EvaluationConfig()
+    results: str | Path,
+    truth_path: str | Path,
+    cfg: EvaluationConfig = EvaluationConfig(),
+    loaded: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Evaluate a results folder against the truth (see the module docstring for the definitions).
+
+    Args:
+        results: the results folder of ``run``.
+        truth_path: a truth source (see :func:`read_truth`).
+        cfg: tolerances.
+        loaded: what :func:`read_results` returned for ``results``, when the caller has read it already.
 
     Raises:
         InputError: truth or results missing, different numbers of frames, mismatched timestamps.
     """
-    res = read_results(results)
+    res = loaded if loaded is not None else read_results(results)
     truth = read_truth(truth_path)
     frames = res["frames"]
     n_true_frames = len(truth.timestamps_s)
@@ -433,16 +484,15 @@ def evaluate_results(
                 f"timestamps do not match the results: frame {int(frames[k])} is at {res['timestamps_s'][k]:.6f} s in the "
                 f"results and {truth.timestamps_s[frames[k]]:.6f} s in the truth",
             )
-    detected = frames[res["new_area"] == 1]
     # A recognition (a map created at a recent split identified as a closed map of the same place) changes
     # the active map but not the area: it is not a detected transition.
-    edges = res.get("local_maps", {}).get("edges", [])
-    recognised = np.array(
-        sorted(int(e["frame"]) for e in edges if e.get("kind") == "recognised"), dtype=np.int64
-    )
-    detected = detected[~np.isin(detected, recognised)]
+    changed = res["new_area"] == 1
+    is_recognition = res["event"] == RECOGNISED_EVENT
+    recognised = frames[changed & is_recognition].astype(np.int64)
+    detected = frames[changed & ~is_recognition]
     # A split is decided once its evidence has persisted; the detector dates the entry into the new area
     # earlier (edge field ``entered_frame``). The dated frame is the detected area change.
+    edges = res.get("local_maps", {}).get("edges", [])
     dated = {int(e["frame"]): int(e.get("entered_frame", e["frame"])) for e in edges}
     decided = detected
     detected = np.array([dated.get(int(f), int(f)) for f in decided], dtype=np.int64)

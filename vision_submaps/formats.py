@@ -2,7 +2,7 @@
 
 Every reader raises :class:`~vision_submaps.errors.InputError` naming the file and what was expected; every
 writer writes to a temporary file first and renames it, so an interrupted write never leaves a truncated file
-that looks complete.
+that looks complete. Whole folders (sequences) are built the same way, with :class:`StagedFolder`.
 """
 
 from __future__ import annotations
@@ -10,6 +10,8 @@ from __future__ import annotations
 import csv
 import json
 import os
+import shutil
+import uuid
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
@@ -18,7 +20,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import InputError
+from .errors import InputError, OutputError
 from .geometry import matrix_to_quat_xyzw, quat_xyzw_to_matrix, se3
 
 Array = NDArray[np.float64]
@@ -27,6 +29,64 @@ Array = NDArray[np.float64]
 def _atomic_path(path: Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     return path.with_name(f".{path.name}.{os.getpid()}.tmp")
+
+
+class StagedFolder:
+    """A folder built in a hidden sibling ``.<name>.partial-<random>`` and moved into place when complete.
+
+    An interrupted or failed write never leaves a folder that looks complete at ``out_dir``; an existing
+    ``out_dir`` is replaced only once the new one is ready. Used as a context manager, the folder is moved
+    into place when the block ends normally and removed when it raises; or call :meth:`commit` /
+    :meth:`discard` directly.
+
+    Example:
+        >>> with StagedFolder(out, overwrite=True) as stage:  # doctest: +SKIP
+        ...     (stage.path / "frames.csv").write_text("...")
+
+    Raises:
+        OutputError: ``out_dir`` exists and ``overwrite`` is False, or the folder cannot be created.
+    """
+
+    def __init__(self, out_dir: str | Path, overwrite: bool = False) -> None:
+        self.out_dir = Path(out_dir)
+        if self.out_dir.exists() and not overwrite:
+            raise OutputError(self.out_dir, "output folder exists (use --overwrite to replace it)")
+        #: The folder being written.
+        self.path = self.out_dir.with_name(f".{self.out_dir.name}.partial-{uuid.uuid4().hex[:8]}")
+        try:
+            self.path.mkdir(parents=True)
+        except OSError as exc:
+            raise OutputError(self.path, f"cannot create folder ({exc})") from exc
+
+    def commit(self) -> Path:
+        """Move the folder to ``out_dir`` (replacing what is there) and return ``out_dir``.
+
+        Raises:
+            OutputError: the folder cannot be moved into place (it is then removed).
+        """
+        try:
+            if self.out_dir.exists():
+                trash = self.out_dir.with_name(f".{self.out_dir.name}.old-{uuid.uuid4().hex[:8]}")
+                self.out_dir.rename(trash)
+                shutil.rmtree(trash, ignore_errors=True)
+            self.path.rename(self.out_dir)
+        except OSError as exc:
+            self.discard()
+            raise OutputError(self.out_dir, f"cannot move the written folder into place ({exc})") from exc
+        return self.out_dir
+
+    def discard(self) -> None:
+        """Remove the folder being written."""
+        shutil.rmtree(self.path, ignore_errors=True)
+
+    def __enter__(self) -> StagedFolder:
+        return self
+
+    def __exit__(self, exc_type: object, exc: object, tb: object) -> None:
+        if exc_type is None:
+            self.commit()
+        else:
+            self.discard()
 
 
 # ---------------------------------------------------------------------- images

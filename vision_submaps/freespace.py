@@ -6,7 +6,7 @@ camera's path, which narrows to the opening's width where the camera walks throu
 corridor's width along a corridor.
 
 1. :func:`range_scan` (per stereo pair, camera frame). Dense disparity of the rectified pair at a reduced
-   resolution (``cv2.StereoSGBM``, ``scale`` 4: 160x120 for 640x480, ≈ 1.5 ms), kept in a horizontal band
+   resolution (``cv2.StereoSGBM``, ``scale`` 4: 160x120 for 640x480, ≈ 2 ms per pair), kept in a horizontal band
    of heights around the camera's (``band_below_m``, ``band_above_m``; heights along the camera's image-down
    axis, so the camera is assumed roughly level: within ~15° the band still holds walls and excludes floor
    and ceiling up to a few metres). Per image column the nearest point of the band (the third largest

@@ -264,6 +264,9 @@ class LocalMapper:
         self._threadpools = ThreadpoolController() if use_limit else None
         # One pixel-noise knob for the whole stage: the odometry uses the mapper's.
         self._odo_cfg = dataclasses.replace(self.config.odometry, pixel_sigma_px=self.config.pixel_sigma_px)
+        # The initial-covariance re-check applies to Cartesian landmarks only (the inverse-depth pixel term is
+        # exact); without it no creation pixels are kept.
+        self._recheck = self.config.recheck_init_cov and not self.config.inverse_depth
         self._gate = float(chi2.ppf(self.config.gate_probability, 3))
         self._next_id = 0
         self._next_map_id = 1
@@ -316,10 +319,11 @@ class LocalMapper:
 
     def landmarks(self) -> MapLandmarks:
         """All current landmark estimates of the active local map."""
+        position, cov = self.ekf.landmark_estimates(np.arange(self.n_landmarks, dtype=np.intp))
         return MapLandmarks(
             ids=self._ids.copy(),
-            position_map_m=self.ekf.landmarks.copy(),
-            cov_m2=self.ekf.landmark_cov(np.arange(self.n_landmarks)),
+            position_map_m=position,
+            cov_m2=cov,
             descriptor=self._desc.copy(),
             n_found=self._n_found.copy(),
             n_visible=self._n_vis.copy(),
@@ -441,6 +445,10 @@ class LocalMapper:
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
+        if "_recheck" not in state:  # a checkpoint of an earlier version (creation poses kept separately)
+            self._recheck = self.config.recheck_init_cov and not self.config.inverse_depth
+            self.__dict__.pop("_init_R", None)
+            self.__dict__.pop("_init_p", None)
         if ThreadpoolController is not None and self.config.blas_threads > 0:
             self._threadpools = ThreadpoolController()
 
@@ -462,11 +470,11 @@ class LocalMapper:
         self._n_found = np.zeros(n, dtype=np.int64)
         self._n_vis = np.zeros(n, dtype=np.int64)
         self._last_found = np.full(n, -1, dtype=np.int64)
-        # Creation geometry of each landmark (camera pose and stereo pixels) until its first re-observation.
-        self._init_R: Array = np.zeros((n, 3, 3))
-        self._init_p: Array = np.zeros((n, 3))
-        self._init_z: Array = np.zeros((n, 3))
-        self._pending: NDArray[np.bool_] = np.zeros(n, dtype=bool)
+        # With the re-check on: each landmark's creation pixels and whether its first re-observation is still to
+        # come (the creating camera pose is the landmark's anchor in the filter, StereoEkf.anchor_R/anchor_p).
+        # Landmarks of a re-anchored or re-entered map are never pending.
+        self._init_z: Array | None = np.zeros((n, 3)) if self._recheck else None
+        self._pending: NDArray[np.bool_] | None = np.zeros(n, dtype=bool) if self._recheck else None
 
     def _slots_of(self, ids: IdArray) -> NDArray[np.intp]:
         order = np.argsort(self._ids)
@@ -524,6 +532,9 @@ class LocalMapper:
                 vo = estimate_relative_pose(self._prev_frame, obs, self.camera, dt_s, self._odo_cfg)
             t_vo = time.perf_counter() - t0
             t0 = time.perf_counter()
+            T_cv, Q = constant_velocity_motion(
+                self._last_motion, self._last_dt, dt_s, cfg.cv_rot_sigma_rad_s, cfg.cv_trans_sigma_m_s
+            )
             if vo is not None and vo.ok:
                 vo_ok = True
                 dR, dt = vo.T_prev_cur[:3, :3], vo.T_prev_cur[:3, 3]
@@ -531,18 +542,12 @@ class LocalMapper:
                     # The odometry's information comes from the pixels of this frame and the previous one, which
                     # the update (and the map) use as well: it gives the mean of the prediction, its covariance
                     # only the association gates; the filter's prediction noise is the motion model's.
-                    _, Q = constant_velocity_motion(
-                        self._last_motion, self._last_dt, dt_s, cfg.cv_rot_sigma_rad_s, cfg.cv_trans_sigma_m_s
-                    )
                     G = compose_pose(self.ekf.R, self.ekf.p, dR, dt)[3]
                     gate_pose_cov = G @ (vo.cov - Q) @ G.T
                     self.ekf.predict(dR, dt, Q)
                 else:
                     self.ekf.predict(dR, dt, vo.cov)
             else:
-                T_cv, Q = constant_velocity_motion(
-                    self._last_motion, self._last_dt, dt_s, cfg.cv_rot_sigma_rad_s, cfg.cv_trans_sigma_m_s
-                )
                 self.ekf.predict(T_cv[:3, :3], T_cv[:3, 3], Q)
                 logger.debug(
                     "frame %d: constant-velocity prediction (%s)",
@@ -741,15 +746,18 @@ class LocalMapper:
             slots: (k,) landmarks about to be associated.
             z_new: (k, 3) their observations in this frame, pixels.
         """
-        pend = self._pending[slots]
+        pending, init_z = self._pending, self._init_z
+        if pending is None or init_z is None:
+            return
+        pend = pending[slots]
         if not np.any(pend):
             return
         slots, z_new = slots[pend], z_new[pend]
-        self._pending[slots] = False
+        pending[slots] = False
         cam, sigma = self.camera, self.config.pixel_sigma_px
         c_new, _ = triangulate_stereo(cam, z_new)
         m_alt = c_new @ self.ekf.R.T + self.ekf.p
-        R_i, p_i, z_i = self._init_R[slots], self._init_p[slots], self._init_z[slots]
+        R_i, p_i, z_i = self.ekf.anchor_R[slots], self.ekf.anchor_p[slots], init_z[slots]
         depth_alt = np.einsum("kj,kj->k", R_i[:, :, 2], m_alt - p_i)  # third row of R_i^T (m - p_i)
         d_init = z_i[:, 0] - z_i[:, 2]
         d_alt = cam.focal_px * cam.baseline_m / np.maximum(depth_alt, 1e-9)
@@ -767,7 +775,7 @@ class LocalMapper:
         self, vslots: NDArray[np.intp], rows: NDArray[np.intp], cols: NDArray[np.intp], z_obs: Array
     ) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
         """Keep the pairs consistent with one camera pose (P3P RANSAC on map points ↔ left pixels)."""
-        pose = ransac_pnp(self.ekf.landmarks[vslots[rows]], z_obs[cols, :2], self.camera, self._odo_cfg)
+        pose = ransac_pnp(self.ekf.points(vslots[rows])[0], z_obs[cols, :2], self.camera, self._odo_cfg)
         if pose is None:
             return rows, cols  # nothing to verify against: the joint-compatibility test decides
         inliers = pose[2]
@@ -836,8 +844,8 @@ class LocalMapper:
         )
         if len(a) < ocfg.min_matches:
             return False
-        cov = self.ekf.landmark_cov(a.astype(np.intp))
-        reg = register_to_points(self.ekf.landmarks[a], cov, z_obs[b], self.camera, ocfg)
+        points, cov = self.ekf.landmark_estimates(a.astype(np.intp))
+        reg = register_to_points(points, cov, z_obs[b], self.camera, ocfg)
         if not reg.ok:
             logger.debug("relocalisation failed: %s", reg.reason)
             return False
@@ -857,8 +865,8 @@ class LocalMapper:
             self._n_vis[keep],
             self._last_found[keep],
         )
-        self._init_R, self._init_p = self._init_R[keep], self._init_p[keep]
-        self._init_z, self._pending = self._init_z[keep], self._pending[keep]
+        if self._init_z is not None and self._pending is not None:
+            self._init_z, self._pending = self._init_z[keep], self._pending[keep]
         return removed
 
     def _initialise(
@@ -886,11 +894,9 @@ class LocalMapper:
         self._n_found = np.concatenate([self._n_found, np.zeros(len(idx), dtype=np.int64)])
         self._n_vis = np.concatenate([self._n_vis, np.zeros(len(idx), dtype=np.int64)])
         self._last_found = np.concatenate([self._last_found, np.full(len(idx), frame_index, dtype=np.int64)])
-        self._init_R = np.concatenate([self._init_R, np.broadcast_to(self.ekf.R, (len(idx), 3, 3))])
-        self._init_p = np.concatenate([self._init_p, np.broadcast_to(self.ekf.p, (len(idx), 3))])
-        self._init_z = np.concatenate([self._init_z, z_obs[idx]])
-        recheck = cfg.recheck_init_cov and not cfg.inverse_depth  # the inverse-depth pixel term is exact
-        self._pending = np.concatenate([self._pending, np.full(len(idx), recheck)])
+        if self._init_z is not None and self._pending is not None:
+            self._init_z = np.concatenate([self._init_z, z_obs[idx]])
+            self._pending = np.concatenate([self._pending, np.ones(len(idx), dtype=bool)])
         return ids, idx
 
     def _weakest(self, frame_index: int, failing: NDArray[np.bool_]) -> NDArray[np.bool_]:

@@ -310,7 +310,12 @@ class Pipeline:
         through another door, those are other surfaces than the ones its map holds, and the old walls come
         into view a few metres later. So a new map keeps comparing its landmarks with the closed maps (not the
         one it was split from, which the camera has just left) for ``revisit_window_frames`` frames; if one is
-        recognised, the robot re-enters it — an active-map change, reported as such in ``frames.csv``.
+        recognised, the robot continues in it. The active map changes (``new_area`` 1 in ``frames.csv``) but
+        the area does not — the split that created the young map was the area change — so the event is
+        ``"recognised"``, not ``"reenter"``, and the evaluation does not count it as a transition.
+
+        Returns:
+            ``"recognised"`` when the active map changed, else ``""``.
         """
         assert self._young is not None
         first, parent = self._young
@@ -350,7 +355,7 @@ class Pipeline:
             self.mapper.map_id,
             old_id,
         )
-        return "reenter"
+        return "recognised"
 
     # -- results
     def landmarks_world(self) -> tuple[Array, IdArray, IdArray]:

@@ -54,6 +54,7 @@ def plot_cut_series(
     events: NDArray[np.int64],
     true_transitions: NDArray[np.int64] | None = None,
     entries: NDArray[np.int64] | None = None,
+    recognitions: NDArray[np.int64] | None = None,
 ) -> Path:
     """Ncut and λ2 of the best bisection per frame with the thresholds of Eq. (8), like Fig. 4.
 
@@ -64,10 +65,12 @@ def plot_cut_series(
         lambda2: (F,) second generalized eigenvalues.
         ncut_max: Ncut threshold.
         lambda2_max: λ2 threshold.
-        events: frames where the active local map changed.
+        events: frames where an area change was decided (a split, or the re-entry of a closed map).
         true_transitions: optional true transition frames (dotted).
         entries: optional frames at which the detector dated the entries into new areas (dashed green),
             when they differ from the decision frames in ``events``.
+        recognitions: optional frames where a young map was recognised as a closed map of the same place
+            (dash-dotted grey): the active map changed, the area did not.
     """
     path = Path(path)
     fig, ax = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
@@ -82,6 +85,8 @@ def plot_cut_series(
         if entries is not None:
             for e in np.setdiff1d(entries, events):
                 a.axvline(e, color="C2", lw=1.0, ls="--")
+        for e in recognitions if recognitions is not None else []:
+            a.axvline(e, color="0.5", lw=1.0, ls="-.")
         if true_transitions is not None:
             for t in true_transitions:
                 a.axvline(t, color="k", lw=1.0, ls=":")
@@ -93,6 +98,8 @@ def plot_cut_series(
     title = "green: area change decided"
     if entries is not None and np.setdiff1d(entries, events).size:
         title += " (dashed: dated entry)"
+    if recognitions is not None and len(recognitions):
+        title += ", grey: closed map recognised (same area)"
     if true_transitions is not None:
         title += ", dotted: true transition"
     ax[0].set_title(title, fontsize=9)

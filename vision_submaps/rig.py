@@ -7,7 +7,7 @@ for other tools; on reading they are recomputed from the calibration so they can
 ``image_width``, ``image_height``.
 
 Importers turn other calibration formats into a :class:`StereoRig`: EuRoC ``sensor.yaml`` pairs, KITTI odometry
-``calib.txt`` and Kalibr ``camchain.yaml``.
+``calib.txt`` and Kalibr ``camchain.yaml``; :func:`write_euroc_rig` writes a rig as a EuRoC ``sensor.yaml`` pair.
 """
 
 from __future__ import annotations
@@ -515,6 +515,100 @@ def read_euroc_rig(cam0_yaml: str | Path, cam1_yaml: str | Path) -> StereoRig:
         (int(cams[0][3][0]), int(cams[0][3][1])),
         source=str(p0.parent.parent),
     )
+
+
+def _yaml_list(values: Array | list[float], per_line: int = 0, indent: int = 0) -> str:
+    """A flow-style YAML list of floats printed with 17 significant digits (exact float64 round trip)."""
+    items = [repr(float(v)) for v in np.asarray(values, dtype=np.float64).ravel()]
+    if not per_line:
+        return "[" + ", ".join(items) + "]"
+    lines = [", ".join(items[k : k + per_line]) for k in range(0, len(items), per_line)]
+    return "[" + (",\n" + " " * indent).join(lines) + "]"
+
+
+def _euroc_sensor_yaml(
+    path: Path,
+    K: Array,
+    dist: Array,
+    image_size: tuple[int, int],
+    T_body_cam: Array,
+    rate_hz: float | None,
+    comment: str,
+) -> str:
+    """The text of one EuRoC/ASL camera ``sensor.yaml`` (pinhole, radial-tangential), for ``path``."""
+    if abs(K[0, 1]) > 1e-12:
+        raise CalibrationError(path, f"skew {K[0, 1]} cannot be written as EuRoC intrinsics")
+    d = _distortion(path, "radial-tangential", dist)
+    lines = [
+        "%YAML:1.0",
+        "# General sensor definitions.",
+        "sensor_type: camera",
+        f"comment: {yaml.safe_dump(comment, default_style=chr(34)).strip()}",
+        "",
+        "# Sensor extrinsics wrt. the body-frame.",
+        "T_BS:",
+        "  cols: 4",
+        "  rows: 4",
+        f"  data: {_yaml_list(T_body_cam, per_line=4, indent=9)}",
+        "",
+        "# Camera specific definitions.",
+    ]
+    if rate_hz is not None and math.isfinite(rate_hz):
+        lines.append(f"rate_hz: {float(rate_hz)!r}")
+    lines += [
+        f"resolution: [{int(image_size[0])}, {int(image_size[1])}]",
+        "camera_model: pinhole",
+        f"intrinsics: {_yaml_list([K[0, 0], K[1, 1], K[0, 2], K[1, 2]])} # fu, fv, cu, cv",
+        "distortion_model: radial-tangential",
+        f"distortion_coefficients: {_yaml_list(d)}",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def write_euroc_rig(
+    cam0_yaml: str | Path, cam1_yaml: str | Path, rig: StereoRig, rate_hz: float | None = None
+) -> tuple[Path, Path]:
+    """Write ``rig`` as the two EuRoC/ASL ``sensor.yaml`` files that :func:`read_euroc_rig` reads back.
+
+    The body frame is the left camera: cam0's ``T_BS`` is the identity and cam1's is the right camera's pose
+    in the left camera frame, ``T_left_right = (T_right_left)^-1``. Values are printed with 17 significant
+    digits, so the rig reads back exactly.
+
+    Args:
+        cam0_yaml: the left camera's file (``mav0/cam0/sensor.yaml``).
+        cam1_yaml: the right camera's file (``mav0/cam1/sensor.yaml``).
+        rig: the rig; pinhole cameras without skew, radial-tangential distortion (4 or 5 coefficients, or
+            none for an ideal camera, written as 4 zeros).
+        rate_hz: frame rate written as ``rate_hz`` (omitted when None or not finite).
+
+    Returns:
+        The two paths.
+
+    Raises:
+        CalibrationError: a camera matrix has skew or a distortion does not have 4 or 5 coefficients (the
+            message names the file).
+    """
+    T_right_left = np.eye(4)
+    T_right_left[:3, :3], T_right_left[:3, 3] = rig.R_right_left, rig.t_right_left_m
+    paths = (Path(cam0_yaml), Path(cam1_yaml))
+    texts = [
+        _euroc_sensor_yaml(
+            paths[0], rig.K_left, rig.dist_left, rig.image_size, np.eye(4), rate_hz, "left camera"
+        ),
+        _euroc_sensor_yaml(
+            paths[1],
+            rig.K_right,
+            rig.dist_right,
+            rig.image_size,
+            se3_inverse(T_right_left),
+            rate_hz,
+            "right camera",
+        ),
+    ]
+    for p, text in zip(paths, texts, strict=True):
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_text(text)
+    return paths
 
 
 def read_kitti_rig(calib_txt: str | Path, image_size: tuple[int, int]) -> StereoRig:

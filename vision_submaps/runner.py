@@ -14,6 +14,7 @@ import pickle
 import platform
 import time
 from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -22,8 +23,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import __version__
+from .areas import AreaConfig
 from .config import to_dict
 from .errors import OutputError
+from .evaluation import RECOGNISED_EVENT
 from .formats import (
     format_tum_line,
     read_json,
@@ -45,7 +48,7 @@ ProgressFn = Callable[[int, int, float], None]  # (frames done, total, frames pe
 
 @dataclass(frozen=True)
 class RunSummary:
-    """Totals of a run (also in ``run.json``)."""
+    """Totals of a run (also in ``run.json``; area changes do not count recognitions)."""
 
     out_dir: Path
     n_frames: int
@@ -64,7 +67,10 @@ class _Series:
         self.lambda2: list[float] = []
         self.positions: list[np.ndarray] = []
         self.maps: list[int] = []
-        self.events: list[int] = []
+        self.events: list[int] = []  # area changes: a split or the re-entry of a closed map
+        self.recognitions: list[
+            int
+        ] = []  # a young map recognised as a closed one: the map changes, not the area
 
     def add(self, rec: FrameRecord) -> None:
         self.frames.append(rec.frame)
@@ -73,7 +79,12 @@ class _Series:
         self.positions.append(rec.T_world_cam[:3, 3].copy())
         self.maps.append(int(rec.row["local_map"]))
         if rec.row["new_area"]:
-            self.events.append(rec.frame)
+            (self.recognitions if _is_recognition(rec.row) else self.events).append(rec.frame)
+
+
+def _is_recognition(row: dict[str, Any]) -> bool:
+    """True for a ``frames.csv`` row where a young map was recognised as a closed one (not an area change)."""
+    return bool(row["new_area"]) and row.get("event") == RECOGNISED_EVENT
 
 
 def _write_maps(pipe: Pipeline, out: Path) -> None:
@@ -82,21 +93,49 @@ def _write_maps(pipe: Pipeline, out: Path) -> None:
     write_json(out / "local_maps.json", pipe.local_maps_json())
 
 
+def _plot_cuts(
+    out: Path,
+    frames: NDArray[np.int64],
+    ncut: NDArray[np.float64],
+    lambda2: NDArray[np.float64],
+    areas: AreaConfig,
+    events: NDArray[np.int64],
+    recognitions: NDArray[np.int64],
+    entries: NDArray[np.int64],
+    true_transitions: NDArray[np.int64] | None = None,
+) -> Path:
+    """``plots/ncut_lambda2.png`` (paper Fig. 4) with the thresholds of ``areas``."""
+    return plot_cut_series(
+        out / "plots" / "ncut_lambda2.png",
+        frames,
+        ncut,
+        lambda2,
+        areas.ncut_max,
+        areas.lambda2_max,
+        events,
+        true_transitions,
+        entries=entries,
+        recognitions=recognitions,
+    )
+
+
 def _write_plots(pipe: Pipeline, series: _Series, out: Path, cfg: PipelineConfig) -> list[Path]:
     plots = out / "plots"
     plots.mkdir(exist_ok=True)
     written = []
     frames = np.array(series.frames, dtype=np.int64)
     written.append(
-        plot_cut_series(
-            plots / "ncut_lambda2.png",
+        _plot_cuts(
+            out,
             frames,
             np.array(series.ncut),
             np.array(series.lambda2),
-            cfg.areas.ncut_max,
-            cfg.areas.lambda2_max,
+            cfg.areas,
             np.array(series.events, dtype=np.int64),
-            entries=np.array([e.entered_frame for e in pipe.topology.edges], dtype=np.int64),
+            np.array(series.recognitions, dtype=np.int64),
+            np.array(
+                [e.entered_frame for e in pipe.topology.edges if e.kind != "recognised"], dtype=np.int64
+            ),
         )
     )
     pts, _, maps = pipe.landmarks_world()
@@ -122,6 +161,43 @@ def _write_plots(pipe: Pipeline, series: _Series, out: Path, cfg: PipelineConfig
             title += f"\nbisection: Ncut {bis.ncut:.3f}, λ2 {bis.lambda2:.3f}"
         written.append(plot_similarity(plots / "similarity.png", W, labels, title))
     return written
+
+
+def plot_with_truth(results: str | Path, res: dict[str, Any], report: dict[str, Any]) -> Path | None:
+    """Redraw ``plots/ncut_lambda2.png`` with the true transitions (dotted) once the truth is known.
+
+    Args:
+        results: the results folder.
+        res: what :func:`vision_submaps.evaluation.read_results` returned for it.
+        report: what :func:`vision_submaps.evaluation.evaluate_results` returned for it.
+
+    Returns:
+        The plot, or None when the run wrote no plots (``run_sequence(..., plots=False)``: no
+        ``plots/ncut_lambda2.png``) or ``frames.csv`` has no ``ncut`` column.
+    """
+    out = Path(results)
+    rows = res["rows"]
+    if not (out / "plots" / "ncut_lambda2.png").is_file() or not rows or "ncut" not in rows[0]:
+        return None
+    areas = AreaConfig()
+    if (out / "run.json").is_file():
+        used = read_run(out).get("config", {}).get("areas", {})
+        areas = replace(
+            areas,
+            ncut_max=float(used.get("ncut_max", areas.ncut_max)),
+            lambda2_max=float(used.get("lambda2_max", areas.lambda2_max)),
+        )
+    return _plot_cuts(
+        out,
+        res["frames"],
+        np.array([float(r["ncut"]) for r in rows]),
+        np.array([float(r["lambda2"]) for r in rows]),
+        areas,
+        np.array([d["decided_frame"] for d in report["decisions"]], dtype=np.int64),
+        np.array(report["recognitions"], dtype=np.int64),
+        np.array([d["entered_frame"] for d in report["decisions"]], dtype=np.int64),
+        np.array([e["true_frame"] for e in report["transitions"]["per_transition"]], dtype=np.int64),
+    )
 
 
 def _run_json(out: Path, seq: Sequence, cfg: PipelineConfig, extra: dict[str, Any]) -> None:
@@ -208,70 +284,69 @@ def run_sequence(
     n_done_here = 0
     # The front end runs its own two threads (left and right image); nested thread pools inside OpenCV and
     # the OpenMP and BLAS runtimes would oversubscribe the cores.
-    limits = _SingleThreadedLibraries()
     try:
-        for frame in _frames(seq, start, total, frontend_cache, need_images=recorder is not None):
-            if frame.landmarks is None:
-                assert frame.left is not None and frame.right is not None
-                frame.landmarks, frame.n_regions, frame.t_frontend_ms, frame.scan = pipe.front_end(
-                    frame.left, frame.right, frame.index
-                )
-                if frontend_cache is not None:
-                    write_landmarks_npz(
-                        Path(frontend_cache) / f"{frame.index:06d}.npz",
-                        frame.landmarks,
-                        frame.n_regions,
-                        frame.t_frontend_ms,
-                        frame.scan,
+        with single_threaded_libraries():
+            for frame in _frames(seq, start, total, frontend_cache, need_images=recorder is not None):
+                if frame.landmarks is None:
+                    assert frame.left is not None and frame.right is not None
+                    frame.landmarks, frame.n_regions, frame.t_frontend_ms, frame.scan = pipe.front_end(
+                        frame.left, frame.right, frame.index
                     )
-            rec = pipe.process_landmarks(
-                frame.index,
-                frame.timestamp_s,
-                frame.landmarks,
-                frame.n_regions,
-                frame.t_frontend_ms,
-                frame.scan,
-            )
-            writer.add_frame(rec.row, format_tum_line(frame.timestamp_s, rec.T_world_cam))
-            series.add(rec)
-            if recorder is not None and frame.left is not None:
-                lm = rec.landmarks
-                recorder.log_frame(
+                    if frontend_cache is not None:
+                        write_landmarks_npz(
+                            Path(frontend_cache) / f"{frame.index:06d}.npz",
+                            frame.landmarks,
+                            frame.n_regions,
+                            frame.t_frontend_ms,
+                            frame.scan,
+                        )
+                rec = pipe.process_landmarks(
                     frame.index,
                     frame.timestamp_s,
-                    frame.left,
-                    (lm.center_px, lm.major_px, lm.minor_px, lm.angle_deg),
-                    rec.matched_mask,
-                    rec.T_world_cam,
-                    int(rec.row["local_map"]),
-                    float(rec.row["ncut"]),
-                    float(rec.row["lambda2"]),
-                    bool(rec.row["new_area"]),
-                    K_rect,
+                    frame.landmarks,
+                    frame.n_regions,
+                    frame.t_frontend_ms,
+                    frame.scan,
                 )
-                if rec.row["new_area"] or (frame.index + 1) % 20 == 0:
-                    pts, ids, maps = pipe.landmarks_world()
-                    recorder.log_landmarks(frame.index, pts, maps, ids)
-            n_done_here += 1
-            elapsed = time.perf_counter() - t_start
-            if progress is not None:
-                progress(frame.index + 1, total, n_done_here / elapsed if elapsed > 0 else 0.0)
-            if (
-                cfg.checkpoint_every
-                and (frame.index + 1) % cfg.checkpoint_every == 0
-                and frame.index + 1 < total
-            ):
-                _write_maps(pipe, out)
-                tmp = ckpt.with_suffix(".tmp")
-                with tmp.open("wb") as f:
-                    pickle.dump({"pipeline": pipe, "series": series}, f, protocol=pickle.HIGHEST_PROTOCOL)
-                tmp.replace(ckpt)
+                writer.add_frame(rec.row, format_tum_line(frame.timestamp_s, rec.T_world_cam))
+                series.add(rec)
+                if recorder is not None and frame.left is not None:
+                    lm = rec.landmarks
+                    recorder.log_frame(
+                        frame.index,
+                        frame.timestamp_s,
+                        frame.left,
+                        (lm.center_px, lm.major_px, lm.minor_px, lm.angle_deg),
+                        rec.matched_mask,
+                        rec.T_world_cam,
+                        int(rec.row["local_map"]),
+                        float(rec.row["ncut"]),
+                        float(rec.row["lambda2"]),
+                        bool(rec.row["new_area"]) and not _is_recognition(rec.row),
+                        K_rect,
+                    )
+                    if rec.row["new_area"] or (frame.index + 1) % 20 == 0:
+                        pts, ids, maps = pipe.landmarks_world()
+                        recorder.log_landmarks(frame.index, pts, maps, ids)
+                n_done_here += 1
+                elapsed = time.perf_counter() - t_start
+                if progress is not None:
+                    progress(frame.index + 1, total, n_done_here / elapsed if elapsed > 0 else 0.0)
+                if (
+                    cfg.checkpoint_every
+                    and (frame.index + 1) % cfg.checkpoint_every == 0
+                    and frame.index + 1 < total
+                ):
+                    _write_maps(pipe, out)
+                    tmp = ckpt.with_suffix(".tmp")
+                    with tmp.open("wb") as f:
+                        pickle.dump({"pipeline": pipe, "series": series}, f, protocol=pickle.HIGHEST_PROTOCOL)
+                    tmp.replace(ckpt)
         state = "finished"
     except KeyboardInterrupt:
         state = "interrupted"
         raise
     finally:
-        limits.close()
         writer.close()
         elapsed = time.perf_counter() - t_start
         fps = n_done_here / elapsed if elapsed > 0 else 0.0
@@ -295,6 +370,7 @@ def run_sequence(
                 "local_maps": n_maps,
                 "area_changes": len(series.events),
                 "area_change_frames": series.events,
+                "recognition_frames": series.recognitions,
                 "fps": fps,
                 "wall_time_s": elapsed,
             },
@@ -307,22 +383,27 @@ def run_sequence(
     return RunSummary(out, len(series.frames), n_maps, len(series.events), fps, state)
 
 
-class _SingleThreadedLibraries:
-    """Limit the internal thread pools of OpenCV, OpenMP and BLAS to one thread until ``close()``."""
+@contextmanager
+def single_threaded_libraries() -> Iterator[None]:
+    """Limit the internal thread pools of OpenCV, OpenMP and BLAS to one thread inside the block.
 
-    def __init__(self) -> None:
-        import cv2
-        from threadpoolctl import threadpool_limits
+    The previous limits are restored on leaving the block, also when it raises.
 
-        self._cv2_threads = cv2.getNumThreads()
-        cv2.setNumThreads(1)
-        self._limits = threadpool_limits(limits=1)
+    Example:
+        >>> with single_threaded_libraries():  # doctest: +SKIP
+        ...     frontend.process(left, right)
+    """
+    import cv2
+    from threadpoolctl import threadpool_limits
 
-    def close(self) -> None:
-        import cv2
-
-        cv2.setNumThreads(self._cv2_threads)
-        self._limits.restore_original_limits()
+    cv2_threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    limits = threadpool_limits(limits=1)
+    try:
+        yield
+    finally:
+        cv2.setNumThreads(cv2_threads)
+        limits.restore_original_limits()
 
 
 @dataclass

@@ -22,10 +22,10 @@ import numpy as np
 import yaml
 from numpy.typing import NDArray
 
-from .errors import InputError, SequenceError
-from .formats import read_csv, read_image, read_tum
+from .errors import InputError, OutputError, SequenceError
+from .formats import StagedFolder, read_csv, read_image, read_tum, write_csv, write_image
 from .geometry import quat_xyzw_to_matrix, se3
-from .rig import StereoRig, read_euroc_rig, read_kitti_rig, read_rig
+from .rig import StereoRig, read_euroc_rig, read_kitti_rig, read_rig, write_euroc_rig, write_rig
 
 log = logging.getLogger(__name__)
 
@@ -443,13 +443,17 @@ def _open_project(path: Path) -> Sequence:
 class SequenceWriter:
     """Write a sequence in the project's layout; the folder appears only when :meth:`close` succeeds.
 
-    Frames are written into ``<out>.partial`` and the folder is renamed at the end, so an interrupted write
-    never leaves a folder that looks complete.
+    Frames are written into a hidden sibling folder (:class:`~vision_submaps.formats.StagedFolder`) that is
+    renamed at the end, so an interrupted write never leaves a folder that looks complete; used as a context
+    manager, a block that raises leaves nothing behind.
 
     Example:
         >>> with SequenceWriter(out, rig, name="copy") as w:  # doctest: +SKIP
         ...     for frame in seq:
         ...         w.add(frame.timestamp_s, frame.left, frame.right)
+
+    Raises:
+        OutputError: ``out_dir`` exists and ``overwrite`` is False, or cannot be written.
     """
 
     def __init__(
@@ -461,18 +465,10 @@ class SequenceWriter:
         overwrite: bool = False,
         extra_meta: dict[str, object] | None = None,
     ) -> None:
-        from .errors import OutputError
-
         self.out_dir = Path(out_dir)
-        if self.out_dir.exists() and not overwrite:
-            raise OutputError(self.out_dir, "output folder exists (use --overwrite to replace it)")
-        self.tmp_dir = self.out_dir.with_name(self.out_dir.name + ".partial")
-        if self.tmp_dir.exists():
-            import shutil
-
-            shutil.rmtree(self.tmp_dir)
-        (self.tmp_dir / "left").mkdir(parents=True)
-        (self.tmp_dir / "right").mkdir()
+        self._stage = StagedFolder(self.out_dir, overwrite)
+        (self.root / "left").mkdir()
+        (self.root / "right").mkdir()
         self.rig = rig
         self.name = name or self.out_dir.name
         self.rate_hz = rate_hz
@@ -482,28 +478,21 @@ class SequenceWriter:
     @property
     def root(self) -> Path:
         """The folder being written (files for ``groundtruth/`` may be added here before :meth:`close`)."""
-        return self.tmp_dir
+        return self._stage.path
 
     def add(self, timestamp_s: float, left: NDArray[np.uint8], right: NDArray[np.uint8]) -> int:
         """Append one stereo pair; returns its frame index."""
-        from .formats import write_image
-
         k = len(self.rows)
         name = f"{k:06d}.png"
-        write_image(self.tmp_dir / "left" / name, left)
-        write_image(self.tmp_dir / "right" / name, right)
+        write_image(self.root / "left" / name, left)
+        write_image(self.root / "right" / name, right)
         self.rows.append((k, f"{timestamp_s:.9f}", f"left/{name}", f"right/{name}"))
         return k
 
     def close(self) -> Path:
         """Write ``frames.csv``, ``rig.yaml`` and ``sequence.yaml`` and move the folder into place."""
-        import shutil
-
-        from .formats import write_csv
-        from .rig import write_rig
-
-        write_csv(self.tmp_dir / "frames.csv", ("frame", "timestamp_s", "left", "right"), self.rows)
-        write_rig(self.tmp_dir / "rig.yaml", self.rig)
+        write_csv(self.root / "frames.csv", ("frame", "timestamp_s", "left", "right"), self.rows)
+        write_rig(self.root / "rig.yaml", self.rig)
         meta: dict[str, object] = {
             "layout": "vision_submaps",
             "name": self.name,
@@ -514,11 +503,8 @@ class SequenceWriter:
         if self.rate_hz is not None:
             meta["rate_hz"] = float(self.rate_hz)
         meta.update(self.extra_meta)
-        (self.tmp_dir / "sequence.yaml").write_text(yaml.safe_dump(meta, sort_keys=False))
-        if self.out_dir.exists():
-            shutil.rmtree(self.out_dir)
-        self.tmp_dir.rename(self.out_dir)
-        return self.out_dir
+        (self.root / "sequence.yaml").write_text(yaml.safe_dump(meta, sort_keys=False))
+        return self._stage.commit()
 
     def __enter__(self) -> SequenceWriter:
         return self
@@ -526,6 +512,8 @@ class SequenceWriter:
     def __exit__(self, exc_type: object, exc: object, tb: object) -> None:
         if exc_type is None:
             self.close()
+        else:
+            self._stage.discard()
 
 
 # ---------------------------------------------------------------------- writing the EuRoC / ASL layout
@@ -552,91 +540,19 @@ EUROC_GROUNDTRUTH_COLUMNS = (
 )
 
 
-def _yaml_list(values: NDArray[np.float64] | list[float], per_line: int = 0, indent: int = 0) -> str:
-    """A flow-style YAML list of floats printed with 17 significant digits (exact float64 round trip)."""
-    items = [repr(float(v)) for v in np.asarray(values, dtype=np.float64).ravel()]
-    if not per_line:
-        return "[" + ", ".join(items) + "]"
-    lines = [", ".join(items[k : k + per_line]) for k in range(0, len(items), per_line)]
-    return "[" + (",\n" + " " * indent).join(lines) + "]"
-
-
-def euroc_sensor_yaml(
-    K: NDArray[np.float64],
-    dist: NDArray[np.float64],
-    image_size: tuple[int, int],
-    T_body_cam: NDArray[np.float64],
-    rate_hz: float | None,
-    comment: str = "",
-) -> str:
-    """The text of one EuRoC/ASL camera ``sensor.yaml`` (pinhole, radial-tangential).
-
-    Args:
-        K: (3, 3) camera matrix (zero skew).
-        dist: radial-tangential coefficients ``k1 k2 p1 p2 [k3]`` (4 or 5 values; all zero for an ideal camera).
-        image_size: (width, height), pixels.
-        T_body_cam: (4, 4) ``T_BS``, the camera (sensor) pose in the body frame.
-        rate_hz: frame rate written as ``rate_hz`` (omitted when None or not finite).
-        comment: one line written as the ``comment`` field.
-
-    Raises:
-        CalibrationError: ``K`` has skew or ``dist`` does not have 4 or 5 coefficients.
-    """
-    from .errors import CalibrationError
-
-    K = np.asarray(K, dtype=np.float64)
-    d = np.asarray(dist, dtype=np.float64).ravel()
-    if abs(K[0, 1]) > 1e-12:
-        raise CalibrationError(comment or "<rig>", f"skew {K[0, 1]} cannot be written as EuRoC intrinsics")
-    if d.size == 0:
-        d = np.zeros(4)
-    if d.size == 5 and d[4] == 0.0:
-        d = d[:4]
-    if d.size not in (4, 5):
-        raise CalibrationError(
-            comment or "<rig>", f"{d.size} distortion coefficients; EuRoC radial-tangential takes 4 or 5"
-        )
-    lines = [
-        "%YAML:1.0",
-        "# General sensor definitions.",
-        "sensor_type: camera",
-        f"comment: {yaml.safe_dump(comment, default_style=chr(34)).strip()}",
-        "",
-        "# Sensor extrinsics wrt. the body-frame.",
-        "T_BS:",
-        "  cols: 4",
-        "  rows: 4",
-        f"  data: {_yaml_list(T_body_cam, per_line=4, indent=9)}",
-        "",
-        "# Camera specific definitions.",
-    ]
-    if rate_hz is not None and math.isfinite(rate_hz):
-        lines.append(f"rate_hz: {float(rate_hz)!r}")
-    lines += [
-        f"resolution: [{int(image_size[0])}, {int(image_size[1])}]",
-        "camera_model: pinhole",
-        f"intrinsics: {_yaml_list([K[0, 0], K[1, 1], K[0, 2], K[1, 2]])} # fu, fv, cu, cv",
-        "distortion_model: radial-tangential",
-        f"distortion_coefficients: {_yaml_list(d)}",
-    ]
-    return "\n".join(lines) + "\n"
-
-
 def write_euroc(
-    sequence: Sequence | str | Path,
+    seq: Sequence,
     out_dir: str | Path,
     overwrite: bool = False,
-    areas_csv: str | Path | None = None,
-    rate_hz: float | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> Path:
     """Write a sequence in the EuRoC/ASL layout, with its ground truth; readable again by :func:`open_sequence`.
 
-    The body frame is the left camera: cam0's ``T_BS`` is the identity and cam1's is the right camera's pose
-    in the left camera frame, ``T_left_right = (T_right_left)^-1``. The raw images are written as stored
-    (PNG files are copied byte for byte, other formats re-encoded as PNG), and ``sensor.yaml`` holds the raw
-    rig, so the EuRoC reader rectifies exactly as the source's reader does (an ideal rectified rig stays a
-    pass-through). Output::
+    The rig goes to the two ``sensor.yaml`` files (:func:`~vision_submaps.rig.write_euroc_rig`: the body frame
+    is the left camera, cam0's ``T_BS`` is the identity and cam1's is ``T_left_right``; ``rate_hz`` is the
+    median rate of the timestamps). The raw images are written as stored (PNG files are copied byte for byte,
+    other formats re-encoded as PNG), and ``sensor.yaml`` holds the raw rig, so the EuRoC reader rectifies
+    exactly as the source's reader does (an ideal rectified rig stays a pass-through). Output::
 
         OUT/mav0/cam0/data.csv                         #timestamp [ns],filename
         OUT/mav0/cam0/data/<timestamp_ns>.png
@@ -644,20 +560,19 @@ def write_euroc(
         OUT/mav0/cam1/...                              the same for the right camera, T_BS = T_left_right
         OUT/mav0/state_groundtruth_estimate0/data.csv  T_world_leftcam per pose: ns, p xyz, q wxyz, then
                                                        velocity and IMU biases (zeros; not known)
-        OUT/areas.csv                                  frame,area (when the source has an area annotation)
+        OUT/areas.csv                                  frame,area (a copy of the source's groundtruth/areas.csv)
 
-    Timestamps are rounded to integer nanoseconds. ``OUT/areas.csv`` is an annotation file for
-    ``vision-submaps evaluate RESULTS --truth OUT/areas.csv``; its frame indices are those of the written
-    sequence, which keeps every frame of the source in order (so they equal the source's). The folder is
-    written as ``<out>.partial`` and renamed at the end, so an interrupted write never looks complete.
+    Timestamps are rounded to integer nanoseconds. Every frame of the source is written, in order, so the
+    frame indices of ``OUT/areas.csv`` are those of the source; a source that dropped frames while being read
+    (``seq.skipped``) would shift them, and its annotation is then not copied (with a warning). Score a run
+    with ``vision-submaps evaluate RESULTS --truth OUT``: the poses come from the ground truth, the areas from
+    ``OUT/areas.csv``. The folder is written as a hidden ``.partial`` sibling and renamed at the end
+    (:class:`~vision_submaps.formats.StagedFolder`), so an interrupted write never looks complete.
 
     Args:
-        sequence: an open :class:`Sequence` or a sequence folder (any layout :func:`open_sequence` reads).
+        seq: the source sequence (any layout :func:`open_sequence` reads).
         out_dir: the output folder.
         overwrite: replace ``out_dir`` if it exists.
-        areas_csv: a ``frame,area`` annotation of the source frames to copy to ``OUT/areas.csv``; default:
-            the source's ``groundtruth/areas.csv`` when present (project layout, synthetic worlds).
-        rate_hz: frame rate written to ``sensor.yaml``; default: the median rate of the timestamps.
         progress: called as ``progress(frames_done, frames_total)`` while images are written.
 
     Returns:
@@ -667,90 +582,54 @@ def write_euroc(
         OutputError: ``out_dir`` exists and ``overwrite`` is False, or cannot be written.
         SequenceError: two frames share a timestamp after rounding to nanoseconds.
         CalibrationError: the rig cannot be expressed as EuRoC pinhole/radial-tangential cameras.
-        InputError: ``areas_csv`` is missing or lacks the columns ``frame,area``.
     """
     import shutil
 
-    from .errors import OutputError
-    from .formats import write_csv, write_image
-    from .geometry import matrix_to_quat_xyzw, se3_inverse
+    from .geometry import matrix_to_quat_xyzw
 
-    seq = sequence if isinstance(sequence, Sequence) else open_sequence(sequence)
     out = Path(out_dir)
-    if out.exists() and not overwrite:
-        raise OutputError(out, "output folder exists (use --overwrite to replace it)")
-    if areas_csv is None and (seq.path / "groundtruth" / "areas.csv").is_file():
-        areas_csv = seq.path / "groundtruth" / "areas.csv"
-    area_rows: list[tuple[int, str]] = []
-    if areas_csv is not None:
-        rows = read_csv(areas_csv, required=("frame", "area"))
-        try:
-            area_rows = [(int(r["frame"]), r["area"]) for r in rows]
-        except ValueError:
-            raise InputError(Path(areas_csv), "column 'frame' must hold integers") from None
-        dropped = [k for k, _ in area_rows if not 0 <= k < len(seq)]
-        if dropped:
-            log.warning(
-                "%s: %d annotated frame(s) outside 0..%d dropped", areas_csv, len(dropped), len(seq) - 1
-            )
-            area_rows = [(k, a) for k, a in area_rows if 0 <= k < len(seq)]
     stamps_ns = [round(f.timestamp_s * 1e9) for f in seq.frames]
     if len(set(stamps_ns)) != len(stamps_ns):
         raise SequenceError(seq.path, "two frames share a timestamp after rounding to nanoseconds")
-    rig = seq.rig
-    T_right_left = se3(rig.R_right_left, rig.t_right_left_m)
-    rate = rate_hz if rate_hz is not None else seq.rate_hz
-    sensor_texts = [
-        euroc_sensor_yaml(rig.K_left, rig.dist_left, rig.image_size, np.eye(4), rate, "left camera"),
-        euroc_sensor_yaml(
-            rig.K_right, rig.dist_right, rig.image_size, se3_inverse(T_right_left), rate, "right camera"
-        ),
-    ]
-
-    tmp = out.with_name(out.name + ".partial")
+    areas = seq.path / "groundtruth" / "areas.csv"
+    if areas.is_file() and seq.skipped:
+        log.warning(
+            "%s not copied: frames were dropped while reading %s, so its frame indices do not match",
+            areas,
+            seq.path,
+        )
     try:
-        if tmp.exists():
-            shutil.rmtree(tmp)
-        mav0 = tmp / "mav0"
-        cams = [mav0 / "cam0", mav0 / "cam1"]
-        for cam, text in zip(cams, sensor_texts, strict=True):
-            (cam / "data").mkdir(parents=True)
-            (cam / "sensor.yaml").write_text(text)
-    except OSError as exc:
-        raise OutputError(tmp, f"cannot create folder ({exc})") from exc
-    try:
-        for k, (ref, ns) in enumerate(zip(seq.frames, stamps_ns, strict=True)):
-            for src, cam in ((ref.left_path, cams[0]), (ref.right_path, cams[1])):
-                dst = cam / "data" / f"{ns}.png"
-                if src.suffix.lower() == ".png":
-                    shutil.copyfile(src, dst)
-                else:
-                    write_image(dst, read_image(src, grey=False))
-            if progress:
-                progress(k + 1, len(seq))
-        for cam in cams:
-            with (cam / "data.csv").open("w") as f:
-                f.write("#timestamp [ns],filename\n")
-                f.writelines(f"{ns},{ns}.png\n" for ns in stamps_ns)
-        gt = seq.groundtruth
-        if gt is not None:
-            (mav0 / "state_groundtruth_estimate0").mkdir()
-            with (mav0 / "state_groundtruth_estimate0" / "data.csv").open("w") as f:
-                f.write(",".join(EUROC_GROUNDTRUTH_COLUMNS) + "\n")
+        with StagedFolder(out, overwrite) as stage:
+            mav0 = stage.path / "mav0"
+            cams = [mav0 / "cam0", mav0 / "cam1"]
+            write_euroc_rig(cams[0] / "sensor.yaml", cams[1] / "sensor.yaml", seq.rig, seq.rate_hz)
+            for cam in cams:
+                (cam / "data").mkdir()
+            for k, (ref, ns) in enumerate(zip(seq.frames, stamps_ns, strict=True)):
+                for src, cam in ((ref.left_path, cams[0]), (ref.right_path, cams[1])):
+                    dst = cam / "data" / f"{ns}.png"
+                    if src.suffix.lower() == ".png":
+                        shutil.copyfile(src, dst)
+                    else:
+                        write_image(dst, read_image(src, grey=False))
+                if progress:
+                    progress(k + 1, len(seq))
+            for cam in cams:
+                write_csv(
+                    cam / "data.csv", ("#timestamp [ns]", "filename"), [(ns, f"{ns}.png") for ns in stamps_ns]
+                )
+            gt = seq.groundtruth
+            if gt is not None:
+                rows = []
                 for t, T in zip(gt.timestamps_s, gt.T_world_cam, strict=True):
                     qx, qy, qz, qw = matrix_to_quat_xyzw(T[:3, :3])
-                    vals = [*T[:3, 3], qw, qx, qy, qz] + [0.0] * 9
-                    f.write(f"{round(float(t) * 1e9)}," + ",".join(repr(float(v)) for v in vals) + "\n")
-        if area_rows:
-            write_csv(tmp / "areas.csv", ("frame", "area"), area_rows)
-        if out.exists():
-            shutil.rmtree(out)
-        tmp.rename(out)
+                    rows.append(
+                        [round(float(t) * 1e9), *(float(v) for v in (*T[:3, 3], qw, qx, qy, qz))] + [0.0] * 9
+                    )
+                write_csv(mav0 / "state_groundtruth_estimate0" / "data.csv", EUROC_GROUNDTRUTH_COLUMNS, rows)
+            if areas.is_file() and not seq.skipped:
+                shutil.copyfile(areas, stage.path / "areas.csv")
     except OSError as exc:
-        shutil.rmtree(tmp, ignore_errors=True)
         raise OutputError(out, f"cannot write the EuRoC sequence ({exc})") from exc
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     log.info("wrote %d stereo pairs in the EuRoC layout to %s", len(seq), out)
     return out

@@ -198,24 +198,25 @@ def _kmeans2(Y: NDArray[np.float64], restarts: int, max_iter: int, seed: int) ->
     return best_labels
 
 
-def sweep_profile(
-    W: sp.spmatrix | NDArray[np.float64], f: ArrayLike
-) -> tuple[NDArray[np.intp], NDArray[np.float64], NDArray[np.float64]]:
-    """Ncut of every threshold of a vector (the sweep cuts of the Fiedler ordering).
+def _sweep(M: sp.csr_matrix, f: NDArray[np.float64], min_size: int) -> NDArray[np.int8] | None:
+    """Best Ncut threshold of the Fiedler vector ``f`` with both sides >= ``min_size``; labels or None.
+
+    The sweep cuts of the Fiedler ordering: for k = 1..N the prefix of the k nodes of smallest ``f`` against
+    the rest, with its Ncut (Eqs. 4-6) computed for all k at once from cumulative cut and volume sums.
 
     Args:
-        W: (N, N) symmetric non-negative similarity.
-        f: (N,) values ordering the nodes (e.g. the Fiedler vector).
+        M: (N, N) symmetric non-negative similarity (CSR).
+        f: (N,) values ordering the nodes (the Fiedler vector).
+        min_size: smallest allowed side.
 
     Returns:
-        ``(order, vol_fraction, ncut)``: the nodes sorted by ``f``; for k = 1..N, the fraction of the total
-        degree held by the first k of them and the Ncut (Eqs. 4-6) of that prefix against the rest
-        (``inf`` where a side has no volume).
+        (N,) labels in {0, 1} (0: the prefix), or None when no threshold leaves both sides large enough
+        with positive volume.
     """
-    M = sp.csr_matrix(W, dtype=np.float64)
-    fv = np.asarray(f, dtype=np.float64).reshape(-1)
-    n = fv.shape[0]
-    order = np.argsort(fv, kind="stable")
+    n = f.shape[0]
+    if n < 2 * min_size:
+        return None
+    order = np.argsort(f, kind="stable")
     rank = np.empty(n, dtype=np.int64)
     rank[order] = np.arange(n)
     C = M.tocoo()
@@ -225,24 +226,13 @@ def sweep_profile(
     back = np.bincount(C.col[earlier], weights=C.data[earlier], minlength=n)
     cut_k = np.cumsum((d - 2.0 * back)[order])
     vol_k = np.cumsum(d[order])
-    vol = float(vol_k[-1]) if n else 0.0
-    ok = (vol_k > 0) & (vol - vol_k > 0)
+    vol = float(vol_k[-1])
+    k = np.arange(1, n + 1)
+    ok = (vol_k > 0) & (vol - vol_k > 0) & (k >= min_size) & (k <= n - min_size)
+    if not np.any(ok):
+        return None
     nc = np.full(n, np.inf)
     nc[ok] = cut_k[ok] / vol_k[ok] + cut_k[ok] / (vol - vol_k[ok])
-    frac = vol_k / vol if vol > 0 else np.zeros(n)
-    return order, frac, nc
-
-
-def _sweep(M: sp.csr_matrix, f: NDArray[np.float64], min_size: int) -> NDArray[np.int8] | None:
-    """Best Ncut threshold of the Fiedler vector ``f`` with both sides >= ``min_size``; labels or None."""
-    n = f.shape[0]
-    if n < 2 * min_size:
-        return None
-    order, _, nc = sweep_profile(M, f)
-    k = np.arange(1, n + 1)
-    nc = np.where((k >= min_size) & (k <= n - min_size), nc, np.inf)
-    if not np.any(np.isfinite(nc)):
-        return None
     kbest = int(np.argmin(nc)) + 1
     labels = np.ones(n, dtype=np.int8)
     labels[order[:kbest]] = 0

@@ -13,7 +13,7 @@ from tqdm import tqdm
 from ..config import load_config
 from ..evaluation import EvaluationConfig
 from ..pipeline import PipelineConfig
-from ..runner import RunSummary, run_sequence
+from ..runner import RunSummary, plot_with_truth, run_sequence
 from .app import app, console, handle_errors
 
 
@@ -104,38 +104,6 @@ def run(
     )
 
 
-def _plot_with_truth(results: Path, rep: dict[str, object]) -> Path | None:
-    """Redraw ``plots/ncut_lambda2.png`` with the true transitions (dotted) once the truth is known."""
-    import numpy as np
-
-    from ..evaluation import read_results
-    from ..plots import plot_cut_series
-    from ..runner import read_run
-
-    res = read_results(results)
-    rows = res["rows"]
-    if not rows or "ncut" not in rows[0]:
-        return None
-    areas = read_run(results).get("config", {}).get("areas", {}) if (results / "run.json").is_file() else {}
-    tr = rep["transitions"]
-    assert isinstance(tr, dict)
-    (results / "plots").mkdir(exist_ok=True)
-    return plot_cut_series(
-        results / "plots" / "ncut_lambda2.png",
-        res["frames"],
-        np.array([float(r["ncut"]) for r in rows]),
-        np.array([float(r["lambda2"]) for r in rows]),
-        float(areas.get("ncut_max", 0.3)),
-        float(areas.get("lambda2_max", 0.25)),
-        res["frames"][res["new_area"] == 1],
-        np.array([e["true_frame"] for e in tr["per_transition"]], dtype=np.int64),
-        entries=np.array(
-            [d["entered_frame"] for d in rep.get("decisions", [])],  # type: ignore[attr-defined]
-            dtype=np.int64,
-        ),
-    )
-
-
 def _print_evaluation(rep: dict[str, object]) -> None:
     tr = rep["transitions"]
     assert isinstance(tr, dict)
@@ -193,7 +161,7 @@ def evaluate(
     ),
 ) -> None:
     """Score detected area changes (and trajectory, landmark partition) against ground truth."""
-    from ..evaluation import evaluate_results, split_consistency
+    from ..evaluation import evaluate_results, read_results, split_consistency
     from ..formats import write_json
 
     if len(truth) not in (1, len(results)):
@@ -201,9 +169,10 @@ def evaluate(
     cfg = EvaluationConfig(tolerance_m=tolerance_m, tolerance_frames=tolerance_frames)
     reports = []
     for k, res in enumerate(results):
-        rep = evaluate_results(res, truth[k if len(truth) > 1 else 0], cfg)
+        loaded = read_results(res)
+        rep = evaluate_results(res, truth[k if len(truth) > 1 else 0], cfg, loaded=loaded)
         write_json(Path(res) / "evaluation.json", rep)
-        _plot_with_truth(Path(res), rep)
+        plot_with_truth(res, loaded, rep)
         _print_evaluation(rep)
         console.print(f"written {Path(res) / 'evaluation.json'}")
         reports.append(rep)
@@ -302,7 +271,7 @@ def demo(
     ),
 ) -> None:
     """Render the default synthetic world (cached), run the pipeline on it, evaluate it and show the plots."""
-    from ..evaluation import evaluate_results
+    from ..evaluation import evaluate_results, read_results
     from ..experiments import DEMO_CASE, method_config
     from ..formats import write_json
     from ..synthetic.generate import cached_sequence
@@ -327,8 +296,9 @@ def demo(
     summary = _run_with_bar(seq, out, method_config("default"), overwrite=True, resume=False, max_frames=None)
     _print_summary(summary)
     console.print("[bold]3/3[/] evaluate against the ground truth")
-    rep = evaluate_results(out, seq)
+    loaded = read_results(out)
+    rep = evaluate_results(out, seq, loaded=loaded)
     write_json(out / "evaluation.json", rep)
-    _plot_with_truth(out, rep)
+    plot_with_truth(out, loaded, rep)
     _print_evaluation(rep)
     console.print(f"plots: {', '.join(str(p) for p in sorted((out / 'plots').glob('*.png')))}")

@@ -24,7 +24,6 @@ import multiprocessing
 import os
 import shutil
 import time
-import uuid
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -257,7 +256,7 @@ def render_sequence(
         OutputError: ``out_dir`` exists and ``overwrite`` is False, or cannot be written.
         ConfigError: unknown world/trajectory, a path too close to walls, or ``frames`` out of range.
     """
-    from ..formats import write_csv, write_tum
+    from ..formats import StagedFolder, write_csv, write_tum
     from ..rig import StereoRig, write_rig
 
     out = Path(out_dir)
@@ -282,12 +281,8 @@ def render_sequence(
     gain = _gaussian_smooth(exposure, EXPOSURE_ADAPT_S * cam.rate_hz)
     depth_frames = set(range(0, n, max(1, depth_every))) | {n - 1}
 
-    try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise OutputError(out.parent, f"cannot create folder ({exc})") from exc
-    tmp = out.with_name(f".{out.name}.partial-{uuid.uuid4().hex[:8]}")
-    try:
+    with StagedFolder(out, overwrite) as stage:
+        tmp = stage.path
         for sub in ("left", "right", "groundtruth/depth"):
             (tmp / sub).mkdir(parents=True)
         log.info("rendering %s/%s: %d frames into %s", world.name, traj.name, n, out)
@@ -323,17 +318,6 @@ def render_sequence(
         (gt / "render.yaml").write_text(
             yaml.safe_dump(_params(world, traj.name, frames, seed, stride, cam, cfg), sort_keys=False)
         )
-        if out.exists():
-            trash = out.with_name(f".{out.name}.old-{uuid.uuid4().hex[:8]}")
-            out.rename(trash)
-            shutil.rmtree(trash, ignore_errors=True)
-        try:
-            tmp.rename(out)
-        except OSError as exc:
-            raise OutputError(out, f"cannot move the rendered sequence into place ({exc})") from exc
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return out
 
 
