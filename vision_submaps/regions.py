@@ -37,6 +37,8 @@ logger = logging.getLogger(__name__)
 
 DETECTORS = ("mser", "graph")
 NMS_KEEP = ("contrast", "largest", "smallest", "persistence")
+#: Overlapping ellipse pairs of :func:`overlapping_pairs`: (P,) first indices, (P,) second indices, (P,) IoU.
+OverlapPairs = tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.float64]]
 
 
 @dataclass(frozen=True)
@@ -435,7 +437,7 @@ def _ring_mean(
 
 def overlapping_pairs(
     center_px: NDArray[np.float64], shape_px2: NDArray[np.float64], iou_min: float
-) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.float64]]:
+) -> OverlapPairs:
     """All pairs of ellipses whose intersection over union exceeds ``iou_min``.
 
     Only pairs that can reach that IoU are sampled: the area ratio must exceed ``iou_min`` (IoU <= small/large
@@ -516,7 +518,7 @@ def suppress_nested(
     shape_px2: NDArray[np.float64],
     score: NDArray[np.float64],
     iou_max: float,
-    pairs: tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.float64]] | None = None,
+    pairs: OverlapPairs | None = None,
 ) -> NDArray[np.intp]:
     """Greedy non-maximum suppression of overlapping ellipses.
 
@@ -549,7 +551,7 @@ def nest_persistence(
     shape_px2: NDArray[np.float64],
     polarity: NDArray[np.int8],
     nest_iou: float,
-    pairs: tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.float64]] | None = None,
+    pairs: OverlapPairs | None = None,
 ) -> NDArray[np.int64]:
     """Persistence of each extremal region: how many regions of its nest are nearly the same region.
 
