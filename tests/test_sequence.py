@@ -210,6 +210,27 @@ def test_prefetching_iteration_yields_the_same_frames(tmp_path: Path) -> None:
         list(strict.iter_from(0, prefetch=True))
 
 
+def test_frame_reader_reads_ahead_only_when_asked(tmp_path: Path) -> None:
+    """Reading ahead on every second frame yields the same frames; a pending read of a broken pair raises at the
+    next step, naming the file."""
+    root = make_project_sequence(tmp_path / "seq", n=6)
+    seq = open_sequence(root)
+    plain = list(seq.iter_from(0))
+    got = []
+    with seq.reader(0) as reader:
+        for frame in reader:
+            got.append(frame)
+            if frame.index % 2 == 0:
+                reader.read_ahead()
+                reader.read_ahead()  # a second call while one read is pending does nothing
+    assert [f.index for f in got] == list(range(6))
+    assert all(np.array_equal(a.left, b.left) for a, b in zip(got, plain, strict=True))
+    (root / "left" / "000003.png").write_bytes(b"broken")
+    with seq.reader(2) as reader, pytest.raises(InputError, match="000003.png"):
+        for _ in reader:
+            reader.read_ahead()
+
+
 def test_rendered_world_round_trips_through_the_euroc_layout(tmp_path: Path, small_ring_loop: Path) -> None:
     """A rendered world written as EuRoC reads back with the same frames, rig, poses and area truth."""
     from vision_submaps.evaluation import read_truth

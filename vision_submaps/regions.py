@@ -238,33 +238,33 @@ def ellipse_iou(
     if ca.shape[0] == 0:
         return np.zeros((0,))
     u = unit_disk_samples(n_samples)
-    u0, u1 = np.ascontiguousarray(u[None, :, 0]), np.ascontiguousarray(u[None, :, 1])
+    # A sample of ellipse 1 is p = c1 + L1 u (L1: Cholesky factor of Σ1); with e = c1 - c2 and S = Σ2⁻¹ its
+    # quadratic form in ellipse 2 is q(u) = uᵀ(L1ᵀ S L1)u + 2 (L1ᵀ S e)ᵀu + eᵀ S e: six coefficients per pair
+    # against six fixed functions of the samples, one matrix product for all pairs and samples.
+    basis = np.stack([u[:, 0] ** 2, 2.0 * u[:, 0] * u[:, 1], u[:, 1] ** 2, 2.0 * u[:, 0], 2.0 * u[:, 1]])
+    basis = np.vstack([basis, np.ones((1, u.shape[0]))])
 
     def frac_inside(
         c1: NDArray[np.float64], s1: NDArray[np.float64], c2: NDArray[np.float64], s2: NDArray[np.float64]
     ) -> NDArray[np.float64]:
         l1 = _chol2(s1)
-        # Samples of ellipse 1 relative to centre 2: (M, n) per coordinate (in place, fewer temporaries).
-        dx = l1[:, 0, 0, None] * u0
-        dx += (c1[:, 0] - c2[:, 0])[:, None]
-        dy = l1[:, 1, 0, None] * u0
-        dy += (c1[:, 1] - c2[:, 1])[:, None]
-        tmp = l1[:, 1, 1, None] * u1
-        dy += tmp
-        i2 = _inv2(s2)
-        # q = i00 dx² + 2 i01 dx dy + i11 dy², the terms added left to right.
-        q = i2[:, 0, 0, None] * dx
-        q *= dx
-        np.multiply(2.0 * i2[:, 0, 1, None], dx, out=tmp)
-        tmp *= dy
-        q += tmp
-        np.multiply(i2[:, 1, 1, None], dy, out=tmp)
-        tmp *= dy
-        q += tmp
-        return np.asarray(np.count_nonzero(q <= 1.0, axis=1) / u.shape[0], dtype=np.float64)
+        a, b, d = l1[:, 0, 0], l1[:, 1, 0], l1[:, 1, 1]  # L1 = [[a, 0], [b, d]]
+        inv = _inv2(s2)
+        s00, s01, s11 = inv[:, 0, 0], inv[:, 0, 1], inv[:, 1, 1]
+        e0, e1 = c1[:, 0] - c2[:, 0], c1[:, 1] - c2[:, 1]
+        se0, se1 = s00 * e0 + s01 * e1, s01 * e0 + s11 * e1  # S e
+        coef = np.empty((c1.shape[0], 6))
+        # L1ᵀ S L1 (symmetric: three entries) and L1ᵀ S e.
+        coef[:, 0] = a * a * s00 + 2.0 * a * b * s01 + b * b * s11
+        coef[:, 1] = a * d * s01 + b * d * s11
+        coef[:, 2] = d * d * s11
+        coef[:, 3] = a * se0 + b * se1
+        coef[:, 4] = d * se1
+        coef[:, 5] = e0 * se0 + e1 * se1
+        return np.asarray(np.count_nonzero(coef @ basis <= 1.0, axis=1) / u.shape[0], dtype=np.float64)
 
-    area_a = np.pi * np.sqrt(np.maximum(np.linalg.det(sa), 0.0))
-    area_b = np.pi * np.sqrt(np.maximum(np.linalg.det(sb), 0.0))
+    area_a = np.pi * np.sqrt(np.maximum(sa[:, 0, 0] * sa[:, 1, 1] - sa[:, 0, 1] * sa[:, 1, 0], 0.0))
+    area_b = np.pi * np.sqrt(np.maximum(sb[:, 0, 0] * sb[:, 1, 1] - sb[:, 0, 1] * sb[:, 1, 0], 0.0))
     inter = 0.5 * (frac_inside(ca, sa, cb, sb) * area_a + frac_inside(cb, sb, ca, sa) * area_b)
     inter = np.minimum(inter, np.minimum(area_a, area_b))
     union = area_a + area_b - inter

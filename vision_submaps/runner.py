@@ -292,6 +292,7 @@ def run_sequence(
                     frame.landmarks, frame.n_regions, frame.t_frontend_ms, frame.scan = pipe.front_end(
                         frame.left, frame.right, frame.index
                     )
+                    frame.read_ahead()
                     if frontend_cache is not None:
                         write_landmarks_npz(
                             Path(frontend_cache) / f"{frame.index:06d}.npz",
@@ -406,6 +407,10 @@ def single_threaded_libraries() -> Iterator[None]:
         limits.restore_original_limits()
 
 
+def _no_read_ahead() -> None:
+    """No pair to read ahead (frames from the front-end cache)."""
+
+
 @dataclass
 class _Frame:
     index: int
@@ -416,12 +421,13 @@ class _Frame:
     n_regions: int = 0
     t_frontend_ms: float = 0.0
     scan: NDArray[np.float64] | None = None
+    read_ahead: Callable[[], None] = _no_read_ahead  # start reading the next pair (after the front end)
 
 
 def _frames(
     seq: Sequence, start: int, total: int, cache: str | Path | None, need_images: bool
 ) -> Iterator[_Frame]:
-    """The frames to process: cached front-end results where they exist, images (prefetched) otherwise."""
+    """The frames to process: cached front-end results where they exist, images (read ahead) otherwise."""
     if cache is not None:
         Path(cache).mkdir(parents=True, exist_ok=True)
     refs = [r for r in seq.frames[start:total]]
@@ -431,14 +437,20 @@ def _frames(
             lm, n_regions, ms, scan = read_landmarks_npz(Path(cache) / f"{ref.index:06d}.npz")  # type: ignore[arg-type]
             yield _Frame(ref.index, ref.timestamp_s, None, None, lm, n_regions, ms, scan)
         return
-    for frame in seq.iter_from(start, prefetch=True):
-        if frame.index >= total:
-            break
-        item = _Frame(frame.index, frame.timestamp_s, frame.left, frame.right)
-        path = Path(cache) / f"{frame.index:06d}.npz" if cache is not None else None
-        if path is not None and path.is_file():
-            item.landmarks, item.n_regions, item.t_frontend_ms, item.scan = read_landmarks_npz(path)
-        yield item
+    # The next pair is read in the background once the current one has been through the front end (the runner
+    # calls ``read_ahead``): the front end keeps both cores busy, the later stages only one.
+    with seq.reader(start) as reader:
+        for frame in reader:
+            if frame.index >= total:
+                break
+            item = _Frame(
+                frame.index, frame.timestamp_s, frame.left, frame.right, read_ahead=reader.read_ahead
+            )
+            path = Path(cache) / f"{frame.index:06d}.npz" if cache is not None else None
+            if path is not None and path.is_file():
+                item.landmarks, item.n_regions, item.t_frontend_ms, item.scan = read_landmarks_npz(path)
+                reader.read_ahead()
+            yield item
 
 
 def read_run(results: str | Path) -> dict[str, Any]:

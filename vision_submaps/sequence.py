@@ -15,6 +15,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable, Iterator
+from concurrent.futures import Future
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -163,25 +164,17 @@ class Sequence:
             start: first frame index.
             prefetch: read and rectify the next pair in a background thread while the caller works on the
                 current one (OpenCV releases the GIL while decoding and remapping). At most one pair is held
-                in advance, so memory stays bounded.
+                in advance, so memory stays bounded. A caller that wants to choose when the next read runs uses
+                :meth:`reader` instead.
         """
-        refs = self.frames[start:]
-        if not prefetch:
-            for ref in refs:
-                frame = self._load_or_skip(ref)
-                if frame is not None:
-                    yield frame
-            return
-        from concurrent.futures import ThreadPoolExecutor
+        with self.reader(start, background=prefetch) as reader:
+            for frame in reader:
+                reader.read_ahead()
+                yield frame
 
-        with ThreadPoolExecutor(max_workers=1) as pool:
-            pending = pool.submit(self._load_or_skip, refs[0]) if refs else None
-            for k in range(len(refs)):
-                assert pending is not None
-                frame = pending.result()
-                pending = pool.submit(self._load_or_skip, refs[k + 1]) if k + 1 < len(refs) else None
-                if frame is not None:
-                    yield frame
+    def reader(self, start: int = 0, background: bool = True) -> FrameReader:
+        """A :class:`FrameReader` over the frames from index ``start`` on (use it as a context manager)."""
+        return FrameReader(self, start, background)
 
     def _load_or_skip(self, ref: FrameRef) -> StereoFrame | None:
         try:
@@ -191,6 +184,58 @@ class Sequence:
                 raise
             log.warning("skipping frame %d: %s", ref.index, exc)
             return None
+
+
+class FrameReader:
+    """The frames of a sequence from one index on, with a read-ahead of the next pair that the caller starts.
+
+    Iterating yields the frames in order (unreadable ones skipped or raised as the sequence says). After
+    :meth:`read_ahead`, the next pair is read and rectified in a background thread (OpenCV releases the GIL while
+    decoding and remapping) and the next step waits for it; without it the next step reads the pair itself.
+    A caller whose own work is multi-threaded calls :meth:`read_ahead` when it enters a single-threaded phase,
+    so that the read runs on an idle core instead of competing with that work. At most one pair is held in
+    advance, so memory stays bounded.
+
+    Args:
+        seq: the sequence.
+        start: first frame index.
+        background: False reads every pair in the calling thread (:meth:`read_ahead` does nothing).
+    """
+
+    def __init__(self, seq: Sequence, start: int = 0, background: bool = True) -> None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        self._seq = seq
+        self._refs = seq.frames[start:]
+        self._next = 0  # position in _refs of the next pair to yield
+        self._pending: Future[StereoFrame | None] | None = None
+        self._pool = ThreadPoolExecutor(max_workers=1) if background else None
+
+    def __enter__(self) -> FrameReader:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Stop the background thread (waits for a read in progress)."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
+
+    def read_ahead(self) -> None:
+        """Start reading the next pair in the background (no-op at the end or when one is already pending)."""
+        if self._pool is not None and self._pending is None and self._next < len(self._refs):
+            self._pending = self._pool.submit(self._seq._load_or_skip, self._refs[self._next])
+
+    def __iter__(self) -> Iterator[StereoFrame]:
+        while self._next < len(self._refs):
+            pending, self._pending = self._pending, None
+            ref = self._refs[self._next]
+            self._next += 1
+            frame = pending.result() if pending is not None else self._seq._load_or_skip(ref)
+            if frame is not None:
+                yield frame
 
 
 # ---------------------------------------------------------------------- layout detection

@@ -320,23 +320,35 @@ def _ncc_refine(
     lmap_x, lmap_y = xs.reshape(m * g, g).astype(np.float32), ys.reshape(m * g, g).astype(np.float32)
     lw = cv2.remap(left, lmap_x, lmap_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     lw = lw.astype(np.float64).reshape(m, g, g)
-    # Right windows for every shift: (M, S, g, g) via one remap on a (M*g, S*g) map.
-    # Maps laid out (M, g, S, g), computed in float64 and rounded once to float32.
-    rx4 = np.empty((m, g, shifts.size, g), dtype=np.float32)
-    np.subtract(xs[:, :, None, :], (disparity0[:, None] + shifts[None, :])[:, None, :, None], out=rx4)
-    ry4 = np.empty((m, g, shifts.size, g), dtype=np.float32)
-    ry4[...] = ys[:, :, None, :]
-    rmap_x, rmap_y = rx4.reshape(m * g, shifts.size * g), ry4.reshape(m * g, shifts.size * g)
-    rw = cv2.remap(right, rmap_x, rmap_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    rw = np.transpose(rw.astype(np.float64).reshape(m, g, shifts.size, g), (0, 2, 1, 3))  # (M, S, g, g)
-    wl = w[:, None]
-    lmean = np.sum(w * lw, axis=(1, 2))
-    lc = lw - lmean[:, None, None]
-    lvar = np.sum(w * lc * lc, axis=(1, 2))
-    rmean = np.sum(wl * rw, axis=(2, 3))
-    rc = rw - rmean[:, :, None, None]
-    rvar = np.sum(wl * rc * rc, axis=(2, 3))
-    cov = np.sum(wl * lc[:, None] * rc, axis=(2, 3))
+    # Right windows for every shift, one remap on a (M*S, g*g) map: rw[m, k] is window m at shift k,
+    # flattened like the left window. Maps computed in float64 and rounded once to float32.
+    ns, gg = shifts.size, g * g
+    rmap_x = np.empty((m, ns, gg), dtype=np.float32)
+    np.subtract(xs.reshape(m, 1, gg), (disparity0[:, None] + shifts[None, :])[:, :, None], out=rmap_x)
+    rmap_y = np.empty((m, ns, gg), dtype=np.float32)
+    rmap_y[...] = ys.reshape(m, 1, gg)
+    rw = np.empty((m * ns, gg), dtype=np.uint8)
+    rows_max = 32767  # cv2.remap maps have fewer than 2^15 rows
+    for r0 in range(0, m * ns, rows_max):
+        r1 = min(m * ns, r0 + rows_max)
+        rw[r0:r1] = cv2.remap(
+            right, rmap_x.reshape(m * ns, gg)[r0:r1], rmap_y.reshape(m * ns, gg)[r0:r1], cv2.INTER_LINEAR,
+            borderMode=cv2.BORDER_REPLICATE,
+        )  # fmt: skip
+    # Weighted moments as batched products (the weights sum to 1). The right samples are taken relative to the
+    # left window's mean, so Σ w r'² - (Σ w r')² does not cancel on bright windows.
+    wf = w.reshape(m, gg)
+    lmean = np.sum(wf * lw.reshape(m, gg), axis=1)
+    lc = lw.reshape(m, gg) - lmean[:, None]
+    wlc = wf * lc
+    lvar = np.sum(wlc * lc, axis=1)
+    r = rw.reshape(m, ns, gg) - lmean[:, None, None]  # (M, S, g²) float64
+    mom = r @ np.stack([wf, wlc], axis=2)  # (M, S, 2): Σ w r', Σ w lc r'
+    rmean = mom[:, :, 0]
+    rvar = np.maximum(np.square(r, out=r) @ wf[:, :, None], 0.0)[:, :, 0] - rmean * rmean
+    rvar = np.maximum(rvar, 0.0)
+    # Σ w lc (r' - mean r') = Σ w lc r' - mean r' Σ w lc (the last sum is zero up to rounding).
+    cov = mom[:, :, 1] - rmean * np.sum(wlc, axis=1)[:, None]
     ncc = cov / np.sqrt(np.maximum(lvar[:, None] * rvar, 1e-12))  # (M, S)
     k = np.argmax(ncc, axis=1)
     rows = np.arange(m)
