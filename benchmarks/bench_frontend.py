@@ -18,6 +18,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import statistics
 import sys
@@ -30,7 +31,7 @@ import cv2
 import numpy as np
 import torch
 
-from vision_submaps.regions import detect_regions
+from vision_submaps.regions import RegionConfig, detect_regions
 from vision_submaps.rig import read_euroc_rig
 from vision_submaps.runner import single_threaded_libraries
 from vision_submaps.sequence import open_sequence
@@ -198,6 +199,9 @@ def bench_variants(data: Path, cfg: StereoConfig) -> None:
         "delta 3": replace(base, mser_delta=3),
         "max variation 0.5": replace(base, mser_max_variation=0.5),
         "graph segmentation": replace(base, detector="graph"),
+        "MSER on the 2x image, delta 6, max area 5 %": replace(
+            base, mser_upsample=2.0, mser_delta=6, max_area_frac=0.05
+        ),
     }
     cam, pairs = euroc_640(data, 6)
     mb = [middlebury(data, n) for n in ("cones", "teddy", "motorcycle")]
@@ -241,6 +245,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--nms-iou", type=float, default=None, help="RegionConfig.nms_iou (default: the config's)"
     )
+    parser.add_argument(
+        "--regions",
+        default="",
+        help="RegionConfig fields, e.g. mser_upsample=2,mser_delta=6,max_area_frac=0.05 (default: the config's)",
+    )
     args = parser.parse_args(argv)
     if not args.data.is_dir():
         print(f"data folder not found: {args.data}", file=sys.stderr)
@@ -250,6 +259,17 @@ def main(argv: list[str] | None = None) -> int:
         cfg = replace(cfg, regions=replace(cfg.regions, nms_keep=args.nms_keep))
     if args.nms_iou is not None:
         cfg = replace(cfg, regions=replace(cfg.regions, nms_iou=args.nms_iou))
+    if args.regions:
+        fields = {f.name: f for f in dataclasses.fields(RegionConfig)}
+        values: dict[str, Any] = {}
+        for item in args.regions.split(","):
+            name, _, text = item.partition("=")
+            if name not in fields:
+                print(f"--regions: unknown RegionConfig field {name!r}", file=sys.stderr)
+                return 1
+            kind = type(getattr(cfg.regions, name))
+            values[name] = kind(text)
+        cfg = replace(cfg, regions=replace(cfg.regions, **values))
     what = args.what.split(",")
     if "speed" in what:
         bench_speed(args.data, args.repeats, cfg, args.sequence)

@@ -225,6 +225,13 @@ def variant_configs() -> dict[str, tuple[RegionConfig, DescriptorConfig]]:
         "persistence": (persistence, upright),
         "persistence_nms_0.6": (replace(persistence, nms_iou=0.6), upright),
         "persistence_nms_0.9": (replace(persistence, nms_iou=0.9), upright),
+        # MSER on the image resized 2x (sub-pixel region boundaries), delta 6, regions up to 5 % of the image.
+        "upsample_2": (replace(default, mser_upsample=2.0), upright),
+        "upsample_2_delta_6": (
+            replace(default, mser_upsample=2.0, mser_delta=6, max_area_frac=0.05),
+            upright,
+        ),
+        "upsample_1.5": (replace(default, mser_upsample=1.5), upright),
     }
 
 

@@ -215,3 +215,31 @@ def test_default_suppression_unchanged_by_the_persistence_option() -> None:
         RegionConfig(nms_keep="stable")
     with pytest.raises(ConfigError):
         RegionConfig(nest_iou=1.0)
+
+
+def test_upsampled_mser_measures_small_regions_between_pixels() -> None:
+    """MSER on the 2x resized image: the centres of small drawn ellipses (semi-axes 2.5-7 px, sub-pixel centres)
+    are found about twice as accurately, with no offset from the resize (a wrong pixel-centre convention would
+    shift every centre by 0.25 px)."""
+    rng = np.random.default_rng(3)
+    img = np.full((480, 640), 128, np.uint8)
+    truth = []
+    for k in range(48):
+        a, b = rng.uniform(4, 7), rng.uniform(2.5, 4)
+        ang, grey = rng.uniform(-80, 80), 40 if k % 2 else 216
+        c = (40 + (k % 8) * 80 + rng.uniform(-0.5, 0.5), 40 + (k // 8) * 80 + rng.uniform(-0.5, 0.5))
+        cv2.ellipse(img, (round(c[0] * 16), round(c[1] * 16)), (round(a * 16), round(b * 16)), ang, 0, 360, grey,
+                    -1, cv2.LINE_AA, shift=4)  # fmt: skip
+        truth.append(c)
+    centres = np.asarray(truth)
+    offsets = {}
+    for up in (1.0, 2.0):
+        reg = detect_regions(img, RegionConfig(mser_upsample=up, min_area_px=10))
+        nearest = np.argmin(np.linalg.norm(reg.center_px[None] - centres[:, None], axis=2), axis=1)
+        offsets[up] = reg.center_px[nearest] - centres
+    err1, err2 = (np.linalg.norm(offsets[u], axis=1) for u in (1.0, 2.0))
+    assert err2.mean() < 0.05 and err2.max() < 0.12
+    assert err2.mean() < 0.6 * err1.mean()
+    assert np.all(np.abs(offsets[2.0].mean(axis=0)) < 0.03)
+    with pytest.raises(ConfigError, match="mser_upsample"):
+        RegionConfig(mser_upsample=0.5)

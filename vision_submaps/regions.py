@@ -50,6 +50,7 @@ class RegionConfig:
     mser_delta: int = 5  # MSER stability step, grey levels
     mser_max_variation: float = 0.25  # MSER: max relative area change over ±delta grey levels
     mser_min_diversity: float = 0.2  # MSER: min relative area difference between a region and its parent
+    mser_upsample: float = 1.0  # MSER runs on the image resized by this factor (bilinear), >= 1; cost ~ factor²
     graph_sigma: float = 0.8  # graph segmentation: Gaussian pre-smoothing, pixels
     graph_k: float = (
         300.0  # graph segmentation: merge threshold scale (larger k = larger segments), grey levels
@@ -84,6 +85,8 @@ class RegionConfig:
             raise ConfigError(f"RegionConfig.nest_iou must be in (0, 1), got {self.nest_iou}")
         if self.mser_delta < 1:
             raise ConfigError(f"RegionConfig.mser_delta must be >= 1, got {self.mser_delta}")
+        if not (1.0 <= self.mser_upsample <= 4.0):
+            raise ConfigError(f"RegionConfig.mser_upsample must be in [1, 4], got {self.mser_upsample}")
 
 
 @dataclass(frozen=True)
@@ -375,23 +378,43 @@ class _StepClock:
 def _mser_candidates(
     grey: NDArray[np.uint8], cfg: RegionConfig, clock: _StepClock | None = None
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """MSER regions of ``grey`` as (centre, ellipse matrix, area, mean grey), in the pixels of ``grey``.
+
+    With ``cfg.mser_upsample`` = s > 1 the extremal regions are found on the bilinearly resized image: their
+    boundaries then follow the image between pixel centres (every pixel of ``grey`` is split into s² samples),
+    so small regions are measured at finer area steps. The moments are mapped back with the pixel-centre
+    convention of ``cv2.resize`` (``x = (x_s + 1/2) / s - 1/2``), areas and ellipse matrices divided by s²;
+    the area limits are applied in the pixels of ``grey``.
+    """
     h, w = grey.shape
-    max_area = max(cfg.min_area_px + 1, int(cfg.max_area_frac * h * w))
+    img, f = grey, 1.0
+    if cfg.mser_upsample != 1.0:
+        uw, uh = int(round(cfg.mser_upsample * w)), int(round(cfg.mser_upsample * h))
+        img = cv2.resize(grey, (uw, uh), interpolation=cv2.INTER_LINEAR)
+        f = w / uw  # pixels of grey per pixel of the resized image
+    area_scale = 1.0 / (f * f)
+    min_area = max(1, int(round(cfg.min_area_px * area_scale)))
+    max_area = max(min_area + 1, int(cfg.max_area_frac * h * w * area_scale))
     # A fresh detector per call: cv2.MSER objects are not safe to share between threads.
     mser = cv2.MSER_create(
         delta=cfg.mser_delta,
-        min_area=cfg.min_area_px,
+        min_area=min_area,
         max_area=max_area,
         max_variation=cfg.mser_max_variation,
         min_diversity=cfg.mser_min_diversity,
     )
-    regions, _ = mser.detectRegions(grey)
+    regions, _ = mser.detectRegions(img)
     if clock is not None:
         clock.step("mser")
     if len(regions) == 0:
         z = np.zeros((0,))
         return np.zeros((0, 2)), np.zeros((0, 2, 2)), z, z
-    return _moments_from_point_lists(regions, grey)
+    center, shape, area, mean_grey = _moments_from_point_lists(regions, img)
+    if img is not grey:
+        center = center * f + 0.5 * (f - 1.0)
+        shape *= f * f
+        area *= f * f
+    return center, shape, area, mean_grey
 
 
 def _graph_candidates(
