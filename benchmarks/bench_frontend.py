@@ -23,6 +23,7 @@ import os
 import statistics
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -115,6 +116,42 @@ def bench_speed(data: Path, repeats: int, cfg: StereoConfig, sequence: Path | No
     c = np.asarray(counts)
     print(f"regions left/right {c[:, 0].mean():.0f}/{c[:, 1].mean():.0f} (described {c[:, 3].mean():.0f}/"
           f"{c[:, 4].mean():.0f}), landmarks {c[:, 2].mean():.0f} per pair")  # fmt: skip
+    mser_alone(pairs, cfg, repeats)
+
+
+def mser_alone(pairs: list[tuple[np.ndarray, np.ndarray]], cfg: StereoConfig, repeats: int) -> None:
+    """``cv2.MSER.detectRegions`` alone on both images of each pair: one after the other, then in two threads.
+
+    The step is GIL-free C++ code, so any CPU time the two-thread run adds per image is the two cores slowing
+    each other (shared caches, memory bandwidth), not the interpreter.
+    """
+    rc = cfg.regions
+    h, w = pairs[0][0].shape[:2]
+
+    def mser(grey: np.ndarray) -> float:
+        t0 = time.thread_time()
+        cv2.MSER_create(
+            delta=rc.mser_delta, min_area=rc.min_area_px, max_area=int(rc.max_area_frac * h * w),
+            max_variation=rc.mser_max_variation, min_diversity=rc.mser_min_diversity,
+        ).detectRegions(grey)  # fmt: skip
+        return 1e3 * (time.thread_time() - t0)
+
+    cpu: dict[str, list[float]] = {"serial": [], "two threads": []}
+    wall: dict[str, list[float]] = {"serial": [], "two threads": []}
+    with single_threaded_libraries(), ThreadPoolExecutor(max_workers=1) as pool:
+        for k in range(repeats):
+            left, right = (np.ascontiguousarray(cv2.cvtColor(im, cv2.COLOR_BGR2GRAY) if im.ndim == 3 else im)
+                           for im in pairs[k % len(pairs)])  # fmt: skip
+            t0 = time.perf_counter()
+            cpu["serial"] += [mser(left), mser(right)]
+            wall["serial"].append(1e3 * (time.perf_counter() - t0))
+            t0 = time.perf_counter()
+            other = pool.submit(mser, right)
+            cpu["two threads"] += [mser(left), other.result()]
+            wall["two threads"].append(1e3 * (time.perf_counter() - t0))
+    print("cv2.MSER.detectRegions alone, median: " + "; ".join(
+        f"{m} {statistics.median(cpu[m]):.1f} ms CPU per image, {statistics.median(wall[m]):.1f} ms wall per pair"
+        for m in ("serial", "two threads")))  # fmt: skip
 
 
 def middlebury(data: Path, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
