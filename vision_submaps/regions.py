@@ -50,7 +50,7 @@ class RegionConfig:
     mser_delta: int = 5  # MSER stability step, grey levels
     mser_max_variation: float = 0.25  # MSER: max relative area change over ±delta grey levels
     mser_min_diversity: float = 0.2  # MSER: min relative area difference between a region and its parent
-    mser_upsample: float = 1.0  # MSER runs on the image resized by this factor (bilinear), >= 1; cost ~ factor²
+    mser_upsample: float = 1.0  # MSER on the image resized by this factor (bilinear), in [1, 4]; cost ~ s²
     graph_sigma: float = 0.8  # graph segmentation: Gaussian pre-smoothing, pixels
     graph_k: float = (
         300.0  # graph segmentation: merge threshold scale (larger k = larger segments), grey levels
