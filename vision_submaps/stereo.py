@@ -345,8 +345,7 @@ def _ncc_refine(
     r = rw.reshape(m, ns, gg) - lmean[:, None, None]  # (M, S, g²) float64
     mom = r @ np.stack([wf, wlc], axis=2)  # (M, S, 2): Σ w r', Σ w lc r'
     rmean = mom[:, :, 0]
-    rvar = np.maximum(np.square(r, out=r) @ wf[:, :, None], 0.0)[:, :, 0] - rmean * rmean
-    rvar = np.maximum(rvar, 0.0)
+    rvar = np.maximum((np.square(r, out=r) @ wf[:, :, None])[:, :, 0] - rmean * rmean, 0.0)
     # Σ w lc (r' - mean r') = Σ w lc r' - mean r' Σ w lc (the last sum is zero up to rounding).
     cov = mom[:, :, 1] - rmean * np.sum(wlc, axis=1)[:, None]
     ncc = cov / np.sqrt(np.maximum(lvar[:, None] * rvar, 1e-12))  # (M, S)
