@@ -7,7 +7,7 @@ Usage::
 * speed: ms per step (detect left, detect right, describe, match, triangulate; CPU and wall time, and the
   CPU time of the sub-steps: MSER, moments, filters, suppression, patches, SIFT, descriptor matching, NCC) on
   rectified EuRoC V1_01 frames cropped to 640x480 or on a sequence (``--sequence DIR``, e.g. a cached
-  synthetic world), two threads and serial, median over the repeats after two warm-up runs, with OpenCV's,
+  synthetic world), the right image in a worker process (the default), in a second thread, and serial; median over the repeats after four warm-up runs, with OpenCV's,
   OpenMP's and BLAS's own thread pools limited to one thread as in the pipeline (``run``);
 * middlebury: at the matched region centres, |disparity - truth| for the NCC and centroid refinements, and
   OpenCV StereoSGBM's error at the same points;
@@ -89,10 +89,16 @@ def bench_speed(data: Path, repeats: int, cfg: StereoConfig, sequence: Path | No
     counts = []
     load0 = os.getloadavg()[0]
     with single_threaded_libraries():  # as in a run: the front end's own threads only
-        for mode, par in (("two threads", True), ("serial", False)):
+        modes = {
+            "right in a process": replace(cfg, parallel_detect=True, right_in_process=True),
+            "two threads": replace(cfg, parallel_detect=True, right_in_process=False),
+            "serial": replace(cfg, parallel_detect=False),
+        }
+        for mode, mode_cfg in modes.items():
             times: dict[str, list[float]] = {s: [] for s in steps}
-            with StereoFrontend(cam, replace(cfg, parallel_detect=par)) as fe:
-                for k in range(2):
+            with StereoFrontend(cam, mode_cfg) as fe:
+                fe.wait_for_worker()
+                for k in range(4):
                     fe.process(*pairs[k % len(pairs)])
                 for k in range(repeats):
                     res = fe.process(*pairs[k % len(pairs)])
@@ -107,10 +113,10 @@ def bench_speed(data: Path, repeats: int, cfg: StereoConfig, sequence: Path | No
     )
     print("(detect_*, describe, left_*, right_*: CPU time of the thread that ran the step; *_wall, match, match_*,"
           " triangulate, total: wall; cpu_total: process CPU time per pair)")  # fmt: skip
-    print("| step | two threads | serial |")
-    print("|---|---|---|")
+    print("| step | " + " | ".join(rows) + " |")
+    print("|---|" + "---|" * len(rows))
     for s in steps:
-        print(f"| {s} | {rows['two threads'][s]:.1f} | {rows['serial'][s]:.1f} |")
+        print(f"| {s} | " + " | ".join(f"{rows[m][s]:.1f}" for m in rows) + " |")
     print(f"load average (1 min) before / after the runs: {load0:.1f} / {os.getloadavg()[0]:.1f}"
           f" ({os.cpu_count()} cores)")  # fmt: skip
     c = np.asarray(counts)

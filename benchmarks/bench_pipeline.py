@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import tempfile
 import time
 from pathlib import Path
@@ -47,6 +48,12 @@ def _time_free_space(seq: Path, poses: np.ndarray) -> tuple[float, float]:
     return float(np.median(scan_ms)), float(np.median(grid_ms))
 
 
+def _children_cpu_s() -> float:
+    """User + system CPU time of the ended child processes, seconds."""
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--world", default="office_corridor")
@@ -62,9 +69,11 @@ def main() -> None:
         seq = args.sequence
     load0 = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
-        t0, c0 = time.perf_counter(), time.process_time()
+        t0, c0, k0 = time.perf_counter(), time.process_time(), _children_cpu_s()
         summary = run_sequence(seq, Path(tmp) / "run", max_frames=args.frames, plots=False)
-        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        # The front end's worker process has ended with the run: its CPU time is among the children's.
+        wall = time.perf_counter() - t0
+        cpu = time.process_time() - c0 + _children_cpu_s() - k0
         rows = read_csv(Path(tmp) / "run" / "frames.csv")
         _, poses = read_tum(Path(tmp) / "run" / "trajectory.tum")
     n = summary.n_frames

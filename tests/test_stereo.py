@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
-from vision_submaps.errors import CalibrationError, ConfigError, InputError
+from vision_submaps.errors import CalibrationError, ConfigError, InputError, VisionSubmapsError
 from vision_submaps.regions import detect_regions, ellipse_iou
 from vision_submaps.stereo import (
     StereoCamera,
@@ -353,16 +353,28 @@ def test_synthetic_world_disparity_and_repeatability() -> None:
         assert np.mean(same[inside]) >= 0.7
 
 
-def test_two_threads_give_the_serial_result_and_step_timings() -> None:
-    # With two threads the NCC refinement of many matches (>= 64) is split between them: same output.
+def test_worker_process_and_two_threads_give_the_serial_result_and_step_timings() -> None:
+    # The right image in a worker process (the default) or in a second thread: the NCC refinement of many
+    # matches (>= 64) is split between the two, with the same output as one thread doing everything.
     left, right, _ = rendered_pair(seed=3)
     with StereoFrontend(CAM) as fe:
+        early = fe.process(left, right)  # most likely before the worker has started: the thread serves it
+        assert fe.wait_for_worker()
         par = fe.process(left, right)
+        again = fe.process(
+            right[:, ::-1].copy(), left[:, ::-1].copy()
+        )  # a second pair through the same worker
+    with StereoFrontend(CAM, StereoConfig(right_in_process=False)) as fe:
+        thr = fe.process(left, right)
     with StereoFrontend(CAM, StereoConfig(parallel_detect=False)) as fe:
         ser = fe.process(left, right)
-    assert len(par.landmarks) >= 64
+        ser_again = fe.process(right[:, ::-1].copy(), left[:, ::-1].copy())
+    assert len(par.landmarks) >= 64 and len(again.landmarks) >= 64
     for name in ("center_px", "disparity_px", "point_cam_m", "point_cov_m2", "descriptor", "quality"):
         np.testing.assert_array_equal(getattr(par.landmarks, name), getattr(ser.landmarks, name))
+        np.testing.assert_array_equal(getattr(early.landmarks, name), getattr(ser.landmarks, name))
+        np.testing.assert_array_equal(getattr(thr.landmarks, name), getattr(ser.landmarks, name))
+        np.testing.assert_array_equal(getattr(again.landmarks, name), getattr(ser_again.landmarks, name))
     steps = {f"{side}_{k}" for side in ("left", "right") for k in ("mser", "moments", "filters", "suppress")}
     steps |= {"left_patches", "left_sift", "right_patches", "right_sift", "match_descriptors", "match_ncc"}
     assert steps <= set(par.timings_ms)
@@ -374,3 +386,18 @@ def test_two_threads_give_the_serial_result_and_step_timings() -> None:
     described = t["left_patches"] + t["left_sift"] + t["right_patches"] + t["right_sift"]
     assert 0.5 * t["describe"] <= described <= t["describe"] + 0.5
     assert par.timings_ms["left_mser"] > 0.0
+
+
+def test_a_dead_worker_process_is_reported() -> None:
+    left, right, _ = rendered_pair(seed=4)
+    fe = StereoFrontend(CAM)
+    try:
+        assert fe.wait_for_worker() and fe._worker is not None
+        proc = fe._worker._proc
+        assert proc is not None
+        proc.kill()
+        proc.wait()
+        with pytest.raises(VisionSubmapsError, match="worker process ended unexpectedly"):
+            fe.process(left, right)
+    finally:
+        fe.close()

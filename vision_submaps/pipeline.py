@@ -136,7 +136,7 @@ class Pipeline:
         self.frontend = StereoFrontend(self.rig, self.cfg.stereo)
 
     def close(self) -> None:
-        """Release the front end's worker thread."""
+        """Release the front end's worker thread and process."""
         if self.frontend is not None:
             self.frontend.close()
 

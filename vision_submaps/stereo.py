@@ -24,7 +24,7 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Callable
-from concurrent.futures import Executor, ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 from typing import Protocol, TypeVar
 
@@ -35,11 +35,18 @@ from numpy.typing import NDArray
 from .descriptors import DESCRIPTOR_DIM, DescriptorConfig, RegionDescriptor
 from .errors import CalibrationError, ConfigError, InputError
 from .regions import EllipseRegions, RegionConfig, as_grey_u8, detect_regions, ellipse_axes
+from .stereo_worker import ImageWorker
 from .types import StereoLandmarks
 
 logger = logging.getLogger(__name__)
 
 REFINE_METHODS = ("ncc", "centroid")
+#: Starts the NCC refinement of some matches elsewhere, from their (M, 2) left centres, (M, 2, 2) ellipses and
+#: (M,) centroid disparities; returns a function that waits for ((M,) disparities, (M,) peak NCC).
+RefineElsewhere = Callable[
+    [NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]],
+    Callable[[], tuple[NDArray[np.float64], NDArray[np.float64]]],
+]
 
 _A = TypeVar("_A")
 _R = TypeVar("_R")
@@ -70,7 +77,8 @@ class StereoConfig:
     sigma_u_px: float = 0.2  # std. dev. of the left centre's u, pixels (region centroid noise)
     sigma_v_px: float = 0.2  # std. dev. of the left centre's v, pixels
     sigma_d_px: float = 0.2  # std. dev. of the disparity, pixels
-    parallel_detect: bool = True  # detect and describe the left and right images in two threads
+    parallel_detect: bool = True  # detect and describe the left and right images at the same time
+    right_in_process: bool = True  # with parallel_detect: the right image in a child process, not a thread
 
     def __post_init__(self) -> None:
         if self.refine not in REFINE_METHODS:
@@ -405,7 +413,7 @@ def match_regions(
     cfg: StereoConfig | None = None,
     candidates: NDArray[np.bool_] | None = None,
     *,
-    executor: Executor | None = None,
+    refine_elsewhere: RefineElsewhere | None = None,
     timings_ms: dict[str, float] | None = None,
 ) -> StereoMatches:
     """Match left and right regions of a rectified pair (see the module docstring for the constraints).
@@ -419,9 +427,9 @@ def match_regions(
         desc_r: (N_r, D) float32 right descriptors.
         cfg: stereo parameters.
         candidates: (N_l, N_r) bool mask of :func:`candidate_pairs`, computed here when None.
-        executor: when given and there are at least 64 matches, the NCC refinement of half of them runs on it
-            while the calling thread refines the other half (each match is refined on its own: the results
-            are the same).
+        refine_elsewhere: when given and there are at least 64 matches, the NCC refinement of half of them is
+            handed to it (another thread or process) while the calling thread refines the other half (each
+            match is refined on its own: the results are the same).
         timings_ms: when given, the wall time of the steps is added to it, ms: ``match_descriptors``
             (distances, ratio and mutual tests) and ``match_ncc`` (sub-pixel refinement).
 
@@ -448,11 +456,11 @@ def match_regions(
         c_m, s_m = cl[il], regions_l.shape_px2[il]
         # Worth a hand-over only for many matches (≈ 60-80 µs each): a small job mostly waits for the
         # other thread to be scheduled when the cores are busy.
-        if executor is not None and il.size >= 64:
+        if refine_elsewhere is not None and il.size >= 64:
             h = il.size // 2
-            rest = executor.submit(_ncc_refine, left, right, c_m[h:], s_m[h:], d0[h:], cfg)
+            rest = refine_elsewhere(c_m[h:], s_m[h:], d0[h:])
             d_a, ncc_a = _ncc_refine(left, right, c_m[:h], s_m[:h], d0[:h], cfg)
-            d_b, ncc_b = rest.result()
+            d_b, ncc_b = rest()
             disparity, ncc = np.concatenate([d_a, d_b]), np.concatenate([ncc_a, ncc_b])
         else:
             disparity, ncc = _ncc_refine(left, right, c_m, s_m, d0, cfg)
@@ -573,7 +581,8 @@ class FrontendResult:
         timings_ms: per step, milliseconds. CPU time of the thread that ran the step: detect_left,
             detect_right, describe (sum over both images). Wall time: detect_wall, describe_wall (the two
             images run in parallel with ``parallel_detect``), detect_describe_wall, match, triangulate, total.
-            cpu_total: CPU time of the whole process during the call (all threads, including unrelated ones).
+            cpu_total: CPU time of the whole process during the call (all threads, including unrelated ones),
+            plus that of the right image's steps in the worker process (``right_in_process``).
             described_left, described_right: numbers of regions described (those with a stereo candidate).
             Steps, CPU time of the thread that ran them: left_mser, left_moments, left_filters, left_suppress
             (detection, :func:`~vision_submaps.regions.detect_regions`), left_patches, left_sift
@@ -601,13 +610,27 @@ class StereoFrontend:
         self.cfg = cfg or StereoConfig()
         self.camera = StereoCamera.from_rig(camera) if camera is not None else None
         self.describer = RegionDescriptor(self.cfg.descriptors)
+        in_process = self.cfg.parallel_detect and self.cfg.right_in_process
+        self._worker = ImageWorker(self.cfg) if in_process else None
+        # The thread also serves the pairs that arrive while the worker process is still starting.
         self._pool = ThreadPoolExecutor(max_workers=1) if self.cfg.parallel_detect else None
 
+    def wait_for_worker(self, timeout_s: float = 60.0) -> bool:
+        """Block until the worker process (``right_in_process``) has started; False without one or on timeout.
+
+        Pairs processed before that use the second thread instead (same results); benchmarks wait so that every
+        timed pair uses the worker.
+        """
+        return self._worker is not None and self._worker.wait_ready(timeout_s)
+
     def close(self) -> None:
-        """Stop the detection thread (the front end can no longer be used)."""
+        """Stop the detection thread and worker process (the front end can no longer be used)."""
         if self._pool is not None:
             self._pool.shutdown(wait=True)
             self._pool = None
+        if self._worker is not None:
+            self._worker.close()
+            self._worker = None
 
     def __enter__(self) -> StereoFrontend:
         return self
@@ -634,19 +657,32 @@ class StereoFrontend:
         c0 = time.process_time()
         # 1. Regions of both images; the right image on the other core (OpenCV releases the GIL).
         steps: dict[str, float] = {}
-        (rl, tdl, sl), (rr, tdr, sr) = self._both(self._detect, gl, gr)
+        worker = self._worker if self._worker is not None and self._worker.ready else None
+        if worker is not None:
+            worker.detect(gr)
+            rl, tdl, sl = self._detect(gl)
+            rr, tdr, sr = worker.result()
+        else:
+            (rl, tdl, sl), (rr, tdr, sr) = self._both(self._detect, gl, gr)
         t1 = time.perf_counter()
         # 2. Only regions that take part in a geometric candidate pair need a descriptor.
         valid = candidate_pairs(rl, rr, cfg) if len(rl) and len(rr) else np.zeros((len(rl), len(rr)), bool)
         use_l, use_r = np.nonzero(valid.any(axis=1))[0], np.nonzero(valid.any(axis=0))[0]
-        (dl_sub, tsl, pl), (dr_sub, tsr, pr) = self._both(self._describe, (gl, rl, use_l), (gr, rr, use_r))
+        if worker is not None:
+            worker.describe(use_r, gl)
+            dl_sub, tsl, pl = self._describe((gl, rl, use_l))
+            dr_sub, tsr, pr = worker.result()
+        else:
+            (dl_sub, tsl, pl), (dr_sub, tsr, pr) = self._both(
+                self._describe, (gl, rl, use_l), (gr, rr, use_r)
+            )
         for side, d in (("left", sl), ("right", sr), ("left", pl), ("right", pr)):
             steps.update({f"{side}_{k}": v for k, v in d.items()})
         t2 = time.perf_counter()
         # 3. Matching among the described regions (the ratio and mutual tests only ever look at candidates).
         sub = match_regions(
             gl, gr, rl.subset(use_l), rr.subset(use_r), dl_sub, dr_sub, cfg, valid[np.ix_(use_l, use_r)],
-            executor=self._pool, timings_ms=steps,
+            refine_elsewhere=self._refine_elsewhere(gl, gr, worker), timings_ms=steps,
         )  # fmt: skip
         matches = replace(sub, left_index=use_l[sub.left_index], right_index=use_r[sub.right_index])
         t3 = time.perf_counter()
@@ -664,7 +700,8 @@ class StereoFrontend:
             "match": 1e3 * (t3 - t2),
             "triangulate": 1e3 * (t4 - t3),
             "total": 1e3 * (t4 - t0),
-            "cpu_total": 1e3 * (time.process_time() - c0),
+            # This process's CPU time, plus the worker process's share (the CPU times it reported).
+            "cpu_total": 1e3 * (time.process_time() - c0) + (tdr + tsr if worker is not None else 0.0),
             "described_left": float(use_l.size),
             "described_right": float(use_r.size),
             **steps,
@@ -674,6 +711,32 @@ class StereoFrontend:
             len(rl), len(rr), use_l.size, use_r.size, len(landmarks), t["total"],
         )  # fmt: skip
         return FrontendResult(landmarks, rl, rr, matches, t)
+
+    def _refine_elsewhere(
+        self, gl: NDArray[np.uint8], gr: NDArray[np.uint8], worker: ImageWorker | None
+    ) -> RefineElsewhere | None:
+        """Where half of the NCC refinement runs: the worker process that processed the pair (it holds both
+        images), the second thread, or nowhere (serial)."""
+        if worker is not None:
+
+            def in_process(
+                c: NDArray[np.float64], s: NDArray[np.float64], d0: NDArray[np.float64]
+            ) -> Callable[[], tuple[NDArray[np.float64], NDArray[np.float64]]]:
+                worker.refine(c, s, d0)
+                return lambda: worker.result()[0]
+
+            return in_process
+        pool = self._pool
+        if pool is None:
+            return None
+        cfg = self.cfg
+
+        def on_thread(
+            c: NDArray[np.float64], s: NDArray[np.float64], d0: NDArray[np.float64]
+        ) -> Callable[[], tuple[NDArray[np.float64], NDArray[np.float64]]]:
+            return pool.submit(_ncc_refine, gl, gr, c, s, d0, cfg).result
+
+        return on_thread
 
     def _both(self, fn: Callable[[_A], _R], a: _A, b: _A) -> tuple[_R, _R]:
         """``(fn(a), fn(b))``, with ``fn(b)`` in the second thread when ``parallel_detect`` is on."""
@@ -765,5 +828,6 @@ def match_and_triangulate(
         InputError: the images are not images or differ in size.
         CalibrationError: the rig has non-finite or impossible values.
     """
-    with StereoFrontend(rig, cfg) as frontend:
+    # One pair: the second image in a thread (a worker process's start-up would cost more than it saves).
+    with StereoFrontend(rig, replace(cfg or StereoConfig(), right_in_process=False)) as frontend:
         return frontend.process(left, right).landmarks

@@ -124,7 +124,8 @@ def landmarks(
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise OutputError(out, f"cannot be created: {exc}") from exc
-    with StereoFrontend(rig, cfg) as frontend:
+    # One pair: the worker process's start-up (≈ 1.5 s) would cost more than it saves.
+    with StereoFrontend(rig, replace(cfg, right_in_process=False)) as frontend:
         result = frontend.process(img_l, img_r)
     write_landmarks_csv(csv_path, result, with_points=rig is not None)
     if not cv2.imwrite(str(png_path), draw_overlay(img_l, img_r, result)):
