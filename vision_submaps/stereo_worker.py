@@ -3,16 +3,17 @@
 Two threads of one interpreter share its lock. MSER itself runs without it, but the numpy-heavy steps after
 it (moments of the point lists, filters, nested suppression, patch sampling, SIFT histograms) are many short
 calls that hand the lock back and forth when both images are processed at once: on EuRoC pairs the two threads
-spend 10 ms more CPU per pair than one thread doing both images (docs/frontend.md, "Speed"). An
+spend 8–10 ms more CPU per pair than one thread doing both images (docs/frontend.md, "Speed"). An
 :class:`ImageWorker` runs the right image's steps, and half of the NCC refinement of the matches, in a child
 process (``python -m vision_submaps.stereo_worker``) instead, which has an interpreter of its own (the outputs
 are the same: every region, descriptor and match is computed by the same code on the same data). Requests and
 replies are pickles over the child's stdin and stdout; the child keeps the pair's images and the right regions,
 so later requests carry only indices and match parameters. Starting the child costs ≈ 1.5 s once per front end
-(importing torch), which is why it pays for sequences, not for a single pair.
+(importing torch); it says when it is ready, and the front end uses its thread until then. So the worker pays
+for sequences, not for a single pair.
 
 The child limits OpenCV's, OpenMP's and BLAS's thread pools to one thread (the front end's two workers are the
-parent's thread and this process) and imports torch on its first description request.
+parent's thread and this process).
 """
 
 from __future__ import annotations
