@@ -36,7 +36,7 @@ from .freespace import FreeSpace, FreeSpaceConfig, range_scan
 from .geometry import se3_inverse, transform_points
 from .mapping import LocalMapper, LocalMapState, MapperConfig
 from .rig import StereoRig
-from .stereo import StereoConfig, StereoFrontend
+from .stereo import StereoCamera, StereoConfig, StereoFrontend
 from .topology import TopologicalMap, TopologyConfig
 from .types import StereoLandmarks
 
@@ -115,7 +115,9 @@ class Pipeline:
     def __init__(self, rig: StereoRig, cfg: PipelineConfig | None = None) -> None:
         self.cfg = cfg or PipelineConfig()
         self.rig = rig
-        self.frontend: StereoFrontend | None = StereoFrontend(rig, self.cfg.stereo)
+        StereoCamera.from_rig(rig)  # checks the rig now; the front end itself starts with the first pair
+        # Built on the first pair that needs it (runs on cached front-end output never start its worker).
+        self.frontend: StereoFrontend | None = None
         self.mapper = LocalMapper(MapCamera.from_rig(rig), self.cfg.mapping)
         self.detector = make_detector(self.cfg)
         self.topology = TopologicalMap(self.cfg.revisit)
@@ -125,20 +127,21 @@ class Pipeline:
         # Where the active map came from, for the revisit checks of its first frames: (first frame, parent map).
         self._young: tuple[int, int] | None = None
 
-    # -- checkpoints: the front end holds threads and torch modules and is rebuilt, everything else pickles
+    # -- checkpoints: the front end holds a thread, a worker process and torch modules and is rebuilt on the next
+    # pair; everything else pickles
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
         state["frontend"] = None
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
-        self.__dict__.update(state)
-        self.frontend = StereoFrontend(self.rig, self.cfg.stereo)
+        self.__dict__.update(state)  # the front end is rebuilt on the next pair
 
     def close(self) -> None:
         """Release the front end's worker thread and process."""
         if self.frontend is not None:
             self.frontend.close()
+            self.frontend = None
 
     # -- per frame
     def process(
