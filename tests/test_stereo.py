@@ -401,3 +401,21 @@ def test_a_dead_worker_process_is_reported() -> None:
             fe.process(left, right)
     finally:
         fe.close()
+
+
+@pytest.mark.parametrize("executable", ["/nonexistent/python", "/bin/false"])
+def test_a_worker_process_that_cannot_start_leaves_the_thread(
+    executable: str, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    """A worker that cannot be started, or dies while starting, is reported once; the thread does its work."""
+    import sys
+
+    left, right, _ = rendered_pair(seed=5)
+    with StereoFrontend(CAM, StereoConfig(parallel_detect=False)) as fe:
+        ser = fe.process(left, right)
+    monkeypatch.setattr(sys, "executable", executable)
+    with caplog.at_level("WARNING"), StereoFrontend(CAM) as fe:
+        assert not fe.wait_for_worker(timeout_s=5.0)
+        got = fe.process(left, right)
+    assert any("worker process" in r.getMessage() and "thread" in r.getMessage() for r in caplog.records)
+    np.testing.assert_array_equal(got.landmarks.disparity_px, ser.landmarks.disparity_px)

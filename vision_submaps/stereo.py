@@ -33,7 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .descriptors import DESCRIPTOR_DIM, DescriptorConfig, RegionDescriptor
-from .errors import CalibrationError, ConfigError, InputError
+from .errors import CalibrationError, ConfigError, InputError, VisionSubmapsError
 from .regions import EllipseRegions, RegionConfig, as_grey_u8, detect_regions, ellipse_axes
 from .stereo_worker import ImageWorker
 from .types import StereoLandmarks
@@ -611,7 +611,12 @@ class StereoFrontend:
         self.camera = StereoCamera.from_rig(camera) if camera is not None else None
         self.describer = RegionDescriptor(self.cfg.descriptors)
         in_process = self.cfg.parallel_detect and self.cfg.right_in_process
-        self._worker = ImageWorker(self.cfg) if in_process else None
+        self._worker: ImageWorker | None = None
+        if in_process:
+            try:
+                self._worker = ImageWorker(self.cfg)
+            except VisionSubmapsError as exc:
+                logger.warning("%s; the right image is processed in a thread instead", exc)
         # The thread also serves the pairs that arrive while the worker process is still starting.
         self._pool = ThreadPoolExecutor(max_workers=1) if self.cfg.parallel_detect else None
 

@@ -18,6 +18,7 @@ parent's thread and this process).
 
 from __future__ import annotations
 
+import logging
 import os
 import pickle
 import subprocess
@@ -34,6 +35,8 @@ from .errors import VisionSubmapsError
 if TYPE_CHECKING:
     from .regions import EllipseRegions
     from .stereo import StereoConfig
+
+log = logging.getLogger(__name__)
 
 #: Per-step CPU times of one call, ms (the ``timings_ms`` dictionaries of detect_regions and describe).
 Steps = dict[str, float]
@@ -68,6 +71,7 @@ class ImageWorker:
         self._send(("config", cfg))
         # The child announces itself once its imports are done; until then the front end does without it.
         self._ready = threading.Event()
+        self._settled = threading.Event()  # set when the child is ready or known to have failed
         self._startup = threading.Thread(target=self._await_ready, name="image-worker-start", daemon=True)
         self._startup.start()
 
@@ -77,18 +81,36 @@ class ImageWorker:
         return self._ready.is_set()
 
     def wait_ready(self, timeout_s: float) -> bool:
-        """Block until the child has started or ``timeout_s`` has passed; returns :attr:`ready`."""
-        return self._ready.wait(timeout_s)
+        """Block until the child has started, has failed to, or ``timeout_s`` has passed; returns :attr:`ready`."""
+        self._settled.wait(timeout_s)
+        return self.ready
 
     def _await_ready(self) -> None:
+        try:
+            self._read_ready()
+        finally:
+            self._settled.set()
+
+    def _read_ready(self) -> None:
         proc = self._proc
         if proc is None or proc.stdout is None:
             return
         try:
             if pickle.load(proc.stdout) == ("ready", None):
                 self._ready.set()
+                return
         except (EOFError, OSError, pickle.UnpicklingError, ValueError):
-            pass  # the child died while starting: it is never used, the thread serves every pair
+            pass
+        if self._proc is not None:  # not closed meanwhile: the child died while starting
+            try:
+                proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                pass
+            log.warning(
+                "the front end's worker process did not start (exit code %s); the right image is processed "
+                "in a thread instead",
+                proc.poll(),
+            )
 
     def detect(self, grey: NDArray[np.uint8]) -> None:
         """Start detecting the regions of ``grey`` ((H, W) uint8); :meth:`result` returns
