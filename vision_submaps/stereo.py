@@ -26,6 +26,7 @@ import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
+from functools import partial
 from typing import Protocol, TypeVar
 
 import cv2
@@ -48,7 +49,6 @@ RefineElsewhere = Callable[
     Callable[[], tuple[NDArray[np.float64], NDArray[np.float64]]],
 ]
 
-_A = TypeVar("_A")
 _R = TypeVar("_R")
 
 
@@ -663,31 +663,29 @@ class StereoFrontend:
         # 1. Regions of both images; the right image on the other core (OpenCV releases the GIL).
         steps: dict[str, float] = {}
         worker = self._worker if self._worker is not None and self._worker.ready else None
-        if worker is not None:
-            worker.detect(gr)
-            rl, tdl, sl = self._detect(gl)
-            rr, tdr, sr = worker.result()
-        else:
-            (rl, tdl, sl), (rr, tdr, sr) = self._both(self._detect, gl, gr)
+        wait_right = self._start_right(
+            partial(worker.detect, gr) if worker else None, partial(self._detect, gr)
+        )  # fmt: skip
+        rl, tdl, sl = self._detect(gl)
+        rr, tdr, sr = wait_right()
         t1 = time.perf_counter()
         # 2. Only regions that take part in a geometric candidate pair need a descriptor.
         valid = candidate_pairs(rl, rr, cfg) if len(rl) and len(rr) else np.zeros((len(rl), len(rr)), bool)
         use_l, use_r = np.nonzero(valid.any(axis=1))[0], np.nonzero(valid.any(axis=0))[0]
-        if worker is not None:
-            worker.describe(use_r, gl)
-            dl_sub, tsl, pl = self._describe((gl, rl, use_l))
-            dr_sub, tsr, pr = worker.result()
-        else:
-            (dl_sub, tsl, pl), (dr_sub, tsr, pr) = self._both(
-                self._describe, (gl, rl, use_l), (gr, rr, use_r)
-            )
+        wait_right = self._start_right(
+            partial(worker.describe, use_r, gl) if worker else None, partial(self._describe, (gr, rr, use_r))
+        )  # fmt: skip
+        dl_sub, tsl, pl = self._describe((gl, rl, use_l))
+        dr_sub, tsr, pr = wait_right()
         for side, d in (("left", sl), ("right", sr), ("left", pl), ("right", pr)):
             steps.update({f"{side}_{k}": v for k, v in d.items()})
         t2 = time.perf_counter()
         # 3. Matching among the described regions (the ratio and mutual tests only ever look at candidates).
         sub = match_regions(
             gl, gr, rl.subset(use_l), rr.subset(use_r), dl_sub, dr_sub, cfg, valid[np.ix_(use_l, use_r)],
-            refine_elsewhere=self._refine_elsewhere(gl, gr, worker), timings_ms=steps,
+            refine_elsewhere=lambda c, s, d0: self._start_right(
+                partial(worker.refine, c, s, d0) if worker else None, partial(_ncc_refine, gl, gr, c, s, d0, cfg)
+            ), timings_ms=steps,
         )  # fmt: skip
         matches = replace(sub, left_index=use_l[sub.left_index], right_index=use_r[sub.right_index])
         t3 = time.perf_counter()
@@ -717,38 +715,21 @@ class StereoFrontend:
         )  # fmt: skip
         return FrontendResult(landmarks, rl, rr, matches, t)
 
-    def _refine_elsewhere(
-        self, gl: NDArray[np.uint8], gr: NDArray[np.uint8], worker: ImageWorker | None
-    ) -> RefineElsewhere | None:
-        """Where half of the NCC refinement runs: the worker process that processed the pair (it holds both
-        images), the second thread, or nowhere (serial)."""
-        if worker is not None:
+    def _start_right(
+        self, in_worker: Callable[[], Callable[[], _R]] | None, here: Callable[[], _R]
+    ) -> Callable[[], _R]:
+        """Start a step of the right image where the front end runs it; returns a function that waits for its
+        result.
 
-            def in_process(
-                c: NDArray[np.float64], s: NDArray[np.float64], d0: NDArray[np.float64]
-            ) -> Callable[[], tuple[NDArray[np.float64], NDArray[np.float64]]]:
-                worker.refine(c, s, d0)
-                return lambda: worker.result()[0]
-
-            return in_process
-        pool = self._pool
-        if pool is None:
-            return None
-        cfg = self.cfg
-
-        def on_thread(
-            c: NDArray[np.float64], s: NDArray[np.float64], d0: NDArray[np.float64]
-        ) -> Callable[[], tuple[NDArray[np.float64], NDArray[np.float64]]]:
-            return pool.submit(_ncc_refine, gl, gr, c, s, d0, cfg).result
-
-        return on_thread
-
-    def _both(self, fn: Callable[[_A], _R], a: _A, b: _A) -> tuple[_R, _R]:
-        """``(fn(a), fn(b))``, with ``fn(b)`` in the second thread when ``parallel_detect`` is on."""
-        if self._pool is None:
-            return fn(a), fn(b)
-        fut = self._pool.submit(fn, b)
-        return fn(a), fut.result()
+        ``in_worker`` sends the step to the worker process (None when the worker is off or not started yet),
+        ``here`` computes it in this process: on the second thread when ``parallel_detect`` is on, else when
+        the result is asked for (serial).
+        """
+        if in_worker is not None:
+            return in_worker()
+        if self._pool is not None:
+            return self._pool.submit(here).result
+        return here
 
     def _detect(self, grey: NDArray[np.uint8]) -> tuple[EllipseRegions, float, dict[str, float]]:
         """Regions of one image, the CPU time of the calling thread (ms) and that of each step (ms)."""

@@ -25,6 +25,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 from typing import IO, TYPE_CHECKING, Any
 
 import numpy as np
@@ -45,10 +46,10 @@ Steps = dict[str, float]
 class ImageWorker:
     """A child process that detects and describes the right image of each pair and refines some matches.
 
-    Usage per pair: :meth:`detect` sends the right image and returns at once, :meth:`result` waits for its
-    regions; :meth:`describe` sends the indices of the regions to describe (and the left image), :meth:`result`
-    returns their descriptors; optionally :meth:`refine` and :meth:`result` for the NCC refinement of some
-    matches. Every request must be followed by its :meth:`result` before the next one.
+    Usage per pair: :meth:`detect` sends the right image and returns at once, with :meth:`result` to wait for
+    its regions; :meth:`describe` sends the indices of the regions to describe (and the left image), its result
+    is their descriptors; optionally :meth:`refine` for the NCC refinement of some matches. Every request's
+    result must be taken before the next request.
 
     Args:
         cfg: the front end's parameters (detection, description, refinement).
@@ -112,23 +113,27 @@ class ImageWorker:
                 proc.poll(),
             )
 
-    def detect(self, grey: NDArray[np.uint8]) -> None:
-        """Start detecting the regions of ``grey`` ((H, W) uint8); :meth:`result` returns
+    def detect(self, grey: NDArray[np.uint8]) -> Callable[[], Any]:
+        """Start detecting the regions of ``grey`` ((H, W) uint8); returns :meth:`result`, which gives
         ``(regions, CPU ms, steps)``."""
         self._send(("detect", grey))
+        return self.result
 
-    def describe(self, index: NDArray[np.intp], left: NDArray[np.uint8]) -> None:
+    def describe(self, index: NDArray[np.intp], left: NDArray[np.uint8]) -> Callable[[], Any]:
         """Start describing the regions ``index`` of the last detected image; :meth:`result` returns
         ``((K, 128) float32 descriptors, CPU ms, steps)``. ``left`` is the pair's left image, kept for
-        :meth:`refine` (it is sent here because the child is then idle and reads it at once)."""
+        :meth:`refine` (it is sent here because the child is then idle and reads it at once). Returns
+        :meth:`result`."""
         self._send(("describe", index, left))
+        return self.result
 
     def refine(
         self, center_px: NDArray[np.float64], shape_px2: NDArray[np.float64], disparity0: NDArray[np.float64]
-    ) -> None:
+    ) -> Callable[[], Any]:
         """Start the NCC refinement of matches of the current pair ((M, 2) left centres, (M, 2, 2) ellipses,
-        (M,) centroid disparities); :meth:`result` returns ``(((M,) disparities, (M,) peak NCC), CPU ms, {})``."""
+        (M,) centroid disparities); returns :meth:`result`, which gives ``((M,) disparities, (M,) peak NCC)``."""
         self._send(("refine", center_px, shape_px2, disparity0))
+        return self.result
 
     def result(self) -> Any:
         """The reply to the last request (waits for it).
@@ -220,23 +225,24 @@ def _serve(inp: IO[bytes], out: IO[bytes]) -> None:
             if kind == "detect":
                 grey, left = message[1], None
                 regions = detect_regions(grey, cfg.regions, timings_ms=steps)
-                value: Any = regions
+                value: Any = (regions, 1e3 * (time.thread_time() - t0), steps)
             elif kind == "describe":
                 if grey is None or regions is None:
                     raise VisionSubmapsError("describe before detect")
                 if describer is None:
                     describer = RegionDescriptor(cfg.descriptors)
                 index, left = message[1], message[2]
-                value = describer.describe(
+                desc = describer.describe(
                     grey, regions.center_px[index], regions.shape_px2[index], timings_ms=steps
                 )
+                value = (desc, 1e3 * (time.thread_time() - t0), steps)
             elif kind == "refine":
                 if grey is None or left is None:
                     raise VisionSubmapsError("refine before describe")
                 value = _ncc_refine(left, grey, message[1], message[2], message[3], cfg)
             else:
                 raise VisionSubmapsError(f"unknown request {kind!r}")
-            reply: tuple[str, Any] = ("ok", (value, 1e3 * (time.thread_time() - t0), steps))
+            reply: tuple[str, Any] = ("ok", value)
         except Exception as exc:  # reported to the parent, which raises it
             reply = ("error", f"{type(exc).__name__}: {exc}")
         pickle.dump(reply, out, protocol=pickle.HIGHEST_PROTOCOL)
