@@ -3,27 +3,30 @@
 Usage::
 
     python benchmarks/bench_frontend.py [--data DIR] [--repeats 20] [--what speed,middlebury,variants] [--sequence DIR]
+        [--set FIELD=VALUE ...]
 
 * speed: ms per step (detect left, detect right, describe, match, triangulate; CPU and wall time, and the
   CPU time of the sub-steps: MSER, moments, filters, suppression, patches, SIFT, descriptor matching, NCC) on
   rectified EuRoC V1_01 frames cropped to 640x480 or on a sequence (``--sequence DIR``, e.g. a cached
-  synthetic world), the right image in a worker process (the default), in a second thread, and serial; median over the repeats after four warm-up runs, with OpenCV's,
-  OpenMP's and BLAS's own thread pools limited to one thread as in the pipeline (``run``);
+  synthetic world), the right image in a worker process (the default), in a second thread, and serial;
+  median over the repeats after four warm-up runs, with OpenCV's, OpenMP's and BLAS's own thread pools limited
+  to one thread as in the pipeline (``run``);
 * middlebury: at the matched region centres, |disparity - truth| for the NCC and centroid refinements, and
   OpenCV StereoSGBM's error at the same points;
 * variants: detector variants on EuRoC (regions per frame, frame-to-frame repeatability of the static
   camera, stereo matches, ms) and on Middlebury (matches, % within 2 px).
+
+``--set FIELD=VALUE`` changes a ``StereoConfig`` field for speed and middlebury, e.g.
+``--set regions.nms_keep=persistence`` or ``--set regions.mser_upsample=2``.
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import os
 import statistics
 import sys
 import time
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -32,7 +35,8 @@ import cv2
 import numpy as np
 import torch
 
-from vision_submaps.regions import RegionConfig, detect_regions
+from vision_submaps.config import load_config
+from vision_submaps.regions import detect_regions
 from vision_submaps.rig import read_euroc_rig
 from vision_submaps.runner import single_threaded_libraries
 from vision_submaps.sequence import open_sequence
@@ -122,42 +126,6 @@ def bench_speed(data: Path, repeats: int, cfg: StereoConfig, sequence: Path | No
     c = np.asarray(counts)
     print(f"regions left/right {c[:, 0].mean():.0f}/{c[:, 1].mean():.0f} (described {c[:, 3].mean():.0f}/"
           f"{c[:, 4].mean():.0f}), landmarks {c[:, 2].mean():.0f} per pair")  # fmt: skip
-    mser_alone(pairs, cfg, repeats)
-
-
-def mser_alone(pairs: list[tuple[np.ndarray, np.ndarray]], cfg: StereoConfig, repeats: int) -> None:
-    """``cv2.MSER.detectRegions`` alone on both images of each pair: one after the other, then in two threads.
-
-    The step is GIL-free C++ code, so any CPU time the two-thread run adds per image is the two cores slowing
-    each other (shared caches, memory bandwidth), not the interpreter.
-    """
-    rc = cfg.regions
-    h, w = pairs[0][0].shape[:2]
-
-    def mser(grey: np.ndarray) -> float:
-        t0 = time.thread_time()
-        cv2.MSER_create(
-            delta=rc.mser_delta, min_area=rc.min_area_px, max_area=int(rc.max_area_frac * h * w),
-            max_variation=rc.mser_max_variation, min_diversity=rc.mser_min_diversity,
-        ).detectRegions(grey)  # fmt: skip
-        return 1e3 * (time.thread_time() - t0)
-
-    cpu: dict[str, list[float]] = {"serial": [], "two threads": []}
-    wall: dict[str, list[float]] = {"serial": [], "two threads": []}
-    with single_threaded_libraries(), ThreadPoolExecutor(max_workers=1) as pool:
-        for k in range(repeats):
-            left, right = (np.ascontiguousarray(cv2.cvtColor(im, cv2.COLOR_BGR2GRAY) if im.ndim == 3 else im)
-                           for im in pairs[k % len(pairs)])  # fmt: skip
-            t0 = time.perf_counter()
-            cpu["serial"] += [mser(left), mser(right)]
-            wall["serial"].append(1e3 * (time.perf_counter() - t0))
-            t0 = time.perf_counter()
-            other = pool.submit(mser, right)
-            cpu["two threads"] += [mser(left), other.result()]
-            wall["two threads"].append(1e3 * (time.perf_counter() - t0))
-    print("cv2.MSER.detectRegions alone, median: " + "; ".join(
-        f"{m} {statistics.median(cpu[m]):.1f} ms CPU per image, {statistics.median(wall[m]):.1f} ms wall per pair"
-        for m in ("serial", "two threads")))  # fmt: skip
 
 
 def middlebury(data: Path, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
@@ -284,35 +252,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeats", type=int, default=20)
     parser.add_argument("--what", default="speed,middlebury,variants")
     parser.add_argument("--sequence", type=Path, default=None, help="speed on this sequence instead of EuRoC")
-    parser.add_argument("--nms-keep", default=None, help="RegionConfig.nms_keep (default: the config's)")
     parser.add_argument(
-        "--nms-iou", type=float, default=None, help="RegionConfig.nms_iou (default: the config's)"
-    )
-    parser.add_argument(
-        "--regions",
-        default="",
-        help="RegionConfig fields, e.g. mser_upsample=2,mser_delta=6,max_area_frac=0.05 (default: the config's)",
+        "--set",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="StereoConfig override, e.g. regions.mser_upsample=2 or regions.nms_keep=persistence (repeatable)",
     )
     args = parser.parse_args(argv)
     if not args.data.is_dir():
         print(f"data folder not found: {args.data}", file=sys.stderr)
         return 1
-    cfg = StereoConfig()
-    if args.nms_keep is not None:
-        cfg = replace(cfg, regions=replace(cfg.regions, nms_keep=args.nms_keep))
-    if args.nms_iou is not None:
-        cfg = replace(cfg, regions=replace(cfg.regions, nms_iou=args.nms_iou))
-    if args.regions:
-        fields = {f.name: f for f in dataclasses.fields(RegionConfig)}
-        values: dict[str, Any] = {}
-        for item in args.regions.split(","):
-            name, _, text = item.partition("=")
-            if name not in fields:
-                print(f"--regions: unknown RegionConfig field {name!r}", file=sys.stderr)
-                return 1
-            kind = type(getattr(cfg.regions, name))
-            values[name] = kind(text)
-        cfg = replace(cfg, regions=replace(cfg.regions, **values))
+    cfg = load_config(StereoConfig, overrides=args.set)
     what = args.what.split(",")
     if "speed" in what:
         bench_speed(args.data, args.repeats, cfg, args.sequence)
