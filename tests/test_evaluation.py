@@ -221,10 +221,24 @@ def test_truth_of_a_raw_recording_is_the_rectified_left_camera(tmp_path: Path) -
         (w.root / "groundtruth" / "transitions.csv").write_text("frame,from_area,to_area\n6,lab,corridor\n")
     out = write_euroc(open_sequence(tmp_path / "raw"), tmp_path / "euroc")
     (out / "areas.csv").write_text("frame,area\n0,lab\n6,corridor\n")
-    rect = [T @ se3_inverse(rig.T_rectleft_left) for T in raw]
+    # The rectified left camera from OpenCV directly: x_rect = R1 x_left, so T_world_rect = T_world_left [R1ᵀ | 0].
+    R1, _, P1, _, _, _, _ = cv2.stereoRectify(
+        rig.K_left, rig.dist_left, rig.K_right, rig.dist_right, rig.image_size, rig.R_right_left,
+        rig.t_right_left_m.reshape(3, 1), flags=cv2.CALIB_ZERO_DISPARITY, alpha=0,
+    )  # fmt: skip
+    rect = [T @ se3(R1.T, np.zeros(3)) for T in raw]
     truth = read_truth(out)
     assert truth.T_world_cam is not None and truth.transitions == [(6, "lab", "corridor")]
     assert np.allclose(truth.T_world_cam, np.stack(rect), atol=1e-9)
+    # And by what the pose means: a world point seen through the truth pose and P1 lands where OpenCV's
+    # rectification maps its raw-camera pixel.
+    X = np.array([0.3, -0.2, 4.0, 1.0])
+    for T_raw, T_truth in zip(raw, truth.T_world_cam, strict=True):
+        x_raw = (se3_inverse(T_raw) @ X)[:3]
+        uv_raw = (rig.K_left @ x_raw)[:2] / x_raw[2]
+        uv_rect = cv2.undistortPoints(uv_raw.reshape(1, 1, 2), rig.K_left, rig.dist_left, R=R1, P=P1).ravel()
+        x_truth = (se3_inverse(T_truth) @ X)[:3]
+        assert np.allclose((P1[:, :3] @ x_truth)[:2] / x_truth[2], uv_rect, atol=1e-6)
     # The same in the project's layout (poses.tum of the raw left camera beside a raw rig.yaml).
     in_layout = read_truth(tmp_path / "raw").T_world_cam
     assert in_layout is not None and np.allclose(in_layout, np.stack(rect), atol=1e-9)

@@ -107,3 +107,18 @@ def test_rendered_doorway_is_the_narrowest_point(tmp_path: Path) -> None:
     k = int(np.nanargmin(w))
     assert abs(float(centres[k, 0]) - door_x) <= 0.3
     assert abs(float(w[k]) - 1.4) <= 0.25
+
+
+def test_front_end_cache_key_follows_the_scan_fields_only() -> None:
+    """Cached front-end output (landmarks and scans) stays valid when only grid settings change."""
+    from dataclasses import replace
+
+    from vision_submaps.experiments import _stereo_key
+    from vision_submaps.pipeline import PipelineConfig
+
+    base = PipelineConfig()
+    key = _stereo_key(base)
+    assert _stereo_key(replace(base, freespace=replace(base.freespace, cell_m=0.1))) == key
+    assert _stereo_key(replace(base, freespace=replace(base.freespace, heading_window_m=1.0))) == key
+    assert _stereo_key(replace(base, freespace=replace(base.freespace, scale=2))) != key
+    assert _stereo_key(replace(base, freespace=replace(base.freespace, every_frames=3))) != key

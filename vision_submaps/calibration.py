@@ -27,7 +27,7 @@ import logging
 import math
 import re
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, ClassVar, Literal
 
@@ -1206,20 +1206,6 @@ def detect_pairs(
     return dets_l, dets_r
 
 
-def images_without_board(
-    pairs: Sequence[ImagePair],
-    dets_l: Sequence[BoardDetection | None],
-    dets_r: Sequence[BoardDetection | None],
-) -> list[str]:
-    """File names of the images (left and right of every pair) in which the board was not found."""
-    return [
-        p.name
-        for pair, dl, dr in zip(pairs, dets_l, dets_r, strict=True)
-        for p, d in ((pair.left, dl), (pair.right, dr))
-        if d is None
-    ]
-
-
 def note_missing_boards(
     result: StereoCalibrationResult,
     pairs: Sequence[ImagePair],
@@ -1230,11 +1216,14 @@ def note_missing_boards(
 
     The warning is also logged, like the warnings of :func:`calibrate_from_detections`.
     """
-    missing = images_without_board(pairs, dets_l, dets_r)
+    missing = [
+        p.name
+        for pair, dl, dr in zip(pairs, dets_l, dets_r, strict=True)
+        for p, d in ((pair.left, dl), (pair.right, dr))
+        if d is None
+    ]
     if not missing:
         return result
-    from dataclasses import replace
-
     warning = f"board not found in {len(missing)} of {2 * len(pairs)} images: {', '.join(missing)}"
     logger.warning("%s", warning)
     return replace(result, warnings=(warning, *result.warnings))

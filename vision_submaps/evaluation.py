@@ -40,14 +40,11 @@ from .errors import InputError
 from .formats import read_csv, read_json, read_tum
 from .geometry import se3_inverse, so3_log
 from .rig import StereoRig, read_rig
+from .topology import RECOGNISED_EVENT
 
 log = logging.getLogger(__name__)
 
 Array = NDArray[np.float64]
-
-#: ``event`` of a ``frames.csv`` row where a young map was recognised as a closed map of the same place: the
-#: active map changes (``new_area`` 1) but the area does not.
-RECOGNISED_EVENT = "recognised"
 
 
 @dataclass(frozen=True)

@@ -97,7 +97,11 @@ def _stereo_key(cfg: PipelineConfig) -> str:
     from .config import to_dict
 
     text = json.dumps(
-        {"stereo": to_dict(cfg.stereo), "freespace": to_dict(cfg.freespace), "version": __version__},
+        {
+            "stereo": to_dict(cfg.stereo),
+            "freespace": {k: getattr(cfg.freespace, k) for k in cfg.freespace.SCAN_FIELDS},
+            "version": __version__,
+        },
         sort_keys=True,
     )
     return hashlib.sha256(text.encode()).hexdigest()[:10]

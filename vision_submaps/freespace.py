@@ -34,13 +34,14 @@ import logging
 import math
 from collections import deque
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
 from .errors import ConfigError, InputError
+from .geometry import transform_points
 from .rig import StereoRig
 
 logger = logging.getLogger(__name__)
@@ -68,6 +69,12 @@ class FreeSpaceConfig:
     free_logodds: float = -0.3  # a cell is free below this log-odds
     max_width_m: float = 8.0  # free widths are searched up to this many metres (wider: inf)
     heading_window_m: float = 0.5  # metres of recent travel whose direction the width is measured across
+
+    #: The fields the range scans depend on (the rest set up the grid): a cache of scans is valid across the rest.
+    SCAN_FIELDS: ClassVar[tuple[str, ...]] = (
+        "enabled", "scale", "min_depth_m", "block_px", "band_below_m", "band_above_m", "max_range_m",
+        "every_frames",
+    )  # fmt: skip
 
     def __post_init__(self) -> None:
         if int(self.scale) < 1 or int(self.every_frames) < 1:
@@ -304,7 +311,7 @@ class FreeSpace:
         if self.map is None:
             self.map = FreeSpaceMap(down_world, self.cfg)
         if scan_cam is not None and len(scan_cam):
-            self.map.integrate(np.asarray(scan_cam, dtype=np.float64) @ T[:3, :3].T + cam, cam)
+            self.map.integrate(transform_points(T, scan_cam), cam)
         s = self._track[-1][0] + float(np.linalg.norm(cam - self._track[-1][1])) if self._track else 0.0
         self._track.append((s, cam))
         while len(self._track) > 2 and s - self._track[1][0] >= self.cfg.heading_window_m:

@@ -37,7 +37,7 @@ from .geometry import se3_inverse, transform_points
 from .mapping import LocalMapper, LocalMapState, MapperConfig
 from .rig import StereoRig
 from .stereo import StereoCamera, StereoConfig, StereoFrontend
-from .topology import TopologicalMap, TopologyConfig
+from .topology import RECOGNISED_EVENT, TopologicalMap, TopologyConfig
 from .types import StereoLandmarks
 
 log = logging.getLogger(__name__)
@@ -193,8 +193,11 @@ class Pipeline:
             transform_points(self.mapper.T_world_map, lm.position_map_m) if len(lm.ids) else np.zeros((0, 3))
         )
         self.topology.observe(frame_index, mf.new_ids)
+        # Every frame: the width at the current pose also changes on the frames without a scan.
         width = (
-            self.freespace.update(scan, mf.T_world_cam, mf.T_world_cam[:3, 1]) if scan is not None else None
+            self.freespace.update(scan, mf.T_world_cam, mf.T_world_cam[:3, 1])
+            if self.cfg.freespace.enabled
+            else None
         )
         decision = self.detector.update(
             frame_index,
@@ -358,7 +361,7 @@ class Pipeline:
             self.mapper.map_id,
             old_id,
         )
-        return "recognised"
+        return RECOGNISED_EVENT
 
     # -- results
     def landmarks_world(self) -> tuple[Array, IdArray, IdArray]:

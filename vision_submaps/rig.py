@@ -23,7 +23,7 @@ import yaml
 from numpy.typing import NDArray
 
 from .errors import CalibrationError
-from .geometry import is_rotation, se3_inverse
+from .geometry import is_rotation, se3, se3_inverse
 
 Array = NDArray[np.float64]
 
@@ -588,8 +588,7 @@ def write_euroc_rig(
         CalibrationError: a camera matrix has skew or a distortion does not have 4 or 5 coefficients (the
             message names the file).
     """
-    T_right_left = np.eye(4)
-    T_right_left[:3, :3], T_right_left[:3, 3] = rig.R_right_left, rig.t_right_left_m
+    T_right_left = se3(rig.R_right_left, rig.t_right_left_m)
     paths = (Path(cam0_yaml), Path(cam1_yaml))
     texts = [
         _euroc_sensor_yaml(

@@ -26,7 +26,6 @@ from . import __version__
 from .areas import AreaConfig
 from .config import to_dict
 from .errors import OutputError
-from .evaluation import RECOGNISED_EVENT
 from .formats import (
     format_tum_line,
     read_json,
@@ -39,6 +38,7 @@ from .pipeline import FrameRecord, Pipeline, PipelineConfig
 from .plots import plot_cut_series, plot_similarity, plot_topdown
 from .results import ResultsWriter
 from .sequence import Sequence, open_sequence
+from .topology import RECOGNISED_EVENT
 from .types import StereoLandmarks
 
 log = logging.getLogger(__name__)
@@ -134,7 +134,7 @@ def _write_plots(pipe: Pipeline, series: _Series, out: Path, cfg: PipelineConfig
             np.array(series.events, dtype=np.int64),
             np.array(series.recognitions, dtype=np.int64),
             np.array(
-                [e.entered_frame for e in pipe.topology.edges if e.kind != "recognised"], dtype=np.int64
+                [e.entered_frame for e in pipe.topology.edges if e.kind != RECOGNISED_EVENT], dtype=np.int64
             ),
         )
     )

@@ -34,6 +34,10 @@ from numpy.typing import ArrayLike, NDArray
 
 from .errors import ConfigError, VisionSubmapsError
 
+#: Edge kind (and ``frames.csv`` ``event``) of a young map recognised as a closed map of the same place: the
+#: active map changes (``new_area`` 1) but the area does not.
+RECOGNISED_EVENT = "recognised"
+
 logger = logging.getLogger(__name__)
 
 Array = NDArray[np.float64]
@@ -369,7 +373,7 @@ class TopologicalMap:
             # The revisited map's frame expressed in the current world estimate: p_now = T_stored_now^-1 p_stored.
             T_now_map = np.linalg.inv(match.T_stored_now) @ target.T_world_map
             T_from_to = np.linalg.inv(closed.T_world_map) @ T_now_map
-            kind = "recognised" if recognition else "revisit"
+            kind = RECOGNISED_EVENT if recognition else "revisit"
             self._edges.append(
                 MapEdge(closed.id, match.map_id, T_from_to, int(frame), kind, int(entered_frame))
             )
