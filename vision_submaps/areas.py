@@ -118,7 +118,7 @@ from abc import ABC, abstractmethod
 from collections import deque
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field, fields, replace
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal, get_args
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -132,7 +132,7 @@ logger = logging.getLogger(__name__)
 Array = NDArray[np.float64]
 
 
-_CROSSING_EVIDENCE = ("boundary", "doorway", "both", "either")
+CrossingEvidence = Literal["boundary", "doorway", "both", "either"]
 
 
 @dataclass(frozen=True)
@@ -152,7 +152,7 @@ class AreaConfig:
     view_min_new: float = 0.85  # least fraction of the current view in the new cluster
     separation_max_overlap: float = 0.15  # largest fraction of landmarks on the wrong side of the plane
     cross_margin_m: float = 0.4  # metres the camera must be past the plane (and was before it)
-    crossing_evidence: str = "both"  # "boundary", "doorway", "both" or "either" (see the module doc)
+    crossing_evidence: CrossingEvidence = "both"  # "boundary", "doorway", "both" or "either" (module doc)
     doorway_max_width_m: float = 1.6  # metres; the narrowest free width of a doorway passage
     doorway_widening: float = 0.25  # the free width must grow by this fraction before and after the doorway
     doorway_span_m: float = 1.5  # metres of track before the doorway searched for the wider way
@@ -204,9 +204,9 @@ class AreaConfig:
                 raise ConfigError(f"area config: {name} must be >= 1, got {getattr(self, name)}")
         if not float(self.motion_window_m) >= 0.0:
             raise ConfigError(f"area config: motion_window_m must be >= 0, got {self.motion_window_m}")
-        if self.crossing_evidence not in _CROSSING_EVIDENCE:
+        if self.crossing_evidence not in get_args(CrossingEvidence):
             raise ConfigError(
-                f"area config: crossing_evidence must be one of {', '.join(_CROSSING_EVIDENCE)}, "
+                f"area config: crossing_evidence must be one of {', '.join(get_args(CrossingEvidence))}, "
                 f"got {self.crossing_evidence!r}"
             )
         if not float(self.doorway_widening) >= 0.0 or not float(self.doorway_margin_m) >= 0.0:
@@ -743,7 +743,7 @@ class PersistentAreaDetector(AreaDetector):
             normal = move / np.linalg.norm(move)
             if float(normal @ n_sep) <= max(0.0, cfg.motion_alignment_min):
                 return "not_moving_into_new"
-        mode = cfg.crossing_evidence if self._has_widths else "boundary"
+        mode: CrossingEvidence = cfg.crossing_evidence if self._has_widths else "boundary"
         door = self._doorway(track) if mode != "boundary" else None
         if mode in ("boundary", "both") or (mode == "either" and door is None):
             reason = self._boundary_crossing(cand, cam, track, normal, P_old, P_new)
