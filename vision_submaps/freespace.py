@@ -225,10 +225,11 @@ class FreeSpaceMap:
         free_ij, hit_ij = self._cells(pts[mask]), self._cells(c + v)
         hits = np.unique(hit_ij[:, 0] * width + hit_ij[:, 1])
         free = np.setdiff1d(free_ij[:, 0] * width + free_ij[:, 1], hits)
+        # Only the cells of this scan change, and they move one way each: clamped there (the others are already
+        # within the bounds), so the cost does not grow with the map.
         flat = self.logodds.reshape(-1)
-        flat[free] -= cfg.miss_logodds
-        flat[hits] += cfg.hit_logodds
-        np.clip(self.logodds, -cfg.clamp_logodds, cfg.clamp_logodds, out=self.logodds)
+        flat[free] = np.maximum(flat[free] - cfg.miss_logodds, -cfg.clamp_logodds)
+        flat[hits] = np.minimum(flat[hits] + cfg.hit_logodds, cfg.clamp_logodds)
 
     def _cells(self, q: Array) -> NDArray[np.int64]:
         """(n, 2) grid indices of floor-plan points (n, 2)."""
