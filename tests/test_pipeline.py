@@ -53,6 +53,7 @@ def test_outputs_and_columns(short_run: Path) -> None:
     )
     run = json.loads((short_run / "run.json").read_text())
     assert run["state"] == "finished" and run["frames_done"] == 70 and "config" in run and "version" in run
+    assert run["rig"]["rectified_input"] is True  # the synthetic sequence is recorded rectified
     for name in ("ncut_lambda2.png", "map_topdown.png"):
         assert (short_run / "plots" / name).stat().st_size > 10_000
     assert not (short_run / "checkpoint.pkl").exists()
@@ -218,6 +219,8 @@ def test_real_static_euroc_no_split_and_no_drift(euroc_micro: Path, tmp_path: Pa
     out = tmp_path / "euroc"
     summary = run_sequence(euroc_micro, out, PipelineConfig(checkpoint_every=0), plots=False)
     assert summary.n_frames == 95 and summary.n_area_changes == 0
+    rig = json.loads((out / "run.json").read_text())["rig"]
+    assert rig["rectified_input"] is False and rig["image_size"] == "752x480"  # raw images, rectified here
     _, T = read_tum(out / "trajectory.tum")
     assert np.max(np.linalg.norm(T[:, :3, 3] - T[0, :3, 3], axis=1)) < 0.02
 

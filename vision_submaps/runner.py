@@ -207,7 +207,9 @@ def _run_json(out: Path, seq: Sequence, cfg: PipelineConfig, extra: dict[str, An
         "python": platform.python_version(),
         "input": str(seq.path.resolve()),
         "layout": seq.layout,
-        "rig": seq.rectified_rig.summary(),
+        # The rectified rig the pipeline ran with; ``rectified_input`` says whether the recording was already
+        # rectified (False: the pipeline rectified it with the rig's calibration).
+        "rig": {**seq.rectified_rig.summary(), "rectified_input": seq.rig.is_rectified},
         "config": to_dict(cfg),
     }
     data.update(extra)
