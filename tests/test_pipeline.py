@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -10,12 +11,13 @@ import pytest
 from typer.testing import CliRunner
 
 from vision_submaps.cli import app
-from vision_submaps.errors import ConfigError, OutputError
+from vision_submaps.errors import ConfigError, OutputError, SequenceError
 from vision_submaps.evaluation import evaluate_results
 from vision_submaps.formats import read_csv, read_ply, read_tum
 from vision_submaps.pipeline import PipelineConfig
 from vision_submaps.results import FRAME_COLUMNS
 from vision_submaps.runner import run_sequence
+from vision_submaps.sequence import SequenceWriter, open_sequence
 from vision_submaps.synthetic.generate import render_sequence
 
 runner = CliRunner()
@@ -97,7 +99,15 @@ def test_interrupted_run_resumes_to_the_same_output(
         run_sequence(short_sequence, out, PipelineConfig(checkpoint_every=25), progress=stop_at_40)
     assert json.loads((out / "run.json").read_text())["state"] == "interrupted"
     assert len(read_csv(out / "frames.csv")) == 40  # nothing already processed is lost
-    run_sequence(short_sequence, out, resume=True)
+    # The checkpoint is refused for another sequence and for another configuration, and stays usable.
+    other = dataclasses.replace(
+        open_sequence(short_sequence), frames=open_sequence(short_sequence).frames[:60]
+    )
+    with pytest.raises(OutputError, match="another sequence"):
+        run_sequence(other, out, resume=True)
+    with pytest.raises(OutputError, match="keeps the configuration"):
+        run_sequence(short_sequence, out, PipelineConfig(checkpoint_every=7), resume=True)
+    run_sequence(short_sequence, out, PipelineConfig(checkpoint_every=25), resume=True)
     a = read_csv(out / "frames.csv")
     b = read_csv(short_run / "frames.csv")
     keys = [c for c in FRAME_COLUMNS if not c.startswith("t_")]  # timings differ, nothing else may
@@ -244,3 +254,29 @@ def test_loop_recognition_changes_the_map_but_is_not_an_area_change(tmp_path: Pa
     rep = evaluate_results(out, seq)
     assert rep["recognitions"] == recognised
     assert rep["transitions"]["false_splits"] == [] and rep["transitions"]["f1"] == pytest.approx(1.0)
+
+
+def test_unrectified_pairs_and_empty_runs_are_refused_before_writing(
+    short_sequence: Path, tmp_path: Path
+) -> None:
+    """Pairs whose right image is 8 rows off (declared rectified), nothing to process, an unknown method: one
+    error each, and no results folder."""
+    seq = open_sequence(short_sequence)
+    shifted = tmp_path / "shifted"
+    with SequenceWriter(shifted, seq.rectified_rig, rate_hz=5.0) as w:
+        for i, frame in enumerate(seq):
+            if i == 4:
+                break
+            w.add(frame.timestamp_s, frame.left, np.roll(frame.right, 8, axis=0))
+    out = tmp_path / "res"
+    with pytest.raises(SequenceError, match=r"median \|dy\| = [7-9]\.\d+ px.*NOT rectified"):
+        run_sequence(shifted, out)
+    assert not out.exists()
+    run_sequence(short_sequence, tmp_path / "ok", max_frames=2, plots=False)  # the original pairs pass
+    with pytest.raises(SequenceError, match="nothing to process"):
+        run_sequence(short_sequence, out, max_frames=0)
+    result = runner.invoke(app, ["run", str(short_sequence), "--out", str(out), "--set", "method=bogus"])
+    assert result.exit_code == 1 and "unknown method 'bogus'" in result.output
+    result = runner.invoke(app, ["run", str(short_sequence), "--out", str(out), "--detector", "foo"])
+    assert result.exit_code == 1 and "frame_spectral" in result.output and "persistent" in result.output
+    assert not out.exists()

@@ -69,6 +69,14 @@ class PipelineConfig:
     )
     revisit_every_frames: int = 10  # frames between two of those checks
 
+    def __post_init__(self) -> None:
+        if self.method != "spectral" and self.method not in BASELINES:
+            raise ConfigError(
+                f"unknown method {self.method!r}; expected 'spectral' or one of {', '.join(BASELINES)}"
+            )
+        if self.checkpoint_every < 0:
+            raise ConfigError(f"checkpoint_every must be >= 0, got {self.checkpoint_every}")
+
 
 def make_detector(cfg: PipelineConfig) -> Any:
     """The area detector of a configuration: a spectral detector (``areas``) or a baseline."""

@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 from . import __version__
 from .areas import AreaConfig
 from .config import to_dict
-from .errors import OutputError
+from .errors import InputError, OutputError, SequenceError
 from .formats import (
     format_tum_line,
     read_json,
@@ -38,6 +38,7 @@ from .pipeline import FrameRecord, Pipeline, PipelineConfig
 from .plots import plot_cut_series, plot_similarity, plot_topdown
 from .results import ResultsWriter
 from .sequence import Sequence, open_sequence
+from .stereo import check_rectified
 from .topology import RECOGNISED_EVENT
 from .types import StereoLandmarks
 
@@ -247,7 +248,10 @@ def run_sequence(
         rerun_path: also record the run for the Rerun viewer into this ``.rrd`` file (needs the ``viewer`` extra).
 
     Raises:
-        OutputError: the folder exists (without overwrite/resume), or there is nothing to resume.
+        OutputError: the folder exists (without overwrite/resume), there is nothing to resume, or the checkpoint
+            belongs to another sequence or configuration.
+        SequenceError: nothing to process (``max_frames`` < 1, or every pair unreadable), or the pairs are
+            clearly not rectified.
     """
     seq = (
         sequence
@@ -255,8 +259,11 @@ def run_sequence(
         else open_sequence(sequence, skip_unreadable=skip_unreadable)
     )
     out = Path(out_dir)
+    if max_frames is not None and max_frames < 1:
+        raise SequenceError(seq.path, f"nothing to process: max_frames is {max_frames} (give at least 1)")
     total = len(seq) if max_frames is None else min(len(seq), max_frames)
     ckpt = out / "checkpoint.pkl"
+    identity = _sequence_identity(seq)
     if resume:
         if not ckpt.is_file():
             raise OutputError(out, "nothing to resume: no checkpoint.pkl (run without --resume)")
@@ -264,12 +271,15 @@ def run_sequence(
             saved = pickle.load(f)
         pipe: Pipeline = saved["pipeline"]
         series: _Series = saved["series"]
+        _check_resume(out, saved.get("sequence"), identity, cfg, pipe.cfg)
         cfg = pipe.cfg
         start = pipe.frames_done
         writer = ResultsWriter(out, resume_from=len(series.frames))
         log.info("resuming %s at frame %d", out, start)
     else:
         cfg = cfg or PipelineConfig()
+        if not (out.exists() and not overwrite):  # an existing folder is refused below, before any check
+            check_sequence_rectified(seq, cfg, total)
         writer = ResultsWriter(out, overwrite=overwrite)
         pipe = Pipeline(seq.rectified_rig, cfg)
         series = _Series()
@@ -343,8 +353,16 @@ def run_sequence(
                     _write_maps(pipe, out)
                     tmp = ckpt.with_suffix(".tmp")
                     with tmp.open("wb") as f:
-                        pickle.dump({"pipeline": pipe, "series": series}, f, protocol=pickle.HIGHEST_PROTOCOL)
+                        pickle.dump(
+                            {"pipeline": pipe, "series": series, "sequence": identity},
+                            f,
+                            protocol=pickle.HIGHEST_PROTOCOL,
+                        )
                     tmp.replace(ckpt)
+        if not series.frames:
+            raise SequenceError(
+                seq.path, f"no readable stereo pair among the {total} frames: nothing was processed"
+            )
         state = "finished"
     except KeyboardInterrupt:
         state = "interrupted"
@@ -384,6 +402,74 @@ def run_sequence(
             recorder.log_landmarks(pipe.frames_done, pts, maps, ids)
             recorder.close()
     return RunSummary(out, len(series.frames), n_maps, len(series.events), fps, state)
+
+
+def _sequence_identity(seq: Sequence) -> dict[str, Any]:
+    """What a checkpoint records of its sequence: path, number of frames, first and last timestamps."""
+    times = [f.timestamp_s for f in seq.frames]
+    return {
+        "path": str(seq.path.resolve()),
+        "n_frames": len(times),
+        "first_s": times[0] if times else None,
+        "last_s": times[-1] if times else None,
+    }
+
+
+def _check_resume(
+    out: Path,
+    saved: dict[str, Any] | None,
+    identity: dict[str, Any],
+    cfg: PipelineConfig | None,
+    saved_cfg: PipelineConfig,
+) -> None:
+    """Refuse to resume a checkpoint on another sequence, or with a configuration other than its own."""
+    if saved is not None and (
+        saved["n_frames"] != identity["n_frames"]
+        or saved["first_s"] != identity["first_s"]
+        or saved["last_s"] != identity["last_s"]
+    ):
+        raise OutputError(
+            out,
+            f"the checkpoint belongs to another sequence ({saved['path']}, {saved['n_frames']} frames); "
+            f"got {identity['path']} ({identity['n_frames']} frames): resume with the same input",
+        )
+    if cfg is not None and to_dict(cfg) != to_dict(saved_cfg):
+        raise OutputError(
+            out,
+            "a resumed run keeps the configuration it was started with: drop --config/--set/--detector, "
+            "or start a new run",
+        )
+
+
+def check_sequence_rectified(
+    seq: Sequence, cfg: PipelineConfig, total: int, n_pairs: int = 3, min_matches: int = 15
+) -> None:
+    """Refuse a sequence whose (rectified) pairs are clearly not rectified, before anything is written.
+
+    Region descriptors are matched without the row constraint on up to ``n_pairs`` pairs spread over the first
+    ``total`` frames (:func:`vision_submaps.stereo.check_rectified`); the first conclusive pair decides. Raw
+    images declared rectified, or a wrong rig, put the matches far off their rows.
+
+    Raises:
+        SequenceError: the matches of a pair are clearly off their rows.
+    """
+    n = min(total, len(seq))
+    for i in sorted({int(k) for k in np.linspace(0, max(n - 1, 0), num=min(n_pairs, n))}):
+        try:
+            frame = seq.load(seq.frames[i])
+        except (InputError, SequenceError):
+            if seq.skip_unreadable:
+                continue
+            raise
+        verdict = check_rectified(frame.left, frame.right, cfg.stereo, min_matches=min_matches, warn=False)
+        if verdict.n_matches >= min_matches and not verdict.rectified:
+            raise SequenceError(
+                frame.left_path,
+                f"frame {i} after rectification: {verdict.message}. Give the raw calibration (a rig with rectified: false, or the "
+                "recording's own sensor files) so that the pipeline rectifies the images, or check the rig",
+            )
+        if verdict.n_matches >= min_matches:
+            return
 
 
 @contextmanager

@@ -506,6 +506,7 @@ def check_rectified(
     cfg: StereoConfig | None = None,
     max_median_dy_px: float = 1.5,
     min_matches: int = 15,
+    warn: bool = True,
 ) -> RectificationCheck:
     """Test whether a stereo pair looks rectified: match regions by descriptor alone and look at |Δv|.
 
@@ -515,9 +516,10 @@ def check_rectified(
         cfg: front-end parameters (detection, description, row tolerance).
         max_median_dy_px: the pair is reported unrectified if the median |Δv| exceeds this, pixels.
         min_matches: with fewer matches the check is inconclusive and reports ``rectified=True``.
+        warn: log a warning when the pair is not rectified (callers that raise instead pass False).
 
     Returns:
-        The check; a warning is logged when the pair is not rectified.
+        The check; a warning is logged when the pair is not rectified (and ``warn``).
     """
     cfg = cfg or StereoConfig()
     gl, gr = _check_pair(left, right)
@@ -546,7 +548,7 @@ def check_rectified(
         f"their row: "
         + ("the pair looks rectified" if ok else "the pair is NOT rectified (rectify it with the rig)")
     )
-    if not ok:
+    if not ok and warn:
         logger.warning(msg)
     return RectificationCheck(n, med, frac, ok, msg)
 

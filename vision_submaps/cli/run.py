@@ -2,15 +2,20 @@
 
 from __future__ import annotations
 
+import signal
 import sys
 from pathlib import Path
+from types import FrameType
 
 import typer
 from rich import box
 from rich.table import Table
 from tqdm import tqdm
 
+from ..areas import detector_names
+from ..baselines import BASELINES
 from ..config import load_config
+from ..errors import ConfigError
 from ..evaluation import EvaluationConfig
 from ..pipeline import PipelineConfig
 from ..runner import RunSummary, plot_with_truth, run_sequence
@@ -37,6 +42,11 @@ def _run_with_bar(
         bar.set_postfix(fps=f"{fps:.1f}", refresh=False)
         bar.update(done - bar.n)
 
+    def terminate(signum: int, frame: FrameType | None) -> None:
+        raise KeyboardInterrupt  # a kill ends the run like Ctrl-C: results kept, state "interrupted"
+
+    # Replaces the native libraries' handler, which would print a C stack trace and leave the run "running".
+    previous = signal.signal(signal.SIGTERM, terminate)
     try:
         return run_sequence(
             sequence,
@@ -50,6 +60,7 @@ def _run_with_bar(
             skip_unreadable=skip_unreadable,
         )
     finally:
+        signal.signal(signal.SIGTERM, previous)
         bar.close()
 
 
@@ -76,7 +87,7 @@ def run(
     detector: str = typer.Option(
         None, "--detector", help="Area detector: default, paper, persistent, fixed_size, frame_spectral."
     ),
-    max_frames: int = typer.Option(None, "--max-frames", help="Process at most this many frames."),
+    max_frames: int = typer.Option(None, "--max-frames", min=1, help="Process at most this many frames."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace the results folder if it exists."),
     resume: bool = typer.Option(
         False, "--resume", help="Continue an interrupted run from its last checkpoint."
@@ -91,12 +102,12 @@ def run(
     """Process a stereo sequence: trajectory, landmark map, local maps and area-change frames."""
     overrides = list(set_)
     if detector:
-        overrides.append(
-            f"method={detector}"
-            if detector in ("fixed_size", "frame_spectral")
-            else f"areas.detector={detector}"
-        )
-    cfg = None if resume else load_config(PipelineConfig, config, overrides)
+        choices = (*detector_names(), *BASELINES)
+        if detector not in choices:
+            raise ConfigError(f"unknown --detector {detector!r}; expected one of {', '.join(choices)}")
+        overrides.append(f"method={detector}" if detector in BASELINES else f"areas.detector={detector}")
+    # On resume the checkpoint's configuration is used; one given as well must be the same (checked).
+    cfg = load_config(PipelineConfig, config, overrides) if (config or overrides or not resume) else None
     _print_summary(
         _run_with_bar(
             sequence, out, cfg, overwrite, resume, max_frames, rerun=rerun, skip_unreadable=skip_unreadable
