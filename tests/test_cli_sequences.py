@@ -11,6 +11,7 @@ from typer.testing import CliRunner
 
 from vision_submaps.cli import app
 
+from .conftest import shared_data
 from .test_sequence import make_project_sequence
 
 runner = CliRunner()
@@ -55,3 +56,89 @@ def test_errors_are_one_line_with_exit_code_1(tmp_path: Path) -> None:
         text=True,
     )
     assert debug.returncode != 0 and "Traceback" in debug.stderr
+
+
+def test_info_warns_when_the_images_do_not_match_the_rig(tmp_path: Path) -> None:
+    """`info` shows the size of the images on disk and warns when the rig is calibrated for another size."""
+    from vision_submaps.rig import StereoRig, write_rig
+
+    seq = make_project_sequence(tmp_path / "seq")  # 160x120 images
+    result = runner.invoke(app, ["info", str(seq)])
+    assert result.exit_code == 0, result.output
+    assert "warning" not in result.output and "calibrated for" not in result.output
+    write_rig(seq / "rig.yaml", StereoRig.rectified(200, 150, 100.0, 0.1))
+    result = runner.invoke(app, ["info", str(seq)])
+    assert result.exit_code == 0, result.output
+    resolution = [line for line in result.output.splitlines() if "resolution" in line]
+    assert len(resolution) == 1 and "160x120" in resolution[0]
+    calibrated = [line for line in result.output.splitlines() if "rig calibrated for" in line]
+    assert len(calibrated) == 1 and "200x150" in calibrated[0]
+    warnings = [line for line in result.stderr.splitlines() if line.startswith("warning:")]
+    assert warnings == [
+        f"warning: the images are 160x120 but the rig ({seq / 'rig.yaml'}) is calibrated for 200x150: "
+        "run and rectify will fail on this sequence"
+    ]
+    first_left = sorted((seq / "left").iterdir())[0]
+    first_left.write_bytes(b"not an image")
+    result = runner.invoke(app, ["info", str(seq)])
+    assert result.exit_code == 0, result.output
+    assert (
+        f"warning: the first pair cannot be read: {first_left}: unreadable or corrupt image" in result.stderr
+    )
+
+
+def test_broken_rig_file_is_one_line_naming_the_file_and_the_field(tmp_path: Path) -> None:
+    """A truncated or mistyped rig.yaml: `info` and `landmarks --rig` give one line with the file and field."""
+    seq = make_project_sequence(tmp_path / "seq")
+    rig_file = seq / "rig.yaml"
+    good = rig_file.read_text()
+    left, right = sorted((seq / "left").iterdir())[0], sorted((seq / "right").iterdir())[0]
+    for text, field in (
+        (
+            good[: good.index("   dt: d", good.index("D1:"))],
+            "'D1' has no 'dt' entry (is the file truncated?)",
+        ),
+        (good.replace("image_width: 160", "image_width: 16O"), "'image_width' is '16O', not a whole number"),
+    ):
+        rig_file.write_text(text)
+        for args in (
+            ["info", str(seq)],
+            ["landmarks", str(left), str(right), "--out", str(tmp_path / "out"), "--rig", str(rig_file)],
+        ):
+            result = runner.invoke(app, args)
+            assert result.exit_code == 1, result.output
+            lines = [line for line in result.stderr.splitlines() if line.strip()]
+            assert len(lines) == 1, result.stderr
+            assert lines[0].startswith(f"error: {rig_file}: {field}"), lines[0]
+            assert "OpenCV(" not in result.output
+
+
+def test_landmarks_rig_takes_the_euroc_folders(tmp_path: Path) -> None:
+    """On a raw EuRoC pair `landmarks` needs the rig; --rig takes the sequence folder, mav0 or cam0/sensor.yaml,
+    and the 3-D points follow Z = f b / d with EuRoC's rectified focal length and 0.110 m baseline."""
+    import numpy as np
+
+    seq = shared_data("sequences", "euroc_v101_micro")
+    mav0 = seq / "mav0"
+    name = sorted((mav0 / "cam0" / "data").iterdir())[10].name
+    pair = [str(mav0 / "cam0" / "data" / name), str(mav0 / "cam1" / "data" / name)]
+    result = runner.invoke(app, ["landmarks", *pair, "--out", str(tmp_path / "raw")])
+    assert result.exit_code == 1 and "NOT rectified" in result.output
+    assert "EuRoC mav0 folder" in result.output and "KITTI" in result.output
+    csv_texts = []
+    for k, rig in enumerate((seq, mav0, mav0 / "cam0" / "sensor.yaml")):
+        out = tmp_path / f"out{k}"
+        result = runner.invoke(app, ["landmarks", *pair, "--out", str(out), "--rig", str(rig)])
+        assert result.exit_code == 0, result.output
+        csv_texts.append((out / "landmarks.csv").read_text())
+    assert csv_texts[0] == csv_texts[1] == csv_texts[2]
+    rows = np.genfromtxt(tmp_path / "out0" / "landmarks.csv", delimiter=",", names=True)
+    assert rows.size > 100
+    f_times_b = rows["Z_m"] * rows["disparity_px"]
+    assert np.allclose(f_times_b, 436.24 * 0.1101, rtol=2e-3)  # rectified f ≈ 436.24 px, baseline 0.1101 m
+    assert 1.0 < float(np.median(rows["Z_m"])) < 6.0  # V1_01 is a 4 m x 5 m room
+    result = runner.invoke(
+        app, ["landmarks", *pair, "--out", str(tmp_path / "x"), "--rig", str(seq / "README.txt")]
+    )
+    assert result.exit_code == 1 and "not a rig file of a known format" in result.output
+    assert "Kalibr camchain.yaml" in result.output

@@ -11,7 +11,9 @@ import pytest
 from vision_submaps.errors import CalibrationError
 from vision_submaps.geometry import so3_exp
 from vision_submaps.rig import (
+    RIG_FORMATS,
     StereoRig,
+    read_any_rig,
     read_euroc_rig,
     read_kalibr_rig,
     read_kitti_rig,
@@ -232,3 +234,232 @@ def test_euroc_rig_and_real_rectification() -> None:
     assert n_before > 100 and n_after > 100
     assert before > 2.0
     assert after < 0.5
+
+
+def _edited_rig_file(tmp_path: Path, old: str, new: str) -> Path:
+    """A rig file of :func:`raw_rig` with the first ``old`` replaced by ``new`` (or cut there, for ``new=None``)."""
+    text = write_rig(tmp_path / "good.yaml", raw_rig()).read_text()
+    assert old in text, old
+    path = tmp_path / "rig.yaml"
+    path.write_text(text.replace(old, new, 1))
+    return path
+
+
+_M1_HEAD = "M1: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n"
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "message"),
+    [
+        ("image_width: 640", "image_width: 64O", r"'image_width' is '64O', not a whole number of pixels \(line 3\)"),
+        ("image_width: 640", "image_width: abc", r"'image_width' is 'abc', not a whole number"),
+        ("image_height: 480", "image_height: 0", r"'image_height' is 0, not a positive whole number"),
+        ("image_height: 480", "image_height: 480.5", r"'image_height' is 480.5, not a positive whole number"),
+        ("image_height: 480", "image_hieght: 480", r"missing number 'image_height'"),
+        ("D1: !!opencv-matrix\n   rows: 1\n   cols: 5\n   dt: d", "D1: !!opencv-matrix\n   rows: 1\n   cols: 5",
+         r"'D1' has no 'dt' entry \(is the file truncated\?\)"),
+        (_M1_HEAD, "M1: !!opencv-matrix\n   rows: 2\n   cols: 3\n   dt: d\n", r"'M1' has a different number of 'data' values"),
+        (_M1_HEAD + "   data: [ 450.,", _M1_HEAD + "   data: [ abc,", r"'M1' has non-numeric 'data' values"),
+        (_M1_HEAD + "   data: [", "M1: [", r"'M1' is not an OpenCV matrix"),
+        ("R: !!opencv-matrix\n   rows: 3\n   cols: 3", "R: !!opencv-matrix\n   rows: 1\n   cols: 9", r"'R' is 1x9, expected 3x3"),
+        ("T: !!opencv-matrix\n   rows: 3\n   cols: 1\n   dt: d\n   data: [",
+         "T: !!opencv-matrix\n   rows: 4\n   cols: 1\n   dt: d\n   data: [ 0.,", r"'T' is 4x1, expected 3x1"),
+        ("D2: !!opencv-matrix\n   rows: 1\n   cols: 5\n   dt: d\n   data: [",
+         "D2: !!opencv-matrix\n   rows: 1\n   cols: 6\n   dt: d\n   data: [ 0.,", r"'D2' is 1x6; distortion is a 1xk vector"),
+        ("   data: [ 455.,", "   data: [ .nan,", r"'M2' has non-finite values"),
+        (_M1_HEAD + "   data: [ 450.,", _M1_HEAD + "   data: [ -450.,", r"'M1' is not a camera matrix"),
+        ("image_width: 640", "image_width: [", r"not valid OpenCV FileStorage YAML: the parser stopped at line 4 \('image_height: 480'\)"),
+    ],
+)  # fmt: skip
+def test_rig_file_errors_name_the_file_and_the_field(
+    tmp_path: Path, old: str, new: str, message: str
+) -> None:
+    """Each broken rig file gives one line naming the file and the field, never OpenCV's own error text."""
+    path = _edited_rig_file(tmp_path, old, new)
+    with pytest.raises(CalibrationError, match=message) as info:
+        read_rig(path)
+    text = str(info.value)
+    assert text.startswith(f"{path}: ") and "\n" not in text and "OpenCV(" not in text
+    assert info.value.path == path
+
+
+def test_truncated_and_empty_rig_files(tmp_path: Path) -> None:
+    text = write_rig(tmp_path / "good.yaml", raw_rig()).read_text()
+    cut = tmp_path / "cut.yaml"
+    cut.write_text(text[: text.index("   dt: d", text.index("D1:"))])  # the file stops inside D1
+    with pytest.raises(CalibrationError, match=r"cut.yaml: 'D1' has no 'dt' entry"):
+        read_rig(cut)
+    empty = tmp_path / "empty.yaml"
+    empty.write_text("")
+    with pytest.raises(CalibrationError, match=r"empty.yaml: empty or not a text file"):
+        read_rig(empty)
+    with pytest.raises(CalibrationError, match=r"is a folder, not a rig file"):
+        read_rig(tmp_path)
+
+
+def _euroc_files(root: Path) -> tuple[Path, Path]:
+    return write_euroc_rig(
+        root / "mav0" / "cam0" / "sensor.yaml", root / "mav0" / "cam1" / "sensor.yaml", raw_rig()
+    )
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "message"),
+    [
+        ("intrinsics: [", "intrinsics: [abc, ", r"cam1/sensor.yaml: 'intrinsics' is not a list of numbers"),
+        ("intrinsics: [455.0", "intrinsics: [-1.0", r"cam1/sensor.yaml: 'intrinsics' has focal lengths -1, 454;"),
+        ("intrinsics: [455.0", "intrinsics: [.nan", r"cam1/sensor.yaml: 'intrinsics' has non-finite values"),
+        ("distortion_coefficients: [", "distortion_coefficients: [x, ", r"'distortion_coefficients' is not a list of numbers"),
+        ("distortion_coefficients: [-0.27", "distortion_coefficients: [.inf", r"'distortion_coefficients' has non-finite"),
+        ("resolution: [640, 480]", "resolution: [640.5, 480]", r"'resolution' is \[640.5, 480.0\], not two positive whole"),
+        ("resolution: [640, 480]", "resolution: [752, 480]", r"cam1/sensor.yaml: resolution 752x480 differs from cam0's 640x480"),
+        ("resolution: [640, 480]", "size: [640, 480]", r"cam1/sensor.yaml: missing 'resolution'"),
+        ("  rows: 4\n", "  rows: 3\n", None),  # rows/cols are informative only: the 16 values decide
+        ("  data: [", "  data: [7.0, 1.0, 2.0, 0.0, ", r"'T_BS' has 20 values, expected 4x4"),
+        ("intrinsics: [455.0", "intrinsics: {455.0", r"cam1/sensor.yaml: not valid YAML at line 18 "),
+    ],
+)  # fmt: skip
+def test_euroc_rig_errors_name_the_file_and_the_field(
+    tmp_path: Path, old: str, new: str, message: str | None
+) -> None:
+    cam0, cam1 = _euroc_files(tmp_path)
+    text = cam1.read_text()
+    assert old in text, old
+    cam1.write_text(text.replace(old, new, 1))
+    if message is None:
+        assert read_euroc_rig(cam0, cam1).allclose(raw_rig(), atol=1e-12)
+        return
+    with pytest.raises(CalibrationError, match=message) as info:
+        read_euroc_rig(cam0, cam1)
+    assert "\n" not in str(info.value)
+
+
+def test_euroc_rig_rejects_a_non_rigid_body_transform(tmp_path: Path) -> None:
+    cam0, cam1 = _euroc_files(tmp_path)
+    text = cam0.read_text()
+    cam0.write_text(text.replace("  data: [1.0, 0.0, 0.0, 0.0,", "  data: [2.0, 0.0, 0.0, 0.0,", 1))
+    with pytest.raises(CalibrationError, match=r"cam0/sensor.yaml: 'T_BS' is not a rigid transform"):
+        read_euroc_rig(cam0, cam1)
+
+
+def test_kitti_and_kalibr_errors_name_the_file_and_the_field(tmp_path: Path) -> None:
+    calib = tmp_path / "calib.txt"
+    row = "718.9 0 607.2 {} 0 718.9 185.2 0 0 0 1 0"
+    calib.write_text(f"P0: {row.format(0)}\nP1: {row.format(-386.1)}\nTr: not numbers here\n")
+    rig = read_kitti_rig(calib, (1241, 376))  # rows other than P0 and P1 are not read
+    assert rig.baseline_m == pytest.approx(386.1 / 718.9, rel=1e-12)
+    calib.write_text(f"P0: {row.format(0)}\nP1: {row.format('x')}\n")
+    with pytest.raises(CalibrationError, match=r"calib.txt: row 'P1' \(line 2\) is not a list of numbers"):
+        read_kitti_rig(calib, (1241, 376))
+    calib.write_text(f"P0: {row.format('nan')}\nP1: {row.format(-386.1)}\n")
+    with pytest.raises(CalibrationError, match=r"calib.txt: P0 has non-finite values"):
+        read_kitti_rig(calib, (1241, 376))
+
+    chain = tmp_path / "camchain.yaml"
+    cam = "  camera_model: pinhole\n  intrinsics: [458.6, 457.3, 367.2, 248.4]\n  distortion_model: radtan\n"
+    cam += "  distortion_coeffs: {}\n  resolution: {}\n"
+    T = "  T_cn_cnm1: [[1, 0, 0, -0.11], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]\n"
+    good = "[-0.28, 0.07, 0.0002, 0.00002]"
+    chain.write_text(
+        "cam0:\n" + cam.format(good, "[752, 480]") + "cam1:\n" + T + cam.format(good, "[752, 480]")
+    )
+    assert read_kalibr_rig(chain).baseline_m == pytest.approx(0.11, rel=1e-9)
+    chain.write_text(
+        "cam0:\n" + cam.format(good, "[752, 480]") + "cam1:\n" + T + cam.format("[a, b, c, d]", "[752, 480]")
+    )
+    with pytest.raises(
+        CalibrationError, match=r"camchain.yaml: 'cam1.distortion_coeffs' is not a list of numbers"
+    ):
+        read_kalibr_rig(chain)
+    chain.write_text(
+        "cam0:\n" + cam.format(good, "[752, 480]") + "cam1:\n" + T + cam.format(good, "[640, 480]")
+    )
+    with pytest.raises(
+        CalibrationError, match=r"camchain.yaml: cam1.resolution 640x480 differs from cam0's 752x480"
+    ):
+        read_kalibr_rig(chain)
+    chain.write_text(
+        "cam0:\n"
+        + cam.format(good, "[752, 480]")
+        + "cam1:\n"
+        + T.replace("[0, 0, 0, 1]", "[0, 0, 1, 1]")
+        + cam.format(good, "[752, 480]")
+    )
+    with pytest.raises(CalibrationError, match=r"camchain.yaml: 'cam1.T_cn_cnm1' is not a rigid transform"):
+        read_kalibr_rig(chain)  # fmt: skip
+
+
+def test_image_size_problem() -> None:
+    rig = raw_rig()
+    assert rig.image_size_problem(640, 480) is None
+    assert (
+        rig.image_size_problem(752, 480)
+        == "the images are 752x480 but the rig (test) is calibrated for 640x480"
+    )
+
+
+def test_read_any_rig_detects_every_format(tmp_path: Path) -> None:
+    """Rig YAML, EuRoC (mav0, its parent, a camera folder or file), Kalibr, KITTI (file or folder): same rig."""
+    truth = raw_rig()
+    rig_file = write_rig(tmp_path / "project" / "rig.yaml", truth)
+    (tmp_path / "project" / "sequence.yaml").write_text("name: x\nrig: rig.yaml\n")
+    for path in (rig_file, tmp_path / "project"):
+        assert read_any_rig(path).allclose(truth, atol=1e-12), path
+    cam0, cam1 = _euroc_files(tmp_path / "euroc")
+    for path in (tmp_path / "euroc", tmp_path / "euroc" / "mav0", cam0, cam1, cam1.parent):
+        rig = read_any_rig(path)
+        assert rig.allclose(truth, atol=1e-12) and rig.source == str(tmp_path / "euroc" / "mav0"), path
+
+    chain = tmp_path / "camchain.yaml"
+    chain.write_text(
+        "cam0:\n  intrinsics: [450, 452, 330, 245]\n  resolution: [640, 480]\n"
+        "cam1:\n  T_cn_cnm1: [[1, 0, 0, -0.11], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]\n"
+        "  intrinsics: [450, 452, 330, 245]\n  resolution: [640, 480]\n"
+    )
+    rig = read_any_rig(chain)
+    assert rig.K_left[1, 1] == 452.0 and rig.baseline_m == pytest.approx(0.11, rel=1e-9)
+
+    kitti = tmp_path / "kitti" / "00"
+    (kitti / "image_0").mkdir(parents=True)
+    row = "718.9 0 607.2 {} 0 718.9 185.2 0 0 0 1 0"
+    (kitti / "calib.txt").write_text(f"P0: {row.format(0)}\nP1: {row.format(-386.1)}\n")
+    with pytest.raises(CalibrationError, match=r"calib.txt: a KITTI calib.txt has no image size"):
+        read_any_rig(kitti / "calib.txt")
+    rig = read_any_rig(kitti / "calib.txt", image_size=(1241, 376))
+    assert rig.is_rectified and rig.image_size == (1241, 376)
+    assert rig.baseline_m == pytest.approx(386.1 / 718.9, rel=1e-12)
+    cv2.imwrite(str(kitti / "image_0" / "000000.png"), np.zeros((370, 1226), np.uint8))
+    for path in (kitti, kitti / "calib.txt"):
+        assert read_any_rig(path).image_size == (1226, 370), path
+
+
+def test_read_any_rig_errors_list_the_formats(tmp_path: Path) -> None:
+    other = tmp_path / "notes.yaml"
+    other.write_text("name: something\nvalue: 3\n")
+    for path, problem in (
+        (other, "not a rig file of a known format"),
+        (tmp_path, "folder holds no rig"),
+        (tmp_path / "missing", "not found"),
+    ):
+        with pytest.raises(CalibrationError) as info:
+            read_any_rig(path)
+        assert str(info.value) == f"{path}: {problem}; a rig is {RIG_FORMATS}"
+    for needle in ("rig YAML", "EuRoC mav0 folder", "Kalibr camchain.yaml", "KITTI odometry calib.txt"):
+        assert needle in RIG_FORMATS
+    lonely = write_euroc_rig(tmp_path / "a.yaml", tmp_path / "b.yaml", raw_rig())[0]
+    with pytest.raises(
+        CalibrationError, match=r"a.yaml: is one EuRoC camera's sensor.yaml; give the mav0 folder"
+    ):
+        read_any_rig(lonely)
+    broken = _edited_rig_file(tmp_path, "image_width: 640", "image_width: 64O")
+    with pytest.raises(CalibrationError, match=r"rig.yaml: 'image_width' is '64O'"):
+        read_any_rig(broken)  # a broken rig file is still recognised, and its own problem reported
+
+
+def test_read_any_rig_on_real_euroc() -> None:
+    """The EuRoC micro sequence: its folder, mav0 and cam0/sensor.yaml all give the rig of read_euroc_rig."""
+    seq = shared_data("sequences", "euroc_v101_micro")
+    truth = read_euroc_rig(seq / "mav0" / "cam0" / "sensor.yaml", seq / "mav0" / "cam1" / "sensor.yaml")
+    assert truth.baseline_m == pytest.approx(0.110, abs=1e-3) and truth.image_size == (752, 480)
+    for path in (seq, seq / "mav0", seq / "mav0" / "cam0" / "sensor.yaml"):
+        assert read_any_rig(path).allclose(truth, atol=0.0), path

@@ -8,12 +8,16 @@ for other tools; on reading they are recomputed from the calibration so they can
 
 Importers turn other calibration formats into a :class:`StereoRig`: EuRoC ``sensor.yaml`` pairs, KITTI odometry
 ``calib.txt`` and Kalibr ``camchain.yaml``; :func:`write_euroc_rig` writes a rig as a EuRoC ``sensor.yaml`` pair.
+:func:`read_any_rig` reads any of these formats, detected from the path (a file's top-level keys, a folder's
+contents). Every reader reports a problem as one :class:`~vision_submaps.errors.CalibrationError` naming the
+file and the field.
 """
 
 from __future__ import annotations
 
 import functools
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -108,17 +112,7 @@ class StereoRig:
             raise CalibrationError(self.source, f"image size {width}x{height} is not positive")
         object.__setattr__(self, "image_size", (width, height))
         for name in ("K_left", "K_right"):
-            K = getattr(self, name)
-            if (
-                K[0, 0] <= 0
-                or K[1, 1] <= 0
-                or abs(K[2, 2] - 1.0) > 1e-9
-                or np.any(K[1:, 0] != 0)
-                or K[2, 1] != 0
-            ):
-                raise CalibrationError(
-                    self.source, f"{name} is not a camera matrix [[fx,s,cx],[0,fy,cy],[0,0,1]]"
-                )
+            _check_camera_matrix(self.source, getattr(self, name), name)
         if not is_rotation(self.R_right_left, tol=1e-4):
             raise CalibrationError(self.source, "R (right-from-left rotation) is not a rotation matrix")
         if np.linalg.norm(self.t_right_left_m) < 1e-6:
@@ -311,6 +305,13 @@ class StereoRig:
             self.source,
         )
 
+    def image_size_problem(self, width: int, height: int) -> str | None:
+        """Why images of ``width`` x ``height`` pixels cannot be used with this rig, or None when they fit."""
+        w, h = self.image_size
+        if (int(width), int(height)) == (w, h):
+            return None
+        return f"the images are {width}x{height} but the rig ({self.source}) is calibrated for {w}x{h}"
+
     def rectify_pair(
         self, left: NDArray[np.uint8], right: NDArray[np.uint8]
     ) -> tuple[NDArray[np.uint8], NDArray[np.uint8]]:
@@ -384,38 +385,158 @@ def write_rig(path: str | Path, rig: StereoRig) -> Path:
     return path
 
 
+#: Expected shape of each calibration matrix of a rig file; None: a distortion vector (1xk or kx1).
+_RIG_SHAPES: dict[str, tuple[int, ...] | None] = {
+    "M1": (3, 3),
+    "D1": None,
+    "M2": (3, 3),
+    "D2": None,
+    "R": (3, 3),
+    "T": (3,),
+}
+#: Numbers of distortion coefficients OpenCV's models use.
+_DIST_SIZES = (4, 5, 8, 12, 14)
+
+_NOT_A_MATRIX = "is not an OpenCV matrix (a !!opencv-matrix with rows, cols, dt and data)"
+#: OpenCV assertion texts and what they mean for a matrix node of a rig file.
+_CV_NODE_PROBLEMS = (
+    ("!dt.empty()", "has no 'dt' entry (is the file truncated?)"),
+    ("!data_node.empty()", "has no 'data' entry (is the file truncated?)"),
+    ("nelems == m.total()", "has a different number of 'data' values than rows x cols"),
+    ("plain sequences of numbers", "has non-numeric 'data' values"),
+    ("isMap()", _NOT_A_MATRIX),
+)
+
+
+def _cv_message(exc: BaseException) -> str:
+    """The informative part of an OpenCV error (``SystemError`` from the bindings wraps the ``cv2.error``)."""
+    if isinstance(exc, SystemError) and isinstance(exc.__cause__ or exc.__context__, cv2.error):
+        exc = exc.__cause__ or exc.__context__  # type: ignore[assignment]
+    text = " ".join(str(exc).split())
+    # "OpenCV(5.1.0) /path/file.cpp:128: error: (-215:Assertion failed) !dt.empty() in function 'read'"
+    return re.sub(r"^OpenCV\([^)]*\)\s+\S+:\d+:\s+error:\s+", "", text) or type(exc).__name__
+
+
+def _parse_problem(path: Path, exc: BaseException) -> str:
+    """Why OpenCV could not parse ``path``: the line it stopped at, that line's text and OpenCV's reason."""
+    message = _cv_message(exc)
+    where = re.search(r"\((\d+)\): ([^']*)'?\s*$", message)
+    if where is None:
+        if "buf" in message or "open" in message:
+            return "empty or not a text file: not an OpenCV FileStorage YAML file"
+        return f"not an OpenCV FileStorage YAML file ({message})"
+    line_no, reason = int(where.group(1)), where.group(2).strip().rstrip(".")
+    try:
+        lines = path.read_text(errors="replace").splitlines()
+    except OSError:
+        lines = []
+    text = lines[line_no - 1].strip() if 0 < line_no <= len(lines) else ""
+    key, sep, value = text.partition(":")
+    if (
+        sep
+        and key.strip() in ("image_width", "image_height")
+        and not re.fullmatch(r"[+-]?\d+", value.strip())
+    ):
+        return f"'{key.strip()}' is '{value.strip()}', not a whole number of pixels (line {line_no})"
+    shown = f" ('{text}')" if text else ""
+    return f"not valid OpenCV FileStorage YAML: the parser stopped at line {line_no}{shown}: {reason.lower()}"
+
+
+def _read_matrix_node(fs: cv2.FileStorage, path: Path, name: str) -> Array:
+    """One calibration matrix of a rig file, checked for shape and finite values."""
+    try:
+        node = fs.getNode(name)
+        if node.empty():
+            raise CalibrationError(path, f"missing matrix '{name}' (need {' '.join(_RIG_MATRICES)})")
+        mat = node.mat()
+    except (cv2.error, SystemError) as exc:
+        text = _cv_message(exc)
+        problem = next((p for key, p in _CV_NODE_PROBLEMS if key in text), f"cannot be read ({text})")
+        raise CalibrationError(path, f"'{name}' {problem}") from None
+    if mat is None:
+        raise CalibrationError(path, f"'{name}' {_NOT_A_MATRIX}")
+    value = np.asarray(mat, dtype=np.float64)
+    shape = _RIG_SHAPES[name]
+    if shape is None:
+        if value.ndim != 2 or min(value.shape) != 1 or value.size not in _DIST_SIZES:
+            raise CalibrationError(
+                path,
+                f"'{name}' is {'x'.join(map(str, value.shape))}; distortion is a 1xk vector with k in "
+                f"{', '.join(map(str, _DIST_SIZES))}",
+            )
+        value = value.reshape(-1)
+    elif shape == (3,):
+        if value.size != 3 or min(value.shape) != 1:
+            raise CalibrationError(path, f"'{name}' is {'x'.join(map(str, value.shape))}, expected 3x1")
+        value = value.reshape(3)
+    elif value.shape != shape:
+        raise CalibrationError(
+            path, f"'{name}' is {'x'.join(map(str, value.shape))}, expected {'x'.join(map(str, shape))}"
+        )
+    if not np.all(np.isfinite(value)):
+        raise CalibrationError(path, f"'{name}' has non-finite values")
+    return value
+
+
+def _read_size_node(fs: cv2.FileStorage, path: Path, name: str) -> int:
+    """``image_width`` or ``image_height`` of a rig file: a positive whole number of pixels."""
+    try:
+        node = fs.getNode(name)
+        if node.empty():
+            raise CalibrationError(path, f"missing number '{name}' (pixels)")
+        if node.isInt() or node.isReal():
+            value = float(node.real())
+        else:
+            shown = f"'{node.string()}'" if node.isString() else "not a number"
+            raise CalibrationError(path, f"'{name}' is {shown}, not a whole number of pixels")
+    except (cv2.error, SystemError) as exc:
+        raise CalibrationError(path, f"'{name}' cannot be read ({_cv_message(exc)})") from None
+    if not math.isfinite(value) or value != round(value) or value <= 0:
+        raise CalibrationError(path, f"'{name}' is {value:g}, not a positive whole number of pixels")
+    return int(value)
+
+
+def _check_camera_matrix(source: str | Path, K: Array, name: str) -> None:
+    """Raise :class:`CalibrationError` unless ``K`` is ``[[fx, s, cx], [0, fy, cy], [0, 0, 1]]`` with fx, fy > 0."""
+    if K[0, 0] <= 0 or K[1, 1] <= 0 or abs(K[2, 2] - 1.0) > 1e-9 or np.any(K[1:, 0] != 0) or K[2, 1] != 0:
+        raise CalibrationError(
+            source, f"{name} is not a camera matrix [[fx,s,cx],[0,fy,cy],[0,0,1]] (fx, fy > 0)"
+        )
+
+
 def read_rig(path: str | Path) -> StereoRig:
     """Read a rig written by :func:`write_rig` (or by OpenCV's stereo_calib sample with sizes added).
+
+    Every problem is reported as one :class:`CalibrationError` naming the file and the field: a file OpenCV
+    cannot parse (with the line), a missing or truncated matrix, a matrix of the wrong shape (``M1``, ``M2``,
+    ``R`` 3x3, ``T`` 3x1, ``D1``/``D2`` 1xk with k in 4, 5, 8, 12, 14), non-finite values, or an image size
+    that is not a positive whole number.
 
     Raises:
         CalibrationError: the file is missing, not FileStorage YAML, lacks a field, or holds bad values.
     """
     path = Path(path)
+    if path.is_dir():
+        raise CalibrationError(path, "is a folder, not a rig file")
     if not path.is_file():
         raise CalibrationError(path, "rig file not found")
     try:
         fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
     except (cv2.error, SystemError) as exc:
-        detail = str(exc).strip().splitlines()[-1] if str(exc).strip() else type(exc).__name__
-        raise CalibrationError(path, f"not an OpenCV FileStorage YAML file ({detail})") from None
+        raise CalibrationError(path, _parse_problem(path, exc)) from None
     if not fs.isOpened():
         raise CalibrationError(path, "not an OpenCV FileStorage YAML file")
     try:
-        values: dict[str, Array] = {}
-        for name in _RIG_MATRICES:
-            node = fs.getNode(name)
-            mat = node.mat() if not node.empty() else None
-            if mat is None:
-                raise CalibrationError(path, f"missing matrix '{name}' (need {' '.join(_RIG_MATRICES)})")
-            values[name] = np.asarray(mat, dtype=np.float64)
-        sizes = []
-        for name in ("image_width", "image_height"):
-            node = fs.getNode(name)
-            if node.empty() or not node.isReal() and not node.isInt():
-                raise CalibrationError(path, f"missing number '{name}'")
-            sizes.append(int(node.real()))
+        if not fs.root().isMap():
+            raise CalibrationError(
+                path, "not a rig file: the top level is not a mapping of named fields (M1, ...)"
+            )
+        values = {name: _read_matrix_node(fs, path, name) for name in _RIG_MATRICES}
+        width, height = (_read_size_node(fs, path, name) for name in ("image_width", "image_height"))
     finally:
         fs.release()
+    _check_camera_matrix(path, values["M1"], "'M1'")
+    _check_camera_matrix(path, values["M2"], "'M2'")
     return StereoRig(
         values["M1"],
         values["D1"],
@@ -423,7 +544,7 @@ def read_rig(path: str | Path) -> StereoRig:
         values["D2"],
         values["R"],
         values["T"],
-        (sizes[0], sizes[1]),
+        (width, height),
         source=str(path),
     )
 
@@ -432,47 +553,80 @@ def read_rig(path: str | Path) -> StereoRig:
 
 
 def _load_yaml(path: Path) -> dict[str, object]:
+    """A YAML mapping read with PyYAML (EuRoC's ``%YAML:1.0`` directive dropped); one-line errors."""
+    if path.is_dir():
+        raise CalibrationError(path, "is a folder, not a calibration file")
     if not path.is_file():
         raise CalibrationError(path, "file not found")
     text = path.read_text(errors="replace")
     # EuRoC files start with OpenCV's "%YAML:1.0" directive, which PyYAML does not accept.
-    text = "\n".join(line for line in text.splitlines() if not line.startswith("%YAML"))
+    text = "\n".join("" if line.startswith("%YAML") else line for line in text.splitlines())
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
-        raise CalibrationError(path, f"not valid YAML ({exc})") from None
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark is not None else ""
+        problem = getattr(exc, "problem", None) or type(exc).__name__
+        raise CalibrationError(path, f"not valid YAML{where} ({problem})") from None
     if not isinstance(data, dict):
-        raise CalibrationError(path, "expected a YAML mapping")
+        raise CalibrationError(path, "expected a YAML mapping of calibration fields")
     return data
 
 
 def _matrix(path: Path, value: object, shape: tuple[int, int], name: str) -> Array:
+    """A finite float64 matrix of ``shape`` from a YAML value (a list, nested lists or ``{data: [...]}``)."""
     if isinstance(value, dict) and "data" in value:
         value = value["data"]
     try:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):
-        raise CalibrationError(path, f"'{name}' is not numeric") from None
+        raise CalibrationError(path, f"'{name}' is not a list of numbers ({str(value)[:40]!r})") from None
     if arr.size != shape[0] * shape[1]:
         raise CalibrationError(path, f"'{name}' has {arr.size} values, expected {shape[0]}x{shape[1]}")
+    if not np.all(np.isfinite(arr)):
+        raise CalibrationError(path, f"'{name}' has non-finite values")
     return arr.reshape(shape)
 
 
+def _transform(path: Path, value: object, name: str) -> Array:
+    """A 4x4 rigid transform (rotation block and last row [0, 0, 0, 1] checked)."""
+    T = _matrix(path, value, (4, 4), name)
+    if not np.allclose(T[3], [0.0, 0.0, 0.0, 1.0], atol=1e-9) or not is_rotation(T[:3, :3], tol=1e-4):
+        raise CalibrationError(path, f"'{name}' is not a rigid transform (rotation block, last row 0 0 0 1)")
+    return T
+
+
 def _pinhole(path: Path, intrinsics: object, name: str = "intrinsics") -> Array:
-    vals = _matrix(path, intrinsics, (1, 4), name).ravel()
-    fu, fv, cu, cv_ = vals
+    """The camera matrix of pinhole intrinsics ``[fu, fv, cu, cv]`` (pixels; fu, fv > 0)."""
+    fu, fv, cu, cv_ = _matrix(path, intrinsics, (1, 4), name).ravel()
+    if fu <= 0 or fv <= 0:
+        raise CalibrationError(path, f"'{name}' has focal lengths {fu:g}, {fv:g}; they must be > 0")
     return np.array([[fu, 0.0, cu], [0.0, fv, cv_], [0.0, 0.0, 1.0]])
 
 
-def _distortion(path: Path, model: object, coeffs: object) -> Array:
+def _resolution(path: Path, value: object, name: str = "resolution") -> tuple[int, int]:
+    """Image size ``[width, height]``: two positive whole numbers of pixels."""
+    res = _matrix(path, value, (1, 2), name).ravel()
+    if np.any(res <= 0) or np.any(res != np.round(res)):
+        raise CalibrationError(path, f"'{name}' is {res.tolist()}, not two positive whole numbers of pixels")
+    return int(res[0]), int(res[1])
+
+
+def _distortion(path: Path, model: object, coeffs: object, name: str = "distortion_coefficients") -> Array:
+    """Radial-tangential coefficients ``k1 k2 p1 p2 [k3]`` (none: an ideal lens, 4 zeros)."""
     model = str(model or "radtan").lower()
     if model not in ("radtan", "radial-tangential", "plumb_bob", "none"):
         raise CalibrationError(path, f"distortion model '{model}' is not supported (radial-tangential only)")
-    arr = np.asarray(coeffs if coeffs is not None else [], dtype=np.float64).ravel()
+    try:
+        arr = np.asarray(coeffs if coeffs is not None else [], dtype=np.float64).ravel()
+    except (TypeError, ValueError):
+        raise CalibrationError(path, f"'{name}' is not a list of numbers ({str(coeffs)[:40]!r})") from None
     if arr.size not in (0, 4, 5):
         raise CalibrationError(
             path, f"radial-tangential distortion needs 4 or 5 coefficients, got {arr.size}"
         )
+    if not np.all(np.isfinite(arr)):
+        raise CalibrationError(path, f"'{name}' has non-finite values")
     return arr if arr.size else np.zeros(4)
 
 
@@ -487,23 +641,23 @@ def read_euroc_rig(cam0_yaml: str | Path, cam1_yaml: str | Path) -> StereoRig:
         d = _load_yaml(p)
         for key in ("T_BS", "intrinsics", "resolution"):
             if key not in d:
-                raise CalibrationError(p, f"missing '{key}'")
+                raise CalibrationError(p, f"missing '{key}' (not a EuRoC camera sensor.yaml?)")
         if str(d.get("camera_model", "pinhole")).lower() != "pinhole":
             raise CalibrationError(
                 p, f"camera model '{d.get('camera_model')}' is not supported (pinhole only)"
             )
-        T_BS = _matrix(p, d["T_BS"], (4, 4), "T_BS")
-        res = _matrix(p, d["resolution"], (1, 2), "resolution").ravel()
         cams.append(
             (
-                T_BS,
+                _transform(p, d["T_BS"], "T_BS"),
                 _pinhole(p, d["intrinsics"]),
                 _distortion(p, d.get("distortion_model"), d.get("distortion_coefficients")),
-                res,
+                _resolution(p, d["resolution"]),
             )
         )
-    if not np.array_equal(cams[0][3], cams[1][3]):
-        raise CalibrationError(p1, f"resolution {cams[1][3]} differs from cam0's {cams[0][3]}")
+    if cams[0][3] != cams[1][3]:
+        raise CalibrationError(
+            p1, "resolution {}x{} differs from cam0's {}x{}".format(*cams[1][3], *cams[0][3])
+        )
     T_right_left = se3_inverse(cams[1][0]) @ cams[0][0]
     return StereoRig(
         cams[0][1],
@@ -512,7 +666,7 @@ def read_euroc_rig(cam0_yaml: str | Path, cam1_yaml: str | Path) -> StereoRig:
         cams[1][2],
         T_right_left[:3, :3],
         T_right_left[:3, 3],
-        (int(cams[0][3][0]), int(cams[0][3][1])),
+        cams[0][3],
         source=str(p0.parent.parent),
     )
 
@@ -618,24 +772,30 @@ def read_kitti_rig(calib_txt: str | Path, image_size: tuple[int, int]) -> Stereo
         image_size: (width, height) of the images (KITTI sequences differ slightly in size).
     """
     path = Path(calib_txt)
+    if path.is_dir():
+        raise CalibrationError(path, "is a folder, not a KITTI calib.txt")
     if not path.is_file():
         raise CalibrationError(path, "file not found")
     P: dict[str, Array] = {}
-    for line in path.read_text(errors="replace").splitlines():
-        if ":" not in line:
-            continue
-        key, _, rest = line.partition(":")
+    for line_no, line in enumerate(path.read_text(errors="replace").splitlines(), start=1):
+        key, sep, rest = line.partition(":")
+        key = key.strip()
+        if not sep or key not in ("P0", "P1"):
+            continue  # P2, P3, Tr and anything else are not needed for the grey stereo pair
         try:
-            vals = np.array([float(v) for v in rest.split()])
+            vals = np.array([float(v) for v in rest.split()], dtype=np.float64)
         except ValueError:
-            raise CalibrationError(path, f"row '{key.strip()}' is not numeric") from None
-        if key.strip() in ("P0", "P1"):
-            if vals.size != 12:
-                raise CalibrationError(path, f"{key.strip()} has {vals.size} values, expected 12 (3x4)")
-            P[key.strip()] = vals.reshape(3, 4)
+            raise CalibrationError(path, f"row '{key}' (line {line_no}) is not a list of numbers") from None
+        if vals.size != 12:
+            raise CalibrationError(path, f"{key} has {vals.size} values, expected 12 (3x4)")
+        if not np.all(np.isfinite(vals)):
+            raise CalibrationError(path, f"{key} has non-finite values")
+        P[key] = vals.reshape(3, 4)
     if "P0" not in P or "P1" not in P:
-        raise CalibrationError(path, "needs rows P0 and P1")
+        raise CalibrationError(path, "needs rows P0 and P1 (not a KITTI odometry calib.txt?)")
     f = P["P0"][0, 0]
+    if not f > 0:
+        raise CalibrationError(path, f"P0 has focal length {f:g}; it must be > 0")
     if not np.allclose(P["P0"][:, :3], P["P1"][:, :3]):
         raise CalibrationError(path, "P0 and P1 have different intrinsics: not a rectified KITTI rig")
     baseline = -(P["P1"][0, 3] - P["P0"][0, 3]) / f
@@ -652,27 +812,35 @@ def read_kalibr_rig(camchain_yaml: str | Path) -> StereoRig:
     path = Path(camchain_yaml)
     d = _load_yaml(path)
     if "cam0" not in d or "cam1" not in d:
-        raise CalibrationError(path, "needs entries cam0 and cam1")
+        raise CalibrationError(path, "needs entries cam0 and cam1 (not a Kalibr camchain?)")
     cams = []
+    entries: dict[str, dict[str, object]] = {}
     for name in ("cam0", "cam1"):
         c = d[name]
         if not isinstance(c, dict) or "intrinsics" not in c or "resolution" not in c:
             raise CalibrationError(path, f"{name} needs 'intrinsics' and 'resolution'")
+        entries[name] = c
         if str(c.get("camera_model", "pinhole")).lower() != "pinhole":
             raise CalibrationError(
                 path, f"{name}: camera model '{c.get('camera_model')}' is not supported (pinhole only)"
             )
-        res = _matrix(path, c["resolution"], (1, 2), f"{name}.resolution").ravel()
         cams.append(
             (
                 _pinhole(path, c["intrinsics"], f"{name}.intrinsics"),
-                _distortion(path, c.get("distortion_model"), c.get("distortion_coeffs")),
-                res,
+                _distortion(
+                    path, c.get("distortion_model"), c.get("distortion_coeffs"), f"{name}.distortion_coeffs"
+                ),
+                _resolution(path, c["resolution"], f"{name}.resolution"),
             )
         )
-    if "T_cn_cnm1" not in d["cam1"]:  # type: ignore[operator]
+    if cams[0][2] != cams[1][2]:
+        raise CalibrationError(
+            path, "cam1.resolution {}x{} differs from cam0's {}x{}".format(*cams[1][2], *cams[0][2])
+        )
+    cam1 = entries["cam1"]
+    if "T_cn_cnm1" not in cam1:
         raise CalibrationError(path, "cam1 needs 'T_cn_cnm1' (cam1 from cam0)")
-    T = _matrix(path, d["cam1"]["T_cn_cnm1"], (4, 4), "cam1.T_cn_cnm1")  # type: ignore[index]
+    T = _transform(path, cam1["T_cn_cnm1"], "cam1.T_cn_cnm1")
     return StereoRig(
         cams[0][0],
         cams[0][1],
@@ -680,9 +848,125 @@ def read_kalibr_rig(camchain_yaml: str | Path) -> StereoRig:
         cams[1][1],
         T[:3, :3],
         T[:3, 3],
-        (int(cams[0][2][0]), int(cams[0][2][1])),
+        cams[0][2],
         source=str(path),
     )
+
+
+#: What :func:`read_any_rig` accepts, for help texts and error messages.
+RIG_FORMATS = (
+    "a rig YAML (OpenCV FileStorage with M1 D1 M2 D2 R T), a EuRoC mav0 folder (or the folder holding it, "
+    "or its cam0/sensor.yaml), a Kalibr camchain.yaml (cam0, cam1), a KITTI odometry calib.txt (P0, P1) "
+    "or its sequence folder, or a project sequence folder (its rig.yaml)"
+)
+
+#: Top-level keys that mark a file as a project rig file (OpenCV FileStorage).
+_RIG_FILE_KEYS = frozenset({"M1", "M2", "D1", "D2", "image_width", "image_height"})
+_IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".pgm", ".ppm", ".bmp", ".tif", ".tiff")
+
+
+def _top_level_keys(path: Path) -> set[str]:
+    """Keys at the top of a YAML, FileStorage XML/JSON or KITTI ``key: values`` file (first 1 MB)."""
+    try:
+        with path.open("rb") as fh:
+            text = fh.read(1 << 20).decode("utf-8", errors="replace")
+    except OSError as exc:
+        raise CalibrationError(path, f"cannot be read ({exc.strerror or exc})") from None
+    keys = set(re.findall(r"^([A-Za-z_][\w.-]*)\s*:", text, flags=re.MULTILINE))  # YAML, KITTI rows
+    keys |= set(re.findall(r'^\s*"([A-Za-z_]\w*)"\s*:', text, flags=re.MULTILINE))  # FileStorage JSON
+    keys |= set(re.findall(r"<([A-Za-z_]\w*)[\s>]", text))  # FileStorage XML
+    return keys
+
+
+def _euroc_pair(mav0: Path) -> tuple[Path, Path] | None:
+    """The two camera files of a EuRoC ``mav0`` folder, or None when it has no ``cam0/sensor.yaml``."""
+    cam0, cam1 = mav0 / "cam0" / "sensor.yaml", mav0 / "cam1" / "sensor.yaml"
+    if not cam0.is_file():
+        return None
+    if not cam1.is_file():
+        raise CalibrationError(cam1, "not found: a stereo EuRoC recording needs cam0 and cam1")
+    return cam0, cam1
+
+
+def _first_image_size(folder: Path) -> tuple[int, int] | None:
+    """(width, height) of the first image (in name order) of ``folder``, or None when there is none."""
+    if not folder.is_dir():
+        return None
+    for image in sorted(f for f in folder.iterdir() if f.suffix.lower() in _IMAGE_SUFFIXES):
+        img = cv2.imread(str(image), cv2.IMREAD_UNCHANGED)
+        if img is not None and img.size:
+            return int(img.shape[1]), int(img.shape[0])
+    return None
+
+
+def _read_kitti_any(calib_txt: Path, image_size: tuple[int, int] | None) -> StereoRig:
+    """A KITTI ``calib.txt``; without ``image_size`` the size of the first ``image_0`` image next to it."""
+    size = image_size if image_size is not None else _first_image_size(calib_txt.parent / "image_0")
+    if size is None:
+        raise CalibrationError(
+            calib_txt, "a KITTI calib.txt has no image size and no image_0/ images were found next to it"
+        )
+    return read_kitti_rig(calib_txt, size)
+
+
+def read_any_rig(path: str | Path, image_size: tuple[int, int] | None = None) -> StereoRig:
+    """Read a stereo rig in any format this module knows, detected from the path (see :data:`RIG_FORMATS`).
+
+    A folder is, in this order: a EuRoC ``mav0`` folder (``cam0/sensor.yaml`` and ``cam1/sensor.yaml``) or a
+    folder holding one (:func:`read_euroc_rig`); a project sequence folder (``sequence.yaml`` naming its rig
+    file, default ``rig.yaml``) or any folder with a ``rig.yaml`` (:func:`read_rig`); a KITTI odometry
+    sequence folder with ``calib.txt`` (:func:`read_kitti_rig`). A file is recognised by its top-level keys:
+    ``M1``/``D1``/``image_width``... (a rig file, :func:`read_rig`), ``cam0`` and ``cam1`` (a Kalibr
+    camchain, :func:`read_kalibr_rig`), ``T_BS`` (one EuRoC camera's ``sensor.yaml``: the pair of its
+    ``mav0`` folder is read), ``P0`` and ``P1`` (a KITTI ``calib.txt``).
+
+    Args:
+        path: the rig file or folder.
+        image_size: (width, height) of the images, pixels. Only a KITTI ``calib.txt`` needs it (it has no
+            image size); when None it is taken from the first image in ``image_0/`` next to the file.
+
+    Returns:
+        The rig (raw, or already rectified for KITTI and rectified project sequences).
+
+    Raises:
+        CalibrationError: the path does not exist, is of no known format (the message lists the accepted
+            ones), or the file found is malformed.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise CalibrationError(path, f"not found; a rig is {RIG_FORMATS}")
+    if path.is_dir():
+        # mav0 itself, the sequence folder holding it, or one of its camera folders (cam0/, cam1/).
+        in_cam = path.name in ("cam0", "cam1") and (path / "sensor.yaml").is_file()
+        for mav0 in (path.parent,) if in_cam else (path, path / "mav0"):
+            pair = _euroc_pair(mav0)
+            if pair is not None:
+                return read_euroc_rig(*pair)
+        if (path / "sequence.yaml").is_file():
+            name = _load_yaml(path / "sequence.yaml").get("rig", "rig.yaml")
+            return read_rig(path / str(name))
+        if (path / "rig.yaml").is_file():
+            return read_rig(path / "rig.yaml")
+        if (path / "calib.txt").is_file():
+            return _read_kitti_any(path / "calib.txt", image_size)
+        raise CalibrationError(path, f"folder holds no rig; a rig is {RIG_FORMATS}")
+    keys = _top_level_keys(path)
+    if keys & _RIG_FILE_KEYS:
+        return read_rig(path)
+    if {"cam0", "cam1"} <= keys:
+        return read_kalibr_rig(path)
+    if "T_BS" in keys:
+        pair = _euroc_pair(path.parent.parent) if path.parent.name in ("cam0", "cam1") else None
+        if pair is None:
+            raise CalibrationError(
+                path,
+                "is one EuRoC camera's sensor.yaml; give the mav0 folder holding cam0/sensor.yaml and "
+                "cam1/sensor.yaml",
+            )
+        return read_euroc_rig(*pair)
+    if {"P0", "P1"} <= keys:
+        return _read_kitti_any(path, image_size)
+    raise CalibrationError(path, f"not a rig file of a known format; a rig is {RIG_FORMATS}")
 
 
 def row_misalignment_px(

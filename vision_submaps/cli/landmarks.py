@@ -88,7 +88,10 @@ def landmarks(
     right: Path = typer.Argument(..., help="Right image, same size."),
     out: Path = typer.Option(..., "--out", help="Output folder for landmarks.csv and overlay.png."),
     rig_path: Path | None = typer.Option(
-        None, "--rig", help="Rig file (OpenCV YAML); gives metric 3-D points."
+        None,
+        "--rig",
+        help="Rig of the images (gives metric 3-D points; a raw rig rectifies the pair first): a rig YAML, a "
+        "EuRoC mav0 folder (or the sequence folder holding it), a Kalibr camchain.yaml or a KITTI calib.txt.",
     ),
     min_disparity: float = typer.Option(1.0, "--min-disparity", help="Smallest disparity searched, pixels."),
     max_disparity: float = typer.Option(192.0, "--max-disparity", help="Largest disparity searched, pixels."),
@@ -98,23 +101,28 @@ def landmarks(
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace existing output files."),
 ) -> None:
     """Detect, match and triangulate the region landmarks of one stereo pair."""
-    from ..rig import read_rig
+    from ..rig import RIG_FORMATS, read_any_rig
 
     img_l, img_r = _read_grey(left), _read_grey(right)
-    rig = read_rig(rig_path) if rig_path is not None else None
+    size = (img_l.shape[1], img_l.shape[0])
+    rig = read_any_rig(rig_path, image_size=size) if rig_path is not None else None
     if rig is not None:
-        w, h = rig.image_size
-        if (img_l.shape[1], img_l.shape[0]) != (w, h):
-            raise InputError(
-                left, f"image is {img_l.shape[1]}x{img_l.shape[0]} but the rig is for {w}x{h} images"
-            )
+        problem = rig.image_size_problem(*size)
+        if problem is not None:
+            raise InputError(left, problem)
         if not rig.is_rectified:
             img_l, img_r = rig.rectify_pair(img_l, img_r)
     cfg = replace(StereoConfig(), min_disparity_px=min_disparity, max_disparity_px=max_disparity)
     if check:
         verdict = check_rectified(img_l, img_r, cfg)
         if not verdict.rectified:
-            raise InputError(left, verdict.message + "; give the raw rig with --rig, or --no-check to go on")
+            if rig is None:
+                hint = f"give the raw rig with --rig (it takes {RIG_FORMATS}), or --no-check to go on"
+            elif rig.is_rectified:
+                hint = "the rig given with --rig is for rectified images: give the raw rig, or --no-check to go on"
+            else:
+                hint = "even after rectification with the rig given by --rig: is it the rig of these images? (--no-check goes on)"
+            raise InputError(left, f"{verdict.message}; {hint}")
     csv_path, png_path = out / "landmarks.csv", out / "overlay.png"
     if not overwrite:
         for p in (csv_path, png_path):

@@ -9,10 +9,11 @@ import typer
 from rich.table import Table
 from tqdm import tqdm
 
-from ..formats import write_tum
+from ..errors import InputError
+from ..formats import read_image, write_tum
 from ..geometry import se3_inverse
 from ..sequence import SequenceWriter, open_sequence
-from .app import app, console, handle_errors
+from .app import app, console, err_console, handle_errors
 
 
 @app.command("info")
@@ -22,13 +23,33 @@ def info(
         ..., help="Sequence folder (EuRoC/ASL, KITTI odometry or vision_submaps layout)."
     ),
 ) -> None:
-    """Describe a stereo sequence: layout, pairs, resolution, rate, rig and ground truth."""
+    """Describe a stereo sequence: layout, pairs, resolution (of the first pair on disk; a warning when it is not
+    the rig's), rate, rig and ground truth."""
     seq = open_sequence(path)
     rig = seq.rig
     table = Table(title=f"{seq.name} ({seq.path})", show_header=False)
     table.add_row("layout", seq.layout)
     table.add_row("stereo pairs", str(len(seq)))
-    table.add_row("resolution", f"{rig.image_size[0]}x{rig.image_size[1]}")
+    # The size of the images on disk (one pair only, to stay fast), checked against the rig's.
+    warnings: list[str] = []
+    first = seq.frames[0]
+    try:
+        left, right = read_image(first.left_path), read_image(first.right_path)
+    except InputError as exc:
+        table.add_row("resolution", "unknown (first pair unreadable)")
+        table.add_row("rig calibrated for", f"{rig.image_size[0]}x{rig.image_size[1]}")
+        warnings.append(f"the first pair cannot be read: {exc}")
+    else:
+        width, height = left.shape[1], left.shape[0]
+        table.add_row("resolution", f"{width}x{height}")
+        if right.shape != left.shape:
+            warnings.append(
+                f"{first.right_path}: image is {right.shape[1]}x{right.shape[0]} but the left one is {width}x{height}"
+            )
+        problem = rig.image_size_problem(width, height)
+        if problem is not None:
+            table.add_row("rig calibrated for", f"{rig.image_size[0]}x{rig.image_size[1]}")
+            warnings.append(f"{problem}: run and rectify will fail on this sequence")
     rate = seq.rate_hz
     table.add_row("rate", "n/a" if math.isnan(rate) else f"{rate:.2f} Hz")
     t0, t1 = seq.frames[0].timestamp_s, seq.frames[-1].timestamp_s
@@ -44,6 +65,8 @@ def info(
     for note in seq.skipped:
         table.add_row("note", note)
     console.print(table)
+    for warning in warnings:
+        err_console.print(f"[bold yellow]warning:[/] {warning}", highlight=False, soft_wrap=True)
 
 
 @app.command("rectify")
