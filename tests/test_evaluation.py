@@ -277,3 +277,224 @@ def test_annotation_rows_in_any_order_and_duplicates(tmp_path: Path) -> None:
     ann.write_text("frame,area\n0,lab\n41,corridor\n41,office\n")
     with pytest.raises(InputError, match=r"areas.csv: frame 41 is annotated twice"):
         read_truth(ann)
+
+
+# ---------------------------------------------------------------------- truth against the run
+
+
+def _write_sequence(root: Path, n: int, transitions: list[tuple[int, str, str]], dt_s: float = 0.05) -> Path:
+    """A tiny rectified sequence in the project's layout: ``n`` frames, the camera 0.1 m further along z and
+    1° further around y each frame, with poses, transitions and per-frame areas."""
+    from vision_submaps.formats import write_tum
+    from vision_submaps.rig import StereoRig
+    from vision_submaps.sequence import SequenceWriter
+
+    img = np.zeros((120, 160), dtype=np.uint8)
+    times = [dt_s * k for k in range(n)]
+    with SequenceWriter(root, StereoRig.rectified(160, 120, 100.0, 0.1)) as w:
+        for t in times:
+            w.add(t, img, img)
+        gt = w.root / "groundtruth"
+        gt.mkdir()
+        write_tum(gt / "poses.tum", times, [_pose(k) for k in range(n)])
+        rows = "".join(f"{f},{a},{b}\n" for f, a, b in transitions)
+        (gt / "transitions.csv").write_text("frame,from_area,to_area\n" + rows)
+        areas = [transitions[0][1] if transitions else "lab"] + [b for _, _, b in transitions]
+        starts = [0] + [f for f, _, _ in transitions]
+        (gt / "areas.csv").write_text(
+            "frame,area\n" + "".join(f"{f},{a}\n" for f, a in zip(starts, areas, strict=True))
+        )
+    return root
+
+
+def _pose(k: float) -> np.ndarray:
+    return se3(so3_exp([0.0, np.radians(1.0) * k, 0.0]), [0.02 * k, 0.0, 0.1 * k])
+
+
+def _write_results(
+    out: Path, n: int, splits: dict[int, int], run: dict[str, object] | None = None, dt_s: float = 0.05
+) -> Path:
+    """A results folder of ``n`` frames whose trajectory is the true one (world = first camera); ``splits``
+    maps a frame to the local map that becomes active there; ``run`` is written as run.json."""
+    import json
+
+    from vision_submaps.formats import write_tum
+    from vision_submaps.geometry import se3_inverse
+
+    out.mkdir(parents=True)
+    rows, active = ["frame,timestamp_s,new_area,event,local_map"], 0
+    for f in range(n):
+        active = splits.get(f, active)
+        rows.append(f"{f},{dt_s * f:.9f},{int(f in splits)},{'split' if f in splits else 'no_cut'},{active}")
+    (out / "frames.csv").write_text("\n".join(rows) + "\n")
+    T0 = se3_inverse(_pose(0))
+    write_tum(out / "trajectory.tum", [dt_s * f for f in range(n)], [T0 @ _pose(f) for f in range(n)])
+    if run is not None:
+        (out / "run.json").write_text(json.dumps(run))
+    return out
+
+
+def test_truth_of_another_sequence_is_refused(tmp_path: Path) -> None:
+    """A run of one sequence scored against the truth of another gives an error, not scores."""
+    from vision_submaps.evaluation import evaluate_results
+
+    short = _write_sequence(tmp_path / "short", 15, [])
+    long = _write_sequence(tmp_path / "long", 40, [(25, "corridor", "office")])
+    res = _write_results(
+        tmp_path / "res", 15, {}, {"input": str(short), "state": "finished", "frames_total": 15}
+    )
+    with pytest.raises(InputError, match=r"long.*truth has 40 frames but the run's sequence .*short has 15"):
+        evaluate_results(res, long)
+    # Without run.json (nothing says the run stopped early) the frame counts must agree too.
+    (res / "run.json").unlink()
+    with pytest.raises(InputError, match="truth has 40 frames but the run processed 15 .*did not stop early"):
+        evaluate_results(res, long)
+    # Same number of frames at other times: the timestamps are checked where both have them.
+    other_rate = _write_sequence(tmp_path / "other_rate", 15, [], dt_s=0.1)
+    with pytest.raises(InputError, match="timestamps do not match the results: frame 1 is at 0.050000 s"):
+        evaluate_results(res, other_rate)
+    res2 = _write_results(tmp_path / "res2", 15, {}, {"input": str(other_rate), "state": "finished"}, 0.05)
+    with pytest.raises(InputError, match="timestamps do not match the run's sequence"):
+        evaluate_results(res2, _write_sequence(tmp_path / "s2", 15, []))
+    # An annotation with a transition after the last frame of a run of its whole sequence is refused too.
+    ann = tmp_path / "ann.csv"
+    ann.write_text("frame,area\n0,lab\n500,hall\n")
+    with pytest.raises(InputError, match="ann.csv: transition at frame 500 but the run's last frame is 14"):
+        evaluate_results(res, ann, EvaluationConfig(tolerance_frames=5))
+
+
+def test_run_stopped_early_is_scored_on_its_frames(tmp_path: Path) -> None:
+    """--max-frames (fewer frames than the run's sequence) or an interrupted run: the truth is clipped to the
+    processed frames, transitions after them are not missed, one warning; too few frames give no RPE."""
+    from vision_submaps.evaluation import evaluate_results
+
+    seq = _write_sequence(tmp_path / "seq", 40, [(8, "lab", "hall"), (30, "hall", "office")])
+    res = _write_results(tmp_path / "res", 10, {9: 1}, {"input": str(seq), "state": "finished"})
+    rep = evaluate_results(res, seq)
+    tr = rep["transitions"]
+    assert tr["n_true"] == 1 and tr["missed"] == [] and tr["f1"] == pytest.approx(1.0)
+    assert tr["per_transition"][0]["error_m"] == pytest.approx(0.1 * np.hypot(1.0, 0.2), rel=1e-6)
+    assert rep["warnings"] == [
+        "the run stopped early (10 of its sequence's 40 frames processed): scored on frames 0–9 of 40; "
+        "1 true transition(s) after frame 9 not counted"
+    ]
+    traj = rep["trajectory"]
+    assert traj["n_poses"] == 10 and traj["ate_rmse_m"] < 1e-9
+    assert traj["rpe_note"] == "n/a: fewer than 11 frames" and np.isnan(traj["rpe_trans_rmse_m"])
+    # An interrupted run whose sequence is no longer readable: its state says it stopped early.
+    moved = _write_results(
+        tmp_path / "moved", 20, {}, {"input": str(tmp_path / "gone"), "state": "interrupted"}
+    )
+    rep = evaluate_results(moved, seq, EvaluationConfig(rpe_delta_frames=5))
+    assert rep["warnings"][0].startswith("the run stopped early (state interrupted in run.json)")
+    assert rep["transitions"]["missed"] == [8] and rep["transitions"]["n_true"] == 1
+    assert rep["trajectory"]["rpe_pairs"] == 15 and "rpe_note" not in rep["trajectory"]
+    # A run of the whole sequence gets no warning.
+    full = _write_results(tmp_path / "full", 40, {8: 1, 30: 2}, {"input": str(seq), "state": "finished"})
+    rep = evaluate_results(full, seq)
+    assert rep["warnings"] == [] and rep["transitions"]["f1"] == pytest.approx(1.0)
+
+
+def test_pose_association_interpolates_between_poses() -> None:
+    from vision_submaps.evaluation import associate_poses
+
+    t_pose = np.arange(20, dtype=np.float64) * 0.01
+    T = np.stack([_pose(k) for k in range(20)])
+    frames = np.array([-0.5, 0.0, 0.055, 0.1, 0.19, 0.23, 0.5])
+    poses, valid = associate_poses(t_pose, T, frames, max_gap_s=0.05)
+    assert valid.tolist() == [False, True, True, True, True, True, False]
+    assert np.allclose(
+        poses[2], _pose(5.5), atol=1e-12
+    )  # midway: constant-rate motion is interpolated exactly
+    assert np.allclose(poses[3], _pose(10), atol=1e-12)
+    assert np.allclose(poses[5], _pose(19), atol=1e-12)  # after the last pose, within 50 ms: the nearest
+    assert np.isnan(poses[0]).all() and np.isnan(poses[6]).all()
+
+
+def test_partial_ground_truth_of_a_recording(tmp_path: Path) -> None:
+    """Ground truth starting after the first images: trajectory on the covered frames, transitions on all of
+    them (the travel before the ground truth from the estimated path), one warning; none covered: an error."""
+    from vision_submaps.evaluation import evaluate_results
+    from vision_submaps.sequence import open_sequence, write_euroc
+
+    seq = _write_sequence(tmp_path / "seq", 24, [(3, "lab", "hall")])
+    euroc = write_euroc(open_sequence(seq), tmp_path / "euroc")
+    gt_csv = euroc / "mav0" / "state_groundtruth_estimate0" / "data.csv"
+    lines = gt_csv.read_text().splitlines()
+    gt_csv.write_text("\n".join([lines[0], *lines[1 + 6 :]]) + "\n")  # no poses for frames 0-5
+    res = _write_results(tmp_path / "res", 24, {4: 1}, {"input": str(euroc), "state": "finished"})
+    rep = evaluate_results(res, euroc)
+    assert rep["warnings"] == [
+        "ground truth covers frames 6–23 (18 of 24): trajectory and landmarks scored on those, "
+        "transitions on all frames"
+    ]
+    assert rep["trajectory"]["n_poses"] == 18 and rep["trajectory"]["ate_rmse_m"] < 1e-6
+    tr = rep["transitions"]
+    assert tr["f1"] == pytest.approx(1.0) and tr["tolerance"] == {"metres": 1.0}
+    assert tr["per_transition"][0]["error_m"] == pytest.approx(0.1 * np.hypot(1.0, 0.2), rel=1e-4)
+    gt_csv.write_text(lines[0] + "\n" + lines[-1].replace(lines[-1].split(",")[0], "9" * 19, 1) + "\n")
+    with pytest.raises(InputError, match="no ground-truth pose within 50 ms of any frame"):
+        evaluate_results(res, euroc)
+
+
+def test_tolerance_error_names_the_truth_file(tmp_path: Path) -> None:
+    from vision_submaps.evaluation import evaluate_results
+
+    res = _write_results(tmp_path / "res", 30, {12: 1})
+    ann = tmp_path / "my_areas.csv"
+    ann.write_text("frame,area\n0,lab\n10,hall\n")
+    with pytest.raises(InputError) as err:
+        evaluate_results(res, ann)
+    assert str(err.value) == f"{ann}: no true poses to measure travel: give a tolerance in frames"
+    # Nothing to match (no true transition): no tolerance needed, the split is a false split.
+    ann.write_text("frame,area\n0,lab\n")
+    tr = evaluate_results(res, ann)["transitions"]
+    assert tr["false_splits"] == [12] and tr["f1"] == 0.0 and tr["tolerance"] is None
+
+
+def test_partition_scores_need_two_classes_on_each_side() -> None:
+    true_pos = np.array([[0, 0, 0], [0.1, 0, 0], [5, 0, 0], [5.1, 0, 0]], dtype=float)
+    areas = np.array(["room", "room", "corridor", "corridor"])
+    one_map = partition_scores(true_pos, np.zeros(4, dtype=np.int64), true_pos, areas, 0.3)
+    assert one_map["ari"] is None and one_map["nmi"] is None
+    assert one_map["note"] == "n/a: all 4 scored landmarks are in one local map"
+    assert one_map["composition"] == [{"local_map": 0, "areas": {"corridor": 2, "room": 2}}]
+    one_area = partition_scores(true_pos[:2], np.array([0, 1]), true_pos, areas, 0.3)
+    assert one_area["ari"] is None and one_area["note"] == "n/a: all 2 scored landmarks are in one true area"
+
+
+def test_cli_evaluate_summary_and_messages(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from typer.testing import CliRunner
+
+    import vision_submaps.cli.evaluate  # noqa: F401  (registers the evaluate command)
+    from vision_submaps.cli import app
+
+    monkeypatch.chdir(tmp_path)
+    seq = _write_sequence(tmp_path / "seq", 30, [(12, "lab", "hall")])
+    run: dict[str, object] = {
+        "input": str(seq),
+        "state": "finished",
+        "config": {"method": "spectral", "areas": {"detector": "x"}},
+    }
+    a = _write_results(Path("a"), 30, {12: 1}, run)
+    b = _write_results(Path("b"), 30, {5: 1, 14: 2}, {**run, "config": {"method": "fixed_size"}})
+    runner = CliRunner()
+    result = runner.invoke(app, ["evaluate", str(a), str(b), "--truth", str(seq)], terminal_width=200)
+    assert result.exit_code == 0, result.output
+    rows = [line.split() for line in result.output.splitlines() if line.split()[:1] in (["a"], ["b"])]
+    assert [r[1:] for r in rows] == [
+        ["x", "1.00", "0", "0", "0.00", "0.00"],
+        ["fixed_size", "0.67", "1", "0", "0.20", "0.00"],
+    ]
+    assert "only meaningful across runs of the same trajectory" in result.output
+    result = runner.invoke(
+        app, ["evaluate", str(a), str(b), str(a), "--truth", str(seq), "--truth", str(seq)]
+    )
+    assert result.exit_code == 1
+    assert result.output.strip() == (
+        "error: give one --truth per results folder, or one for all (2 --truth for 3 results folders)"
+    )
+    short = _write_results(tmp_path / "short", 8, {}, {"input": str(seq), "state": "finished"})
+    result = runner.invoke(app, ["evaluate", str(short), "--truth", str(seq)], terminal_width=200)
+    assert result.exit_code == 0, result.output
+    assert "warning:" in result.output and "n/a: fewer than 11 frames" in result.output

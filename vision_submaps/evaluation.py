@@ -22,13 +22,19 @@ Definitions (documented once, used by ``evaluate`` and ``compare``):
       are 1 (nothing to find, nothing wrongly found); F1 is their harmonic mean.
     * **ATE** is the RMSE of camera centres after the rigid (SE(3), no scale: stereo fixes the scale) Umeyama
       alignment of the estimate to the truth; **RPE** is the RMSE of the relative translation error over
-      ``delta`` frames.
+      the pairs of scored frames ``delta`` frames apart (n/a, with the reason, when there is none).
+    * The **landmark partition** score (ARI, NMI) compares each landmark's local map with the area that
+      physically holds its nearest true landmark; it is n/a when either side has a single class (see
+      :func:`partition_scores` for when it misleads).
+    * The truth must be of the run's sequence; a run that stopped early is scored on its processed frames, and
+      a recording's ground truth on the frames it covers (:func:`match_run_and_truth`,
+      :func:`evaluate_results`).
 """
 
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -38,7 +44,7 @@ from sklearn.metrics import adjusted_rand_score, normalized_mutual_info_score
 
 from .errors import InputError
 from .formats import read_csv, read_json, read_tum
-from .geometry import se3_inverse, so3_log
+from .geometry import se3_inverse, so3_exp, so3_log
 from .rig import StereoRig, read_rig
 from .topology import RECOGNISED_EVENT
 
@@ -73,6 +79,9 @@ class Truth:
         landmark_positions_m: (L, 3) true landmark positions (world), or None.
         landmark_areas: (L,) area name per true landmark, or None.
         source: where the truth came from.
+        pose_valid: (F,) True where the frame has a true pose (a recording's ground truth may start after the
+            first images or stop before the last); ``positions_m`` and ``T_world_cam`` are NaN elsewhere.
+            None: every frame has one (when there are poses).
     """
 
     timestamps_s: Array
@@ -83,14 +92,30 @@ class Truth:
     landmark_positions_m: Array | None = None
     landmark_areas: NDArray[np.str_] | None = None
     source: Path = field(default_factory=Path)
+    pose_valid: NDArray[np.bool_] | None = None
+
+    @property
+    def has_pose(self) -> NDArray[np.bool_]:
+        """(F,) True where the frame has a true pose (all False without poses)."""
+        if self.positions_m is None:
+            return np.zeros(len(self.timestamps_s), dtype=bool)
+        if self.pose_valid is None:
+            return np.ones(len(self.positions_m), dtype=bool)
+        return self.pose_valid
 
     @property
     def travelled_m(self) -> Array | None:
-        """(F,) cumulative distance travelled along the true path, metres."""
+        """(F,) cumulative distance travelled along the true path, metres.
+
+        Frames without a true pose hold NaN, and a step into or out of one counts as zero (see
+        :func:`travel_along_truth` for the travel across such frames).
+        """
         if self.positions_m is None:
             return None
         steps = np.linalg.norm(np.diff(self.positions_m, axis=0), axis=1)
-        return np.concatenate([[0.0], np.cumsum(steps)])
+        out = np.concatenate([[0.0], np.cumsum(np.nan_to_num(steps, nan=0.0))])
+        out[~self.has_pose] = np.nan
+        return out
 
 
 # ---------------------------------------------------------------------- transitions
@@ -101,6 +126,7 @@ def match_transitions(
     true: NDArray[np.int64],
     travelled_m: Array | None,
     cfg: EvaluationConfig = EvaluationConfig(),
+    source: str | Path = "truth",
 ) -> dict[str, Any]:
     """Match detected to true transition frames one-to-one (nearest pairs first) within the tolerance.
 
@@ -109,18 +135,24 @@ def match_transitions(
         true: (T,) frame indices of true transitions.
         travelled_m: (F,) distance travelled at each frame (metres), or None to use frames.
         cfg: tolerances.
+        source: the truth's file, named in the error.
 
     Returns:
         dict with ``per_transition`` (one entry per true transition: detected frame or None, error in frames
         and metres (detected minus true, positive = late)), ``precision``, ``recall``, ``f1``,
         ``false_splits`` (frames), ``missed`` (frames), ``median_abs_error_m``, ``mean_abs_error_m``,
-        ``mean_abs_error_frames``.
+        ``mean_abs_error_frames``, ``tolerance`` (None when there was nothing to match).
+
+    Raises:
+        InputError: no travel and no tolerance in frames, with detections and truths to match.
     """
     detected = np.asarray(detected, dtype=np.int64)
     true = np.asarray(true, dtype=np.int64)
     use_frames = travelled_m is None or cfg.tolerance_frames is not None
-    if use_frames and cfg.tolerance_frames is None:
-        raise InputError(Path("<truth>"), "no true poses to measure travel: give a tolerance in frames")
+    # With no true or no detected transition nothing is matched and the tolerance does not matter.
+    nothing_to_match = len(detected) == 0 or len(true) == 0
+    if use_frames and cfg.tolerance_frames is None and not nothing_to_match:
+        raise InputError(Path(source), "no true poses to measure travel: give a tolerance in frames")
 
     def dist(d: int, t: int) -> float:
         if use_frames:
@@ -129,7 +161,12 @@ def match_transitions(
         n = len(travelled_m) - 1
         return float(abs(travelled_m[min(d, n)] - travelled_m[min(t, n)]))
 
-    tol = float(cfg.tolerance_frames) if use_frames else cfg.tolerance_m  # type: ignore[arg-type]
+    if use_frames:
+        tol = float(cfg.tolerance_frames) if cfg.tolerance_frames is not None else 0.0
+        tolerance: dict[str, Any] | None = None if cfg.tolerance_frames is None else {"frames": int(tol)}
+    else:
+        tol = cfg.tolerance_m
+        tolerance = {"metres": tol}
     pairs = sorted((dist(int(d), int(t)), i, j) for i, d in enumerate(detected) for j, t in enumerate(true))
     used_d: set[int] = set()
     used_t: dict[int, int] = {}
@@ -176,7 +213,7 @@ def match_transitions(
         "median_abs_error_m": float(np.median(errs_m)) if errs_m else None,
         "mean_abs_error_m": float(np.mean(errs_m)) if errs_m else None,
         "mean_abs_error_frames": float(np.mean(errs_f)) if errs_f else None,
-        "tolerance": {"frames": int(tol)} if use_frames else {"metres": tol},
+        "tolerance": tolerance,
     }
 
 
@@ -208,34 +245,56 @@ def umeyama_alignment(source: Array, target: Array) -> Array:
     return T
 
 
-def trajectory_errors(est_T: Array, true_T: Array, delta: int = 10) -> dict[str, float]:
+def trajectory_errors(
+    est_T: Array, true_T: Array, delta: int = 10, frames: NDArray[np.int64] | None = None
+) -> dict[str, Any]:
     """ATE RMSE after rigid alignment and RPE (translation RMSE, rotation RMSE in degrees) over ``delta`` frames.
 
     Args:
         est_T: (N, 4, 4) estimated poses T_world_cam.
         true_T: (N, 4, 4) true poses of the same frames.
         delta: frame offset of the relative errors.
+        frames: (N,) increasing frame index of each pose, or None for 0..N-1. The RPE pairs are the poses
+            ``delta`` frames apart (a pose whose partner is not among them is left out).
+
+    Returns:
+        dict with ``ate_rmse_m``, ``ate_percent_of_travel``, ``rpe_trans_rmse_m``, ``rpe_rot_rmse_deg`` (NaN
+        when no pair is ``delta`` frames apart; ``rpe_note`` then says why), ``rpe_delta_frames``,
+        ``rpe_pairs``, ``travelled_m`` (along the true poses), ``n_poses``.
     """
+    frames = np.arange(len(est_T)) if frames is None else np.asarray(frames, dtype=np.int64)
     A = umeyama_alignment(est_T[:, :3, 3], true_T[:, :3, 3])
     aligned = (est_T[:, :3, 3] @ A[:3, :3].T) + A[:3, 3]
     ate = float(np.sqrt(np.mean(np.sum((aligned - true_T[:, :3, 3]) ** 2, axis=1))))
+    at = {int(f): i for i, f in enumerate(frames)}
     t_err, r_err = [], []
-    for k in range(len(est_T) - delta):
-        rel_e = se3_inverse(est_T[k]) @ est_T[k + delta]
-        rel_t = se3_inverse(true_T[k]) @ true_T[k + delta]
+    for k, f in enumerate(frames):
+        m = at.get(int(f) + delta)
+        if m is None:
+            continue
+        rel_e = se3_inverse(est_T[k]) @ est_T[m]
+        rel_t = se3_inverse(true_T[k]) @ true_T[m]
         E = se3_inverse(rel_t) @ rel_e
         t_err.append(float(np.linalg.norm(E[:3, 3])))
         r_err.append(float(np.degrees(np.linalg.norm(so3_log(E[:3, :3])))))
     length = float(np.sum(np.linalg.norm(np.diff(true_T[:, :3, 3], axis=0), axis=1)))
-    return {
+    out: dict[str, Any] = {
         "ate_rmse_m": ate,
         "ate_percent_of_travel": 100.0 * ate / length if length > 0 else float("nan"),
         "rpe_trans_rmse_m": float(np.sqrt(np.mean(np.square(t_err)))) if t_err else float("nan"),
         "rpe_rot_rmse_deg": float(np.sqrt(np.mean(np.square(r_err)))) if r_err else float("nan"),
         "rpe_delta_frames": delta,
+        "rpe_pairs": len(t_err),
         "travelled_m": length,
         "n_poses": int(len(est_T)),
     }
+    if not t_err:
+        out["rpe_note"] = (
+            f"n/a: fewer than {delta + 1} frames"
+            if len(frames) <= delta
+            else f"n/a: no two scored frames are {delta} frames apart"
+        )
+    return out
 
 
 # ---------------------------------------------------------------------- landmark partitions
@@ -248,27 +307,54 @@ def partition_scores(
     true_areas: NDArray[np.str_],
     radius_m: float,
 ) -> dict[str, Any]:
-    """Adjusted Rand index and NMI of the landmarks' local maps against the true areas.
+    """Adjusted Rand index and NMI of the landmarks' local maps against the areas that hold them.
 
     Each estimated landmark (already in the truth's world frame) takes the area of the nearest true landmark
-    within ``radius_m``; landmarks with none are left out and counted.
+    within ``radius_m``; landmarks with none are left out and counted. The true area of a landmark is the area
+    whose wall or floor holds it, wherever it was seen from, while a landmark's local map is the map active when
+    it was first seen unless a split carried it into the new map (the new cluster's landmarks): landmarks of
+    the next area seen through a door that the cut leaves on the old side stay in the old map and count
+    against it even when the split is exact.
+
+    Both scores are given only when the scored landmarks span at least two true areas and two local maps:
+    with a single class on either side ARI and NMI are 0 (or 1, when both sides have one class) by
+    construction, whatever the detector did; ``note`` then says why they are None.
+
+    Returns:
+        dict with ``ari``, ``nmi`` (None when not defined, see above), ``note`` (why, or None), ``n_scored``,
+        ``n_unmatched`` and ``composition`` (per local map, the number of scored landmarks of each true area).
     """
     from scipy.spatial import cKDTree
 
+    out: dict[str, Any] = {"ari": None, "nmi": None, "note": None, "n_scored": 0, "composition": []}
+    out["n_unmatched"] = int(len(est_positions_m))
     if len(est_positions_m) == 0 or len(true_positions_m) == 0:
-        return {"ari": None, "nmi": None, "n_scored": 0, "n_unmatched": int(len(est_positions_m))}
+        out["note"] = "n/a: no landmarks to score"
+        return out
     dist, idx = cKDTree(true_positions_m).query(est_positions_m, distance_upper_bound=radius_m)
     ok = np.isfinite(dist)
-    if ok.sum() < 2:
-        return {"ari": None, "nmi": None, "n_scored": int(ok.sum()), "n_unmatched": int((~ok).sum())}
+    out["n_scored"], out["n_unmatched"] = int(ok.sum()), int((~ok).sum())
     truth = true_areas[idx[ok]]
-    pred = est_labels[ok]
-    return {
-        "ari": float(adjusted_rand_score(truth, pred)),
-        "nmi": float(normalized_mutual_info_score(truth, pred)),
-        "n_scored": int(ok.sum()),
-        "n_unmatched": int((~ok).sum()),
-    }
+    pred = np.asarray(est_labels)[ok]
+    out["composition"] = [
+        {
+            "local_map": int(m),
+            "areas": {
+                str(a): int(n) for a, n in zip(*np.unique(truth[pred == m], return_counts=True), strict=True)
+            },
+        }
+        for m in np.unique(pred)
+    ]
+    n_areas, n_maps = len(np.unique(truth)), len(np.unique(pred))
+    if ok.sum() < 2:
+        out["note"] = f"n/a: {int(ok.sum())} landmark(s) within {radius_m:.2f} m of a true one"
+    elif n_areas < 2 or n_maps < 2:
+        side = "true area" if n_areas < 2 else "local map"
+        out["note"] = f"n/a: all {int(ok.sum())} scored landmarks are in one {side}"
+    else:
+        out["ari"] = float(adjusted_rand_score(truth, pred))
+        out["nmi"] = float(normalized_mutual_info_score(truth, pred))
+    return out
 
 
 # ---------------------------------------------------------------------- reading truth and results
@@ -279,8 +365,9 @@ def read_truth(path: str | Path) -> Truth:
 
     * A sequence in the project's layout: everything in its ``groundtruth/`` folder.
     * A recording in another layout :func:`vision_submaps.sequence.open_sequence` reads (EuRoC/ASL, KITTI):
-      the camera poses from its own ground truth (the nearest pose within 50 ms of each frame, turned from the
-      raw into the rectified left camera, whose poses ``trajectory.tum`` holds) and the areas
+      the camera poses from its own ground truth (interpolated between the poses around each frame, each at
+      most 50 ms away, or the nearest within 50 ms: see :func:`associate_poses`; turned from the raw into the
+      rectified left camera, whose poses ``trajectory.tum`` holds) and the areas
       from an annotation file ``areas.csv`` in the sequence folder (as ``vision-submaps generate --layout
       euroc`` writes it).
     * An annotation file: a CSV with a header ``frame,area`` (the area of each annotated frame; a transition
@@ -327,7 +414,12 @@ def _rectified_left(T_world_left: NDArray[np.float64], rig: StereoRig) -> NDArra
 def _truth_from_recording(path: Path) -> Truth:
     """Truth of a recording in a layout ``open_sequence`` reads: its poses plus ``areas.csv`` (see read_truth).
 
-    The poses are those of the rectified left camera (the camera of the run's ``trajectory.tum``).
+    The poses are those of the rectified left camera (the camera of the run's ``trajectory.tum``). Frames the
+    ground truth does not cover (real recordings often start their ground truth after the first images) get
+    no pose (``pose_valid``).
+
+    Raises:
+        InputError: not a readable recording, no ``areas.csv``, or no frame has a ground-truth pose.
     """
     from .errors import SequenceError
     from .sequence import open_sequence
@@ -349,20 +441,61 @@ def _truth_from_recording(path: Path) -> Truth:
     if seq.groundtruth is None:
         return Truth(times, None, None, areas.transitions, frame_areas, source=ann)
     gt = seq.groundtruth
-    ts, m = gt.timestamps_s, len(gt.timestamps_s)
-    j = np.searchsorted(ts, times)
-    lo, hi = np.clip(j - 1, 0, m - 1), np.clip(j, 0, m - 1)
-    take = np.where(np.abs(ts[lo] - times) <= np.abs(ts[hi] - times), lo, hi)
-    gap = np.abs(gt.timestamps_s[take] - times)
-    if np.any(gap > MAX_POSE_GAP_S):
-        k = int(np.argmax(gap))
+    poses, valid = associate_poses(gt.timestamps_s, gt.T_world_cam, times, MAX_POSE_GAP_S)
+    if not valid.any():
         raise InputError(
             gt.source,
-            f"no ground-truth pose within {1e3 * MAX_POSE_GAP_S:.0f} ms of frame {k} ({times[k]:.6f} s); "
-            f"the nearest is {gap[k]:.3f} s away",
+            f"no ground-truth pose within {1e3 * MAX_POSE_GAP_S:.0f} ms of any frame (frames at "
+            f"{times[0]:.3f}–{times[-1]:.3f} s, poses at {gt.timestamps_s[0]:.3f}–{gt.timestamps_s[-1]:.3f} s)",
         )
-    poses = _rectified_left(gt.T_world_cam[take], seq.rig)
-    return Truth(times, poses[:, :3, 3].copy(), poses, areas.transitions, frame_areas, source=ann)
+    poses[valid] = _rectified_left(poses[valid], seq.rig)
+    return Truth(
+        times, poses[:, :3, 3].copy(), poses, areas.transitions, frame_areas, source=ann, pose_valid=valid
+    )
+
+
+def associate_poses(
+    pose_times_s: Array, T_world_cam: Array, frame_times_s: Array, max_gap_s: float
+) -> tuple[Array, NDArray[np.bool_]]:
+    """Poses at the frame times: interpolated between the two poses around a frame, each at most ``max_gap_s``
+    away, else the nearest pose when it is at most ``max_gap_s`` away, else none.
+
+    The interpolation is linear in the position and along the geodesic in the rotation,
+    ``R = R_a exp(α log(R_aᵀ R_b))`` with ``α = (t - t_a) / (t_b - t_a)``.
+
+    Args:
+        pose_times_s: (M,) increasing timestamps of the poses, seconds.
+        T_world_cam: (M, 4, 4) poses.
+        frame_times_s: (F,) frame timestamps, seconds.
+        max_gap_s: largest time between a frame and a pose used for it, seconds.
+
+    Returns:
+        (F, 4, 4) poses (NaN where there is none) and the (F,) mask of frames with a pose.
+    """
+    ts = np.asarray(pose_times_s, dtype=np.float64)
+    out = np.full((len(frame_times_s), 4, 4), np.nan)
+    valid = np.zeros(len(frame_times_s), dtype=bool)
+    m = len(ts)
+    if m == 0:
+        return out, valid
+    for k, t in enumerate(np.asarray(frame_times_s, dtype=np.float64)):
+        j = int(np.searchsorted(ts, t))  # ts[j - 1] < t <= ts[j]
+        if j < m and ts[j] == t:
+            out[k], valid[k] = T_world_cam[j], True
+            continue
+        if 0 < j < m and t - ts[j - 1] <= max_gap_s and ts[j] - t <= max_gap_s:
+            Ta, Tb = T_world_cam[j - 1], T_world_cam[j]
+            alpha = (t - ts[j - 1]) / (ts[j] - ts[j - 1])
+            T = np.eye(4)
+            T[:3, :3] = Ta[:3, :3] @ so3_exp(alpha * so3_log(Ta[:3, :3].T @ Tb[:3, :3]))
+            T[:3, 3] = (1.0 - alpha) * Ta[:3, 3] + alpha * Tb[:3, 3]
+            out[k], valid[k] = T, True
+            continue
+        near = [i for i in (j - 1, j) if 0 <= i < m]
+        i = min(near, key=lambda i: abs(ts[i] - t))
+        if abs(ts[i] - t) <= max_gap_s:
+            out[k], valid[k] = T_world_cam[i], True
+    return out, valid
 
 
 def _truth_from_annotation(path: Path, n_frames: int | None = None) -> Truth:
@@ -446,6 +579,195 @@ def read_results(results: str | Path) -> dict[str, Any]:
     return out
 
 
+#: Largest difference between a frame's timestamp in the results and in the truth, seconds.
+MAX_TIME_MISMATCH_S = 1e-3
+
+#: States of ``run.json`` of a run that did not process its sequence to the end.
+STOPPED_STATES = ("running", "failed", "interrupted")
+
+
+def _read_run_json(results: Path) -> dict[str, Any]:
+    """``run.json`` of a results folder, or {} when there is none (a folder written by other means)."""
+    path = results / "run.json"
+    return dict(read_json(path)) if path.is_file() else {}
+
+
+def detector_name(run: dict[str, Any]) -> str | None:
+    """The area detector of a run from its ``run.json``: the baseline (``config.method``) or, for the spectral
+    method, ``config.areas.detector``; None when ``run.json`` does not say."""
+    cfg = run.get("config", {})
+    method = cfg.get("method")
+    if method is not None and method != "spectral":
+        return str(method)
+    detector = cfg.get("areas", {}).get("detector")
+    return None if detector is None else str(detector)
+
+
+def _sequence_times(run: dict[str, Any], truth_path: Path) -> tuple[Path, Array] | None:
+    """Timestamps of the sequence a run processed (``input`` of ``run.json``), when it is still readable and
+    is not the truth's own sequence; None otherwise."""
+    from .errors import SequenceError
+    from .sequence import open_sequence
+
+    if not run.get("input"):
+        return None
+    src = Path(run["input"])
+    if not src.is_dir() or src.resolve() == truth_path.resolve():
+        return None
+    seq_log = logging.getLogger("vision_submaps.sequence")
+    level = seq_log.level
+    seq_log.setLevel(logging.ERROR)  # its pairing notes were shown by the run
+    try:
+        seq = open_sequence(src)
+    except SequenceError:
+        return None
+    finally:
+        seq_log.setLevel(level)
+    return src, np.array([f.timestamp_s for f in seq.frames], dtype=np.float64)
+
+
+def _frame_range(frames: NDArray[np.int64]) -> str:
+    return f"{int(frames[0])}–{int(frames[-1])}" if len(frames) else "none"
+
+
+def _clip_truth(truth: Truth, n_frames: int) -> Truth:
+    """The truth of the first ``n_frames`` frames: transitions after them are dropped."""
+
+    def cut(a: Any) -> Any:
+        return None if a is None else a[:n_frames]
+
+    return replace(
+        truth,
+        timestamps_s=truth.timestamps_s[:n_frames],
+        positions_m=cut(truth.positions_m),
+        T_world_cam=cut(truth.T_world_cam),
+        pose_valid=cut(truth.pose_valid),
+        frame_areas=cut(truth.frame_areas),
+        transitions=[t for t in truth.transitions if t[0] < n_frames],
+    )
+
+
+def match_run_and_truth(
+    results: Path, res: dict[str, Any], truth: Truth, truth_path: Path
+) -> tuple[Truth, list[str]]:
+    """Check that the truth is of the run's sequence and clip it to the frames the run processed.
+
+    The truth must have the frames of the run's sequence: as many frames as the sequence the run read
+    (``input`` of ``run.json``, when it is still readable), with the same timestamps (within
+    :data:`MAX_TIME_MISMATCH_S`) where both have them, and the processed frames at the same times. A run that
+    stopped early (``--max-frames``: fewer frames than its sequence; or state running, failed or interrupted
+    in ``run.json``) is scored on its processed frames: the truth is clipped to them and the transitions after
+    its last frame are not counted. A run that did not stop early must cover the whole truth.
+
+    Args:
+        results: the results folder (for ``run.json`` and messages).
+        res: what :func:`read_results` returned for it.
+        truth: the truth.
+        truth_path: where the truth was read from (``--truth``).
+
+    Returns:
+        The truth clipped to the processed frames, and the warnings (one line each) for the report.
+
+    Raises:
+        InputError: the truth is of another sequence (frame counts or timestamps differ), or a transition of a
+            frame-only annotation lies after the last frame of a run that processed its whole sequence.
+    """
+    frames = res["frames"]
+    last = int(frames.max())
+    run = _read_run_json(results)
+    state = run.get("state")
+    src = _sequence_times(run, truth_path)
+    n_true = len(truth.timestamps_s)
+    if src is not None and n_true:
+        path, times = src
+        if len(times) != n_true:
+            raise InputError(
+                truth.source,
+                f"truth has {n_true} frames but the run's sequence {path} has {len(times)}: "
+                "give the truth of the sequence the run processed",
+            )
+        dt = np.abs(times - truth.timestamps_s)
+        if np.max(dt) > MAX_TIME_MISMATCH_S:
+            k = int(np.argmax(dt > MAX_TIME_MISMATCH_S))  # the first frame that differs
+            raise InputError(
+                truth.source,
+                f"timestamps do not match the run's sequence {path}: frame {k} is at {times[k]:.6f} s there "
+                f"and at {truth.timestamps_s[k]:.6f} s in the truth",
+            )
+    n_seq = len(src[1]) if src is not None else (n_true if n_true else None)
+    stopped_why = None
+    if state in STOPPED_STATES:
+        stopped_why = f"state {state} in run.json"
+    elif n_seq is not None and last + 1 < n_seq and (src is not None or _same_path(run, truth_path)):
+        stopped_why = f"{len(frames)} of its sequence's {n_seq} frames processed"
+    warnings: list[str] = []
+    if n_true:
+        if last >= n_true:
+            raise InputError(
+                truth.source,
+                f"truth has {n_true} frames but the results have {len(frames)} (up to frame {last})",
+            )
+        dt = np.abs(truth.timestamps_s[frames] - res["timestamps_s"])
+        if np.max(dt) > MAX_TIME_MISMATCH_S:
+            k = int(np.argmax(dt > MAX_TIME_MISMATCH_S))  # the first frame that differs
+            raise InputError(
+                truth.source,
+                f"timestamps do not match the results: frame {int(frames[k])} is at {res['timestamps_s'][k]:.6f} s "
+                f"in the results and {truth.timestamps_s[frames[k]]:.6f} s in the truth",
+            )
+        if last + 1 < n_true and stopped_why is None:
+            raise InputError(
+                truth.source,
+                f"truth has {n_true} frames but the run processed {len(frames)} (frames {_frame_range(frames)}) "
+                "and did not stop early: give the truth of the sequence the run processed",
+            )
+    else:
+        beyond = [t[0] for t in truth.transitions if t[0] > last]
+        if beyond and stopped_why is None:
+            raise InputError(
+                truth.source,
+                f"transition at frame {beyond[0]} but the run's last frame is {last} and it did not stop "
+                "early: give the annotation of the sequence the run processed",
+            )
+    if stopped_why is not None:
+        n_after = sum(t[0] > last for t in truth.transitions)
+        total = f" of {n_seq}" if n_seq is not None else ""
+        warnings.append(
+            f"the run stopped early ({stopped_why}): scored on frames 0–{last}{total}; "
+            f"{n_after} true transition(s) after frame {last} not counted"
+        )
+        truth = _clip_truth(truth, last + 1)
+    return truth, warnings
+
+
+def _same_path(run: dict[str, Any], truth_path: Path) -> bool:
+    """Whether ``run.json`` names the truth's own folder as the run's input."""
+    src = run.get("input")
+    return isinstance(src, str) and bool(src) and Path(src).resolve() == truth_path.resolve()
+
+
+def travel_along_truth(truth: Truth, est_positions_m: Array | None) -> Array | None:
+    """(F,) distance travelled up to each frame, metres: along the true path, and along the estimated path for
+    the steps into or out of frames without a true pose.
+
+    Args:
+        truth: the truth (F frames).
+        est_positions_m: (F, 3) estimated camera centres per frame (NaN where the run has none), or None.
+
+    Returns:
+        The travel, or None when there are no true poses, or when a step is known on neither path.
+    """
+    if truth.positions_m is None:
+        return None
+    steps = np.linalg.norm(np.diff(truth.positions_m, axis=0), axis=1)
+    if est_positions_m is not None:
+        est_steps = np.linalg.norm(np.diff(est_positions_m, axis=0), axis=1)
+        steps = np.where(np.isfinite(steps), steps, est_steps)
+    if not np.all(np.isfinite(steps)):
+        return None
+    return np.concatenate([[0.0], np.cumsum(steps)])
+
+
 def evaluate_results(
     results: str | Path,
     truth_path: str | Path,
@@ -454,33 +776,33 @@ def evaluate_results(
 ) -> dict[str, Any]:
     """Evaluate a results folder against the truth (see the module docstring for the definitions).
 
+    The truth is checked against the run and clipped to its processed frames (:func:`match_run_and_truth`).
+    Trajectory and landmark partition are scored on the frames with a true pose; the transitions on every
+    frame the area annotation covers, with the travel across frames without a true pose measured along the
+    estimated path (:func:`travel_along_truth`).
+
     Args:
         results: the results folder of ``run``.
         truth_path: a truth source (see :func:`read_truth`).
         cfg: tolerances.
         loaded: what :func:`read_results` returned for ``results``, when the caller has read it already.
 
+    Returns:
+        A JSON-ready dict: ``results``, ``truth``, ``detector``, ``n_frames``, ``n_local_maps``,
+        ``warnings`` (one line each: a run that stopped early, partial ground truth), ``recognitions``,
+        ``decisions``, ``transitions`` (:func:`match_transitions`), and when there are true poses
+        ``split_positions_m``, ``pose_coverage`` and ``trajectory`` (:func:`trajectory_errors`), and with true
+        landmarks ``partition`` (:func:`partition_scores`).
+
     Raises:
-        InputError: truth or results missing, different numbers of frames, mismatched timestamps.
+        InputError: truth or results missing, truth of another sequence (frame counts or timestamps differ),
+            no true poses and no tolerance in frames.
     """
+    results = Path(results)
+    truth_path = Path(truth_path)
     res = loaded if loaded is not None else read_results(results)
-    truth = read_truth(truth_path)
+    truth, warnings = match_run_and_truth(results, res, read_truth(truth_path), truth_path)
     frames = res["frames"]
-    n_true_frames = len(truth.timestamps_s)
-    if n_true_frames:
-        if int(frames.max()) >= n_true_frames or len(frames) > n_true_frames:
-            raise InputError(
-                truth.source,
-                f"truth has {n_true_frames} frames but the results have {len(frames)} (up to frame {int(frames.max())})",
-            )
-        dt = np.abs(truth.timestamps_s[frames] - res["timestamps_s"])
-        if np.max(dt) > 1e-3:
-            k = int(np.argmax(dt))
-            raise InputError(
-                truth.source,
-                f"timestamps do not match the results: frame {int(frames[k])} is at {res['timestamps_s'][k]:.6f} s in the "
-                f"results and {truth.timestamps_s[frames[k]]:.6f} s in the truth",
-            )
     # A recognition (a map created at a recent split identified as a closed map of the same place) changes
     # the active map but not the area: it is not a detected transition.
     changed = res["new_area"] == 1
@@ -493,47 +815,93 @@ def evaluate_results(
     dated = {int(e["frame"]): int(e.get("entered_frame", e["frame"])) for e in edges}
     decided = detected
     detected = np.array([dated.get(int(f), int(f)) for f in decided], dtype=np.int64)
-    travelled = truth.travelled_m
+    true_frames = np.array([t[0] for t in truth.transitions], dtype=np.int64)
+    # Each trajectory pose belongs to the frame with its timestamp.
+    traj_frames = None
+    if "T_world_cam" in res:
+        idx = np.clip(np.searchsorted(res["timestamps_s"], res["traj_times_s"]), 0, len(frames) - 1)
+        traj_frames = frames[idx].astype(np.int64)
+    est_pos = None
+    if truth.positions_m is not None and traj_frames is not None:
+        est_pos = np.full((len(truth.positions_m), 3), np.nan)
+        est_pos[traj_frames] = res["T_world_cam"][:, :3, 3]
+    travelled = travel_along_truth(truth, est_pos)
     report: dict[str, Any] = {
         "results": str(results),
         "truth": str(truth.source),
+        "detector": detector_name(_read_run_json(results)),
         "n_frames": int(len(frames)),
         "n_local_maps": int(len(np.unique(res["local_map"]))),
+        "warnings": warnings,
         "recognitions": recognised.tolist(),
         "decisions": [
             {"decided_frame": int(a), "entered_frame": int(b)} for a, b in zip(decided, detected, strict=True)
         ],
-        "transitions": match_transitions(
-            detected, np.array([t[0] for t in truth.transitions], dtype=np.int64), travelled, cfg
-        ),
+        "transitions": match_transitions(detected, true_frames, travelled, cfg, truth.source),
     }
     for entry, (_, a, b) in zip(report["transitions"]["per_transition"], truth.transitions, strict=True):
         entry["from_area"], entry["to_area"] = a, b
-    if truth.positions_m is not None:
-        report["split_positions_m"] = [
-            {"frame": int(d), "position_m": truth.positions_m[int(d)].tolist()}
-            for d in detected
-            if int(d) < len(truth.positions_m)
-        ]
-    if truth.T_world_cam is not None and "T_world_cam" in res:
-        idx = np.searchsorted(res["timestamps_s"], res["traj_times_s"])
-        idx = np.clip(idx, 0, len(frames) - 1)
-        true_T = truth.T_world_cam[frames[idx]]
-        report["trajectory"] = trajectory_errors(res["T_world_cam"], true_T, cfg.rpe_delta_frames)
-        if truth.landmark_positions_m is not None and "landmarks" in res and truth.landmark_areas is not None:
-            lm = res["landmarks"]
-            # The run's world frame is its first camera: bring landmarks into the truth's world frame.
-            T_true_run = true_T[0] @ se3_inverse(res["T_world_cam"][0])
-            P = np.column_stack([lm["x"], lm["y"], lm["z"]])
-            P = P @ T_true_run[:3, :3].T + T_true_run[:3, 3]
-            report["partition"] = partition_scores(
-                P,
-                np.asarray(lm["local_map"], dtype=np.int64),
-                truth.landmark_positions_m,
-                truth.landmark_areas,
-                cfg.landmark_match_radius_m,
-            )
+    if truth.positions_m is None:
+        return report
+    has_pose = truth.has_pose
+    covered = frames[has_pose[frames]].astype(np.int64)
+    report["pose_coverage"] = {"frames": int(len(covered)), "first": None, "last": None}
+    if len(covered) < len(frames):
+        if len(covered) == 0:
+            raise InputError(truth.source, "no processed frame has a ground-truth pose")
+        report["pose_coverage"].update(first=int(covered[0]), last=int(covered[-1]))
+        warnings.append(
+            f"ground truth covers frames {_frame_range(covered)} ({len(covered)} of {len(frames)}): trajectory "
+            "and landmarks scored on those, transitions on all frames"
+        )
+    report["split_positions_m"] = [
+        {"frame": int(d), "position_m": truth.positions_m[int(d)].tolist()}
+        for d in detected
+        if int(d) < len(truth.positions_m) and has_pose[int(d)]
+    ]
+    if truth.T_world_cam is None or traj_frames is None:
+        return report
+    keep = has_pose[traj_frames]
+    est_T, true_T = res["T_world_cam"][keep], truth.T_world_cam[traj_frames[keep]]
+    if len(est_T) == 0:
+        return report
+    report["trajectory"] = trajectory_errors(est_T, true_T, cfg.rpe_delta_frames, traj_frames[keep])
+    if truth.landmark_positions_m is not None and "landmarks" in res and truth.landmark_areas is not None:
+        lm = res["landmarks"]
+        # The run's world frame is its first camera: bring landmarks into the truth's world frame by the first
+        # pose with a true pose.
+        T_true_run = true_T[0] @ se3_inverse(est_T[0])
+        P = np.column_stack([lm["x"], lm["y"], lm["z"]])
+        P = P @ T_true_run[:3, :3].T + T_true_run[:3, 3]
+        report["partition"] = partition_scores(
+            P,
+            np.asarray(lm["local_map"], dtype=np.int64),
+            truth.landmark_positions_m,
+            truth.landmark_areas,
+            cfg.landmark_match_radius_m,
+        )
     return report
+
+
+def summary_row(report: dict[str, Any]) -> dict[str, Any]:
+    """One line of a report for a table over several results folders.
+
+    Returns:
+        dict with ``results``, ``detector``, ``f1``, ``false_splits`` and ``missed`` (counts),
+        ``median_abs_error_m`` and ``ate_percent_of_travel`` (None when not measured).
+    """
+    tr = report["transitions"]
+    traj = report.get("trajectory") or {}
+    ate = traj.get("ate_percent_of_travel")
+    return {
+        "results": report["results"],
+        "detector": report.get("detector"),
+        "f1": tr["f1"],
+        "false_splits": len(tr["false_splits"]),
+        "missed": len(tr["missed"]),
+        "median_abs_error_m": tr.get("median_abs_error_m"),
+        "ate_percent_of_travel": None if ate is None or not np.isfinite(ate) else float(ate),
+    }
 
 
 def split_consistency(reports: list[dict[str, Any]]) -> dict[str, Any]:

@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 from . import calibrate as _calibrate  # noqa: F401  (registers calibrate, generate-boards)
+from . import evaluate as _evaluate  # noqa: F401  (registers evaluate)
 from . import generate as _generate  # noqa: F401  (registers generate)
 from . import landmarks as _landmarks  # noqa: F401  (registers landmarks)
-from . import run as _run  # noqa: F401  (registers run, evaluate, compare, demo)
+from . import run as _run  # noqa: F401  (registers run, compare, demo)
 from . import sequences as _sequences  # noqa: F401  (registers info, rectify)
 from .app import app
 

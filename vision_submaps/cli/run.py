@@ -16,10 +16,10 @@ from ..areas import detector_names
 from ..baselines import BASELINES
 from ..config import load_config
 from ..errors import ConfigError
-from ..evaluation import EvaluationConfig
 from ..pipeline import PipelineConfig
 from ..runner import RunSummary, plot_with_truth, run_sequence
 from .app import app, console, handle_errors
+from .evaluate import print_evaluation
 
 
 def _run_with_bar(
@@ -113,94 +113,6 @@ def run(
             sequence, out, cfg, overwrite, resume, max_frames, rerun=rerun, skip_unreadable=skip_unreadable
         )
     )
-
-
-def _print_evaluation(rep: dict[str, object]) -> None:
-    tr = rep["transitions"]
-    assert isinstance(tr, dict)
-    table = Table(title=f"area changes of {rep['results']}")
-    for col in ("true frame", "from → to", "detected frame", "error (frames)", "error (m)"):
-        table.add_column(col)
-    for e in tr["per_transition"]:
-        table.add_row(
-            str(e["true_frame"]),
-            f"{e.get('from_area', '')} → {e.get('to_area', '')}",
-            "missed" if e["detected_frame"] is None else str(e["detected_frame"]),
-            "" if e["error_frames"] is None else str(e["error_frames"]),
-            "" if e["error_m"] is None else f"{e['error_m']:+.2f}",
-        )
-    console.print(table)
-    summary = Table(show_header=False)
-    summary.add_row("precision / recall / F1", f"{tr['precision']:.2f} / {tr['recall']:.2f} / {tr['f1']:.2f}")
-    summary.add_row("false splits (frames)", ", ".join(map(str, tr["false_splits"])) or "none")
-    summary.add_row("missed transitions (frames)", ", ".join(map(str, tr["missed"])) or "none")
-    if tr.get("median_abs_error_m") is not None:
-        summary.add_row("median |error|", f"{tr['median_abs_error_m']:.2f} m")
-    part = rep.get("partition")
-    if isinstance(part, dict) and part.get("ari") is not None:
-        summary.add_row(
-            "landmark partition ARI / NMI",
-            f"{part['ari']:.3f} / {part['nmi']:.3f} ({part['n_scored']} landmarks)",
-        )
-    traj = rep.get("trajectory")
-    if isinstance(traj, dict):
-        summary.add_row(
-            "trajectory ATE RMSE",
-            f"{traj['ate_rmse_m'] * 100:.1f} cm ({traj['ate_percent_of_travel']:.2f} % of {traj['travelled_m']:.1f} m)",
-        )
-        summary.add_row(
-            f"RPE over {traj['rpe_delta_frames']} frames",
-            f"{traj['rpe_trans_rmse_m'] * 100:.1f} cm, {traj['rpe_rot_rmse_deg']:.2f}°",
-        )
-    console.print(summary)
-
-
-@app.command("evaluate")
-@handle_errors
-def evaluate(
-    results: list[Path] = typer.Argument(
-        ..., help="Results folder(s) of `run` (several: also split consistency)."
-    ),
-    truth: list[Path] = typer.Option(
-        ...,
-        "--truth",
-        help="Sequence with groundtruth/, or an annotation CSV (one per results folder, or one for all).",
-    ),
-    tolerance_m: float = typer.Option(1.0, "--tolerance-m", help="Match tolerance in metres travelled."),
-    tolerance_frames: int = typer.Option(
-        None, "--tolerance-frames", help="Match tolerance in frames (instead of metres)."
-    ),
-) -> None:
-    """Score detected area changes (and trajectory, landmark partition) against ground truth."""
-    from ..evaluation import evaluate_results, read_results, split_consistency
-    from ..formats import write_json
-
-    if len(truth) not in (1, len(results)):
-        raise typer.BadParameter("give one --truth for all results folders or one per folder")
-    cfg = EvaluationConfig(tolerance_m=tolerance_m, tolerance_frames=tolerance_frames)
-    reports = []
-    for k, res in enumerate(results):
-        loaded = read_results(res)
-        rep = evaluate_results(res, truth[k if len(truth) > 1 else 0], cfg, loaded=loaded)
-        write_json(Path(res) / "evaluation.json", rep)
-        plot_with_truth(res, loaded, rep)
-        _print_evaluation(rep)
-        console.print(f"written {Path(res) / 'evaluation.json'}")
-        reports.append(rep)
-    if len(reports) > 1:
-        cons = split_consistency(reports)
-        table = Table(title="where each transition was detected (world frame of the truth)")
-        for col in ("transition", "runs detected", "spread (m)"):
-            table.add_column(col)
-        for key, v in cons.items():
-            table.add_row(
-                key,
-                f"{v['n_detected']}/{len(v['runs'])}",
-                "" if v["spread_m"] is None else f"{v['spread_m']:.2f}",
-            )
-        console.print(table)
-        for res in results:
-            write_json(Path(res) / "consistency.json", cons)
 
 
 def _summary_table(summary: dict[str, dict[str, object]], title: str) -> Table:
@@ -311,5 +223,5 @@ def demo(
     rep = evaluate_results(out, seq, loaded=loaded)
     write_json(out / "evaluation.json", rep)
     plot_with_truth(out, loaded, rep)
-    _print_evaluation(rep)
+    print_evaluation(rep)
     console.print(f"plots: {', '.join(str(p) for p in sorted((out / 'plots').glob('*.png')))}")
