@@ -283,7 +283,8 @@ def rendered_landmarks(
 ) -> tuple[float, float, float]:
     """Mean regions (left), stereo landmarks per frame and CPU ms of ``detect_regions`` per image on ``pairs``."""
     regions, landmarks, ms = [], [], []
-    cfg = StereoConfig(regions=rcfg, parallel_detect=False)
+    # The variant's settings on every pair (no switch to the sparse-scene settings).
+    cfg = StereoConfig(regions=rcfg, parallel_detect=False, sparse_below=0)
     with StereoFrontend(None, cfg) as fe:
         for rig, left, right in pairs:
             fe.camera = StereoCamera.from_rig(rig)

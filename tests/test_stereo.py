@@ -419,3 +419,51 @@ def test_a_worker_process_that_cannot_start_leaves_the_thread(
         got = fe.process(left, right)
     assert any("worker process" in r.getMessage() and "thread" in r.getMessage() for r in caplog.records)
     np.testing.assert_array_equal(got.landmarks.disparity_px, ser.landmarks.disparity_px)
+
+
+def test_sparse_scenes_switch_to_finer_detection_with_hysteresis() -> None:
+    """A pair with few regions makes the next pairs use ``sparse_regions`` (more regions, in both images and in
+    every parallel mode alike); a rich pair switches back once it keeps ``sparse_exit`` x ``sparse_below``."""
+    rng = np.random.default_rng(5)
+    sparse_l, sparse_r, _ = rendered_pair(seed=6)
+    # Faint blobs: the contrast lowered around the mid grey, so that most fail the default stability test.
+    sparse_l = (128 + (sparse_l.astype(np.float64) - 128) * 0.15 + rng.normal(0, 1.5, sparse_l.shape)).astype(
+        np.uint8
+    )
+    sparse_r = (128 + (sparse_r.astype(np.float64) - 128) * 0.15 + rng.normal(0, 1.5, sparse_r.shape)).astype(
+        np.uint8
+    )
+    rich_l, rich_r, _ = rendered_pair(seed=7)
+    cfg = StereoConfig()
+    n_default = len(detect_regions(sparse_l, cfg.regions))
+    n_sparse = len(detect_regions(sparse_l, cfg.sparse_regions))
+    assert 20 <= n_default < cfg.sparse_below and n_sparse >= 1.5 * n_default
+    results = {}
+    for name, mode in (
+        ("worker", cfg),
+        ("thread", replace(cfg, right_in_process=False)),
+        ("serial", replace(cfg, parallel_detect=False)),
+    ):
+        with StereoFrontend(CAM, mode) as fe:
+            if name == "worker":
+                assert fe.wait_for_worker()
+            first = fe.process(sparse_l, sparse_r)
+            assert len(first.regions_left) == n_default and fe.sparse_scene
+            second = fe.process(sparse_l, sparse_r)
+            assert len(second.regions_left) == n_sparse and second.timings_ms["sparse_scene"] == 1.0
+            assert len(second.regions_right) > len(first.regions_right)
+            # Above sparse_below but below sparse_exit x sparse_below: the finer detection stays on.
+            assert cfg.sparse_below <= n_sparse < cfg.sparse_exit * cfg.sparse_below and fe.sparse_scene
+            rich = fe.process(rich_l, rich_r)
+            assert len(rich.regions_left) >= cfg.sparse_exit * cfg.sparse_below and not fe.sparse_scene
+            results[name] = second
+    for name in ("center_px", "disparity_px", "descriptor"):
+        np.testing.assert_array_equal(
+            getattr(results["worker"].landmarks, name), getattr(results["serial"].landmarks, name)
+        )
+        np.testing.assert_array_equal(
+            getattr(results["thread"].landmarks, name), getattr(results["serial"].landmarks, name)
+        )
+    with StereoFrontend(CAM, replace(cfg, sparse_below=0, parallel_detect=False)) as fe:
+        fe.process(sparse_l, sparse_r)
+        assert not fe.sparse_scene and len(fe.process(sparse_l, sparse_r).regions_left) == n_default

@@ -126,6 +126,7 @@ class Pipeline:
         StereoCamera.from_rig(rig)  # checks the rig now; the front end itself starts with the first pair
         # Built on the first pair that needs it (runs on cached front-end output never start its worker).
         self.frontend: StereoFrontend | None = None
+        self._sparse_scene = False  # StereoFrontend.sparse_scene, kept across checkpoints
         self.mapper = LocalMapper(MapCamera.from_rig(rig), self.cfg.mapping)
         self.detector = make_detector(self.cfg)
         self.topology = TopologicalMap(self.cfg.revisit)
@@ -169,8 +170,10 @@ class Pipeline:
         """
         if self.frontend is None:
             self.frontend = StereoFrontend(self.rig, self.cfg.stereo)
+            self.frontend.sparse_scene = self._sparse_scene  # a rebuilt front end (resume) keeps its mode
         t0 = time.perf_counter()
         fe = self.frontend.process(left, right)
+        self._sparse_scene = self.frontend.sparse_scene
         fs = self.cfg.freespace
         scan = (
             range_scan(left, right, self.rig, fs)

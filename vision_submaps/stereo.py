@@ -77,6 +77,14 @@ class StereoConfig:
     sigma_u_px: float = 0.2  # std. dev. of the left centre's u, pixels (region centroid noise)
     sigma_v_px: float = 0.2  # std. dev. of the left centre's v, pixels
     sigma_d_px: float = 0.2  # std. dev. of the disparity, pixels
+    # Sparse scenes: once a pair's left image keeps fewer than sparse_below regions (0: never), the next pairs
+    # are detected with sparse_regions (finer MSER steps, looser stability), until the left image keeps at least
+    # sparse_exit x sparse_below regions again (StereoFrontend.sparse_scene).
+    sparse_below: int = 100
+    sparse_exit: float = 1.6
+    sparse_regions: RegionConfig = field(
+        default_factory=lambda: RegionConfig(mser_delta=3, mser_max_variation=0.5)
+    )  # region detection in sparse scenes
     parallel_detect: bool = True  # detect and describe the left and right images at the same time
     right_in_process: bool = True  # with parallel_detect: the right image in a child process, not a thread
 
@@ -89,6 +97,8 @@ class StereoConfig:
             raise ConfigError("StereoConfig: pixel noise std. devs. must be > 0")
         if not (0.0 < self.ratio <= 1.0) or self.row_tol_px < 0.0:
             raise ConfigError("StereoConfig: need 0 < ratio <= 1 and row_tol_px >= 0")
+        if self.sparse_below < 0 or self.sparse_exit < 1.0:
+            raise ConfigError("StereoConfig: need sparse_below >= 0 and sparse_exit >= 1")
 
 
 class RectifiedCamera(Protocol):
@@ -601,6 +611,16 @@ class FrontendResult:
 class StereoFrontend:
     """The region-landmark front end for a sequence: holds the descriptor modules between frames.
 
+    Sparse scenes. The map and the covisibility graph need landmarks in every view: a room with plain walls seen
+    from its middle gives a few dozen regions at the default stability settings, too few for the new area's
+    landmarks to form their own cluster (an area entered that way is never split off) and for the pose to stay
+    well constrained. When a pair's left image keeps fewer than ``cfg.sparse_below`` regions, the following
+    pairs are detected with ``cfg.sparse_regions`` (MSER delta 3, max variation 0.5: about 1.4-2x the regions,
+    at equal stereo accuracy, docs/frontend.md); once the left image keeps ``cfg.sparse_exit`` times that many
+    again, the default returns. Both images of a pair always use the same settings; the decision uses the
+    previous pair, so no image is detected twice, and the hysteresis keeps the settings from flipping on every
+    frame. :attr:`sparse_scene` holds the current mode (a caller that rebuilds the front end restores it).
+
     Args:
         camera: rectified rig (``StereoRig``/``StereoCamera``), or None for disparities only (points are nan).
         cfg: front-end parameters.
@@ -621,6 +641,22 @@ class StereoFrontend:
                 logger.warning("%s; the right image is processed in a thread instead", exc)
         # The thread also serves the pairs that arrive while the worker process is still starting.
         self._pool = ThreadPoolExecutor(max_workers=1) if self.cfg.parallel_detect else None
+        self.sparse_scene = False  # the next pair is detected with cfg.sparse_regions
+
+    def _update_sparse_scene(self, n_left: int) -> None:
+        """Switch the detection settings of the next pair from the left region count of this one."""
+        cfg = self.cfg
+        if not cfg.sparse_below:
+            return
+        sparse = (
+            n_left < cfg.sparse_exit * cfg.sparse_below if self.sparse_scene else n_left < cfg.sparse_below
+        )
+        if sparse != self.sparse_scene:
+            logger.info(
+                "front end: %d regions in the left image; %s", n_left,
+                "sparse scene, finer detection from the next pair" if sparse else "default detection again",
+            )  # fmt: skip
+        self.sparse_scene = sparse
 
     def wait_for_worker(self, timeout_s: float = 60.0) -> bool:
         """Block until the worker process (``right_in_process``) has started; False without one or on timeout.
@@ -665,11 +701,14 @@ class StereoFrontend:
         # 1. Regions of both images; the right image on the other core (OpenCV releases the GIL).
         steps: dict[str, float] = {}
         worker = self._worker if self._worker is not None and self._worker.ready else None
+        sparse = self.sparse_scene
+        rcfg = cfg.sparse_regions if sparse else cfg.regions
         wait_right = self._start_right(
-            partial(worker.detect, gr) if worker else None, partial(self._detect, gr)
+            partial(worker.detect, gr, rcfg) if worker else None, partial(self._detect, gr, rcfg)
         )  # fmt: skip
-        rl, tdl, sl = self._detect(gl)
+        rl, tdl, sl = self._detect(gl, rcfg)
         rr, tdr, sr = wait_right()
+        self._update_sparse_scene(len(rl))
         t1 = time.perf_counter()
         # 2. Only regions that take part in a geometric candidate pair need a descriptor.
         valid = candidate_pairs(rl, rr, cfg) if len(rl) and len(rr) else np.zeros((len(rl), len(rr)), bool)
@@ -709,6 +748,7 @@ class StereoFrontend:
             "cpu_total": 1e3 * (time.process_time() - c0) + (tdr + tsr if worker is not None else 0.0),
             "described_left": float(use_l.size),
             "described_right": float(use_r.size),
+            "sparse_scene": float(sparse),
             **steps,
         }
         logger.debug(
@@ -733,11 +773,13 @@ class StereoFrontend:
             return self._pool.submit(here).result
         return here
 
-    def _detect(self, grey: NDArray[np.uint8]) -> tuple[EllipseRegions, float, dict[str, float]]:
+    def _detect(
+        self, grey: NDArray[np.uint8], rcfg: RegionConfig
+    ) -> tuple[EllipseRegions, float, dict[str, float]]:
         """Regions of one image, the CPU time of the calling thread (ms) and that of each step (ms)."""
         steps: dict[str, float] = {}
         t0 = time.thread_time()
-        regions = detect_regions(grey, self.cfg.regions, timings_ms=steps)
+        regions = detect_regions(grey, rcfg, timings_ms=steps)
         return regions, 1e3 * (time.thread_time() - t0), steps
 
     def _describe(

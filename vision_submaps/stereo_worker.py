@@ -34,7 +34,7 @@ from numpy.typing import NDArray
 from .errors import VisionSubmapsError
 
 if TYPE_CHECKING:
-    from .regions import EllipseRegions
+    from .regions import EllipseRegions, RegionConfig
     from .stereo import StereoConfig
 
 log = logging.getLogger(__name__)
@@ -113,10 +113,10 @@ class ImageWorker:
                 proc.poll(),
             )
 
-    def detect(self, grey: NDArray[np.uint8]) -> Callable[[], Any]:
-        """Start detecting the regions of ``grey`` ((H, W) uint8); returns :meth:`result`, which gives
-        ``(regions, CPU ms, steps)``."""
-        self._send(("detect", grey))
+    def detect(self, grey: NDArray[np.uint8], rcfg: RegionConfig) -> Callable[[], Any]:
+        """Start detecting the regions of ``grey`` ((H, W) uint8) with ``rcfg``; returns :meth:`result`, which
+        gives ``(regions, CPU ms, steps)``."""
+        self._send(("detect", grey, rcfg))
         return self.result
 
     def describe(self, index: NDArray[np.intp], left: NDArray[np.uint8]) -> Callable[[], Any]:
@@ -224,7 +224,7 @@ def _serve(inp: IO[bytes], out: IO[bytes]) -> None:
             t0 = time.thread_time()
             if kind == "detect":
                 grey, left = message[1], None
-                regions = detect_regions(grey, cfg.regions, timings_ms=steps)
+                regions = detect_regions(grey, message[2], timings_ms=steps)
                 value: Any = (regions, 1e3 * (time.thread_time() - t0), steps)
             elif kind == "describe":
                 if grey is None or regions is None:
