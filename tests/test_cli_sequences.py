@@ -142,3 +142,46 @@ def test_landmarks_rig_takes_the_euroc_folders(tmp_path: Path) -> None:
     )
     assert result.exit_code == 1 and "not a rig file of a known format" in result.output
     assert "Kalibr camchain.yaml" in result.output
+
+
+def test_import_pairs_makes_a_sequence_from_two_folders(tmp_path: Path) -> None:
+    """Two image folders and a rig file become a project sequence: pairs in name order, k / rate timestamps,
+    the rig copied; unequal folders and images of the wrong size are one error each, and nothing is written."""
+    import numpy as np
+
+    from vision_submaps.formats import write_image
+    from vision_submaps.rig import StereoRig, write_rig
+    from vision_submaps.sequence import open_sequence
+
+    rng = np.random.default_rng(0)
+    left, right = tmp_path / "L", tmp_path / "R"
+    left.mkdir()
+    right.mkdir()
+    imgs = [rng.integers(0, 255, (48, 64), dtype=np.uint8) for _ in range(6)]
+    for k in range(3):
+        write_image(left / f"left_{k:02d}.png", imgs[2 * k])
+        write_image(right / f"right_{k:02d}.png", imgs[2 * k + 1])
+    rig_file = tmp_path / "rig.yaml"
+    write_rig(rig_file, StereoRig.rectified(64, 48, focal_px=50.0, baseline_m=0.1))
+    out = tmp_path / "seq"
+    res = runner.invoke(
+        app, ["import-pairs", str(left), str(right), "--rig", str(rig_file), "--out", str(out), "--rate", "4"]
+    )
+    assert res.exit_code == 0, res.output
+    seq = open_sequence(out)
+    assert len(seq) == 3 and [f.timestamp_s for f in seq.frames] == [0.0, 0.25, 0.5]
+    assert seq.rig.is_rectified and abs(seq.rig.baseline_m - 0.1) < 1e-12
+    for k, frame in enumerate(seq):
+        np.testing.assert_array_equal(frame.left, imgs[2 * k])
+        np.testing.assert_array_equal(frame.right, imgs[2 * k + 1])
+    write_image(right / "right_03.png", imgs[0])
+    res = runner.invoke(
+        app, ["import-pairs", str(left), str(right), "--rig", str(rig_file), "--out", str(tmp_path / "a")]
+    )
+    assert res.exit_code == 1 and "4 images but 3" in res.output and "right_03.png" in res.output
+    write_image(left / "left_03.png", np.zeros((40, 64), np.uint8))
+    res = runner.invoke(
+        app, ["import-pairs", str(left), str(right), "--rig", str(rig_file), "--out", str(tmp_path / "b")]
+    )
+    assert res.exit_code == 1 and "left_03.png" in res.output and "64x40" in res.output
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()

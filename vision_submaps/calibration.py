@@ -36,6 +36,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import CalibrationError, ConfigError, InputError
+from .formats import IMAGE_SUFFIXES, list_images
 from .rig import StereoRig
 
 logger = logging.getLogger(__name__)
@@ -49,7 +50,6 @@ DISTORTION_MODELS: dict[str, tuple[int, int]] = {
     "rational": (cv2.CALIB_RATIONAL_MODEL, 8),  # k1 k2 p1 p2 k3 k4 k5 k6
 }
 _DIST_NAMES = ("k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6")
-_IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".ppm")
 # Convergence of the iterative point undistortion (the default runs 5 iterations without checking).
 _UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 100, 1e-10)
 _CALIB_CRITERIA = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 200, 1e-12)
@@ -419,10 +419,6 @@ _SIDE_PATTERNS = (
 )
 
 
-def _images_in(folder: Path) -> list[Path]:
-    return sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in _IMAGE_SUFFIXES)
-
-
 def _natural_key(name: str) -> tuple[Any, ...]:
     return tuple(int(t) if t.isdigit() else t.lower() for t in re.split(r"(\d+)", name))
 
@@ -449,15 +445,15 @@ def find_image_pairs(folder: str | Path) -> list[ImagePair]:
     rights: dict[str, Path] = {}
     sub_l, sub_r = folder / "left", folder / "right"
     if sub_l.is_dir() and sub_r.is_dir():
-        lefts = {p.stem: p for p in _images_in(sub_l)}
-        rights = {p.stem: p for p in _images_in(sub_r)}
+        lefts = {p.stem: p for p in list_images(sub_l)}
+        rights = {p.stem: p for p in list_images(sub_r)}
         if not lefts and not rights:
             raise InputError(folder, "the left/ and right/ subfolders hold no images")
     else:
-        images = _images_in(folder)
+        images = list_images(folder)
         if not images:
             raise InputError(
-                folder, f"no images ({', '.join(_IMAGE_SUFFIXES)}) and no left/ + right/ subfolders"
+                folder, f"no images ({', '.join(IMAGE_SUFFIXES)}) and no left/ + right/ subfolders"
             )
         unmatched: list[str] = []
         for p in images:

@@ -92,6 +92,15 @@ class StagedFolder:
 # ---------------------------------------------------------------------- images
 
 
+#: File suffixes read as images (lower case).
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".ppm")
+
+
+def list_images(folder: Path) -> list[Path]:
+    """The image files of ``folder`` (:data:`IMAGE_SUFFIXES`), sorted by name."""
+    return sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES)
+
+
 def read_image(path: str | Path, grey: bool = True) -> NDArray[np.uint8]:
     """Read an 8-bit image (grey by default).
 

@@ -27,6 +27,7 @@ import yaml
 from numpy.typing import NDArray
 
 from .errors import CalibrationError
+from .formats import list_images
 from .geometry import is_rotation, se3, se3_inverse
 
 Array = NDArray[np.float64]
@@ -862,7 +863,6 @@ RIG_FORMATS = (
 
 #: Top-level keys that mark a file as a project rig file (OpenCV FileStorage).
 _RIG_FILE_KEYS = frozenset({"M1", "M2", "D1", "D2", "image_width", "image_height"})
-_IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".pgm", ".ppm", ".bmp", ".tif", ".tiff")
 
 
 def _top_level_keys(path: Path) -> set[str]:
@@ -892,7 +892,7 @@ def _first_image_size(folder: Path) -> tuple[int, int] | None:
     """(width, height) of the first image (in name order) of ``folder``, or None when there is none."""
     if not folder.is_dir():
         return None
-    for image in sorted(f for f in folder.iterdir() if f.suffix.lower() in _IMAGE_SUFFIXES):
+    for image in list_images(folder):
         img = cv2.imread(str(image), cv2.IMREAD_UNCHANGED)
         if img is not None and img.size:
             return int(img.shape[1]), int(img.shape[0])

@@ -24,9 +24,17 @@ import yaml
 from numpy.typing import NDArray
 
 from .errors import InputError, OutputError, SequenceError
-from .formats import StagedFolder, read_csv, read_image, read_tum, write_csv, write_image
+from .formats import StagedFolder, list_images, read_csv, read_image, read_tum, write_csv, write_image
 from .geometry import quat_xyzw_to_matrix, se3
-from .rig import StereoRig, read_euroc_rig, read_kitti_rig, read_rig, write_euroc_rig, write_rig
+from .rig import (
+    StereoRig,
+    read_any_rig,
+    read_euroc_rig,
+    read_kitti_rig,
+    read_rig,
+    write_euroc_rig,
+    write_rig,
+)
 
 log = logging.getLogger(__name__)
 
@@ -480,6 +488,73 @@ def _open_project(path: Path) -> Sequence:
         gt_times, gt_poses = read_tum(gt_path)
         gt = GroundTruth(gt_times, gt_poses, gt_path)
     return Sequence(path, "vision_submaps", rig, frames, gt, notes, name=str(meta.get("name", path.name)))
+
+
+def import_image_folders(
+    left_dir: str | Path,
+    right_dir: str | Path,
+    rig_path: str | Path,
+    out_dir: str | Path,
+    rate_hz: float = 20.0,
+    overwrite: bool = False,
+    progress: Callable[[int, int], None] | None = None,
+) -> Path:
+    """Write a sequence in the project's layout from a folder of left and a folder of right images.
+
+    The images of each folder are taken in file-name order and paired by position (``left_0001.png`` with
+    ``right_0001.png``, or equal names); the two folders must hold the same number of images. Frame ``k`` gets
+    the timestamp ``k / rate_hz``. The rig (any format :func:`vision_submaps.rig.read_any_rig` reads, e.g. the
+    file ``vision-submaps calibrate`` writes) is copied in; raw images with a raw rig give a sequence that
+    ``run`` rectifies on the fly.
+
+    Args:
+        left_dir: folder of left images.
+        right_dir: folder of right images.
+        rig_path: the stereo rig of these images.
+        out_dir: the sequence folder to write.
+        rate_hz: frame rate, Hz.
+        overwrite: replace ``out_dir`` if it exists.
+        progress: called with (pairs written, total).
+
+    Returns:
+        The written folder.
+
+    Raises:
+        SequenceError: a folder is missing or empty, the counts differ, or an image does not fit the rig.
+        CalibrationError: the rig cannot be read.
+    """
+    if not (rate_hz > 0 and math.isfinite(rate_hz)):
+        raise SequenceError(Path(out_dir), f"the frame rate must be a positive number of Hz, got {rate_hz}")
+    folders = [Path(left_dir), Path(right_dir)]
+    images = []
+    for folder in folders:
+        if not folder.is_dir():
+            raise SequenceError(folder, "folder not found")
+        listed = list_images(folder)
+        if not listed:
+            raise SequenceError(folder, "no images in this folder")
+        images.append(listed)
+    left, right = images
+    if len(left) != len(right):
+        more = 0 if len(left) > len(right) else 1
+        raise SequenceError(
+            folders[more],
+            f"{len(images[more])} images but {len(images[1 - more])} in {folders[1 - more]}: the two folders must "
+            f"hold the same pairs (first extra file: {images[more][len(images[1 - more])].name})",
+        )
+    first = read_image(left[0])
+    rig = read_any_rig(rig_path, image_size=(first.shape[1], first.shape[0]))
+    with SequenceWriter(out_dir, rig, rate_hz=rate_hz, overwrite=overwrite) as writer:
+        for k, (lp, rp) in enumerate(zip(left, right, strict=True)):
+            img_l, img_r = read_image(lp), read_image(rp)
+            for path, img in ((lp, img_l), (rp, img_r)):
+                problem = rig.image_size_problem(img.shape[1], img.shape[0])
+                if problem is not None:
+                    raise SequenceError(path, problem)
+            writer.add(k / rate_hz, img_l, img_r)
+            if progress is not None:
+                progress(k + 1, len(left))
+    return writer.out_dir
 
 
 # ---------------------------------------------------------------------- writing the project layout

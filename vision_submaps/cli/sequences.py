@@ -1,4 +1,4 @@
-"""``info`` and ``rectify``: look at a stereo sequence and write a rectified copy in the project's layout."""
+"""``info``, ``rectify`` and ``import-pairs``: look at a stereo sequence, write a rectified copy, make one from image folders."""
 
 from __future__ import annotations
 
@@ -106,4 +106,39 @@ def rectify(
     console.print(
         f"wrote {len(writer.rows)} rectified pairs to {out_dir} "
         f"(baseline {rect_rig.baseline_m:.4f} m, f {rect_rig.focal_px:.2f} px)"
+    )
+
+
+@app.command("import-pairs")
+@handle_errors
+def import_pairs(
+    left: Path = typer.Argument(..., help="Folder of left images."),
+    right: Path = typer.Argument(
+        ..., help="Folder of right images (paired with the left ones in name order)."
+    ),
+    rig: Path = typer.Option(
+        ..., "--rig", help="The rig of these images (e.g. the RIG.yaml of `calibrate`; any rig format)."
+    ),
+    out: Path = typer.Option(..., "--out", help="Sequence folder to write (project layout)."),
+    rate_hz: float = typer.Option(20.0, "--rate", help="Frame rate, Hz (frame k is at k / rate seconds)."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace the output folder if it exists."),
+) -> None:
+    """Make a sequence from two folders of images and a rig file, ready for `info`, `rectify` and `run`."""
+    from ..sequence import import_image_folders
+
+    bar = tqdm(total=0, desc="import", unit="pair")
+
+    def progress(done: int, total: int) -> None:
+        if bar.total != total:
+            bar.reset(total=total)
+        bar.update(done - bar.n)
+
+    try:
+        out_dir = import_image_folders(left, right, rig, out, rate_hz, overwrite, progress)
+    finally:
+        bar.close()
+    seq = open_sequence(out_dir)
+    console.print(
+        f"wrote {len(seq)} pairs to {out_dir} ({'rectified' if seq.rig.is_rectified else 'raw, rectified by run'}; "
+        f"rectified baseline {seq.rectified_rig.baseline_m:.4f} m, f {seq.rectified_rig.focal_px:.2f} px)"
     )
