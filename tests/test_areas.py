@@ -274,3 +274,33 @@ def test_a_cluster_beside_the_path_is_not_left_by_walking_past_it() -> None:
         reason = det._position_evidence(cand, cam)
         # The cut runs along the path (separating normal across it): walking past the wall is not leaving.
         assert (reason == "not_moving_into_new") == expected, reason
+
+
+def _first_split(case: str, **cfg: Any) -> tuple[int | None, Stream]:
+    s = make_stream(case, seed=0)
+    det = make_area_detector(AreaConfig(**cfg))
+    for f in range(len(s)):
+        if det.update(**s.frame_inputs(f)).split:
+            return f, s
+    return None, s
+
+
+def test_camera_level_and_crossing_dips_options_keep_a_static_camera_whole() -> None:
+    for opts in ({"camera_level": "deepest_crossed"}, {"crossing_dips": 3}):
+        assert _first_split("static", **opts)[0] is None
+    with pytest.raises(ConfigError):
+        AreaConfig.from_dict({"camera_level": "shallowest"})
+
+
+@pytest.mark.slow
+def test_camera_level_and_crossing_dips_options_at_the_doorway_and_in_one_room() -> None:
+    """Tolerating camera-test dips can only accept a cut earlier (every run of 12 passes still counts); both
+    options split within 1 m of the doorway and never in the single room."""
+    base, s = _first_split("room_corridor")
+    t = s.transitions[0][0]
+    for opts in ({"camera_level": "deepest_crossed"}, {"crossing_dips": 3}):
+        first, _ = _first_split("room_corridor", **opts)
+        assert first is not None and abs(s.travelled_m[first] - s.travelled_m[t]) <= 1.0
+        assert _first_split("single_room", **opts)[0] is None
+    dips, _ = _first_split("room_corridor", crossing_dips=3)
+    assert base is not None and dips is not None and dips <= base

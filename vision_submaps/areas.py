@@ -77,6 +77,15 @@ marks the robot's entry into a new area. Two detectors are registered (:func:`ma
        (default: all 12) sets how many of the last partitions the camera tests (3 and 4) must hold in; the
        graph tests must hold in all ``persist_runs``. Fewer (the cut persisting while the camera approaches
        the door) gave earlier decisions but splits in the single room: 6 → F1 0.72, 3 → 0.64 in the replay.
+       Two opt-in relaxations, measured on the validation worlds (``sequences/worlds/validation``, 10 runs,
+       16 transitions with the 6 shipped cases' 12; ``docs/area_detection.md``): ``crossing_dips`` tolerates
+       that many camera-test failures among the last ``crossing_runs + crossing_dips`` partitions of the
+       streak (the camera hovering at ``cross_margin_m`` past a tilted boundary resets a strict count), and
+       ``camera_level="deepest_crossed"`` asks the camera tests of the deepest passing cut whose camera tests
+       hold, falling back to the deepest (a deeper cut that wrongly keeps a strip of the new room on the old
+       side otherwise blocks a correct shallower one). Each finds one more transition (23 of 29 instead of 22,
+       no false split, the shipped cases unchanged); together they find no more, and which L-shaped world
+       seed gains differs between them, so neither is the default.
 
 Measured with ``benchmarks/replay_areas.py`` on the rendered cases and EuRoC V1_01 micro (see
 ``docs/area_detection.md``): these defaults find the 10 true transitions with no false split (median entry
@@ -133,6 +142,7 @@ Array = NDArray[np.float64]
 
 
 CrossingEvidence = Literal["boundary", "doorway", "both", "either"]
+CameraLevel = Literal["deepest", "deepest_crossed"]
 
 
 @dataclass(frozen=True)
@@ -180,6 +190,12 @@ class AreaConfig:
     persist_runs: int = 12  # consecutive partitions that must agree before a split is accepted
     persist_overlap: float = 0.6  # Jaccard overlap of the new cluster between consecutive partitions
     crossing_runs: int = 12  # of those, the last partitions in which the camera tests must hold too
+    # Which of the cuts passing the graph tests the camera tests are asked of: "deepest" (the deepest only) or
+    # "deepest_crossed" (the deepest whose camera tests hold, else the deepest); see PersistentAreaDetector.
+    camera_level: CameraLevel = "deepest"
+    crossing_dips: int = (
+        0  # camera-test failures tolerated among the last crossing_runs + crossing_dips partitions
+    )
     spectral: SpectralConfig = field(default_factory=SpectralConfig)  # solver parameters
 
     def __post_init__(self) -> None:
@@ -209,6 +225,13 @@ class AreaConfig:
                 f"area config: crossing_evidence must be one of {', '.join(get_args(CrossingEvidence))}, "
                 f"got {self.crossing_evidence!r}"
             )
+        if self.camera_level not in get_args(CameraLevel):
+            raise ConfigError(
+                f"area config: camera_level must be one of {', '.join(get_args(CameraLevel))}, "
+                f"got {self.camera_level!r}"
+            )
+        if int(self.crossing_dips) < 0:
+            raise ConfigError(f"area config: crossing_dips must be >= 0, got {self.crossing_dips}")
         if not float(self.doorway_widening) >= 0.0 or not float(self.doorway_margin_m) >= 0.0:
             raise ConfigError("area config: doorway_widening and doorway_margin_m must be >= 0")
         for name in (
@@ -632,6 +655,7 @@ class PersistentAreaDetector(AreaDetector):
     def _reset_validation(self) -> None:
         self._streak = 0
         self._crossed = 0
+        self._cross_hist: deque[bool] = deque(maxlen=self.config.crossing_runs + self.config.crossing_dips)
         self._entered = -1
         self._streak_ids: NDArray[np.int64] = _empty_ids()
         self._ncut_history: deque[float] = deque(maxlen=self.config.adaptive_window)
@@ -644,6 +668,7 @@ class PersistentAreaDetector(AreaDetector):
 
     def _on_no_candidate(self) -> None:
         self._streak = self._crossed = 0
+        self._cross_hist.clear()
 
     def _decide(self, candidates: Iterator[Candidate], cam: Array) -> tuple[bool, str, Candidate | None]:
         """The deepest candidate that passes the graph tests decides; the camera tests are applied to it.
@@ -673,8 +698,15 @@ class PersistentAreaDetector(AreaDetector):
             passing.append((cand, geo))
         if not passing:
             self._streak = self._crossed = 0
+            self._cross_hist.clear()
             return False, first_reason, first
         best, best_geo = passing[-1]
+        reason = self._position_evidence(best, cam, best_geo)
+        if reason and cfg.camera_level == "deepest_crossed":
+            for cand, geo in reversed(passing[:-1]):
+                if not self._position_evidence(cand, cam, geo):
+                    best, best_geo, reason = cand, geo, ""
+                    break
         same = False
         if self._streak > 0:
             inter = np.intersect1d(best.new_ids, self._streak_ids, assume_unique=True).size
@@ -683,9 +715,10 @@ class PersistentAreaDetector(AreaDetector):
         self._streak = self._streak + 1 if same else 1
         self._streak_ids = np.asarray(best.new_ids)
         if not same:
-            self._crossed = 0
-        reason = self._position_evidence(best, cam, best_geo)
-        self._crossed = 0 if reason else self._crossed + 1
+            self._cross_hist.clear()
+        # Partitions of this streak (the last crossing_runs + crossing_dips) in which the camera tests held.
+        self._cross_hist.append(not reason)
+        self._crossed = sum(self._cross_hist)
         if reason and self._streak >= cfg.persist_runs:
             return False, f"L{best.level}:{reason}", best
         if self._streak < cfg.persist_runs or self._crossed < cfg.crossing_runs:
