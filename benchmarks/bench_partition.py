@@ -102,4 +102,7 @@ def table() -> None:
 
 if __name__ == "__main__":
     mode = sys.argv[1] if len(sys.argv) > 1 else "timing"
-    {"timing": timing, "table": table}[mode]()
+    modes = {"timing": timing, "table": table}
+    if mode not in modes:
+        sys.exit(__doc__)  # the usage, e.g. for --help
+    modes[mode]()

@@ -76,9 +76,8 @@ def build(case: str) -> Path:
     t0 = time.perf_counter()
     try:
         for fr in seq:
-            assert pipe.frontend is not None
-            fe = pipe.frontend.process(fr.left, fr.right)
-            mf = pipe.mapper.process(fr.index, fr.timestamp_s, fe.landmarks)
+            landmarks = pipe.front_end(fr.left, fr.right, fr.index)[0]
+            mf = pipe.mapper.process(fr.index, fr.timestamp_s, landmarks)
             lm = pipe.mapper.landmarks()
             pts = (
                 transform_points(pipe.mapper.T_world_map, lm.position_map_m)
