@@ -74,3 +74,34 @@ def test_inconsistent_geometry_is_not_a_revisit() -> None:
     # Same descriptors but scrambled 3D positions: the rigid fit has no support.
     match = topo.find_revisit(_noisy(rng, desc_a[:30]), rng.permutation(pts_a[:30]))
     assert match is None
+
+
+def test_a_recognition_that_moves_the_camera_farther_than_drift_is_refused() -> None:
+    """The same landmarks seen again after 10 m of travel: a fit that moves the camera 0.3 m is a revisit, one
+    that moves it 5 m (a look-alike place elsewhere) is not (bound 1 m + 10 % of the 10 m)."""
+    rng = np.random.default_rng(3)
+    ids_a = np.arange(100, 160, dtype=np.int64)
+    desc_a, pts_a = _desc(rng, 60), rng.uniform(0, 5, (60, 3))
+    ids_b = np.arange(500, 540, dtype=np.int64)
+    desc_b, pts_b = _desc(rng, 40), rng.uniform(6, 12, (40, 3))
+    seen = np.arange(10, 40)
+    for shift_m, revisit in ((0.3, True), (5.0, False)):
+        topo = TopologicalMap(TopologyConfig(), first_frame=0, landmark_ids=ids_a)
+        for f in range(0, 51, 10):
+            topo.observe(f, [], [0.0, 0.0, 0.0])
+        topo.transition(50, ids_a, desc_a, pts_a, ids_b, _noisy(rng, desc_b[:20]), pts_b[:20], np.eye(4))
+        for k, f in enumerate(range(60, 101, 10)):  # 5 m along x, then 5 m back to the start
+            topo.observe(f, [], [1.0 * (k + 1), 0.0, 0.0])
+        topo.observe(110, [], [0.0, 0.0, 0.0])
+        # The current world estimate of A's landmarks is off by shift_m (drift, or a look-alike place).
+        pts_now = pts_a[seen] + [shift_m, 0.0, 0.0]
+        ev = topo.transition(
+            120, ids_b, desc_b, pts_b, np.arange(900, 910), _noisy(rng, desc_a[seen]), pts_now, np.eye(4)
+        )
+        assert (ev.kind == "revisit") is revisit
+    assert (
+        TopologicalMap(TopologyConfig(max_shift_m=0.0)).find_revisit(
+            np.zeros((0, 128), np.float32), np.zeros((0, 3))
+        )
+        is None
+    )

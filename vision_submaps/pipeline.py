@@ -203,7 +203,7 @@ class Pipeline:
         pts_world = (
             transform_points(self.mapper.T_world_map, lm.position_map_m) if len(lm.ids) else np.zeros((0, 3))
         )
-        self.topology.observe(frame_index, mf.new_ids)
+        self.topology.observe(frame_index, mf.new_ids, mf.T_world_cam[:3, 3])
         # Every frame: the width at the current pose also changes on the frames without a scan.
         width = (
             self.freespace.update(scan, mf.T_world_cam, mf.T_world_cam[:3, 1])

@@ -54,6 +54,11 @@ class TopologyConfig:
     inlier_threshold_m: float = 0.25  # metres, 3D residual of an inlier after the rigid fit
     ransac_iterations: int = 200  # RANSAC samples
     seed: int = 0  # RANSAC sampling seed
+    # A recognition may move the camera by at most max_shift_m + max_shift_per_m x (metres travelled since the
+    # map was last active): more than odometry can have drifted means another place that looks the same
+    # (a repeated poster or wall texture). Needs the camera positions (observe); 0 disables the test.
+    max_shift_m: float = 1.0
+    max_shift_per_m: float = 0.1
 
     def __post_init__(self) -> None:
         if not 0.0 < self.ratio <= 1.0:
@@ -62,6 +67,8 @@ class TopologyConfig:
             raise ConfigError("topology min_matches and min_inliers must be >= 3, ransac_iterations >= 1")
         if not self.inlier_threshold_m > 0.0 or not 0.0 <= self.min_inlier_ratio <= 1.0:
             raise ConfigError("topology inlier_threshold_m must be > 0 and min_inlier_ratio in [0, 1]")
+        if not (self.max_shift_m >= 0.0 and self.max_shift_per_m >= 0.0):
+            raise ConfigError("topology max_shift_m and max_shift_per_m must be >= 0")
 
 
 @dataclass(frozen=True)
@@ -264,6 +271,10 @@ class TopologicalMap:
         self._edges: list[MapEdge] = []
         self._appearance: dict[int, _Appearance] = {}
         self._active = 0
+        # Camera path (observe): metres travelled up to each frame, and the last position.
+        self._travelled: dict[int, float] = {}
+        self._path_m = 0.0
+        self._camera: Array | None = None
 
     @property
     def active(self) -> LocalMap:
@@ -278,8 +289,15 @@ class TopologicalMap:
     def edges(self) -> tuple[MapEdge, ...]:
         return tuple(self._edges)
 
-    def observe(self, frame: int, landmark_ids: ArrayLike) -> None:
-        """Record that the active map is active at ``frame`` and holds ``landmark_ids`` too."""
+    def observe(self, frame: int, landmark_ids: ArrayLike, camera_world: ArrayLike | None = None) -> None:
+        """Record that the active map is active at ``frame`` and holds ``landmark_ids`` too; ``camera_world``
+        ((3,) metres) extends the camera path that bounds a recognition's correction (``max_shift_m``)."""
+        if camera_world is not None:
+            c = np.asarray(camera_world, dtype=np.float64).reshape(3)
+            if self._camera is not None:
+                self._path_m += float(np.linalg.norm(c - self._camera))
+            self._travelled[int(frame)] = self._path_m
+            self._camera = c
         m = self.active
         ids = np.union1d(m.landmark_ids, np.asarray(landmark_ids, dtype=np.int64))
         self._maps[self._active] = replace(m, last_frame=max(m.last_frame, int(frame)), landmark_ids=ids)
@@ -314,11 +332,31 @@ class TopologicalMap:
             n_in = int(inl.sum())
             if n_in < cfg.min_inliers or n_in < cfg.min_inlier_ratio * qi.size:
                 continue
+            shift, bound = self._correction(T, map_id)
+            if shift > bound:
+                logger.debug(
+                    "map %d: %d inliers but the fit moves the camera %.2f m (at most %.2f m): another place",
+                    map_id, n_in, shift, bound,
+                )  # fmt: skip
+                continue
             res = P[qi[inl]] @ T[:3, :3].T + T[:3, 3] - app.points_world[ti[inl]]
             rmse = float(np.sqrt(np.mean(np.sum(res**2, axis=1))))
             if best is None or n_in > best.n_inliers:
                 best = RevisitMatch(map_id, int(qi.size), n_in, rmse, T, qi[inl], app.ids[ti[inl]])
         return best
+
+    def _correction(self, T_stored_now: Array, map_id: int) -> tuple[float, float]:
+        """How far a recognition of ``map_id`` would move the camera, and how far odometry can have drifted
+        since that map was last active (metres; infinite bound without a camera path or with the test off)."""
+        cfg = self.config
+        if self._camera is None or cfg.max_shift_m <= 0.0:
+            return 0.0, math.inf
+        c = self._camera
+        shift = float(np.linalg.norm(T_stored_now[:3, :3] @ c + T_stored_now[:3, 3] - c))
+        last = self._maps[map_id].last_frame
+        before = [v for f, v in self._travelled.items() if f <= last]
+        since = self._path_m - (max(before) if before else 0.0)
+        return shift, cfg.max_shift_m + cfg.max_shift_per_m * since
 
     def transition(
         self,
