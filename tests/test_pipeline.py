@@ -273,6 +273,14 @@ def test_unrectified_pairs_and_empty_runs_are_refused_before_writing(
         run_sequence(shifted, out)
     assert not out.exists()
     run_sequence(short_sequence, tmp_path / "ok", max_frames=2, plots=False)  # the original pairs pass
+    # One off-row pair among good ones (e.g. a repetitive texture fooling the row-free matching) is not enough.
+    one_bad = tmp_path / "one_bad"
+    with SequenceWriter(one_bad, seq.rectified_rig, rate_hz=5.0) as w:
+        for i, frame in enumerate(seq):
+            if i == 4:
+                break
+            w.add(frame.timestamp_s, frame.left, np.roll(frame.right, 8, axis=0) if i == 0 else frame.right)
+    assert run_sequence(one_bad, tmp_path / "one_bad_res", plots=False).state == "finished"
     with pytest.raises(SequenceError, match="nothing to process"):
         run_sequence(short_sequence, out, max_frames=0)
     result = runner.invoke(app, ["run", str(short_sequence), "--out", str(out), "--set", "method=bogus"])

@@ -446,14 +446,17 @@ def check_sequence_rectified(
 ) -> None:
     """Refuse a sequence whose (rectified) pairs are clearly not rectified, before anything is written.
 
-    Region descriptors are matched without the row constraint on up to ``n_pairs`` pairs spread over the first
-    ``total`` frames (:func:`vision_submaps.stereo.check_rectified`); the first conclusive pair decides. Raw
-    images declared rectified, or a wrong rig, put the matches far off their rows.
+    Region descriptors are matched without the row constraint on ``n_pairs`` pairs spread over the first
+    ``total`` frames (:func:`vision_submaps.stereo.check_rectified`). Raw images declared rectified, or a wrong
+    rig, put the matches far off their rows in every pair; the sequence is refused only when every conclusive
+    pair (at least ``min_matches`` matches) says so, so that one pair of repetitive texture, whose matches
+    without the row constraint can pair look-alike regions of other rows, cannot stop a good sequence.
 
     Raises:
-        SequenceError: the matches of a pair are clearly off their rows.
+        SequenceError: the matches of every conclusive pair are clearly off their rows.
     """
     n = min(total, len(seq))
+    bad: list[tuple[int, Path, str]] = []
     for i in sorted({int(k) for k in np.linspace(0, max(n - 1, 0), num=min(n_pairs, n))}):
         try:
             frame = seq.load(seq.frames[i])
@@ -462,14 +465,19 @@ def check_sequence_rectified(
                 continue
             raise
         verdict = check_rectified(frame.left, frame.right, cfg.stereo, min_matches=min_matches, warn=False)
-        if verdict.n_matches >= min_matches and not verdict.rectified:
-            raise SequenceError(
-                frame.left_path,
-                f"frame {i} after rectification: {verdict.message}. Give the raw calibration (a rig with rectified: false, or the "
-                "recording's own sensor files) so that the pipeline rectifies the images, or check the rig",
-            )
-        if verdict.n_matches >= min_matches:
+        if verdict.n_matches < min_matches:
+            continue  # inconclusive
+        if verdict.rectified:
             return
+        bad.append((i, frame.left_path, verdict.message))
+    if bad:
+        i, path, message = bad[0]
+        raise SequenceError(
+            path,
+            f"frame {i} after rectification: {message} (so are all {len(bad)} pairs checked). "
+            "Give the raw calibration (a rig with rectified: false, or the recording's own sensor files) so "
+            "that the pipeline rectifies the images, or check the rig",
+        )
 
 
 @contextmanager
