@@ -50,3 +50,17 @@ def test_unknown_keys_and_bad_values_are_named(tmp_path: Path) -> None:
         load_config(Outer, bad)
     with pytest.raises(InputError, match="not found"):
         load_config(Outer, tmp_path / "none.yaml")
+
+
+def test_a_partial_nested_section_keeps_the_fields_own_defaults() -> None:
+    """``stereo.sparse_regions`` defaults to a RegionConfig other than ``RegionConfig()``; overriding one of its keys
+    keeps the others (delta 3, max variation 0.5), and the plain ``regions`` section keeps the class defaults."""
+    from vision_submaps.config import load_config
+    from vision_submaps.pipeline import PipelineConfig
+
+    cfg = load_config(
+        PipelineConfig, None, ["stereo.sparse_regions.min_contrast=5", "stereo.regions.mser_delta=4"]
+    )
+    sparse = cfg.stereo.sparse_regions
+    assert (sparse.mser_delta, sparse.mser_max_variation, sparse.min_contrast) == (3, 0.5, 5.0)
+    assert (cfg.stereo.regions.mser_delta, cfg.stereo.regions.mser_max_variation) == (4, 0.25)

@@ -87,13 +87,39 @@ def from_dict(cls: type[T], data: dict[str, Any], where: str = "") -> T:
             f"unknown configuration key '{prefix}{unknown[0]}' (known in {where or 'the top level'}: {', '.join(sorted(fields))})"
         )
     kwargs = {
-        name: _convert(value, hints[name], f"{where}.{name}" if where else name)
+        name: _convert(
+            _with_field_default(fields[name], value), hints[name], f"{where}.{name}" if where else name
+        )
         for name, value in data.items()
     }
     try:
         return cls(**kwargs)
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{where or cls.__name__}: {exc}") from None
+
+
+def _with_field_default(f: dataclasses.Field[Any], value: Any) -> Any:
+    """A partial mapping for a nested section, completed from the field's own default (not the section class's
+    defaults): ``StereoConfig.sparse_regions`` defaults to a ``RegionConfig`` with other values than
+    ``RegionConfig()``, and overriding one key must keep the others."""
+    if not isinstance(value, dict):
+        return value
+    if f.default_factory is not dataclasses.MISSING:
+        base = f.default_factory()
+    elif f.default is not dataclasses.MISSING:
+        base = f.default
+    else:
+        return value
+    if not (dataclasses.is_dataclass(base) and not isinstance(base, type)):
+        return value
+    return _deep_merge(to_dict(base), value)
+
+
+def _deep_merge(base: dict[str, Any], update: dict[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for k, v in update.items():
+        out[k] = _deep_merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
 
 
 def to_dict(obj: Any) -> Any:
