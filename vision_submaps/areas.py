@@ -654,7 +654,6 @@ class PersistentAreaDetector(AreaDetector):
 
     def _reset_validation(self) -> None:
         self._streak = 0
-        self._crossed = 0
         self._cross_hist: deque[bool] = deque(maxlen=self.config.crossing_runs + self.config.crossing_dips)
         self._entered = -1
         self._streak_ids: NDArray[np.int64] = _empty_ids()
@@ -667,7 +666,7 @@ class PersistentAreaDetector(AreaDetector):
         return self._entered if 0 <= self._entered <= frame else frame
 
     def _on_no_candidate(self) -> None:
-        self._streak = self._crossed = 0
+        self._streak = 0
         self._cross_hist.clear()
 
     def _decide(self, candidates: Iterator[Candidate], cam: Array) -> tuple[bool, str, Candidate | None]:
@@ -697,7 +696,7 @@ class PersistentAreaDetector(AreaDetector):
                 continue
             passing.append((cand, geo))
         if not passing:
-            self._streak = self._crossed = 0
+            self._streak = 0
             self._cross_hist.clear()
             return False, first_reason, first
         best, best_geo = passing[-1]
@@ -718,11 +717,11 @@ class PersistentAreaDetector(AreaDetector):
             self._cross_hist.clear()
         # Partitions of this streak (the last crossing_runs + crossing_dips) in which the camera tests held.
         self._cross_hist.append(not reason)
-        self._crossed = sum(self._cross_hist)
+        crossed = sum(self._cross_hist)
         if reason and self._streak >= cfg.persist_runs:
             return False, f"L{best.level}:{reason}", best
-        if self._streak < cfg.persist_runs or self._crossed < cfg.crossing_runs:
-            return False, f"L{best.level}:persisting_{self._streak}_{self._crossed}", best
+        if self._streak < cfg.persist_runs or crossed < cfg.crossing_runs:
+            return False, f"L{best.level}:persisting_{self._streak}_{crossed}", best
         return True, f"L{best.level}:eq8+evidence", best
 
     def _geometry(self, cand: Candidate) -> _Geometry:

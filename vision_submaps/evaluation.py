@@ -647,6 +647,12 @@ def _clip_truth(truth: Truth, n_frames: int) -> Truth:
     )
 
 
+def _first_time_mismatch(a: NDArray[np.float64], b: NDArray[np.float64]) -> int | None:
+    """Index of the first pair of timestamps more than :data:`MAX_TIME_MISMATCH_S` apart, or None."""
+    off = np.flatnonzero(np.abs(a - b) > MAX_TIME_MISMATCH_S)
+    return int(off[0]) if off.size else None
+
+
 def match_run_and_truth(
     results: Path, res: dict[str, Any], truth: Truth, truth_path: Path
 ) -> tuple[Truth, list[str]]:
@@ -686,9 +692,8 @@ def match_run_and_truth(
                 f"truth has {n_true} frames but the run's sequence {path} has {len(times)}: "
                 "give the truth of the sequence the run processed",
             )
-        dt = np.abs(times - truth.timestamps_s)
-        if np.max(dt) > MAX_TIME_MISMATCH_S:
-            k = int(np.argmax(dt > MAX_TIME_MISMATCH_S))  # the first frame that differs
+        k = _first_time_mismatch(times, truth.timestamps_s)
+        if k is not None:
             raise InputError(
                 truth.source,
                 f"timestamps do not match the run's sequence {path}: frame {k} is at {times[k]:.6f} s there "
@@ -707,9 +712,8 @@ def match_run_and_truth(
                 truth.source,
                 f"truth has {n_true} frames but the results have {len(frames)} (up to frame {last})",
             )
-        dt = np.abs(truth.timestamps_s[frames] - res["timestamps_s"])
-        if np.max(dt) > MAX_TIME_MISMATCH_S:
-            k = int(np.argmax(dt > MAX_TIME_MISMATCH_S))  # the first frame that differs
+        k = _first_time_mismatch(truth.timestamps_s[frames], res["timestamps_s"])
+        if k is not None:
             raise InputError(
                 truth.source,
                 f"timestamps do not match the results: frame {int(frames[k])} is at {res['timestamps_s'][k]:.6f} s "

@@ -278,7 +278,7 @@ def run_sequence(
         log.info("resuming %s at frame %d", out, start)
     else:
         cfg = cfg or PipelineConfig()
-        if not (out.exists() and not overwrite):  # an existing folder is refused below, before any check
+        if overwrite or not out.exists():  # an existing folder is refused just below, without the check
             check_sequence_rectified(seq, cfg, total)
         writer = ResultsWriter(out, overwrite=overwrite)
         pipe = Pipeline(seq.rectified_rig, cfg)

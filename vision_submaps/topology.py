@@ -24,6 +24,7 @@ so that the caller can correct drift; with no drift it is the identity.
 
 from __future__ import annotations
 
+import bisect
 import logging
 import math
 from dataclasses import dataclass, replace
@@ -271,9 +272,9 @@ class TopologicalMap:
         self._edges: list[MapEdge] = []
         self._appearance: dict[int, _Appearance] = {}
         self._active = 0
-        # Camera path (observe): metres travelled up to each frame, and the last position.
-        self._travelled: dict[int, float] = {}
-        self._path_m = 0.0
+        # Camera path (observe): the frames seen, in order, and the metres travelled up to each.
+        self._path_frames: list[int] = []
+        self._path_m: list[float] = []
         self._camera: Array | None = None
 
     @property
@@ -294,9 +295,9 @@ class TopologicalMap:
         ((3,) metres) extends the camera path that bounds a recognition's correction (``max_shift_m``)."""
         if camera_world is not None:
             c = np.asarray(camera_world, dtype=np.float64).reshape(3)
-            if self._camera is not None:
-                self._path_m += float(np.linalg.norm(c - self._camera))
-            self._travelled[int(frame)] = self._path_m
+            step = float(np.linalg.norm(c - self._camera)) if self._camera is not None else 0.0
+            self._path_frames.append(int(frame))
+            self._path_m.append((self._path_m[-1] if self._path_m else 0.0) + step)
             self._camera = c
         m = self.active
         ids = np.union1d(m.landmark_ids, np.asarray(landmark_ids, dtype=np.int64))
@@ -353,9 +354,8 @@ class TopologicalMap:
             return 0.0, math.inf
         c = self._camera
         shift = float(np.linalg.norm(T_stored_now[:3, :3] @ c + T_stored_now[:3, 3] - c))
-        last = self._maps[map_id].last_frame
-        before = [v for f, v in self._travelled.items() if f <= last]
-        since = self._path_m - (max(before) if before else 0.0)
+        k = bisect.bisect_right(self._path_frames, self._maps[map_id].last_frame)  # frames up to last_frame
+        since = self._path_m[-1] - (self._path_m[k - 1] if k else 0.0)
         return shift, cfg.max_shift_m + cfg.max_shift_per_m * since
 
     def transition(
