@@ -1,7 +1,8 @@
 """Timing of the spectral partition and per-frame cost of area detection; area-detection table.
 
 Usage:
-    python benchmarks/bench_partition.py timing      # ms per partition at 300 / 2000 landmarks, 10,000-frame stream
+    python benchmarks/bench_partition.py timing      # ms per partition at 300 / 2000 landmarks, 10,000-frame stream,
+                                                     # view-region test over a full camera track
     python benchmarks/bench_partition.py table       # case x detector: split frames, error (m), false splits
 """
 
@@ -12,7 +13,7 @@ import time
 
 import numpy as np
 
-from vision_submaps.areas import AreaConfig, make_area_detector
+from vision_submaps.areas import AreaConfig, make_area_detector, mostly_in
 from vision_submaps.covisibility import CovisibilityGraph
 from vision_submaps.spectral import SpectralConfig, bisect
 from vision_submaps.synthetic.streams import make_stream
@@ -65,6 +66,21 @@ def timing() -> None:
         f"10,000-frame stream, default detector: first 1000 frames {1e3 * per_frame[:1000].mean():.2f} ms/frame "
         f"(graph {nodes[:1000].mean():.0f} nodes), last 1000 {1e3 * per_frame[-1000:].mean():.2f} ms/frame "
         f"(graph {nodes[-1000:].mean():.0f} nodes), max graph {nodes.max()}"
+    )
+
+    # The view-region test looks at every frame of the camera track kept since the map started; after a long
+    # stay in one area that is up to AreaConfig.max_track_frames frames.
+    rng = np.random.default_rng(0)
+    n_track = AreaConfig().max_track_frames
+    track = [rng.choice(5000, 50, replace=False).astype(np.int64) for _ in range(n_track)]
+    closed = rng.choice(5000, 150, replace=False).astype(np.int64)
+    times = []
+    for _ in range(10):
+        t0 = time.perf_counter()
+        mostly_in(track, closed)
+        times.append(time.perf_counter() - t0)
+    print(
+        f"view-region test over a {n_track}-frame track (50 matches per frame): median {1e3 * np.median(times):.1f} ms"
     )
 
 

@@ -223,6 +223,27 @@ def test_far_boundary_ignores_far_points_beyond_a_gap() -> None:
     assert far_boundary(s, 0.95, np.inf) > 2.0  # without the gap test the far points set the boundary
 
 
+def test_mostly_in_matches_the_per_frame_definition() -> None:
+    from vision_submaps.areas import mostly_in
+
+    rng = np.random.default_rng(11)
+    groups = [rng.choice(400, rng.integers(0, 30), replace=False).astype(np.int64) for _ in range(500)]
+    groups[3] = np.zeros(0, dtype=np.int64)
+    ids = rng.choice(400, 150, replace=False).astype(np.int64)
+    expected = np.array([g.size > 0 and np.isin(g, ids).mean() > 0.5 for g in groups])
+    got = mostly_in(groups, ids)
+    assert got.dtype == bool and got.shape == (500,)
+    assert 50 < int(expected.sum()) < 450  # both outcomes occur
+    np.testing.assert_array_equal(got, expected)
+    # Exactly half is not "mostly"; no groups and only empty groups give all False.
+    np.testing.assert_array_equal(
+        mostly_in([np.array([1, 2]), np.array([1, 9, 2])], np.array([1, 2])), [True, True]
+    )
+    np.testing.assert_array_equal(mostly_in([np.array([1, 5])], np.array([1])), [False])
+    assert mostly_in([], ids).shape == (0,)
+    np.testing.assert_array_equal(mostly_in([np.zeros(0, dtype=np.int64)] * 2, ids), [False, False])
+
+
 def test_geometric_tests_work_on_the_floor_plan_when_the_vertical_is_known() -> None:
     from vision_submaps.areas import PersistentAreaDetector
 

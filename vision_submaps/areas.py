@@ -802,10 +802,7 @@ class PersistentAreaDetector(AreaDetector):
             # Where the old area was seen from: camera positions of the frames in which most matches were old
             # landmarks. Walking across a room does not leave that region (its walls were seen from all over
             # it); going through a door does (the room is not seen from beyond its walls).
-            closed = np.asarray(cand.closed_ids)
-            viewed_old = np.array(
-                [ids.size > 0 and np.isin(ids, closed).mean() > 0.5 for ids in self._track_ids], dtype=bool
-            )
+            viewed_old = mostly_in(list(self._track_ids), np.asarray(cand.closed_ids))
             if not np.any(viewed_old):
                 return "old_area_not_viewed"  # e.g. landmarks carried from a previous map: no evidence
             # Camera positions are smooth and outlier-free, so the farthest one bounds the region.
@@ -860,6 +857,29 @@ class PersistentAreaDetector(AreaDetector):
         if not (np.any(w_valid[before] >= wider) and np.any(w_valid[after] >= wider)):
             return None
         return int(self._track_frames[k])
+
+
+def mostly_in(groups: list[NDArray[np.int64]], ids: NDArray[np.int64]) -> NDArray[np.bool_]:
+    """Which groups have more than half of their ids in ``ids`` (an empty group has not).
+
+    The groups are the landmark ids matched in each frame of the camera track, which holds thousands of
+    frames after a long stay in one area; one membership test over their concatenation keeps the cost linear
+    in the number of ids (about 10 ms for 6000 frames of 50 ids, ``benchmarks/bench_partition.py timing``).
+
+    Args:
+        groups: G arrays of ids (any lengths, possibly empty).
+        ids: (K,) the ids to test against.
+
+    Returns:
+        (G,) bool.
+    """
+    n = len(groups)
+    sizes = np.fromiter(map(len, groups), dtype=np.intp, count=n)
+    if not sizes.any():
+        return np.zeros(n, dtype=bool)
+    hits = np.isin(np.concatenate(groups), ids)
+    count = np.bincount(np.repeat(np.arange(n), sizes), weights=hits, minlength=n)
+    return (sizes > 0) & (count / np.maximum(sizes, 1) > 0.5)
 
 
 def far_boundary(s: Array, quantile: float, gap_m: float) -> float:
