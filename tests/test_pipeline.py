@@ -213,6 +213,33 @@ def test_frontend_cache_gives_the_same_run(short_sequence: Path, short_run: Path
     assert [[r[k] for k in keys] for r in a] == [[r[k] for k in keys] for r in c[:30]]
 
 
+def test_prefetched_right_images_give_the_same_run(
+    short_sequence: Path, short_run: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The runner sends each next right image to the front end's worker ahead of its pair; a run without that
+    gives the same frames (``short_run`` had it)."""
+    from vision_submaps.pipeline import Pipeline
+    from vision_submaps.stereo import StereoFrontend
+
+    sent: list[bool] = []
+    prefetch = StereoFrontend.prefetch
+
+    def counted(self: StereoFrontend, right: np.ndarray) -> bool:
+        sent.append(prefetch(self, right))
+        return sent[-1]
+
+    monkeypatch.setattr(StereoFrontend, "prefetch", counted)
+    run_sequence(short_sequence, tmp_path / "with", PipelineConfig(checkpoint_every=0), plots=False)
+    assert sum(sent) >= 30  # every pair once the worker process has started (~1.5 s)
+    monkeypatch.setattr(Pipeline, "prefetch", lambda self, right: False)
+    run_sequence(short_sequence, tmp_path / "without", PipelineConfig(checkpoint_every=0), plots=False)
+    keys = [c for c in FRAME_COLUMNS if not c.startswith("t_")]
+    a, b, c = (read_csv(p / "frames.csv") for p in (tmp_path / "with", tmp_path / "without", short_run))
+    assert len(a) == len(b) == len(c) == 70
+    assert [[r[k] for k in keys] for r in a] == [[r[k] for k in keys] for r in b]
+    assert [[r[k] for k in keys] for r in a] == [[r[k] for k in keys] for r in c]
+
+
 def test_run_records_for_the_viewer(short_sequence: Path, tmp_path: Path) -> None:
     pytest.importorskip("rerun")
     rrd = tmp_path / "run.rrd"

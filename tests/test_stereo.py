@@ -388,6 +388,34 @@ def test_worker_process_and_two_threads_give_the_serial_result_and_step_timings(
     assert par.timings_ms["left_mser"] > 0.0
 
 
+def test_a_prefetched_right_image_gives_the_same_landmarks() -> None:
+    """The next pair's right image detected ahead of its pair: same landmarks as without; a prefetch of an
+    image that is not the pair's right image, or made under other settings, is dropped."""
+    left, right, _ = rendered_pair(seed=3)
+    left2, right2 = right[:, ::-1].copy(), left[:, ::-1].copy()
+    with StereoFrontend(CAM, StereoConfig(parallel_detect=False)) as fe:
+        assert not fe.prefetch(right)  # no worker process: nothing to send
+        ser = fe.process(left, right)
+        ser2 = fe.process(left2, right2)
+    with StereoFrontend(CAM) as fe:
+        assert fe.wait_for_worker()
+        assert fe.prefetch(right) and not fe.prefetch(right)  # one pending prefetch at a time
+        pre = fe.process(left, right)
+        assert fe.prefetch(right)  # the wrong image: dropped, the pair's own right image is detected
+        wrong = fe.process(left2, right2)
+        assert fe.prefetch(right2)
+        fe.sparse_scene = True  # the pair now gets other settings than the prefetch had: dropped
+        other = fe.process(left2, right2)
+    assert len(pre.landmarks) >= 64
+    assert pre.timings_ms["right_prefetched"] == 1.0
+    assert wrong.timings_ms["right_prefetched"] == 0.0 and other.timings_ms["right_prefetched"] == 0.0
+    assert other.timings_ms["sparse_scene"] == 1.0
+    for name in ("center_px", "disparity_px", "point_cam_m", "descriptor", "quality"):
+        np.testing.assert_array_equal(getattr(pre.landmarks, name), getattr(ser.landmarks, name))
+        np.testing.assert_array_equal(getattr(wrong.landmarks, name), getattr(ser2.landmarks, name))
+    assert len(other.regions_right) > len(ser2.regions_right)  # detected with the sparse-scene settings
+
+
 def test_a_dead_worker_process_is_reported() -> None:
     left, right, _ = rendered_pair(seed=4)
     fe = StereoFrontend(CAM)

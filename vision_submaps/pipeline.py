@@ -182,6 +182,11 @@ class Pipeline:
         )
         return fe.landmarks, len(fe.regions_left), 1e3 * (time.perf_counter() - t0), scan
 
+    def prefetch(self, right: NDArray[np.uint8]) -> bool:
+        """Hand the next pair's right image to the front end ahead of :meth:`front_end`
+        (:meth:`StereoFrontend.prefetch`); False when nothing was sent (no front end or worker process yet)."""
+        return self.frontend.prefetch(right) if self.frontend is not None else False
+
     def process_landmarks(
         self,
         frame_index: int,

@@ -16,6 +16,7 @@ import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -37,7 +38,7 @@ from .formats import (
 from .pipeline import FrameRecord, Pipeline, PipelineConfig
 from .plots import plot_cut_series, plot_similarity, plot_topdown
 from .results import ResultsWriter
-from .sequence import Sequence, open_sequence
+from .sequence import Sequence, StereoFrame, open_sequence
 from .stereo import check_rectified
 from .topology import RECOGNISED_EVENT
 from .types import StereoLandmarks
@@ -298,7 +299,10 @@ def run_sequence(
     # the OpenMP and BLAS runtimes would oversubscribe the cores.
     try:
         with single_threaded_libraries():
-            for frame in _frames(seq, start, total, frontend_cache, need_images=recorder is not None):
+            frames = _frames(
+                seq, start, total, frontend_cache, need_images=recorder is not None, prefetch=pipe.prefetch
+            )
+            for frame in frames:
                 if frame.landmarks is None:
                     assert frame.left is not None and frame.right is not None
                     frame.landmarks, frame.n_regions, frame.t_frontend_ms, frame.scan = pipe.front_end(
@@ -521,9 +525,18 @@ class _Frame:
 
 
 def _frames(
-    seq: Sequence, start: int, total: int, cache: str | Path | None, need_images: bool
+    seq: Sequence,
+    start: int,
+    total: int,
+    cache: str | Path | None,
+    need_images: bool,
+    prefetch: Callable[[NDArray[np.uint8]], object] | None = None,
 ) -> Iterator[_Frame]:
-    """The frames to process: cached front-end results where they exist, images (read ahead) otherwise."""
+    """The frames to process: cached front-end results where they exist, images (read ahead) otherwise.
+
+    ``prefetch`` is given each pair's right image as soon as it has been read ahead (the front end's
+    :meth:`~vision_submaps.stereo.StereoFrontend.prefetch`), unless that pair's front-end result is cached.
+    """
     if cache is not None:
         Path(cache).mkdir(parents=True, exist_ok=True)
     refs = [r for r in seq.frames[start:total]]
@@ -533,17 +546,31 @@ def _frames(
             lm, n_regions, ms, scan = read_landmarks_npz(Path(cache) / f"{ref.index:06d}.npz")  # type: ignore[arg-type]
             yield _Frame(ref.index, ref.timestamp_s, None, None, lm, n_regions, ms, scan)
         return
+
+    def cached_path(index: int) -> Path | None:
+        path = Path(cache) / f"{index:06d}.npz" if cache is not None else None
+        return path if path is not None and path.is_file() else None
+
+    def then(frame: StereoFrame) -> None:
+        if prefetch is not None and frame.index < total and cached_path(frame.index) is None:
+            prefetch(frame.right)
+
     # The next pair is read in the background once the current one has been through the front end (the runner
-    # calls ``read_ahead``): the front end keeps both cores busy, the later stages only one.
+    # calls ``read_ahead``): the front end keeps both cores busy, the later stages only one. Its right image then
+    # goes to ``prefetch`` at once, so that its detection runs on the core the later stages leave idle.
     with seq.reader(start) as reader:
         for frame in reader:
             if frame.index >= total:
                 break
             item = _Frame(
-                frame.index, frame.timestamp_s, frame.left, frame.right, read_ahead=reader.read_ahead
+                frame.index,
+                frame.timestamp_s,
+                frame.left,
+                frame.right,
+                read_ahead=partial(reader.read_ahead, then),
             )
-            path = Path(cache) / f"{frame.index:06d}.npz" if cache is not None else None
-            if path is not None and path.is_file():
+            path = cached_path(frame.index)
+            if path is not None:
                 item.landmarks, item.n_regions, item.t_frontend_ms, item.scan = read_landmarks_npz(path)
                 reader.read_ahead()
             yield item

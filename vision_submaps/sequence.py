@@ -231,10 +231,23 @@ class FrameReader:
             self._pool.shutdown(wait=True)
             self._pool = None
 
-    def read_ahead(self) -> None:
-        """Start reading the next pair in the background (no-op at the end or when one is already pending)."""
+    def read_ahead(self, then: Callable[[StereoFrame], object] | None = None) -> None:
+        """Start reading the next pair in the background (no-op at the end or when one is already pending).
+
+        Args:
+            then: called with the pair in the background thread once it is read (the runner starts the next
+                pair's right-image detection this way); its errors are raised when the pair is asked for.
+        """
         if self._pool is not None and self._pending is None and self._next < len(self._refs):
-            self._pending = self._pool.submit(self._seq._load_or_skip, self._refs[self._next])
+            ref = self._refs[self._next]
+
+            def load() -> StereoFrame | None:
+                frame = self._seq._load_or_skip(ref)
+                if frame is not None and then is not None:
+                    then(frame)
+                return frame
+
+            self._pending = self._pool.submit(load)
 
     def __iter__(self) -> Iterator[StereoFrame]:
         while self._next < len(self._refs):

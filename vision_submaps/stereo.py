@@ -27,7 +27,7 @@ from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 from functools import partial
-from typing import Protocol, TypeVar
+from typing import Any, Protocol, TypeVar
 
 import cv2
 import numpy as np
@@ -596,6 +596,9 @@ class FrontendResult:
             cpu_total: CPU time of the whole process during the call (all threads, including unrelated ones),
             plus that of the right image's steps in the worker process (``right_in_process``).
             described_left, described_right: numbers of regions described (those with a stereo candidate).
+            sparse_scene: 1 when the pair used the sparse-scene settings. right_prefetched: 1 when the right
+            image was detected ahead of the call (:meth:`StereoFrontend.prefetch`; detect_wall then covers only
+            the rest of its detection).
             Steps, CPU time of the thread that ran them: left_mser, left_moments, left_filters, left_suppress
             (detection, :func:`~vision_submaps.regions.detect_regions`), left_patches, left_sift
             (description), and the same for right_*; wall time: match_descriptors, match_ncc.
@@ -642,6 +645,8 @@ class StereoFrontend:
         # The thread also serves the pairs that arrive while the worker process is still starting.
         self._pool = ThreadPoolExecutor(max_workers=1) if self.cfg.parallel_detect else None
         self.sparse_scene = False  # the next pair is detected with cfg.sparse_regions
+        # A right image sent to the worker ahead of its pair (prefetch): (grey image, settings, result).
+        self._prefetched: tuple[NDArray[np.uint8], RegionConfig, Callable[[], Any]] | None = None
 
     def _update_sparse_scene(self, n_left: int) -> None:
         """Switch the detection settings of the next pair from the left region count of this one."""
@@ -665,6 +670,45 @@ class StereoFrontend:
         timed pair uses the worker.
         """
         return self._worker is not None and self._worker.wait_ready(timeout_s)
+
+    def prefetch(self, right: NDArray[np.generic]) -> bool:
+        """Start detecting the next pair's right image in the worker process now, ahead of :meth:`process`.
+
+        The right image's detection is the longest step of a pair (it sets the pair's wall time, the left image
+        being detected meanwhile). A caller that has the next pair before it has finished with the current one
+        (the runner reads it ahead while the later stages run on one core) sends the right image here, and the
+        worker detects it on the otherwise idle core; :meth:`process` of that pair then takes the regions
+        instead of detecting the image again. The settings are the ones that pair gets (:attr:`sparse_scene`
+        as the last pair left it), so the landmarks are identical with and without a prefetch; a prefetched
+        image that is not the pair's right image is discarded. Not to be called while :meth:`process` runs.
+
+        Args:
+            right: the next pair's rectified right image.
+
+        Returns:
+            True if the image was sent; False without a ready worker process, or with one prefetch pending.
+        """
+        worker = self._worker if self._worker is not None and self._worker.ready else None
+        if worker is None or self._prefetched is not None:
+            return False
+        grey = as_grey_u8(right, "right image")
+        rcfg = self.cfg.sparse_regions if self.sparse_scene else self.cfg.regions
+        self._prefetched = (grey, rcfg, worker.detect(grey, rcfg))
+        return True
+
+    def _take_prefetched(
+        self, grey: NDArray[np.uint8], rcfg: RegionConfig
+    ) -> Callable[[], tuple[EllipseRegions, float, dict[str, float]]] | None:
+        """The pending prefetch's result if it was made of ``grey`` with ``rcfg``, else None (a pending
+        prefetch of another image is read and dropped: the worker answers its requests in order)."""
+        pre, self._prefetched = self._prefetched, None
+        if pre is None:
+            return None
+        image, pre_cfg, result = pre
+        if pre_cfg == rcfg and image.shape == grey.shape and np.array_equal(image, grey):
+            return result
+        result()
+        return None
 
     def close(self) -> None:
         """Stop the detection thread and worker process (the front end can no longer be used)."""
@@ -703,7 +747,8 @@ class StereoFrontend:
         worker = self._worker if self._worker is not None and self._worker.ready else None
         sparse = self.sparse_scene
         rcfg = cfg.sparse_regions if sparse else cfg.regions
-        wait_right = self._start_right(
+        prefetched = self._take_prefetched(gr, rcfg)
+        wait_right = prefetched or self._start_right(
             partial(worker.detect, gr, rcfg) if worker else None, partial(self._detect, gr, rcfg)
         )  # fmt: skip
         rl, tdl, sl = self._detect(gl, rcfg)
@@ -713,11 +758,11 @@ class StereoFrontend:
         # 2. Only regions that take part in a geometric candidate pair need a descriptor.
         valid = candidate_pairs(rl, rr, cfg) if len(rl) and len(rr) else np.zeros((len(rl), len(rr)), bool)
         use_l, use_r = np.nonzero(valid.any(axis=1))[0], np.nonzero(valid.any(axis=0))[0]
-        wait_right = self._start_right(
+        wait_described = self._start_right(
             partial(worker.describe, use_r, gl) if worker else None, partial(self._describe, (gr, rr, use_r))
         )  # fmt: skip
         dl_sub, tsl, pl = self._describe((gl, rl, use_l))
-        dr_sub, tsr, pr = wait_right()
+        dr_sub, tsr, pr = wait_described()
         for side, d in (("left", sl), ("right", sr), ("left", pl), ("right", pr)):
             steps.update({f"{side}_{k}": v for k, v in d.items()})
         t2 = time.perf_counter()
@@ -749,6 +794,7 @@ class StereoFrontend:
             "described_left": float(use_l.size),
             "described_right": float(use_r.size),
             "sparse_scene": float(sparse),
+            "right_prefetched": float(prefetched is not None),
             **steps,
         }
         logger.debug(
