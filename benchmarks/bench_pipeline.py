@@ -2,6 +2,7 @@
 
     python benchmarks/bench_pipeline.py [--world office_corridor] [--trajectory room_to_corridor] [--frames 300]
     python benchmarks/bench_pipeline.py --sequence PATH      # any supported sequence (e.g. EuRoC)
+    python benchmarks/bench_pipeline.py --set prefetch_right=false   # a PipelineConfig override (repeatable)
 
 Prints the median and mean ms per frame of each stage (front end, map, area detection), the frames/s of
 the whole run (including image reading and rectification) and the load average before and after the run
@@ -22,8 +23,10 @@ from pathlib import Path
 
 import numpy as np
 
+from vision_submaps.config import load_config
 from vision_submaps.formats import read_csv, read_tum
 from vision_submaps.freespace import FreeSpace, FreeSpaceConfig, range_scan
+from vision_submaps.pipeline import PipelineConfig
 from vision_submaps.runner import run_sequence
 from vision_submaps.sequence import open_sequence
 
@@ -60,7 +63,11 @@ def main() -> None:
     ap.add_argument("--trajectory", default="room_to_corridor")
     ap.add_argument("--sequence", type=Path, default=None)
     ap.add_argument("--frames", type=int, default=300)
+    ap.add_argument(
+        "--set", action="append", default=[], metavar="FIELD=VALUE", help="PipelineConfig override"
+    )
     args = ap.parse_args()
+    cfg = load_config(PipelineConfig, None, args.set)
     if args.sequence is None:
         from vision_submaps.synthetic.generate import cached_sequence
 
@@ -70,7 +77,7 @@ def main() -> None:
     load0 = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
         t0, c0, k0 = time.perf_counter(), time.process_time(), _children_cpu_s()
-        summary = run_sequence(seq, Path(tmp) / "run", max_frames=args.frames, plots=False)
+        summary = run_sequence(seq, Path(tmp) / "run", cfg, max_frames=args.frames, plots=False)
         # The front end's worker process has ended with the run: its CPU time is among the children's.
         wall = time.perf_counter() - t0
         cpu = time.process_time() - c0 + _children_cpu_s() - k0

@@ -217,8 +217,7 @@ def test_prefetched_right_images_give_the_same_run(
     short_sequence: Path, short_run: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """The runner sends each next right image to the front end's worker ahead of its pair; a run without that
-    gives the same frames (``short_run`` had it)."""
-    from vision_submaps.pipeline import Pipeline
+    (``prefetch_right`` off) gives the same frames, and so does ``short_run``."""
     from vision_submaps.stereo import StereoFrontend
 
     sent: list[bool] = []
@@ -231,8 +230,14 @@ def test_prefetched_right_images_give_the_same_run(
     monkeypatch.setattr(StereoFrontend, "prefetch", counted)
     run_sequence(short_sequence, tmp_path / "with", PipelineConfig(checkpoint_every=0), plots=False)
     assert sum(sent) >= 30  # every pair once the worker process has started (~1.5 s)
-    monkeypatch.setattr(Pipeline, "prefetch", lambda self, right: False)
-    run_sequence(short_sequence, tmp_path / "without", PipelineConfig(checkpoint_every=0), plots=False)
+    n_sent = len(sent)
+    run_sequence(
+        short_sequence,
+        tmp_path / "without",
+        PipelineConfig(checkpoint_every=0, prefetch_right=False),
+        plots=False,
+    )
+    assert len(sent) == n_sent  # switched off: not called
     keys = [c for c in FRAME_COLUMNS if not c.startswith("t_")]
     a, b, c = (read_csv(p / "frames.csv") for p in (tmp_path / "with", tmp_path / "without", short_run))
     assert len(a) == len(b) == len(c) == 70

@@ -48,7 +48,7 @@ IdArray = NDArray[np.int64]
 
 @dataclass(frozen=True)
 class PipelineConfig:
-    """All settings of a run, one section per stage (a YAML file with these sections, see ``docs/config.md``)."""
+    """All settings of a run, one section per stage (a YAML file with these sections, see docs/results.md)."""
 
     stereo: StereoConfig = field(default_factory=StereoConfig)  # front end: regions, descriptors, stereo
     freespace: FreeSpaceConfig = field(
@@ -68,6 +68,7 @@ class PipelineConfig:
         200  # a new local map keeps looking for a closed map it may be, this many frames
     )
     revisit_every_frames: int = 10  # frames between two of those checks
+    prefetch_right: bool = True  # detect the next right image while the later stages run (same results)
 
     def __post_init__(self) -> None:
         if self.method != "spectral" and self.method not in BASELINES:

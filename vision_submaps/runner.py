@@ -300,7 +300,12 @@ def run_sequence(
     try:
         with single_threaded_libraries():
             frames = _frames(
-                seq, start, total, frontend_cache, need_images=recorder is not None, prefetch=pipe.prefetch
+                seq,
+                start,
+                total,
+                frontend_cache,
+                need_images=recorder is not None,
+                prefetch=pipe.prefetch if cfg.prefetch_right else None,
             )
             for frame in frames:
                 if frame.landmarks is None:
