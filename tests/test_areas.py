@@ -297,6 +297,37 @@ def test_a_cluster_beside_the_path_is_not_left_by_walking_past_it() -> None:
         assert (reason == "not_moving_into_new") == expected, reason
 
 
+def test_a_turn_right_after_the_door_still_crosses_through_the_doorway() -> None:
+    """The camera walks 3 m along +x through a 1 m doorway at x = 0, then turns to +z: measured along its last
+    metre of travel it walks beside the cut; measured along its path through the doorway it has left the room."""
+    from dataclasses import replace as dc_replace
+
+    from vision_submaps.areas import PersistentAreaDetector
+
+    rng = np.random.default_rng(12)
+    # Floor plan x, z (camera frame of the first pose, y down): the room behind the door, the next one beyond.
+    room = np.column_stack([rng.uniform(-4.0, -0.3, 40), rng.uniform(-1.0, 0.5, 40), rng.uniform(-2.0, 2.0, 40)])
+    beyond = np.column_stack([rng.uniform(0.4, 4.0, 40), rng.uniform(-1.0, 0.5, 40), rng.uniform(-2.0, 3.0, 40)])
+    cand = _candidate(room, beyond, frame=52)
+    pts, ids = np.vstack([room, beyond]), np.arange(80)
+    path = [np.array([-3.0 + 0.1 * f, 0.0, 0.0]) for f in range(39)]  # to x = 0.8 m
+    path += [np.array([0.8, 0.0, 0.1 * k]) for k in range(1, 15)]  # then 1.4 m along +z
+    cfg = AreaConfig(min_cluster_size=10, persist_runs=10_000, crossing_runs=10_000)  # never splits by itself
+    reasons = {}
+    for direction in ("motion", "doorway"):
+        det = PersistentAreaDetector(dc_replace(cfg, crossing_direction=direction))
+        for f, cam in enumerate(path):
+            width = 1.0 if abs(cam[0]) < 0.15 and cam[2] == 0.0 else 2.5  # the doorway's narrow free width
+            det.update(
+                f, ids[:40] if cam[0] < -0.2 else ids[40:], ids, pts, cam,
+                cam_down_world=np.array([0.0, 1.0, 0.0]), free_width_m=width,
+            )  # fmt: skip
+        reasons[direction] = det._position_evidence(cand, path[-1])
+        if direction == "doorway":
+            assert 29 <= det._entered <= 31  # the entry is dated at the doorway (x = -0.1 .. 0.1 m)
+    assert reasons == {"motion": "not_moving_into_new", "doorway": ""}
+
+
 def _first_split(case: str, **cfg: Any) -> tuple[int | None, Stream]:
     s = make_stream(case, seed=0)
     det = make_area_detector(AreaConfig(**cfg))

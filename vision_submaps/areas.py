@@ -23,7 +23,13 @@ marks the robot's entry into a new area. Two detectors are registered (:func:`ma
        and the difference of the clusters' medians) and the one misclassifying fewest landmarks wins (ties:
        Fisher's); at most ``separation_max_overlap`` of the landmarks may lie on the wrong side.
     3. *Crossing*: boundaries are measured along the camera's direction of travel over the last
-       ``motion_window_m`` of its path, which must point into the new cluster's side of the separating
+       ``motion_window_m`` of its path, or, once a doorway has been found in the recent travel (test 4,
+       ``crossing_direction="doorway"``, the default), over ``motion_window_m`` of its path centred on the
+       doorway: the path that crossed it. (A route that turns right after a door walks along the cut it has
+       just crossed; measured along its last metre the camera never leaves the old area's region. On the 32
+       replayed cases of docs/area_detection.md this finds 2 more transitions, with no false split and the
+       same entries elsewhere; ``"motion"`` keeps the last metre always.) The direction must point into
+       the new cluster's side of the separating
        plane within 60° of its normal (``motion_alignment_min`` 0.5, the cosine): a camera walking along
        a cut — past one wall of the room it is in, with the cut running beside the path — does not leave the
        old cluster's region, however far it walks past its end. Two clusters seen from afar are separated by many planes, whose normals can tilt by tens of
@@ -85,7 +91,9 @@ marks the robot's entry into a new area. Two detectors are registered (:func:`ma
        hold, falling back to the deepest (a deeper cut that wrongly keeps a strip of the new room on the old
        side otherwise blocks a correct shallower one). Each finds one more transition (23 of 29 instead of 22,
        no false split, the shipped cases unchanged); together they find no more, and which L-shaped world
-       seed gains differs between them, so neither is the default.
+       seed gains differs between them, so neither is the default. (Those figures predate
+       ``crossing_direction="doorway"``; on four later validation worlds, 16 runs, ``crossing_dips=3``
+       changed one decision by 3 frames, and ``deepest_crossed`` gained one transition and lost one.)
 
 Measured with ``benchmarks/replay_areas.py`` on the rendered cases and EuRoC V1_01 micro (see
 ``docs/area_detection.md``): these defaults find the 10 true transitions with no false split (median entry
@@ -143,6 +151,7 @@ Array = NDArray[np.float64]
 
 CrossingEvidence = Literal["boundary", "doorway", "both", "either"]
 CameraLevel = Literal["deepest", "deepest_crossed"]
+CrossingDirection = Literal["motion", "doorway"]
 
 
 @dataclass(frozen=True)
@@ -193,6 +202,9 @@ class AreaConfig:
     # Which of the cuts passing the graph tests the camera tests are asked of: "deepest" (the deepest only) or
     # "deepest_crossed" (the deepest whose camera tests hold, else the deepest); see PersistentAreaDetector.
     camera_level: CameraLevel = "deepest"
+    # Direction along which the camera tests measure the boundaries: "motion" (the last motion_window_m of
+    # travel) or "doorway" (through the doorway found in the recent travel, else the last motion_window_m).
+    crossing_direction: CrossingDirection = "doorway"
     crossing_dips: int = (
         0  # camera-test failures tolerated among the last crossing_runs + crossing_dips partitions
     )
@@ -229,6 +241,11 @@ class AreaConfig:
             raise ConfigError(
                 f"area config: camera_level must be one of {', '.join(get_args(CameraLevel))}, "
                 f"got {self.camera_level!r}"
+            )
+        if self.crossing_direction not in get_args(CrossingDirection):
+            raise ConfigError(
+                f"area config: crossing_direction must be one of {', '.join(get_args(CrossingDirection))}, "
+                f"got {self.crossing_direction!r}"
             )
         if int(self.crossing_dips) < 0:
             raise ConfigError(f"area config: crossing_dips must be >= 0, got {self.crossing_dips}")
@@ -760,29 +777,34 @@ class PersistentAreaDetector(AreaDetector):
         n_sep = geo.plane[0]
         cam = self._horizontal(cam)
         track = self._horizontal(np.asarray(self._track_pos, dtype=np.float64))
+        mode: CrossingEvidence = cfg.crossing_evidence if self._has_widths else "boundary"
+        door = self._doorway(track) if mode != "boundary" else None
         normal = n_sep
         if cfg.motion_window_m > 0.0:
             # Boundaries are measured along the camera's recent direction of travel: many planes separate two
             # clusters seen from afar (the separating normal can tilt by tens of degrees), but the boundary the
-            # camera crosses is the one across its path.
-            steps = np.linalg.norm(np.diff(track, axis=0), axis=1) if track.shape[0] > 1 else np.zeros(0)
-            back = np.cumsum(steps[::-1])
-            k = int(np.searchsorted(back, cfg.motion_window_m))
-            start = track[max(track.shape[0] - 2 - k, 0)]
-            move = cam - start
+            # camera crosses is the one across its path. With crossing_direction "doorway", the path through a
+            # doorway found in the recent travel is the one that crossed it (a turn right after the door no
+            # longer matters).
+            if door is not None and cfg.crossing_direction == "doorway":
+                move = _passage(track, door, cfg.motion_window_m)
+            else:
+                steps = np.linalg.norm(np.diff(track, axis=0), axis=1) if track.shape[0] > 1 else np.zeros(0)
+                back = np.cumsum(steps[::-1])
+                k = int(np.searchsorted(back, cfg.motion_window_m))
+                start = track[max(track.shape[0] - 2 - k, 0)]
+                move = cam - start
             if float(np.linalg.norm(move)) < 1e-6:
                 return "no_motion"
             normal = move / np.linalg.norm(move)
             if float(normal @ n_sep) <= max(0.0, cfg.motion_alignment_min):
                 return "not_moving_into_new"
-        mode: CrossingEvidence = cfg.crossing_evidence if self._has_widths else "boundary"
-        door = self._doorway(track) if mode != "boundary" else None
         if mode in ("boundary", "both") or (mode == "either" and door is None):
             reason = self._boundary_crossing(cand, cam, track, normal, P_old, P_new)
             if reason:
                 return reason
         if door is not None:
-            self._entered = door  # the doorway dates the entry
+            self._entered = int(self._track_frames[door])  # the doorway dates the entry
         elif mode in ("doorway", "both"):
             return "no_doorway"
         return ""
@@ -825,7 +847,8 @@ class PersistentAreaDetector(AreaDetector):
         return ""
 
     def _doorway(self, track: Array) -> int | None:
-        """Frame at which the camera walked through a doorway in the recent track, or None.
+        """Position in the track (index into ``track``) at which the camera walked through a doorway in the
+        recent travel, or None.
 
         A doorway is where the free width of the way (``free_width_m`` of :meth:`update`) has a narrow
         minimum: in the last ``doorway_window_m`` of travel, the camera at least ``doorway_margin_m`` past
@@ -856,7 +879,17 @@ class PersistentAreaDetector(AreaDetector):
         w_valid = np.where(np.isnan(w), -np.inf, w)
         if not (np.any(w_valid[before] >= wider) and np.any(w_valid[after] >= wider)):
             return None
-        return int(self._track_frames[k])
+        return k
+
+
+def _passage(track: Array, k: int, length_m: float) -> Array:
+    """Displacement of the camera over ``length_m`` of travel centred on track position ``k`` (fewer at the
+    track's ends): the direction in which it passed that point. (n, 2 or 3) track -> (2 or 3,)."""
+    steps = np.linalg.norm(np.diff(track, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(steps)])
+    lo = int(np.searchsorted(s, s[k] - 0.5 * length_m, side="left"))
+    hi = int(np.searchsorted(s, s[k] + 0.5 * length_m, side="right")) - 1
+    return np.asarray(track[max(hi, k)] - track[min(lo, k)], dtype=np.float64)
 
 
 def mostly_in(groups: list[NDArray[np.int64]], ids: NDArray[np.int64]) -> NDArray[np.bool_]:
