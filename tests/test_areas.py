@@ -306,8 +306,12 @@ def test_a_turn_right_after_the_door_still_crosses_through_the_doorway() -> None
 
     rng = np.random.default_rng(12)
     # Floor plan x, z (camera frame of the first pose, y down): the room behind the door, the next one beyond.
-    room = np.column_stack([rng.uniform(-4.0, -0.3, 40), rng.uniform(-1.0, 0.5, 40), rng.uniform(-2.0, 2.0, 40)])
-    beyond = np.column_stack([rng.uniform(0.4, 4.0, 40), rng.uniform(-1.0, 0.5, 40), rng.uniform(-2.0, 3.0, 40)])
+    room = np.column_stack(
+        [rng.uniform(-4.0, -0.3, 40), rng.uniform(-1.0, 0.5, 40), rng.uniform(-2.0, 2.0, 40)]
+    )
+    beyond = np.column_stack(
+        [rng.uniform(0.4, 4.0, 40), rng.uniform(-1.0, 0.5, 40), rng.uniform(-2.0, 3.0, 40)]
+    )
     cand = _candidate(room, beyond, frame=52)
     pts, ids = np.vstack([room, beyond]), np.arange(80)
     path = [np.array([-3.0 + 0.1 * f, 0.0, 0.0]) for f in range(39)]  # to x = 0.8 m
