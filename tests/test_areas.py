@@ -332,6 +332,17 @@ def test_a_turn_right_after_the_door_still_crosses_through_the_doorway() -> None
     assert reasons == {"motion": "not_moving_into_new", "doorway": ""}
 
 
+def test_the_passage_through_a_point_spans_a_step_on_either_side() -> None:
+    from vision_submaps.areas import _passage
+
+    fine = np.column_stack([np.arange(0.0, 3.0, 0.05), np.zeros(60)])
+    np.testing.assert_allclose(_passage(fine, 30, 1.0), [1.0, 0.0], atol=1e-9)  # 0.5 m either side
+    coarse = np.column_stack([np.arange(0.0, 4.8, 0.6), np.zeros(8)])  # steps longer than half the length
+    np.testing.assert_allclose(_passage(coarse, 4, 1.0), [1.2, 0.0], atol=1e-9)
+    np.testing.assert_allclose(_passage(coarse, 0, 1.0), [0.6, 0.0], atol=1e-9)  # the track's ends
+    np.testing.assert_allclose(_passage(coarse, 7, 1.0), [0.6, 0.0], atol=1e-9)
+
+
 def _first_split(case: str, **cfg: Any) -> tuple[int | None, Stream]:
     s = make_stream(case, seed=0)
     det = make_area_detector(AreaConfig(**cfg))

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -227,9 +228,19 @@ def test_prefetched_right_images_give_the_same_run(
         sent.append(prefetch(self, right))
         return sent[-1]
 
+    used: list[bool] = []
+    take = StereoFrontend._take_prefetched
+
+    def taken(self: StereoFrontend, grey: np.ndarray, rcfg: Any) -> Any:
+        result = take(self, grey, rcfg)
+        used.append(result is not None)
+        return result
+
     monkeypatch.setattr(StereoFrontend, "prefetch", counted)
+    monkeypatch.setattr(StereoFrontend, "_take_prefetched", taken)
     run_sequence(short_sequence, tmp_path / "with", PipelineConfig(checkpoint_every=0), plots=False)
     assert sum(sent) >= 30  # every pair once the worker process has started (~1.5 s)
+    assert sum(used) == sum(sent)  # and each one taken by its pair, none dropped
     n_sent = len(sent)
     run_sequence(
         short_sequence,

@@ -416,6 +416,28 @@ def test_a_prefetched_right_image_gives_the_same_landmarks() -> None:
     assert len(other.regions_right) > len(ser2.regions_right)  # detected with the sparse-scene settings
 
 
+def test_closing_with_a_prefetch_pending_does_not_wait_for_the_worker() -> None:
+    """A prefetch whose reply is never taken (a run that stops after sending it): close reads it, so the worker,
+    which writes its reply before it reads the end of its input, is not left blocked on a full pipe."""
+    import time
+
+    rng = np.random.default_rng(0)
+    busy = np.full((480, 640), 128, np.uint8)  # a grid of about 1500 dark and bright dots
+    for y in range(8, 476, 14):
+        for x in range(8, 636, 14):
+            cv2.circle(busy, (x, y), int(rng.integers(3, 6)), int(rng.choice([30, 60, 200, 230])), -1)
+    fe = StereoFrontend(CAM)
+    try:
+        assert fe.wait_for_worker() and fe._worker is not None
+        assert len(detect_regions(busy, fe.cfg.regions)) >= 1000  # a reply larger than a pipe's buffer
+        proc = fe._worker._proc
+        assert proc is not None and fe.prefetch(busy)
+        t0 = time.perf_counter()
+    finally:
+        fe.close()
+    assert time.perf_counter() - t0 < 5.0 and proc.poll() == 0
+
+
 def test_a_dead_worker_process_is_reported() -> None:
     left, right, _ = rendered_pair(seed=4)
     fe = StereoFrontend(CAM)

@@ -28,9 +28,10 @@ marks the robot's entry into a new area. Two detectors are registered (:func:`ma
        doorway: the path that crossed it. (A route that turns right after a door walks along the cut it has
        just crossed; measured along its last metre the camera never leaves the old area's region. On the 32
        replayed cases of docs/area_detection.md this finds 2 more transitions, with no false split and the
-       same entries elsewhere; ``"motion"`` keeps the last metre always.) The direction must point into
-       the new cluster's side of the separating
-       plane within 60° of its normal (``motion_alignment_min`` 0.5, the cosine): a camera walking along
+       same entries elsewhere; ``"motion"`` keeps the last metre always. Without free widths, or with
+       ``crossing_evidence="boundary"``, no doorway is looked for and the last metre is used.) The direction
+       must point into the new cluster's side of the separating plane within 60° of its normal
+       (``motion_alignment_min`` 0.5, the cosine): a camera walking along
        a cut — past one wall of the room it is in, with the cut running beside the path — does not leave the
        old cluster's region, however far it walks past its end. Two clusters seen from afar are separated by many planes, whose normals can tilt by tens of
        degrees, but the boundary that matters is the one across the camera's path. The old area's far
@@ -203,7 +204,8 @@ class AreaConfig:
     # "deepest_crossed" (the deepest whose camera tests hold, else the deepest); see PersistentAreaDetector.
     camera_level: CameraLevel = "deepest"
     # Direction along which the camera tests measure the boundaries: "motion" (the last motion_window_m of
-    # travel) or "doorway" (through the doorway found in the recent travel, else the last motion_window_m).
+    # travel) or "doorway" (through the doorway found in the recent travel, else the last motion_window_m; a
+    # doorway needs free widths and crossing_evidence other than "boundary").
     crossing_direction: CrossingDirection = "doorway"
     crossing_dips: int = (
         0  # camera-test failures tolerated among the last crossing_runs + crossing_dips partitions
@@ -889,7 +891,9 @@ def _passage(track: Array, k: int, length_m: float) -> Array:
     s = np.concatenate([[0.0], np.cumsum(steps)])
     lo = int(np.searchsorted(s, s[k] - 0.5 * length_m, side="left"))
     hi = int(np.searchsorted(s, s[k] + 0.5 * length_m, side="right")) - 1
-    return np.asarray(track[max(hi, k)] - track[min(lo, k)], dtype=np.float64)
+    # At least one step on either side (steps longer than length_m / 2: low frame rates, fast motion).
+    lo, hi = max(min(lo, k - 1), 0), min(max(hi, k + 1), track.shape[0] - 1)
+    return np.asarray(track[hi] - track[lo], dtype=np.float64)
 
 
 def mostly_in(groups: list[NDArray[np.int64]], ids: NDArray[np.int64]) -> NDArray[np.bool_]:
@@ -897,7 +901,7 @@ def mostly_in(groups: list[NDArray[np.int64]], ids: NDArray[np.int64]) -> NDArra
 
     The groups are the landmark ids matched in each frame of the camera track, which holds thousands of
     frames after a long stay in one area; one membership test over their concatenation keeps the cost linear
-    in the number of ids (about 10 ms for 6000 frames of 50 ids, ``benchmarks/bench_partition.py timing``).
+    in the number of ids (a few ms for 6000 frames of 50 ids, ``benchmarks/bench_partition.py timing``).
 
     Args:
         groups: G arrays of ids (any lengths, possibly empty).

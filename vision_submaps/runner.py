@@ -13,8 +13,8 @@ import logging
 import pickle
 import platform
 import time
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable, Generator, Iterator
+from contextlib import closing, contextmanager
 from dataclasses import dataclass, replace
 from functools import partial
 from pathlib import Path
@@ -298,15 +298,17 @@ def run_sequence(
     # The front end runs its own two threads (left and right image); nested thread pools inside OpenCV and
     # the OpenMP and BLAS runtimes would oversubscribe the cores.
     try:
-        with single_threaded_libraries():
-            frames = _frames(
-                seq,
-                start,
-                total,
-                frontend_cache,
-                need_images=recorder is not None,
-                prefetch=pipe.prefetch if cfg.prefetch_right else None,
-            )
+        # Closing the frames first stops the reader's thread, and with it any right image it is still handing
+        # to the front end, before the front end is closed.
+        frames = _frames(
+            seq,
+            start,
+            total,
+            frontend_cache,
+            need_images=recorder is not None,
+            prefetch=pipe.prefetch if cfg.prefetch_right else None,
+        )
+        with single_threaded_libraries(), closing(frames):
             for frame in frames:
                 if frame.landmarks is None:
                     assert frame.left is not None and frame.right is not None
@@ -536,11 +538,12 @@ def _frames(
     cache: str | Path | None,
     need_images: bool,
     prefetch: Callable[[NDArray[np.uint8]], object] | None = None,
-) -> Iterator[_Frame]:
+) -> Generator[_Frame, None, None]:
     """The frames to process: cached front-end results where they exist, images (read ahead) otherwise.
 
     ``prefetch`` is given each pair's right image as soon as it has been read ahead (the front end's
     :meth:`~vision_submaps.stereo.StereoFrontend.prefetch`), unless that pair's front-end result is cached.
+    Pairs read in the foreground (the first one) get none.
     """
     if cache is not None:
         Path(cache).mkdir(parents=True, exist_ok=True)
@@ -577,7 +580,7 @@ def _frames(
             path = cached_path(frame.index)
             if path is not None:
                 item.landmarks, item.n_regions, item.t_frontend_ms, item.scan = read_landmarks_npz(path)
-                reader.read_ahead()
+                reader.read_ahead(then)
             yield item
 
 

@@ -692,6 +692,8 @@ class StereoFrontend:
         if worker is None or self._prefetched is not None:
             return False
         grey = as_grey_u8(right, "right image")
+        if np.shares_memory(grey, right):
+            grey = grey.copy()  # the caller may reuse its buffer for the next image before process
         rcfg = self.cfg.sparse_regions if self.sparse_scene else self.cfg.regions
         self._prefetched = (grey, rcfg, worker.detect(grey, rcfg))
         return True
@@ -712,6 +714,14 @@ class StereoFrontend:
 
     def close(self) -> None:
         """Stop the detection thread and worker process (the front end can no longer be used)."""
+        pre, self._prefetched = self._prefetched, None
+        if pre is not None:
+            # The worker writes its reply before it reads the end of its input; a reply larger than the pipe's
+            # buffer would block it, and close would wait for it in vain.
+            try:
+                pre[2]()
+            except VisionSubmapsError:
+                pass
         if self._pool is not None:
             self._pool.shutdown(wait=True)
             self._pool = None
