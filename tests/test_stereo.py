@@ -438,6 +438,18 @@ def test_closing_with_a_prefetch_pending_does_not_wait_for_the_worker() -> None:
     assert time.perf_counter() - t0 < 5.0 and proc.poll() == 0
 
 
+def test_a_worker_reply_left_unread_is_dropped_at_the_next_request() -> None:
+    """A caller that stopped between a request and its result (an error in between) does not get that reply
+    as the answer to its next request."""
+    left, right, _ = rendered_pair(seed=3)
+    with StereoFrontend(CAM) as fe:
+        assert fe.wait_for_worker() and fe._worker is not None
+        fe._worker.detect(right[:, ::-1].copy(), fe.cfg.regions)  # its reply is never taken
+        regions, _, _ = fe._worker.detect(right, fe.cfg.regions)()
+    expected = detect_regions(right, StereoConfig().regions)
+    np.testing.assert_array_equal(regions.center_px, expected.center_px)
+
+
 def test_a_dead_worker_process_is_reported() -> None:
     left, right, _ = rendered_pair(seed=4)
     fe = StereoFrontend(CAM)

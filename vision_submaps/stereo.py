@@ -714,14 +714,7 @@ class StereoFrontend:
 
     def close(self) -> None:
         """Stop the detection thread and worker process (the front end can no longer be used)."""
-        pre, self._prefetched = self._prefetched, None
-        if pre is not None:
-            # The worker writes its reply before it reads the end of its input; a reply larger than the pipe's
-            # buffer would block it, and close would wait for it in vain.
-            try:
-                pre[2]()
-            except VisionSubmapsError:
-                pass
+        self._prefetched = None  # its reply, if not read yet, is read by the worker's close
         if self._pool is not None:
             self._pool.shutdown(wait=True)
             self._pool = None

@@ -48,8 +48,9 @@ class ImageWorker:
 
     Usage per pair: :meth:`detect` sends the right image and returns at once, with :meth:`result` to wait for
     its regions; :meth:`describe` sends the indices of the regions to describe (and the left image), its result
-    is their descriptors; optionally :meth:`refine` for the NCC refinement of some matches. Every request's
-    result must be taken before the next request.
+    is their descriptors; optionally :meth:`refine` for the NCC refinement of some matches. The child answers
+    its requests in order; a reply that was not taken before the next request is dropped then (and at
+    :meth:`close`), so every :meth:`result` is the reply to its own request.
 
     Args:
         cfg: the front end's parameters (detection, description, refinement).
@@ -69,6 +70,7 @@ class ImageWorker:
             )
         except OSError as exc:
             raise VisionSubmapsError(f"cannot start the front end's worker process: {exc}") from exc
+        self._unread = 0  # replies the child has been asked for and that were not read yet
         self._send(("config", cfg))
         # The child announces itself once its imports are done; until then the front end does without it.
         self._ready = threading.Event()
@@ -116,7 +118,7 @@ class ImageWorker:
     def detect(self, grey: NDArray[np.uint8], rcfg: RegionConfig) -> Callable[[], Any]:
         """Start detecting the regions of ``grey`` ((H, W) uint8) with ``rcfg``; returns :meth:`result`, which
         gives ``(regions, CPU ms, steps)``."""
-        self._send(("detect", grey, rcfg))
+        self._request(("detect", grey, rcfg))
         return self.result
 
     def describe(self, index: NDArray[np.intp], left: NDArray[np.uint8]) -> Callable[[], Any]:
@@ -124,7 +126,7 @@ class ImageWorker:
         ``((K, 128) float32 descriptors, CPU ms, steps)``. ``left`` is the pair's left image, kept for
         :meth:`refine` (it is sent here because the child is then idle and reads it at once). Returns
         :meth:`result`."""
-        self._send(("describe", index, left))
+        self._request(("describe", index, left))
         return self.result
 
     def refine(
@@ -132,7 +134,7 @@ class ImageWorker:
     ) -> Callable[[], Any]:
         """Start the NCC refinement of matches of the current pair ((M, 2) left centres, (M, 2, 2) ellipses,
         (M,) centroid disparities); returns :meth:`result`, which gives ``((M,) disparities, (M,) peak NCC)``."""
-        self._send(("refine", center_px, shape_px2, disparity0))
+        self._request(("refine", center_px, shape_px2, disparity0))
         return self.result
 
     def result(self) -> Any:
@@ -143,6 +145,7 @@ class ImageWorker:
         """
         proc = self._alive()
         assert proc.stdout is not None
+        self._unread = max(self._unread - 1, 0)
         try:
             status, value = pickle.load(proc.stdout)
         except (EOFError, pickle.UnpicklingError) as exc:
@@ -154,7 +157,12 @@ class ImageWorker:
         return value
 
     def close(self) -> None:
-        """Stop the child process (it exits when its input is closed)."""
+        """Stop the child process (it exits when its input is closed).
+
+        Replies not read yet are read first: the child writes a reply before it reads the end of its input,
+        and a reply larger than the pipe's buffer would otherwise block it until it is killed.
+        """
+        self._drain()
         proc, self._proc = self._proc, None
         if proc is None:
             return
@@ -181,6 +189,21 @@ class ImageWorker:
         if self._proc is None:
             raise VisionSubmapsError("the front end's worker process was closed")
         return self._proc
+
+    def _drain(self) -> None:
+        """Read and drop the replies not read yet (a caller that stopped between a request and its result)."""
+        while self._unread > 0 and self._proc is not None:
+            try:
+                self.result()
+            except VisionSubmapsError:
+                self._unread = 0  # a dead child has nothing more to say; the next request reports it
+
+    def _request(self, message: tuple[Any, ...]) -> None:
+        """Send a request that the child answers; an earlier reply nobody read is dropped first, so that
+        every result is the reply to its own request."""
+        self._drain()
+        self._send(message)
+        self._unread += 1
 
     def _send(self, message: tuple[Any, ...]) -> None:
         proc = self._alive()
