@@ -336,11 +336,13 @@ def test_the_passage_through_a_point_spans_a_step_on_either_side() -> None:
     from vision_submaps.areas import _passage
 
     fine = np.column_stack([np.arange(0.0, 3.0, 0.05), np.zeros(60)])
-    np.testing.assert_allclose(_passage(fine, 30, 1.0), [1.0, 0.0], atol=1e-9)  # 0.5 m either side
+    fine_m = fine[:, 0] - fine[0, 0]  # a straight track: metres travelled = x
+    np.testing.assert_allclose(_passage(fine, fine_m, 30, 1.0), [1.0, 0.0], atol=1e-9)  # 0.5 m either side
     coarse = np.column_stack([np.arange(0.0, 4.8, 0.6), np.zeros(8)])  # steps longer than half the length
-    np.testing.assert_allclose(_passage(coarse, 4, 1.0), [1.2, 0.0], atol=1e-9)
-    np.testing.assert_allclose(_passage(coarse, 0, 1.0), [0.6, 0.0], atol=1e-9)  # the track's ends
-    np.testing.assert_allclose(_passage(coarse, 7, 1.0), [0.6, 0.0], atol=1e-9)
+    coarse_m = coarse[:, 0]
+    np.testing.assert_allclose(_passage(coarse, coarse_m, 4, 1.0), [1.2, 0.0], atol=1e-9)
+    np.testing.assert_allclose(_passage(coarse, coarse_m, 0, 1.0), [0.6, 0.0], atol=1e-9)  # the track's ends
+    np.testing.assert_allclose(_passage(coarse, coarse_m, 7, 1.0), [0.6, 0.0], atol=1e-9)
 
 
 def _first_split(case: str, **cfg: Any) -> tuple[int | None, Stream]:

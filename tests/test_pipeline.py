@@ -231,10 +231,9 @@ def test_prefetched_right_images_give_the_same_run(
     used: list[bool] = []
     take = StereoFrontend._take_prefetched
 
-    def taken(self: StereoFrontend, grey: np.ndarray, rcfg: Any) -> Any:
-        result = take(self, grey, rcfg)
-        used.append(result is not None)
-        return result
+    def taken(self: StereoFrontend, grey: np.ndarray, rcfg: Any) -> bool:
+        used.append(take(self, grey, rcfg))
+        return used[-1]
 
     monkeypatch.setattr(StereoFrontend, "prefetch", counted)
     monkeypatch.setattr(StereoFrontend, "_take_prefetched", taken)

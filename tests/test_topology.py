@@ -85,8 +85,10 @@ def test_a_recognition_that_moves_the_camera_farther_than_drift_is_refused() -> 
     ids_b = np.arange(500, 540, dtype=np.int64)
     desc_b, pts_b = _desc(rng, 40), rng.uniform(6, 12, (40, 3))
     seen = np.arange(10, 40)
-    for shift_m, revisit in ((0.3, True), (5.0, False)):
-        topo = TopologicalMap(TopologyConfig(), first_frame=0, landmark_ids=ids_a)
+    # max_shift_m = 0 switches the test off: the 5 m fit is then taken as a revisit.
+    for shift_m, revisit, cfg in ((0.3, True, TopologyConfig()), (5.0, False, TopologyConfig()),
+                                  (5.0, True, TopologyConfig(max_shift_m=0.0))):  # fmt: skip
+        topo = TopologicalMap(cfg, first_frame=0, landmark_ids=ids_a)
         for f in range(0, 51, 10):
             topo.observe(f, [], [0.0, 0.0, 0.0])
         topo.transition(50, ids_a, desc_a, pts_a, ids_b, _noisy(rng, desc_b[:20]), pts_b[:20], np.eye(4))

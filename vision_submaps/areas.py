@@ -134,7 +134,7 @@ import logging
 import math
 from abc import ABC, abstractmethod
 from collections import deque
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
 from typing import Any, ClassVar, Literal, get_args
 
@@ -779,8 +779,10 @@ class PersistentAreaDetector(AreaDetector):
         n_sep = geo.plane[0]
         cam = self._horizontal(cam)
         track = self._horizontal(np.asarray(self._track_pos, dtype=np.float64))
+        steps = np.linalg.norm(np.diff(track, axis=0), axis=1)
+        travelled = np.concatenate([[0.0], np.cumsum(steps)])  # metres along the track up to each position
         mode: CrossingEvidence = cfg.crossing_evidence if self._has_widths else "boundary"
-        door = self._doorway(track) if mode != "boundary" else None
+        door = self._doorway(travelled) if mode != "boundary" else None
         normal = n_sep
         if cfg.motion_window_m > 0.0:
             # Boundaries are measured along the camera's recent direction of travel: many planes separate two
@@ -789,9 +791,8 @@ class PersistentAreaDetector(AreaDetector):
             # doorway found in the recent travel is the one that crossed it (a turn right after the door no
             # longer matters).
             if door is not None and cfg.crossing_direction == "doorway":
-                move = _passage(track, door, cfg.motion_window_m)
+                move = _passage(track, travelled, door, cfg.motion_window_m)
             else:
-                steps = np.linalg.norm(np.diff(track, axis=0), axis=1) if track.shape[0] > 1 else np.zeros(0)
                 back = np.cumsum(steps[::-1])
                 k = int(np.searchsorted(back, cfg.motion_window_m))
                 start = track[max(track.shape[0] - 2 - k, 0)]
@@ -826,7 +827,7 @@ class PersistentAreaDetector(AreaDetector):
             # Where the old area was seen from: camera positions of the frames in which most matches were old
             # landmarks. Walking across a room does not leave that region (its walls were seen from all over
             # it); going through a door does (the room is not seen from beyond its walls).
-            viewed_old = mostly_in(list(self._track_ids), np.asarray(cand.closed_ids))
+            viewed_old = mostly_in(self._track_ids, np.asarray(cand.closed_ids))
             if not np.any(viewed_old):
                 return "old_area_not_viewed"  # e.g. landmarks carried from a previous map: no evidence
             # Camera positions are smooth and outlier-free, so the farthest one bounds the region.
@@ -848,9 +849,9 @@ class PersistentAreaDetector(AreaDetector):
         self._entered = int(self._track_frames[min(k_in, len(self._track_frames) - 1)])
         return ""
 
-    def _doorway(self, track: Array) -> int | None:
-        """Position in the track (index into ``track``) at which the camera walked through a doorway in the
-        recent travel, or None.
+    def _doorway(self, travelled: Array) -> int | None:
+        """Position in the camera track at which the camera walked through a doorway in the recent travel, or
+        None; ``travelled`` is the (n,) metres along the track up to each of its positions.
 
         A doorway is where the free width of the way (``free_width_m`` of :meth:`update`) has a narrow
         minimum: in the last ``doorway_window_m`` of travel, the camera at least ``doorway_margin_m`` past
@@ -861,10 +862,9 @@ class PersistentAreaDetector(AreaDetector):
         """
         cfg = self.config
         w = np.asarray(self._track_width, dtype=np.float64)
-        if track.shape[0] < 3:
+        s = travelled
+        if s.size < 3:
             return None
-        steps = np.linalg.norm(np.diff(track, axis=0), axis=1)
-        s = np.concatenate([[0.0], np.cumsum(steps)])  # distance travelled along the track
         now = s[-1]
         window = (s >= now - cfg.doorway_window_m) & (s <= now - cfg.doorway_margin_m) & np.isfinite(w)
         if not np.any(window):
@@ -884,11 +884,11 @@ class PersistentAreaDetector(AreaDetector):
         return k
 
 
-def _passage(track: Array, k: int, length_m: float) -> Array:
+def _passage(track: Array, travelled: Array, k: int, length_m: float) -> Array:
     """Displacement of the camera over ``length_m`` of travel centred on track position ``k`` (fewer at the
-    track's ends): the direction in which it passed that point. (n, 2 or 3) track -> (2 or 3,)."""
-    steps = np.linalg.norm(np.diff(track, axis=0), axis=1)
-    s = np.concatenate([[0.0], np.cumsum(steps)])
+    track's ends): the direction in which it passed that point. (n, 2 or 3) track and (n,) metres travelled
+    up to each position -> (2 or 3,)."""
+    s = travelled
     lo = int(np.searchsorted(s, s[k] - 0.5 * length_m, side="left"))
     hi = int(np.searchsorted(s, s[k] + 0.5 * length_m, side="right")) - 1
     # At least one step on either side (steps longer than length_m / 2: low frame rates, fast motion).
@@ -896,7 +896,7 @@ def _passage(track: Array, k: int, length_m: float) -> Array:
     return np.asarray(track[hi] - track[lo], dtype=np.float64)
 
 
-def mostly_in(groups: list[NDArray[np.int64]], ids: NDArray[np.int64]) -> NDArray[np.bool_]:
+def mostly_in(groups: Sequence[NDArray[np.int64]], ids: NDArray[np.int64]) -> NDArray[np.bool_]:
     """Which groups have more than half of their ids in ``ids`` (an empty group has not).
 
     The groups are the landmark ids matched in each frame of the camera track, which holds thousands of

@@ -555,12 +555,10 @@ def _frames(
             yield _Frame(ref.index, ref.timestamp_s, None, None, lm, n_regions, ms, scan)
         return
 
-    def cached_path(index: int) -> Path | None:
-        path = Path(cache) / f"{index:06d}.npz" if cache is not None else None
-        return path if path is not None and path.is_file() else None
+    in_cache = {ref.index for ref, hit in zip(refs, cached, strict=True) if hit}
 
     def then(frame: StereoFrame) -> None:
-        if prefetch is not None and frame.index < total and cached_path(frame.index) is None:
+        if prefetch is not None and frame.index < total and frame.index not in in_cache:
             prefetch(frame.right)
 
     # The next pair is read in the background once the current one has been through the front end (the runner
@@ -577,9 +575,10 @@ def _frames(
                 frame.right,
                 read_ahead=partial(reader.read_ahead, then),
             )
-            path = cached_path(frame.index)
-            if path is not None:
-                item.landmarks, item.n_regions, item.t_frontend_ms, item.scan = read_landmarks_npz(path)
+            if frame.index in in_cache:
+                item.landmarks, item.n_regions, item.t_frontend_ms, item.scan = read_landmarks_npz(
+                    Path(cache) / f"{frame.index:06d}.npz"  # type: ignore[arg-type]
+                )
                 reader.read_ahead(then)
             yield item
 

@@ -27,7 +27,7 @@ from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 from functools import partial
-from typing import Any, Protocol, TypeVar
+from typing import Protocol, TypeVar
 
 import cv2
 import numpy as np
@@ -645,8 +645,8 @@ class StereoFrontend:
         # The thread also serves the pairs that arrive while the worker process is still starting.
         self._pool = ThreadPoolExecutor(max_workers=1) if self.cfg.parallel_detect else None
         self.sparse_scene = False  # the next pair is detected with cfg.sparse_regions
-        # A right image sent to the worker ahead of its pair (prefetch): (grey image, settings, result).
-        self._prefetched: tuple[NDArray[np.uint8], RegionConfig, Callable[[], Any]] | None = None
+        # A right image sent to the worker ahead of its pair (prefetch), and its settings.
+        self._prefetched: tuple[NDArray[np.uint8], RegionConfig] | None = None
 
     def _update_sparse_scene(self, n_left: int) -> None:
         """Switch the detection settings of the next pair from the left region count of this one."""
@@ -695,26 +695,20 @@ class StereoFrontend:
         if np.shares_memory(grey, right):
             grey = grey.copy()  # the caller may reuse its buffer for the next image before process
         rcfg = self.cfg.sparse_regions if self.sparse_scene else self.cfg.regions
-        self._prefetched = (grey, rcfg, worker.detect(grey, rcfg))
+        worker.detect(grey, rcfg)
+        self._prefetched = (grey, rcfg)
         return True
 
-    def _take_prefetched(
-        self, grey: NDArray[np.uint8], rcfg: RegionConfig
-    ) -> Callable[[], tuple[EllipseRegions, float, dict[str, float]]] | None:
-        """The pending prefetch's result if it was made of ``grey`` with ``rcfg``, else None (a pending
-        prefetch of another image is read and dropped: the worker answers its requests in order)."""
+    def _take_prefetched(self, grey: NDArray[np.uint8], rcfg: RegionConfig) -> bool:
+        """Whether the pending prefetch (if any) was made of ``grey`` with ``rcfg``, so that the worker's next
+        result is this pair's right regions. A prefetch of another image is forgotten: the worker drops its
+        reply at the next request."""
         pre, self._prefetched = self._prefetched, None
-        if pre is None:
-            return None
-        image, pre_cfg, result = pre
-        if pre_cfg == rcfg and image.shape == grey.shape and np.array_equal(image, grey):
-            return result
-        result()
-        return None
+        return pre is not None and pre[1] == rcfg and np.array_equal(pre[0], grey)
 
     def close(self) -> None:
         """Stop the detection thread and worker process (the front end can no longer be used)."""
-        self._prefetched = None  # its reply, if not read yet, is read by the worker's close
+        self._prefetched = None  # its reply, if not read yet, is dropped by the worker's close
         if self._pool is not None:
             self._pool.shutdown(wait=True)
             self._pool = None
@@ -750,8 +744,8 @@ class StereoFrontend:
         worker = self._worker if self._worker is not None and self._worker.ready else None
         sparse = self.sparse_scene
         rcfg = cfg.sparse_regions if sparse else cfg.regions
-        prefetched = self._take_prefetched(gr, rcfg)
-        wait_right = prefetched or self._start_right(
+        prefetched = self._take_prefetched(gr, rcfg) and worker is not None
+        wait_right = worker.result if worker is not None and prefetched else self._start_right(
             partial(worker.detect, gr, rcfg) if worker else None, partial(self._detect, gr, rcfg)
         )  # fmt: skip
         rl, tdl, sl = self._detect(gl, rcfg)
@@ -797,7 +791,7 @@ class StereoFrontend:
             "described_left": float(use_l.size),
             "described_right": float(use_r.size),
             "sparse_scene": float(sparse),
-            "right_prefetched": float(prefetched is not None),
+            "right_prefetched": float(prefetched),
             **steps,
         }
         logger.debug(
