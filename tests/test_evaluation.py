@@ -494,6 +494,15 @@ def test_cli_evaluate_summary_and_messages(tmp_path: Path, monkeypatch: pytest.M
     assert result.output.strip() == (
         "error: give one --truth per results folder, or one for all (2 --truth for 3 results folders)"
     )
+    # One folder: the transition table gives the dated entry and, in brackets, the frame of the decision.
+    dated = _write_results(Path("dated"), 30, {14: 1}, run)
+    (dated / "local_maps.json").write_text(
+        '{"local_maps": [], "edges": [{"from": 0, "to": 1, "frame": 14, "kind": "new", "entered_frame": 12}]}'
+    )
+    result = runner.invoke(app, ["evaluate", str(dated), "--truth", str(seq)], terminal_width=200)
+    assert result.exit_code == 0, result.output
+    row = next(line for line in result.output.splitlines() if "lab → hall" in line)
+    assert row.replace("│", " ").split() == ["12", "lab", "→", "hall", "12", "(14)", "0", "+0.00"]
     short = _write_results(tmp_path / "short", 8, {}, {"input": str(seq), "state": "finished"})
     result = runner.invoke(app, ["evaluate", str(short), "--truth", str(seq)], terminal_width=200)
     assert result.exit_code == 0, result.output

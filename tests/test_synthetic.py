@@ -8,9 +8,12 @@ from typing import Any
 import cv2
 import numpy as np
 import pytest
+import yaml
 from typer.testing import CliRunner
 
-from vision_submaps.errors import ConfigError, InputError, OutputError
+from vision_submaps.errors import ConfigError, InputError, OutputError, VisionSubmapsError
+from vision_submaps.formats import read_tum
+from vision_submaps.sequence import open_sequence
 from vision_submaps.synthetic import generate as gen
 from vision_submaps.synthetic.generate import (
     area_sequence,
@@ -276,8 +279,6 @@ def test_written_sequence_has_layout_and_ground_truth(small_sequence):
 
 
 def test_written_sequence_is_readable_by_open_sequence(small_sequence):
-    from vision_submaps.sequence import open_sequence
-
     seq = open_sequence(small_sequence)
     assert seq.layout == "vision_submaps"
     assert len(seq) == 21
@@ -386,8 +387,17 @@ def test_malformed_world_files_name_the_problem(tmp_path, text, message):
 
 def test_path_too_close_to_a_wall_is_rejected(tmp_path):
     w = load_world(_write(tmp_path, _MINIMAL.replace("[[1.5, 2], [7, 2]]", "[[0.3, 2], [7, 2]]")))
-    with pytest.raises(ConfigError, match="from a wall"):
+    with pytest.raises(ConfigError, match="from a wall.*min_clearance_m"):
         check_clearance(w, w.trajectory("t"), CameraConfig())
+
+
+def test_render_workers_that_cannot_start_raise_instead_of_waiting(tmp_path):
+    # Each spawned worker rebuilds the scene from the world file; without it every worker fails to start.
+    src = _write(tmp_path, _MINIMAL)
+    world = load_world(src)
+    src.unlink()
+    with pytest.raises(VisionSubmapsError, match="worker processes ended"):
+        gen._render_all({}, world, FAST, n=64, workers=2, progress=None)
 
 
 # --------------------------------------------------------------------------------------------------- CLI
@@ -409,3 +419,21 @@ def test_cli_generate_list_and_render(tmp_path):
     assert res.exit_code == 1 and "exists" in res.output
     res = runner.invoke(app, ["generate", "nowhere", "--out", str(tmp_path / "z")])
     assert res.exit_code == 1 and "unknown world" in res.output
+    # Every 5th frame of the 20 Hz walk: 4 Hz, the frames of the full render's indices 0, 5, 10.
+    slow = tmp_path / "slow"
+    res = runner.invoke(
+        app, ["generate", "studio", "--out", str(slow), "--frames", "3", "--stride", "5", "--workers", "1"]
+    )
+    assert res.exit_code == 0, res.output
+    seq = open_sequence(slow)
+    assert [f.timestamp_s for f in seq.frames] == pytest.approx([0.0, 0.25, 0.5])
+    assert yaml.safe_load((slow / "sequence.yaml").read_text())["rate_hz"] == pytest.approx(4.0)
+    full = render_sequence("studio", "tour", tmp_path / "full", frames=11, workers=1)
+    assert np.array_equal(
+        read_tum(slow / "groundtruth" / "poses.tum")[1][2],
+        read_tum(full / "groundtruth" / "poses.tum")[1][10],
+    )
+    # An error before the first frame prints no empty progress bar.
+    close = _write(tmp_path, _MINIMAL.replace("[[1.5, 2], [7, 2]]", "[[0.3, 2], [7, 2]]"))
+    res = runner.invoke(app, ["generate", str(close), "--out", str(tmp_path / "w")])
+    assert res.exit_code == 1 and "min_clearance_m" in res.output and "pair" not in res.output

@@ -23,10 +23,15 @@ _COLORS = plt.get_cmap("tab10")
 def plot_similarity(
     path: str | Path, W: Array, labels: NDArray[np.int64] | None = None, title: str = ""
 ) -> Path:
-    """Image of a similarity matrix W (n, n), rows ordered by label (then by first appearance), like Fig. 2."""
+    """Image of a similarity matrix W (n, n), rows ordered by label (then by first appearance), like Fig. 2.
+
+    ``labels`` (n,): the side of each node (0, 1; -1 outside the partition, shown last); white lines separate
+    the groups.
+    """
     path = Path(path)
     n = W.shape[0]
-    order = np.arange(n) if labels is None else np.lexsort((np.arange(n), labels))
+    # Sides 0 and 1 first, nodes outside the partition (label -1) last.
+    order = np.arange(n) if labels is None else np.lexsort((np.arange(n), labels, labels < 0))
     fig, ax = plt.subplots(figsize=(5.5, 5))
     im = ax.imshow(W[np.ix_(order, order)], cmap="viridis", vmin=0.0, vmax=1.0, interpolation="nearest")
     fig.colorbar(im, ax=ax, fraction=0.046, label="covisibility rate $CR_{ij}$")
@@ -159,12 +164,17 @@ def plot_topdown(
             zorder=5,
             label="area change",
         )
-    names = "xyz"
-    ax.set_xlabel(f"{names[i]} (m)")
-    ax.set_ylabel(f"{names[j]} (m)")
+    # The world frame is the first camera's (OpenCV axes): x right, y down, z ahead.
+    names = ("x: right", "y: down", "z: ahead")
+    ax.set_xlabel(f"{names[i]} of the first camera (m)")
+    ax.set_ylabel(f"{names[j]} of the first camera (m)")
     ax.set_aspect("equal", adjustable="datalim")
     ax.grid(alpha=0.3)
-    ax.legend(loc="best", fontsize=8, markerscale=2)
+    legend = ax.legend(loc="best", fontsize=8)
+    for handle, text in zip(legend.legend_handles, legend.get_texts(), strict=True):
+        set_sizes = getattr(handle, "set_sizes", None)  # scatter handles: readable dots, a star not oversized
+        if set_sizes is not None:
+            set_sizes([80.0 if text.get_text() == "area change" else 20.0])
     ax.set_title("landmarks by local map and trajectory (top view)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)

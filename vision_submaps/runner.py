@@ -149,18 +149,26 @@ def _write_plots(pipe: Pipeline, series: _Series, out: Path, cfg: PipelineConfig
         )
     )
     sim = pipe.detector.graph.similarity()
-    if len(sim.ids):
+    if len(sim.ids) and sim.W.nnz:
         # Rows in landmark-id order, i.e. order of creation: the matrix is then band diagonal as in Fig. 2,
         # and each cluster of the spectral bisection of the final graph is shown as a block.
         from .spectral import bisect
 
+        # Landmarks without any covisibility edge (e.g. those of a re-entered map not seen since) are left out:
+        # their rows are empty.
         order = np.argsort(sim.ids)
         W = sim.W.toarray()[np.ix_(order, order)]
+        linked = np.flatnonzero(W.sum(axis=1) > 0)
+        W = W[np.ix_(linked, linked)]
         bis = bisect(W, replace(cfg.areas.spectral, min_cluster_size=cfg.areas.min_cluster_size))
         labels = np.asarray(bis.labels, dtype=np.int64) if bis.split else None
-        title = f"similarity matrix of local map {pipe.mapper.map_id} ({len(order)} landmarks)"
+        left_out = (
+            f"; {len(order) - len(linked)} without covisibility left out" if len(linked) < len(order) else ""
+        )
+        title = f"similarity matrix of local map {pipe.mapper.map_id} ({len(linked)} landmarks{left_out})"
         if bis.split:
-            title += f"\nbisection: Ncut {bis.ncut:.3f}, λ2 {bis.lambda2:.3f}"
+            sides = np.bincount(bis.labels[bis.labels >= 0], minlength=2)
+            title += f"\nbisection into {sides[0]} + {sides[1]}: Ncut {bis.ncut:.3f}, λ2 {bis.lambda2:.3f}"
         written.append(plot_similarity(plots / "similarity.png", W, labels, title))
     return written
 

@@ -26,14 +26,21 @@ def print_evaluation(rep: dict[str, Any]) -> None:
             f"[bold yellow]warning:[/] {rep['results']}: {line}", highlight=False, soft_wrap=True
         )
     tr = rep["transitions"]
-    table = Table(title=f"area changes of {rep['results']}")
-    for col in ("true frame", "from → to", "detected frame", "error (frames)", "error (m)"):
+    # The detector dates the entry into the new area (scored here) before it decides the split, once the
+    # evidence has persisted; the decision is the frame where the local map changes in frames.csv and the plots.
+    decided = {int(d["entered_frame"]): int(d["decided_frame"]) for d in rep.get("decisions", [])}
+    table = Table(
+        title=f"area changes of {rep['results']}",
+        caption="detected: the frame the entry is dated at (decided: where the local map changed)",
+    )
+    for col in ("true frame", "from → to", "detected (decided)", "error (frames)", "error (m)"):
         table.add_column(col)
     for e in tr["per_transition"]:
+        found = e["detected_frame"]
         table.add_row(
             str(e["true_frame"]),
             f"{e.get('from_area', '')} → {e.get('to_area', '')}",
-            "missed" if e["detected_frame"] is None else str(e["detected_frame"]),
+            "missed" if found is None else f"{found} ({decided.get(int(found), found)})",
             "" if e["error_frames"] is None else str(e["error_frames"]),
             "" if e["error_m"] is None else f"{e['error_m']:+.2f}",
         )

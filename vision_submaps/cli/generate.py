@@ -32,6 +32,26 @@ def _print_cases() -> None:
     console.print(table)
 
 
+class _Progress:
+    """A progress bar that appears with the first progress report (an error before it prints no empty bar)."""
+
+    def __init__(self, desc: str) -> None:
+        self.desc = desc
+        self.bar: tqdm | None = None
+
+    def __call__(self, done: int, total: int) -> None:
+        if self.bar is None:
+            self.bar = tqdm(total=total, desc=self.desc, unit="pair")
+        elif self.bar.total != total:
+            self.bar.reset(total=total)
+        self.bar.n = done
+        self.bar.refresh()
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
 def _generate_world(
     world: str,
     trajectory: str | None,
@@ -42,6 +62,7 @@ def _generate_world(
     workers: int | None,
     overwrite: bool,
     layout: str = "vision_submaps",
+    stride: int = 1,
 ) -> Path:
     if layout not in _OUT_LAYOUTS:
         raise ConfigError(f"--layout must be one of {', '.join(_OUT_LAYOUTS)}, got {layout!r}")
@@ -50,18 +71,11 @@ def _generate_world(
     w = load_world(world)
     traj = trajectory or w.trajectories[0].name
     w.trajectory(traj)
-    bar = tqdm(total=0, desc=f"{w.name}/{traj}", unit="pair")
-
-    def progress(done: int, total: int) -> None:
-        if bar.total != total:
-            bar.reset(total=total)
-        bar.n = done
-        bar.refresh()
-
     # The EuRoC layout is converted from a project-layout render in a hidden sibling folder.
     target = (
         out if layout == "vision_submaps" else out.with_name(f".{out.name}.project-{uuid.uuid4().hex[:8]}")
     )
+    progress = _Progress(f"{w.name}/{traj}")
     try:
         path = render_sequence(
             world,
@@ -70,25 +84,20 @@ def _generate_world(
             frames=frames,
             seed=seed,
             overwrite=overwrite,
+            stride=stride,
             render=RenderConfig(colour=colour),
             workers=workers,
             progress=progress,
         )
     finally:
-        bar.close()
+        progress.close()
     if layout == "vision_submaps":
         return path
+    conv = _Progress("EuRoC layout")
     try:
-        with tqdm(total=0, desc="EuRoC layout", unit="pair") as conv:
-
-            def conv_progress(done: int, total: int) -> None:
-                if conv.total != total:
-                    conv.reset(total=total)
-                conv.n = done
-                conv.refresh()
-
-            return write_euroc(open_sequence(path), out, overwrite=overwrite, progress=conv_progress)
+        return write_euroc(open_sequence(path), out, overwrite=overwrite, progress=conv)
     finally:
+        conv.close()
         shutil.rmtree(path, ignore_errors=True)
 
 
@@ -115,6 +124,14 @@ def generate(
         "mav0/state_groundtruth_estimate0/data.csv, area annotation OUT/areas.csv for `evaluate --truth`).",
     ),
     frames: int = typer.Option(None, "--frames", min=1, help="Render only the first N frames."),
+    stride: int = typer.Option(
+        1,
+        "--stride",
+        min=1,
+        help="Keep every N-th frame of the trajectory: the same walk at 1/N of the frame rate (timestamps keep "
+        "their true times; --frames counts the frames kept).",
+        rich_help_panel=_WORLD_PANEL,
+    ),
     seed: int = typer.Option(
         0, "--seed", help="Seed of camera wobble and image noise.", rich_help_panel=_WORLD_PANEL
     ),
@@ -133,5 +150,5 @@ def generate(
         raise ConfigError("give a WORLD to render (or --list to see them)")
     if out is None:
         raise ConfigError("--out DIR is required")
-    path = _generate_world(world, trajectory, out, frames, seed, colour, workers, overwrite, layout)
+    path = _generate_world(world, trajectory, out, frames, seed, colour, workers, overwrite, layout, stride)
     console.print(f"wrote {path}")

@@ -25,6 +25,8 @@ import os
 import shutil
 import time
 from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -34,7 +36,7 @@ import numpy as np
 import yaml
 from numpy.typing import NDArray
 
-from ..errors import ConfigError, OutputError
+from ..errors import ConfigError, OutputError, VisionSubmapsError
 from .render import RENDER_VERSION, RenderConfig, Scene, build_scene, render_stereo_pair
 from .world import (
     CameraConfig,
@@ -195,21 +197,30 @@ def _render_all(
         finally:
             _JOB.clear()
         return
+    # A process pool that reports dead workers (BrokenProcessPool) instead of replacing them: a worker that
+    # cannot start (a script without a ``__main__`` guard re-runs itself in every spawned child) must end the
+    # render with an error, not leave it waiting forever.
     ctx = multiprocessing.get_context("spawn")
-    pool = ctx.Pool(workers, initializer=_worker_init, initargs=(job, str(world.source), cfg))
+    pool = ProcessPoolExecutor(
+        workers, mp_context=ctx, initializer=_worker_init, initargs=(job, str(world.source), cfg)
+    )
+    futures = [pool.submit(_render_frames, b) for b in batches]
     try:
-        for k in pool.imap_unordered(_render_frames, batches):
-            done += k
+        for fut in as_completed(futures):
+            done += fut.result()
             if progress:
                 progress(done, n)
-        # Let the workers exit on their own: terminating them (what the context manager does) sends SIGTERM,
-        # which libraries with their own signal handlers (glog in pycolmap) report as a crash.
-        pool.close()
-    except BaseException:
-        pool.terminate()
-        raise
+    except BrokenProcessPool as exc:
+        raise VisionSubmapsError(
+            "the rendering worker processes ended before finishing their frames. Workers are spawned: a script "
+            'that renders must start under `if __name__ == "__main__":`; or render in this process with '
+            "workers=1"
+        ) from exc
     finally:
-        pool.join()
+        # Workers exit on their own once the queue is empty (terminating them sends SIGTERM, which libraries
+        # with their own signal handlers, glog in pycolmap, report as a crash); on an error the frames not
+        # started yet are dropped.
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _default_workers() -> int:
@@ -270,15 +281,17 @@ def render_sequence(
     t, poses = camera_poses(traj, cam, seed)
     if stride < 1:
         raise ConfigError(f"stride must be >= 1, got {stride}")
-    t, poses = t[::stride], poses[::stride]
+    # The camera's exposure adapts over time at the full frame rate; a stride keeps every stride-th frame of
+    # that walk, exposure included.
+    exposure = np.array([world.area(a).exposure for a in area_sequence(world, poses[:, :2, 3])])
+    gain = _gaussian_smooth(exposure, EXPOSURE_ADAPT_S * cam.rate_hz)
+    t, poses, gain = t[::stride], poses[::stride], gain[::stride]
     if frames is not None:
         if not 1 <= frames <= len(t):
             raise ConfigError(f"frames must be in 1..{len(t)} for {world.name}/{traj.name}, got {frames}")
-        t, poses = t[:frames], poses[:frames]
+        t, poses, gain = t[:frames], poses[:frames], gain[:frames]
     n = len(t)
     areas = area_sequence(world, poses[:, :2, 3])
-    exposure = np.array([world.area(a).exposure for a in areas])
-    gain = _gaussian_smooth(exposure, EXPOSURE_ADAPT_S * cam.rate_hz)
     depth_frames = set(range(0, n, max(1, depth_every))) | {n - 1}
 
     with StagedFolder(out, overwrite) as stage:
@@ -304,7 +317,7 @@ def render_sequence(
             "rig": "rig.yaml",
             "rectified": True,
             "n_frames": n,
-            "rate_hz": float(cam.rate_hz),
+            "rate_hz": float(cam.rate_hz) / stride,
             "source": f"synthetic world {world.name}, trajectory {traj.name}, seed {seed}",
         }
         (tmp / "sequence.yaml").write_text(yaml.safe_dump(meta, sort_keys=False))

@@ -899,7 +899,9 @@ def check_clearance(world: World, traj: Trajectory, cam: CameraConfig) -> float:
     if d[i] < world.min_clearance_m - 1e-9:
         raise ConfigError(
             f"world {world.name!r} trajectory {traj.name!r}: frame {i} at ({xy[i, 0]:.2f}, {xy[i, 1]:.2f}) m is "
-            f"{d[i]:.2f} m from a wall or furniture (minimum {world.min_clearance_m} m)"
+            f"{d[i]:.2f} m from a wall or furniture (minimum {world.min_clearance_m} m: the world file's "
+            f"min_clearance_m; a door jamb counts as a wall, so a door narrower than {2 * world.min_clearance_m:g} m "
+            "needs a lower value)"
         )
     for k, p in enumerate(xy):
         if world.area_at(float(p[0]), float(p[1])) is None:
