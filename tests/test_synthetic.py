@@ -396,8 +396,26 @@ def test_render_workers_that_cannot_start_raise_instead_of_waiting(tmp_path):
     src = _write(tmp_path, _MINIMAL)
     world = load_world(src)
     src.unlink()
+    frames = [(i, np.eye(4), 1.0, False) for i in range(64)]
     with pytest.raises(VisionSubmapsError, match="worker processes ended"):
-        gen._render_all({}, world, FAST, n=64, workers=2, progress=None)
+        gen._render_all({}, frames, world, FAST, workers=2, progress=None)
+
+
+def test_render_from_a_script_without_main_guard_fails_with_a_hint(tmp_path):
+    # The spawned workers re-run such a script, which tries to start workers of its own and fails; the parent
+    # must report it, with the pose data of every frame to hand out (it once waited forever).
+    import subprocess
+    import sys
+
+    script = tmp_path / "render_script.py"
+    script.write_text(
+        "from vision_submaps.synthetic.generate import render_sequence\n"
+        f"render_sequence('studio', 'tour', {str(tmp_path / 'out')!r}, workers=2)\n"
+    )
+    proc = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 1
+    assert '__name__ == "__main__"' in proc.stderr.splitlines()[-1]
+    assert not (tmp_path / "out").exists()
 
 
 # --------------------------------------------------------------------------------------------------- CLI

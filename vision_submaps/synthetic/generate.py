@@ -148,18 +148,22 @@ def landmark_rows(world: World) -> list[LandmarkRow]:
 
 # ------------------------------------------------------------------------------------------- frame rendering
 
-# Per-process rendering state: set directly in the calling process, or by _worker_init in each worker.
+# Per-process rendering state (scene, camera, output folder, seed): set directly in the calling process, or by
+# _worker_init in each worker.
 _JOB: dict[str, Any] = {}
 
+#: One frame to render: index, T_world_leftcam (4, 4), exposure gain, whether its depth map is kept.
+FrameJob = tuple[int, NDArray[np.float64], float, bool]
 
-def _render_frames(indices: list[int]) -> int:
+
+def _render_frames(frames: list[FrameJob]) -> int:
     job = _JOB
     scene: Scene = job["scene"]
     cam: CameraConfig = job["cam"]
     root: Path = job["root"]
-    for i in indices:
+    for i, pose, gain, keep_depth in frames:
         left, right, depth = render_stereo_pair(
-            scene, job["poses"][i], cam, gain=float(job["gain"][i]), seed=int(job["seed"]) * 1_000_003 + i
+            scene, pose, cam, gain=gain, seed=int(job["seed"]) * 1_000_003 + i
         )
         name = f"{i:06d}"
         if not (
@@ -167,28 +171,36 @@ def _render_frames(indices: list[int]) -> int:
             and cv2.imwrite(str(root / "right" / f"{name}.png"), right)
         ):
             raise OutputError(root, f"cannot write images of frame {i}")
-        if i in job["depth_frames"]:
+        if keep_depth:
             np.save(root / "groundtruth" / "depth" / f"{name}.npy", depth)
-    return len(indices)
+    return len(frames)
 
 
-def _worker_init(job: dict[str, Any], world_path: str, cfg: RenderConfig) -> None:
+def _worker_init(setup: dict[str, Any], world_path: str, cfg: RenderConfig) -> None:
     # Workers are spawned, not forked: OpenCV's thread pool does not survive fork(). Each worker rebuilds
     # the scene from the world file (deterministic, so identical to the parent's).
     cv2.setNumThreads(1)
     _JOB.clear()
-    _JOB.update(job, scene=build_scene(load_world(world_path), cfg))
+    _JOB.update(setup, scene=build_scene(load_world(world_path), cfg))
 
 
 def _render_all(
-    job: dict[str, Any], world: World, cfg: RenderConfig, n: int, workers: int, progress: ProgressFn | None
+    setup: dict[str, Any],
+    frames: list[FrameJob],
+    world: World,
+    cfg: RenderConfig,
+    workers: int,
+    progress: ProgressFn | None,
 ) -> None:
+    """Render ``frames`` with ``setup`` (``cam``, ``root``, ``seed``), in ``workers`` spawned processes when
+    there are enough frames."""
     chunk = 8
-    batches = [list(range(s, min(n, s + chunk))) for s in range(0, n, chunk)]
+    n = len(frames)
+    batches = [frames[s : s + chunk] for s in range(0, n, chunk)]
     done = 0
     if workers <= 1 or n <= 4 * chunk or world.source is None:
         _JOB.clear()
-        _JOB.update(job, scene=build_scene(world, cfg))
+        _JOB.update(setup, scene=build_scene(world, cfg))
         try:
             for b in batches:
                 done += _render_frames(b)
@@ -199,10 +211,12 @@ def _render_all(
         return
     # A process pool that reports dead workers (BrokenProcessPool) instead of replacing them: a worker that
     # cannot start (a script without a ``__main__`` guard re-runs itself in every spawned child) must end the
-    # render with an error, not leave it waiting forever.
+    # render with an error, not leave it waiting forever. The frames travel with their batches: a spawned
+    # worker's start-up data stays small, as its start-up pipe must not fill (a parent writing more than the
+    # pipe holds to a child that died waits forever).
     ctx = multiprocessing.get_context("spawn")
     pool = ProcessPoolExecutor(
-        workers, mp_context=ctx, initializer=_worker_init, initargs=(job, str(world.source), cfg)
+        workers, mp_context=ctx, initializer=_worker_init, initargs=(setup, str(world.source), cfg)
     )
     futures = [pool.submit(_render_frames, b) for b in batches]
     try:
@@ -299,8 +313,10 @@ def render_sequence(
         for sub in ("left", "right", "groundtruth/depth"):
             (tmp / sub).mkdir(parents=True)
         log.info("rendering %s/%s: %d frames into %s", world.name, traj.name, n, out)
-        job = dict(cam=cam, root=tmp, poses=poses, gain=gain, seed=seed, depth_frames=depth_frames)
-        _render_all(job, world, cfg, n, workers or _default_workers(), progress)
+        todo = [(i, poses[i], float(gain[i]), i in depth_frames) for i in range(n)]
+        _render_all(
+            dict(cam=cam, root=tmp, seed=seed), todo, world, cfg, workers or _default_workers(), progress
+        )
         rig = StereoRig.rectified(
             cam.width, cam.height, cam.focal_px, cam.baseline_m, cam.cx, cam.cy, source=str(out / "rig.yaml")
         )
