@@ -160,6 +160,22 @@ def test_every_shipped_case_is_valid_and_listed():
         assert check_clearance(w, w.trajectory(c.trajectory), CameraConfig()) >= 0.6
 
 
+def test_every_validation_world_loads_and_is_walkable():
+    # sequences/worlds/validation/README.md lists them with the number of areas each route visits.
+    root = Path(__file__).resolve().parents[1] / "sequences" / "worlds" / "validation"
+    readme = (root / "README.md").read_text()
+    files = sorted(root.glob("*.yaml"))
+    assert len(files) >= 14
+    for f in files:
+        w = load_world(f)
+        assert f"`{f.stem}`" in readme, f"{f.name} is not in the README"
+        for t in w.trajectories:
+            assert check_clearance(w, t, CameraConfig()) >= w.min_clearance_m
+            areas = area_sequence(w, camera_poses(t, CameraConfig(), 0)[1][:, :2, 3])
+            # The no-split worlds stay in one area; every other route crosses at least one door.
+            assert (len(transitions(areas)) == 0) == (f.stem in ("long_stay", "big_hall_alcoves")), f.name
+
+
 def test_landmarks_lie_on_their_walls():
     w = load_world("two_rooms")
     rows = landmark_rows(w)
