@@ -125,6 +125,7 @@ def test_landmarks_rig_takes_the_euroc_folders(tmp_path: Path) -> None:
     result = runner.invoke(app, ["landmarks", *pair, "--out", str(tmp_path / "raw")])
     assert result.exit_code == 1 and "NOT rectified" in result.output
     assert "EuRoC mav0 folder" in result.output and "KITTI" in result.output
+    assert len([line for line in result.output.splitlines() if "NOT rectified" in line]) == 1  # said once
     csv_texts = []
     for k, rig in enumerate((seq, mav0, mav0 / "cam0" / "sensor.yaml")):
         out = tmp_path / f"out{k}"

@@ -114,7 +114,7 @@ def landmarks(
             img_l, img_r = rig.rectify_pair(img_l, img_r)
     cfg = replace(StereoConfig(), min_disparity_px=min_disparity, max_disparity_px=max_disparity)
     if check:
-        verdict = check_rectified(img_l, img_r, cfg)
+        verdict = check_rectified(img_l, img_r, cfg, warn=False)  # refused below, with the reason
         if not verdict.rectified:
             if rig is None:
                 hint = f"give the raw rig with --rig (it takes {RIG_FORMATS}), or --no-check to go on"
