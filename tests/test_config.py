@@ -64,3 +64,15 @@ def test_a_partial_nested_section_keeps_the_fields_own_defaults() -> None:
     sparse = cfg.stereo.sparse_regions
     assert (sparse.mser_delta, sparse.mser_max_variation, sparse.min_contrast) == (3, 0.5, 5.0)
     assert (cfg.stereo.regions.mser_delta, cfg.stereo.regions.mser_max_variation) == (4, 0.25)
+
+
+def test_input_errors_survive_pickling() -> None:
+    """Errors raised in worker processes reach the caller as themselves, with their path and problem."""
+    import pickle
+
+    from vision_submaps.errors import CalibrationError, OutputError, SequenceError
+
+    for cls in (InputError, CalibrationError, SequenceError, OutputError):
+        err = pickle.loads(pickle.dumps(cls(Path("/data/x.png"), "cannot be read")))
+        assert type(err) is cls and err.path == Path("/data/x.png") and err.problem == "cannot be read"
+        assert str(err) == "/data/x.png: cannot be read"

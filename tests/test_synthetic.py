@@ -432,6 +432,32 @@ def test_render_from_a_script_without_main_guard_fails_with_a_hint(tmp_path):
     assert proc.returncode == 1
     assert '__name__ == "__main__"' in proc.stderr.splitlines()[-1]
     assert not (tmp_path / "out").exists()
+    assert list(tmp_path.glob(".out.partial-*")) == []  # nor a staged folder of a worker
+
+
+def test_a_workers_own_error_reaches_the_caller_as_itself(tmp_path):
+    # Output folders without left/ and right/: every frame fails to write, in the worker processes.
+    frames = [(i, np.eye(4), 1.0, False) for i in range(40)]
+    setup = {"cam": SMALL, "root": tmp_path, "seed": 0}
+    with pytest.raises(OutputError, match="cannot write images of frame"):
+        gen._render_all(setup, frames, load_world("studio"), FAST, workers=2, progress=None)
+
+
+def test_a_stride_keeps_the_full_rate_exposure(tmp_path, monkeypatch):
+    seen: dict[int, list] = {}
+
+    def capture(setup, frames, world, cfg, workers, progress):
+        seen[len(seen)] = frames
+
+    monkeypatch.setattr(gen, "_render_all", capture)
+    # office_corridor changes exposure between its areas; the gains of every 5th frame are the full walk's.
+    render_sequence("office_corridor", "room_to_corridor", tmp_path / "full", camera=SMALL)
+    render_sequence("office_corridor", "room_to_corridor", tmp_path / "s5", stride=5, frames=80, camera=SMALL)
+    full, strided = seen[0], seen[1]
+    gain_full = np.array([f[2] for f in full])
+    assert np.ptp(gain_full) > 0.05
+    assert np.array_equal([f[2] for f in strided], gain_full[::5][:80])
+    assert all(np.array_equal(a[1], b[1]) for a, b in zip(strided, full[::5], strict=False))
 
 
 # --------------------------------------------------------------------------------------------------- CLI

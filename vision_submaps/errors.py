@@ -27,6 +27,10 @@ class InputError(VisionSubmapsError):
         self.problem = problem
         super().__init__(f"{self.path}: {problem}")
 
+    def __reduce__(self) -> tuple[type, tuple[Path, str]]:
+        # Rebuilt from (path, problem), so the error crosses process boundaries (a render worker's error)
+        return type(self), (self.path, self.problem)
+
 
 class CalibrationError(InputError):
     """A rig calibration is malformed or physically impossible (zero baseline, non-finite values, ...)."""

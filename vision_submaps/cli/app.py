@@ -10,6 +10,7 @@ from typing import Any, TypeVar
 
 import typer
 from rich.console import Console
+from tqdm import tqdm
 
 from ..errors import VisionSubmapsError
 
@@ -25,6 +26,41 @@ console = Console(stderr=False)
 err_console = Console(stderr=True)
 
 _state = {"debug": False}
+
+
+class LazyBar:
+    """A progress bar fed with ``(done, total)`` reports, shown from the first report on: work that fails
+    before it starts, or has nothing to do (a cached render), prints no empty bar.
+
+    Args:
+        desc: the bar's label.
+        unit: what is counted.
+    """
+
+    def __init__(self, desc: str, unit: str = "pair") -> None:
+        self.desc, self.unit = desc, unit
+        self.bar: tqdm | None = None
+
+    def __call__(self, done: int, total: int) -> None:
+        if self.bar is None:
+            # Started at the first report, which already counts: those items are not in the rate.
+            self.bar = tqdm(total=total, initial=done, desc=self.desc, unit=self.unit)
+            return
+        if self.bar.total != total:
+            self.bar.reset(total=total)
+        self.bar.update(done - self.bar.n)
+
+    def close(self) -> None:
+        """Close the bar (if it was shown)."""
+        if self.bar is not None:
+            self.bar.close()
+
+    def __enter__(self) -> LazyBar:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
 
 F = TypeVar("F", bound=Callable[..., Any])
 

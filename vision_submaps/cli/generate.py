@@ -8,14 +8,13 @@ from pathlib import Path
 
 import typer
 from rich.table import Table
-from tqdm import tqdm
 
 from ..errors import ConfigError, OutputError
 from ..sequence import open_sequence, write_euroc
 from ..synthetic.generate import list_cases, render_sequence
 from ..synthetic.render import RenderConfig
 from ..synthetic.world import load_world
-from .app import app, console, handle_errors
+from .app import LazyBar, app, console, handle_errors
 
 _WORLD_PANEL = "Synthetic worlds"
 _OUT_LAYOUTS = ("vision_submaps", "euroc")
@@ -30,26 +29,6 @@ def _print_cases() -> None:
             c.world, c.trajectory, str(c.n_frames), f"{c.length_m:.1f} m", " → ".join(c.areas), c.description
         )
     console.print(table)
-
-
-class _Progress:
-    """A progress bar that appears with the first progress report (an error before it prints no empty bar)."""
-
-    def __init__(self, desc: str) -> None:
-        self.desc = desc
-        self.bar: tqdm | None = None
-
-    def __call__(self, done: int, total: int) -> None:
-        if self.bar is None:
-            self.bar = tqdm(total=total, desc=self.desc, unit="pair")
-        elif self.bar.total != total:
-            self.bar.reset(total=total)
-        self.bar.n = done
-        self.bar.refresh()
-
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
 
 
 def _generate_world(
@@ -75,8 +54,7 @@ def _generate_world(
     target = (
         out if layout == "vision_submaps" else out.with_name(f".{out.name}.project-{uuid.uuid4().hex[:8]}")
     )
-    progress = _Progress(f"{w.name}/{traj}")
-    try:
+    with LazyBar(f"{w.name}/{traj}") as progress:
         path = render_sequence(
             world,
             traj,
@@ -89,15 +67,12 @@ def _generate_world(
             workers=workers,
             progress=progress,
         )
-    finally:
-        progress.close()
     if layout == "vision_submaps":
         return path
-    conv = _Progress("EuRoC layout")
     try:
-        return write_euroc(open_sequence(path), out, overwrite=overwrite, progress=conv)
+        with LazyBar("EuRoC layout") as conv:
+            return write_euroc(open_sequence(path), out, overwrite=overwrite, progress=conv)
     finally:
-        conv.close()
         shutil.rmtree(path, ignore_errors=True)
 
 

@@ -18,7 +18,7 @@ from ..config import load_config
 from ..errors import ConfigError
 from ..pipeline import PipelineConfig
 from ..runner import RunSummary, plot_with_truth, run_sequence
-from .app import app, console, handle_errors
+from .app import LazyBar, app, console, handle_errors
 from .evaluate import print_evaluation
 
 
@@ -201,19 +201,8 @@ def demo(
 
     w, t = world or DEMO_CASE[0], trajectory or DEMO_CASE[1]
     console.print(f"[bold]1/3[/] synthetic world {w}/{t} (rendered once, then cached)")
-    bars: list[tqdm] = []  # created on the first progress call: a cached world renders nothing
-
-    def render_progress(done: int, total: int) -> None:
-        if not bars:
-            bars.append(tqdm(total=total, desc="render", unit="pair"))
-        bars[0].n = done
-        bars[0].refresh()
-
-    try:
+    with LazyBar("render") as render_progress:  # a cached world renders nothing and shows no bar
         seq = cached_sequence(w, t, progress=render_progress)
-    finally:
-        for b in bars:
-            b.close()
     console.print(f"    sequence: {seq}")
     console.print("[bold]2/3[/] run")
     summary = _run_with_bar(seq, out, method_config("default"), overwrite=True, resume=False, max_frames=None)

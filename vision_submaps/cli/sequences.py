@@ -13,7 +13,7 @@ from ..errors import InputError
 from ..formats import read_image, write_tum
 from ..geometry import se3_inverse
 from ..sequence import SequenceWriter, open_sequence
-from .app import app, console, err_console, handle_errors
+from .app import LazyBar, app, console, err_console, handle_errors
 
 
 @app.command("info")
@@ -126,17 +126,8 @@ def import_pairs(
     """Make a sequence from two folders of images and a rig file, ready for `info`, `rectify` and `run`."""
     from ..sequence import import_image_folders
 
-    bar = tqdm(total=0, desc="import", unit="pair")
-
-    def progress(done: int, total: int) -> None:
-        if bar.total != total:
-            bar.reset(total=total)
-        bar.update(done - bar.n)
-
-    try:
+    with LazyBar("import") as progress:
         out_dir = import_image_folders(left, right, rig, out, rate_hz, overwrite, progress)
-    finally:
-        bar.close()
     seq = open_sequence(out_dir)
     console.print(
         f"wrote {len(seq)} pairs to {out_dir} ({'rectified' if seq.rig.is_rectified else 'raw, rectified by run'}; "

@@ -148,6 +148,12 @@ def landmark_rows(world: World) -> list[LandmarkRow]:
 
 # ------------------------------------------------------------------------------------------- frame rendering
 
+_WORKERS_ENDED = (
+    "the rendering worker processes ended before finishing their frames (e.g. a script that renders without "
+    'starting under `if __name__ == "__main__":` -- workers are spawned and re-run it); render in this '
+    "process with workers=1 to see the cause"
+)
+
 # Per-process rendering state (scene, camera, output folder, seed): set directly in the calling process, or by
 # _worker_init in each worker.
 _JOB: dict[str, Any] = {}
@@ -218,18 +224,14 @@ def _render_all(
     pool = ProcessPoolExecutor(
         workers, mp_context=ctx, initializer=_worker_init, initargs=(setup, str(world.source), cfg)
     )
-    futures = [pool.submit(_render_frames, b) for b in batches]
     try:
+        futures = [pool.submit(_render_frames, b) for b in batches]
         for fut in as_completed(futures):
             done += fut.result()
             if progress:
                 progress(done, n)
     except BrokenProcessPool as exc:
-        raise VisionSubmapsError(
-            "the rendering worker processes ended before finishing their frames. Workers are spawned: a script "
-            'that renders must start under `if __name__ == "__main__":`; or render in this process with '
-            "workers=1"
-        ) from exc
+        raise VisionSubmapsError(_WORKERS_ENDED) from exc
     finally:
         # Workers exit on their own once the queue is empty (terminating them sends SIGTERM, which libraries
         # with their own signal handlers, glog in pycolmap, report as a crash); on an error the frames not
@@ -308,6 +310,10 @@ def render_sequence(
     areas = area_sequence(world, poses[:, :2, 3])
     depth_frames = set(range(0, n, max(1, depth_every))) | {n - 1}
 
+    if (workers is None or workers > 1) and getattr(multiprocessing.current_process(), "_inheriting", False):
+        # This process is a spawned worker re-running its parent's unguarded script (the flag multiprocessing's
+        # own check reads): stop before staging a folder that the parent would then have to clean up.
+        raise VisionSubmapsError(_WORKERS_ENDED)
     with StagedFolder(out, overwrite) as stage:
         tmp = stage.path
         for sub in ("left", "right", "groundtruth/depth"):
