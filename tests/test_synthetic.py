@@ -412,7 +412,7 @@ def test_render_workers_that_cannot_start_raise_instead_of_waiting(tmp_path):
     src = _write(tmp_path, _MINIMAL)
     world = load_world(src)
     src.unlink()
-    frames = [(i, np.eye(4), 1.0, False) for i in range(64)]
+    frames = [(i, np.eye(4), 1.0, False, i) for i in range(64)]
     with pytest.raises(VisionSubmapsError, match="worker processes ended"):
         gen._render_all({}, frames, world, FAST, workers=2, progress=None)
 
@@ -437,8 +437,8 @@ def test_render_from_a_script_without_main_guard_fails_with_a_hint(tmp_path):
 
 def test_a_workers_own_error_reaches_the_caller_as_itself(tmp_path):
     # Output folders without left/ and right/: every frame fails to write, in the worker processes.
-    frames = [(i, np.eye(4), 1.0, False) for i in range(40)]
-    setup = {"cam": SMALL, "root": tmp_path, "seed": 0}
+    frames = [(i, np.eye(4), 1.0, False, i) for i in range(40)]
+    setup = {"cam": SMALL, "root": tmp_path}
     with pytest.raises(OutputError, match="cannot write images of frame"):
         gen._render_all(setup, frames, load_world("studio"), FAST, workers=2, progress=None)
 
@@ -457,7 +457,7 @@ def test_a_stride_keeps_the_full_rate_exposure(tmp_path, monkeypatch):
     gain_full = np.array([f[2] for f in full])
     assert np.ptp(gain_full) > 0.05
     assert np.array_equal([f[2] for f in strided], gain_full[::5][:80])
-    assert all(np.array_equal(a[1], b[1]) for a, b in zip(strided, full[::5], strict=False))
+    assert all(np.array_equal(a[1], b[1]) and a[4] == b[4] for a, b in zip(strided, full[::5], strict=False))
 
 
 # --------------------------------------------------------------------------------------------------- CLI
@@ -489,6 +489,10 @@ def test_cli_generate_list_and_render(tmp_path):
     assert [f.timestamp_s for f in seq.frames] == pytest.approx([0.0, 0.25, 0.5])
     assert yaml.safe_load((slow / "sequence.yaml").read_text())["rate_hz"] == pytest.approx(4.0)
     full = render_sequence("studio", "tour", tmp_path / "full", frames=11, workers=1)
+    # The same images as the full-rate render's frame 10 (pose, exposure and noise).
+    assert np.array_equal(
+        cv2.imread(str(slow / "left" / "000002.png")), cv2.imread(str(full / "left" / "000010.png"))
+    )
     assert np.array_equal(
         read_tum(slow / "groundtruth" / "poses.tum")[1][2],
         read_tum(full / "groundtruth" / "poses.tum")[1][10],

@@ -154,12 +154,13 @@ _WORKERS_ENDED = (
     "process with workers=1 to see the cause"
 )
 
-# Per-process rendering state (scene, camera, output folder, seed): set directly in the calling process, or by
+# Per-process rendering state (scene, camera, output folder): set directly in the calling process, or by
 # _worker_init in each worker.
 _JOB: dict[str, Any] = {}
 
-#: One frame to render: index, T_world_leftcam (4, 4), exposure gain, whether its depth map is kept.
-FrameJob = tuple[int, NDArray[np.float64], float, bool]
+#: One frame to render: index, T_world_leftcam (4, 4), exposure gain, whether its depth map is kept, and the seed
+#: of its image noise.
+FrameJob = tuple[int, NDArray[np.float64], float, bool, int]
 
 
 def _render_frames(frames: list[FrameJob]) -> int:
@@ -167,10 +168,8 @@ def _render_frames(frames: list[FrameJob]) -> int:
     scene: Scene = job["scene"]
     cam: CameraConfig = job["cam"]
     root: Path = job["root"]
-    for i, pose, gain, keep_depth in frames:
-        left, right, depth = render_stereo_pair(
-            scene, pose, cam, gain=gain, seed=int(job["seed"]) * 1_000_003 + i
-        )
+    for i, pose, gain, keep_depth, noise_seed in frames:
+        left, right, depth = render_stereo_pair(scene, pose, cam, gain=gain, seed=noise_seed)
         name = f"{i:06d}"
         if not (
             cv2.imwrite(str(root / "left" / f"{name}.png"), left)
@@ -198,7 +197,7 @@ def _render_all(
     workers: int,
     progress: ProgressFn | None,
 ) -> None:
-    """Render ``frames`` with ``setup`` (``cam``, ``root``, ``seed``), in ``workers`` spawned processes when
+    """Render ``frames`` with ``setup`` (``cam``, ``root``), in ``workers`` spawned processes when
     there are enough frames."""
     chunk = 8
     n = len(frames)
@@ -267,7 +266,8 @@ def render_sequence(
         seed: seed of the camera wobble and the image noise (textures follow the world's own seed).
         overwrite: replace an existing ``out_dir``.
         stride: keep every ``stride``-th frame of the trajectory (timestamps keep their true times), for
-            quick low-rate sequences; ``frames`` then counts the kept frames.
+            quick low-rate sequences; ``frames`` then counts the kept frames. A kept frame is the full-rate
+            render's frame, pixel for pixel (pose, exposure adaptation, image noise).
         camera: stereo camera (default: 640x480, f = 400 px, baseline 0.12 m, 20 fps, 1.2 m high).
         render: renderer settings (default: grey images).
         workers: processes rendering frames (default: min(2, CPU count)). Workers are spawned (OpenCV's thread
@@ -297,15 +297,16 @@ def render_sequence(
     t, poses = camera_poses(traj, cam, seed)
     if stride < 1:
         raise ConfigError(f"stride must be >= 1, got {stride}")
-    # The camera's exposure adapts over time at the full frame rate; a stride keeps every stride-th frame of
-    # that walk, exposure included.
+    # The camera's exposure adapts over time at the full frame rate, and each frame's image noise has a seed of
+    # its own: a stride keeps every stride-th frame of that walk, images included.
     exposure = np.array([world.area(a).exposure for a in area_sequence(world, poses[:, :2, 3])])
     gain = _gaussian_smooth(exposure, EXPOSURE_ADAPT_S * cam.rate_hz)
-    t, poses, gain = t[::stride], poses[::stride], gain[::stride]
+    noise = seed * 1_000_003 + np.arange(len(t))
+    t, poses, gain, noise = t[::stride], poses[::stride], gain[::stride], noise[::stride]
     if frames is not None:
         if not 1 <= frames <= len(t):
             raise ConfigError(f"frames must be in 1..{len(t)} for {world.name}/{traj.name}, got {frames}")
-        t, poses, gain = t[:frames], poses[:frames], gain[:frames]
+        t, poses, gain, noise = t[:frames], poses[:frames], gain[:frames], noise[:frames]
     n = len(t)
     areas = area_sequence(world, poses[:, :2, 3])
     depth_frames = set(range(0, n, max(1, depth_every))) | {n - 1}
@@ -319,10 +320,8 @@ def render_sequence(
         for sub in ("left", "right", "groundtruth/depth"):
             (tmp / sub).mkdir(parents=True)
         log.info("rendering %s/%s: %d frames into %s", world.name, traj.name, n, out)
-        todo = [(i, poses[i], float(gain[i]), i in depth_frames) for i in range(n)]
-        _render_all(
-            dict(cam=cam, root=tmp, seed=seed), todo, world, cfg, workers or _default_workers(), progress
-        )
+        todo = [(i, poses[i], float(gain[i]), i in depth_frames, int(noise[i])) for i in range(n)]
+        _render_all(dict(cam=cam, root=tmp), todo, world, cfg, workers or _default_workers(), progress)
         rig = StereoRig.rectified(
             cam.width, cam.height, cam.focal_px, cam.baseline_m, cam.cx, cam.cy, source=str(out / "rig.yaml")
         )

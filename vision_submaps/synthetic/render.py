@@ -37,7 +37,7 @@ log = logging.getLogger(__name__)
 Array = NDArray[np.float64]
 
 #: Bumped whenever rendering changes pixels, so cached sequences are re-rendered.
-RENDER_VERSION = 2  # 2: a stride keeps the full-rate exposure adaptation
+RENDER_VERSION = 3  # 2, 3: a stride keeps the full-rate frames (exposure adaptation, then image noise)
 
 
 @dataclass(frozen=True)
