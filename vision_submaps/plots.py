@@ -18,6 +18,7 @@ from numpy.typing import NDArray  # noqa: E402
 Array = NDArray[np.float64]
 
 _COLORS = plt.get_cmap("tab10")
+_EVENT_LABEL = "area change"  # the top view's marker of an area change (its legend entry is sized apart)
 
 
 def plot_similarity(
@@ -162,7 +163,7 @@ def plot_topdown(
             s=160,
             color="k",
             zorder=5,
-            label="area change",
+            label=_EVENT_LABEL,
         )
     # The world frame is the first camera's (OpenCV axes): x right, y down, z ahead.
     names = ("x: right", "y: down", "z: ahead")
@@ -174,7 +175,7 @@ def plot_topdown(
     for handle, text in zip(legend.legend_handles, legend.get_texts(), strict=True):
         set_sizes = getattr(handle, "set_sizes", None)  # scatter handles: readable dots, a star not oversized
         if set_sizes is not None:
-            set_sizes([80.0 if text.get_text() == "area change" else 20.0])
+            set_sizes([80.0 if text.get_text() == _EVENT_LABEL else 20.0])
     ax.set_title("landmarks by local map and trajectory (top view)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)

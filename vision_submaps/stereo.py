@@ -744,7 +744,7 @@ class StereoFrontend:
         worker = self._worker if self._worker is not None and self._worker.ready else None
         sparse = self.sparse_scene
         rcfg = cfg.sparse_regions if sparse else cfg.regions
-        prefetched = self._take_prefetched(gr, rcfg) and worker is not None
+        prefetched = self._take_prefetched(gr, rcfg)  # only ever sent to a ready worker
         wait_right = worker.result if worker is not None and prefetched else self._start_right(
             partial(worker.detect, gr, rcfg) if worker else None, partial(self._detect, gr, rcfg)
         )  # fmt: skip

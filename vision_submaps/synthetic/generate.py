@@ -299,16 +299,18 @@ def render_sequence(
         raise ConfigError(f"stride must be >= 1, got {stride}")
     # The camera's exposure adapts over time at the full frame rate, and each frame's image noise has a seed of
     # its own: a stride keeps every stride-th frame of that walk, images included.
-    exposure = np.array([world.area(a).exposure for a in area_sequence(world, poses[:, :2, 3])])
-    gain = _gaussian_smooth(exposure, EXPOSURE_ADAPT_S * cam.rate_hz)
-    noise = seed * 1_000_003 + np.arange(len(t))
-    t, poses, gain, noise = t[::stride], poses[::stride], gain[::stride], noise[::stride]
+    areas_all = area_sequence(world, poses[:, :2, 3])
+    gain = _gaussian_smooth(
+        np.array([world.area(a).exposure for a in areas_all]), EXPOSURE_ADAPT_S * cam.rate_hz
+    )
+    keep = np.arange(0, len(t), stride)
     if frames is not None:
-        if not 1 <= frames <= len(t):
-            raise ConfigError(f"frames must be in 1..{len(t)} for {world.name}/{traj.name}, got {frames}")
-        t, poses, gain, noise = t[:frames], poses[:frames], gain[:frames], noise[:frames]
+        if not 1 <= frames <= len(keep):
+            raise ConfigError(f"frames must be in 1..{len(keep)} for {world.name}/{traj.name}, got {frames}")
+        keep = keep[:frames]
+    t, poses, gain, noise = t[keep], poses[keep], gain[keep], seed * 1_000_003 + keep
+    areas = [areas_all[k] for k in keep]
     n = len(t)
-    areas = area_sequence(world, poses[:, :2, 3])
     depth_frames = set(range(0, n, max(1, depth_every))) | {n - 1}
 
     if (workers is None or workers > 1) and getattr(multiprocessing.current_process(), "_inheriting", False):
