@@ -501,3 +501,38 @@ def test_cli_generate_list_and_render(tmp_path):
     close = _write(tmp_path, _MINIMAL.replace("[[1.5, 2], [7, 2]]", "[[0.3, 2], [7, 2]]"))
     res = runner.invoke(app, ["generate", str(close), "--out", str(tmp_path / "w")])
     assert res.exit_code == 1 and "min_clearance_m" in res.output and "pair" not in res.output
+
+
+def test_cli_generate_renders_the_camera_it_is_given(tmp_path):
+    from vision_submaps.cli import app
+
+    runner = CliRunner()
+    out = tmp_path / "euroc_like"
+    args = ["generate", "studio", "--out", str(out), "--frames", "2", "--workers", "1", "--layout", "euroc"]
+    cam = ["--camera", "width=376", "--camera", "height=240", "--camera", "focal_px=229"]
+    res = runner.invoke(app, [*args, *cam, "--camera", "baseline_m=0.11", "--camera", "rate_hz=10"])
+    assert res.exit_code == 0, res.output
+    seq = open_sequence(out)
+    frame = seq.load(seq.frames[1])
+    assert frame.left.shape == frame.right.shape == (240, 376)
+    assert seq.rectified_rig.baseline_m == pytest.approx(0.11)
+    assert seq.rectified_rig.P1[0, 0] == pytest.approx(229.0)
+    assert [f.timestamp_s - seq.frames[0].timestamp_s for f in seq.frames] == pytest.approx([0.0, 0.1])
+    # The image size, focal length and baseline change the images, not the walk.
+    default = render_sequence(
+        "studio", "tour", tmp_path / "d", frames=2, workers=1, camera=CameraConfig(rate_hz=10)
+    )
+    assert seq.groundtruth is not None
+    assert np.allclose(
+        seq.groundtruth.T_world_cam, read_tum(default / "groundtruth" / "poses.tum")[1], atol=1e-6
+    )
+    for setting, message in [
+        ("widht=3", "unknown configuration key 'camera.widht'"),
+        ("focal_px=-1", "camera.focal_px must be a positive number"),
+        ("width=abc", "camera.width: expected an integer"),
+        ("cx_px=900", "camera.cx_px must lie in the image"),
+        ("a.b=1", "--camera takes KEY=VALUE"),
+    ]:
+        res = runner.invoke(app, ["generate", "studio", "--out", str(tmp_path / "x"), "--camera", setting])
+        assert res.exit_code == 1 and message in res.output, (setting, res.output)
+        assert not (tmp_path / "x").exists()

@@ -9,11 +9,12 @@ from pathlib import Path
 import typer
 from rich.table import Table
 
+from ..config import apply_overrides, from_dict
 from ..errors import ConfigError, OutputError
 from ..sequence import open_sequence, write_euroc
 from ..synthetic.generate import list_cases, render_sequence
 from ..synthetic.render import RenderConfig
-from ..synthetic.world import load_world
+from ..synthetic.world import CameraConfig, load_world
 from .app import LazyBar, app, console, handle_errors
 
 _WORLD_PANEL = "Synthetic worlds"
@@ -31,6 +32,19 @@ def _print_cases() -> None:
     console.print(table)
 
 
+def camera_from_settings(settings: list[str]) -> CameraConfig:
+    """The rendered camera from ``key=value`` strings (``CameraConfig`` fields); the default camera without any.
+
+    Raises:
+        ConfigError: an unknown key (the known ones are listed) or a value out of range.
+    """
+    data = apply_overrides({}, settings)
+    nested = [k for k, v in data.items() if isinstance(v, dict)]
+    if nested:
+        raise ConfigError(f"--camera takes KEY=VALUE with a CameraConfig field as KEY, got '{nested[0]}.…'")
+    return from_dict(CameraConfig, data, "camera")
+
+
 def _generate_world(
     world: str,
     trajectory: str | None,
@@ -42,6 +56,7 @@ def _generate_world(
     overwrite: bool,
     layout: str = "vision_submaps",
     stride: int = 1,
+    camera: CameraConfig | None = None,
 ) -> Path:
     if layout not in _OUT_LAYOUTS:
         raise ConfigError(f"--layout must be one of {', '.join(_OUT_LAYOUTS)}, got {layout!r}")
@@ -63,6 +78,7 @@ def _generate_world(
             seed=seed,
             overwrite=overwrite,
             stride=stride,
+            camera=camera,
             render=RenderConfig(colour=colour),
             workers=workers,
             progress=progress,
@@ -113,6 +129,14 @@ def generate(
     colour: bool = typer.Option(
         False, "--colour", help="Write BGR images instead of 8-bit grey.", rich_help_panel=_WORLD_PANEL
     ),
+    camera: list[str] = typer.Option(
+        [],
+        "--camera",
+        help="Set a camera parameter, KEY=VALUE (repeatable): width, height, focal_px, cx_px, cy_px, "
+        "baseline_m, rate_hz, height_m (above the floor), and the wobble and smoothing terms of the "
+        "synthetic_worlds docs. Default: 640x480, focal 400 px, baseline 0.12 m, 20 Hz, 1.2 m high.",
+        rich_help_panel=_WORLD_PANEL,
+    ),
     workers: int = typer.Option(None, "--workers", min=1, help="Rendering processes (default: up to 2)."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace the output folder if it exists."),
 ) -> None:
@@ -125,5 +149,8 @@ def generate(
         raise ConfigError("give a WORLD to render (or --list to see them)")
     if out is None:
         raise ConfigError("--out DIR is required")
-    path = _generate_world(world, trajectory, out, frames, seed, colour, workers, overwrite, layout, stride)
+    cam = camera_from_settings(camera)
+    path = _generate_world(
+        world, trajectory, out, frames, seed, colour, workers, overwrite, layout, stride, cam
+    )
     console.print(f"wrote {path}")

@@ -756,6 +756,39 @@ class CameraConfig:
     bob_m: float = 0.015  # amplitude of the walking height oscillation, metres
     bob_hz: float = 1.8  # walking step frequency of the height oscillation, Hz
 
+    def __post_init__(self) -> None:
+        positive = ("focal_px", "baseline_m", "rate_hz", "height_m")
+        for name in positive:
+            value = float(getattr(self, name))
+            if not (np.isfinite(value) and value > 0.0):
+                raise ConfigError(f"camera.{name} must be a positive number, got {getattr(self, name)!r}")
+        for name in ("width", "height"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, np.integer)) and 16 <= value <= 8192):
+                raise ConfigError(
+                    f"camera.{name} must be an integer number of pixels in [16, 8192], got {value!r}"
+                )
+        for name, size in (("cx_px", self.width), ("cy_px", self.height)):
+            value = getattr(self, name)
+            if value is not None and not (np.isfinite(float(value)) and 0.0 <= float(value) <= size - 1):
+                raise ConfigError(f"camera.{name} must lie in the image, [0, {size - 1}] px, got {value!r}")
+        others = (
+            "yaw_smoothing_s",
+            "pitch_wobble_deg",
+            "roll_wobble_deg",
+            "yaw_wobble_deg",
+            "bob_m",
+            "bob_hz",
+        )
+        for name in others:
+            value = float(getattr(self, name))
+            if not (np.isfinite(value) and value >= 0.0):
+                raise ConfigError(f"camera.{name} must be a number >= 0, got {getattr(self, name)!r}")
+        if not (isinstance(self.corner_rounding, (int, np.integer)) and 0 <= self.corner_rounding <= 10):
+            raise ConfigError(
+                f"camera.corner_rounding must be an integer in [0, 10], got {self.corner_rounding!r}"
+            )
+
     @property
     def cx(self) -> float:
         """Principal point x in pixels."""
