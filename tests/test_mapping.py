@@ -508,3 +508,36 @@ def test_initial_covariance_recheck_only_inflates_towards_the_independent_depth(
         assert np.linalg.eigvalsh(cov1[k] - cov0[k]).min() > -1e-15
     mapper._recheck_initial_cov(slots, z_new)  # once only
     np.testing.assert_allclose(mapper.ekf.landmark_cov(slots), cov1, rtol=0, atol=0)
+
+
+def test_landmarks_are_created_by_parallax_whatever_the_resolution() -> None:
+    # 30 points from 2 to 14 m ahead; the default parallax 0.015 rad maps those within b / 0.015 = 8 m at
+    # full and at half resolution (6 px and 3 px of disparity).
+    rng = np.random.default_rng(4)
+    z_m = np.linspace(2.0, 14.0, 30)
+    P = np.column_stack([rng.uniform(-0.3, 0.3, 30) * z_m, rng.uniform(-0.2, 0.2, 30) * z_m, z_m])
+    half = StereoCamera(
+        focal_px=200.0, cx_px=159.5, cy_px=119.5, baseline_m=0.12, width_px=320, height_px=240
+    )
+    for cam in (CAM, half):
+        z = observe(cam, np.eye(3), np.zeros(3), P)[0]
+        X, J = triangulate_stereo(cam, z)
+        n = len(z)
+        lm = StereoLandmarks(
+            center_px=z[:, :2].copy(),
+            shape_px2=np.einsum("n,ij->nij", np.full(n, 16.0), np.eye(2)),
+            major_px=np.full(n, 4.0),
+            minor_px=np.full(n, 4.0),
+            angle_deg=np.zeros(n),
+            disparity_px=z[:, 0] - z[:, 2],
+            right_center_px=z[:, [2, 1]].copy(),
+            point_cam_m=X,
+            point_cov_m2=0.09 * J @ J.transpose(0, 2, 1),
+            descriptor=_rootsift(rng.gamma(0.5, size=(n, 128))).astype(np.float32),
+            quality=np.ones(n),
+        )
+        mapper = LocalMapper(cam, SIM_CONFIG)
+        mapper.process(0, 0.0, lm)
+        depths = np.sort(mapper.landmark_positions()[:, 2])
+        assert len(depths) == int(np.sum(z_m <= 8.0)), cam
+        assert depths.max() <= 8.0 + 1e-6

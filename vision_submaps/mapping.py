@@ -87,7 +87,10 @@ class MapperConfig:
     ratio_test: float = 0.9  # best / second-best descriptor distance among gated candidates (1 disables)
     image_margin_px: float = 2.0  # a landmark is predicted visible when it projects this far inside the image
     min_depth_m: float = 0.1  # landmarks closer than this to the camera are not predicted visible, metres
-    min_init_disparity_px: float = 6.0  # observations with less disparity do not create landmarks, pixels
+    # Observations whose stereo parallax (baseline / depth = disparity / focal length) is below this create no
+    # landmarks, radians: 0.015 is 6 px of disparity at f = 400 px (8 m at a 0.12 m baseline), 3.4 px at
+    # f = 229 px; an angle, so the same points are mapped whatever the image resolution.
+    min_init_parallax_rad: float = 0.015
     max_new_per_frame: int = 40  # at most this many landmarks created per frame (best quality first)
     max_landmarks: int = 200  # cap on the landmarks of the active local map
     removal_min_visible: int = 5  # frames predicted visible before the removal rule applies
@@ -116,6 +119,8 @@ class MapperConfig:
                 raise ConfigError(f"MapperConfig.{name}={getattr(self, name)} must be in (0, 1)")
         if self.pixel_sigma_px <= 0:
             raise ConfigError(f"MapperConfig.pixel_sigma_px={self.pixel_sigma_px} must be > 0")
+        if not self.min_init_parallax_rad >= 0.0:
+            raise ConfigError(f"MapperConfig.min_init_parallax_rad={self.min_init_parallax_rad} must be >= 0")
         if self.max_landmarks < 1 or self.max_new_per_frame < 0:
             raise ConfigError("MapperConfig: max_landmarks must be >= 1 and max_new_per_frame >= 0")
         if not 0.0 < self.ratio_test <= 1.0:
@@ -881,7 +886,7 @@ class LocalMapper:
         free = np.ones(len(obs), dtype=bool)
         free[matched_obs] = False
         free &= ~candidate_obs  # ambiguous with an existing landmark: neither matched nor new
-        free &= (z_obs[:, 0] - z_obs[:, 2]) >= cfg.min_init_disparity_px
+        free &= (z_obs[:, 0] - z_obs[:, 2]) >= cfg.min_init_parallax_rad * self.camera.focal_px
         idx = np.flatnonzero(free)
         idx = idx[np.argsort(-obs.quality[idx], kind="stable")][: cfg.max_new_per_frame]
         if len(idx) == 0:
