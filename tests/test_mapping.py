@@ -153,10 +153,10 @@ def _make_frame(
 
 
 def _stereo_landmarks(
-    z: np.ndarray, desc: np.ndarray, sigma_px: float, rng: np.random.Generator
+    z: np.ndarray, desc: np.ndarray, sigma_px: float, rng: np.random.Generator, cam: StereoCamera = CAM
 ) -> StereoLandmarks:
     n = len(z)
-    X, J = triangulate_stereo(CAM, z) if n else (np.zeros((0, 3)), np.zeros((0, 3, 3)))
+    X, J = triangulate_stereo(cam, z) if n else (np.zeros((0, 3)), np.zeros((0, 3, 3)))
     r = rng.uniform(3, 12, n)
     return StereoLandmarks(
         center_px=z[:, :2].copy(),
@@ -521,21 +521,7 @@ def test_landmarks_are_created_by_parallax_whatever_the_resolution() -> None:
     )
     for cam in (CAM, half):
         z = observe(cam, np.eye(3), np.zeros(3), P)[0]
-        X, J = triangulate_stereo(cam, z)
-        n = len(z)
-        lm = StereoLandmarks(
-            center_px=z[:, :2].copy(),
-            shape_px2=np.einsum("n,ij->nij", np.full(n, 16.0), np.eye(2)),
-            major_px=np.full(n, 4.0),
-            minor_px=np.full(n, 4.0),
-            angle_deg=np.zeros(n),
-            disparity_px=z[:, 0] - z[:, 2],
-            right_center_px=z[:, [2, 1]].copy(),
-            point_cam_m=X,
-            point_cov_m2=0.09 * J @ J.transpose(0, 2, 1),
-            descriptor=_rootsift(rng.gamma(0.5, size=(n, 128))).astype(np.float32),
-            quality=np.ones(n),
-        )
+        lm = _stereo_landmarks(z, _rootsift(rng.gamma(0.5, size=(len(z), 128))), 0.3, rng, cam)
         mapper = LocalMapper(cam, SIM_CONFIG)
         mapper.process(0, 0.0, lm)
         depths = np.sort(mapper.landmark_positions()[:, 2])

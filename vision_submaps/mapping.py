@@ -21,10 +21,11 @@ Per frame (:meth:`LocalMapper.process`):
    descriptor matching + P3P RANSAC; on success the camera pose is reset (``recovered`` True) and the
    association is run again.
 5. **Map management**: unassociated observations that are unambiguous (not a candidate of any landmark) with
-   enough disparity become new landmarks with full cross-covariance. A landmark is removed when it was
-   predicted visible in at least ``removal_min_visible`` frames (after the one that created it) and found in
-   less than ``removal_min_found_ratio`` of them. The map is capped at ``max_landmarks``: the weakest
-   landmarks (not seen in this frame first, then lowest found/visible ratio, then fewest detections) go.
+   enough stereo parallax (``min_init_parallax_rad``) become new landmarks with full cross-covariance. A
+   landmark is removed when it was predicted visible in at least ``removal_min_visible`` frames (after the one
+   that created it) and found in less than ``removal_min_found_ratio`` of them. The map is capped at
+   ``max_landmarks``: the weakest landmarks (not seen in this frame first, then lowest found/visible ratio,
+   then fewest detections) go.
    New landmarks are anchored inverse-depth points (:mod:`vision_submaps.ekf`): their initial covariance is
    exact in the pixels and does not depend on the measured disparity. A re-observed landmark whose linearity
    index (Civera et al., T-RO 2008) is below ``cartesian_linearity_index`` is switched to a Cartesian point. (Cartesian landmarks,
