@@ -25,17 +25,18 @@ import numpy as np
 
 from vision_submaps.config import load_config
 from vision_submaps.formats import read_csv, read_tum
-from vision_submaps.freespace import FreeSpace, FreeSpaceConfig, range_scan
+from vision_submaps.freespace import FreeSpace, FreeSpaceConfig, RangeScanner
 from vision_submaps.pipeline import PipelineConfig
 from vision_submaps.runner import run_sequence
 from vision_submaps.sequence import open_sequence
 
 
 def _time_free_space(seq: Path, poses: np.ndarray) -> tuple[float, float]:
-    """Median ms of :func:`range_scan` per scanned pair and of :meth:`FreeSpace.update` per frame."""
+    """Median ms of :meth:`RangeScanner.scan` per scanned pair and of :meth:`FreeSpace.update` per frame."""
     sequence = open_sequence(seq)
     cfg = FreeSpaceConfig()
     fs = FreeSpace(cfg)
+    scanner = RangeScanner(sequence.rectified_rig, cfg)
     scan_ms, grid_ms = [], []
     for frame in sequence:
         if frame.index >= len(poses):
@@ -43,7 +44,7 @@ def _time_free_space(seq: Path, poses: np.ndarray) -> tuple[float, float]:
         scan = None
         if frame.index % cfg.every_frames == 0:
             t0 = time.perf_counter()
-            scan = range_scan(frame.left, frame.right, sequence.rectified_rig, cfg)
+            scan = scanner.scan(frame.left, frame.right)
             scan_ms.append(1e3 * (time.perf_counter() - t0))
         t0 = time.perf_counter()
         fs.update(scan, poses[frame.index], poses[0][:3, 1])

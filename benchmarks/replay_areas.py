@@ -125,7 +125,7 @@ def build(case: str) -> Path:
 
 def widths(case: str) -> Path:
     """Free widths at the camera per frame (:mod:`vision_submaps.freespace`), from the images and cached poses."""
-    from vision_submaps.freespace import FreeSpace, FreeSpaceConfig, range_scan
+    from vision_submaps.freespace import FreeSpace, FreeSpaceConfig, RangeScanner
     from vision_submaps.sequence import open_sequence
 
     z = np.load(_cache_file(case))
@@ -133,16 +133,13 @@ def widths(case: str) -> Path:
     seq = open_sequence(Path(str(z["sequence"])))
     cfg = FreeSpaceConfig()
     fs = FreeSpace(cfg)
+    scanner = RangeScanner(seq.rectified_rig, cfg)
     w = np.full(poses.shape[0], np.nan)
     t0 = time.perf_counter()
     for fr in seq:
         if fr.index >= poses.shape[0]:
             break
-        scan = (
-            range_scan(fr.left, fr.right, seq.rectified_rig, cfg)
-            if fr.index % cfg.every_frames == 0
-            else None
-        )
+        scan = scanner.scan(fr.left, fr.right) if fr.index % cfg.every_frames == 0 else None
         w[fr.index] = fs.update(scan, poses[fr.index], poses[fr.index][:3, 1])
     out = CACHE / (case.replace("/", "-") + "-widths.npy")
     np.save(out, w)

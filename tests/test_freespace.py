@@ -9,9 +9,18 @@ import numpy as np
 import pytest
 
 from vision_submaps.errors import ConfigError, InputError
-from vision_submaps.freespace import FreeSpace, FreeSpaceConfig, FreeSpaceMap, range_scan
+from vision_submaps.freespace import (
+    FreeSpace,
+    FreeSpaceConfig,
+    FreeSpaceMap,
+    RangeScanner,
+    dense_heights,
+    horizontal_surfaces,
+    range_scan,
+)
 from vision_submaps.rig import StereoRig
 from vision_submaps.synthetic.streams import make_stream
+from vision_submaps.synthetic.world import CameraConfig
 
 DOWN_STREAM = np.array([0.0, 0.0, -1.0])  # the streams' world z is up
 
@@ -122,3 +131,77 @@ def test_front_end_cache_key_follows_the_scan_fields_only() -> None:
     assert _stereo_key(replace(base, freespace=replace(base.freespace, heading_window_m=1.0))) == key
     assert _stereo_key(replace(base, freespace=replace(base.freespace, scale=2))) != key
     assert _stereo_key(replace(base, freespace=replace(base.freespace, every_frames=3))) != key
+
+
+def _rendered_pairs(height_m: float, frames: tuple[int, ...]) -> tuple[list, CameraConfig, np.ndarray]:
+    """Rendered pairs of office_corridor/room_to_corridor with the camera ``height_m`` above the floor."""
+    from vision_submaps.synthetic.render import build_scene, render_stereo_pair
+    from vision_submaps.synthetic.world import camera_poses, load_world
+
+    world = load_world("office_corridor")
+    cam = CameraConfig(height_m=height_m)
+    _, poses = camera_poses(world.trajectory("room_to_corridor"), cam)
+    scene = build_scene(world)
+    pairs = [render_stereo_pair(scene, poses[k], cam, seed=k) for k in frames]
+    return pairs, cam, poses[list(frames)]
+
+
+def _true_scan_range(
+    depth: np.ndarray, T_world_cam: np.ndarray, cam: CameraConfig, band_top_m: float
+) -> np.ndarray:
+    """Per column of the 4x reduced image: the nearest depth of a surface between 0.15 m above the floor and
+    ``band_top_m`` (world heights), from the rendered depth (inf where there is none)."""
+    h, w = depth.shape
+    v, u = np.mgrid[0:h, 0:w]
+    z = depth.astype(np.float64)
+    finite = np.isfinite(z)
+    zz = np.where(finite, z, 0.0)
+    p_cam = np.stack([(u - cam.cx) * zz / cam.focal_px, (v - cam.cy) * zz / cam.focal_px, zz], axis=-1)
+    height = p_cam @ T_world_cam[:3, :3].T[:, 2] + T_world_cam[2, 3]
+    wall = finite & (height >= 0.15) & (height <= band_top_m)
+    zw = np.where(wall, z, np.inf)
+    return zw.reshape(h, w // 4, 4).min(axis=(0, 2))
+
+
+def test_range_scanner_keeps_the_floor_out_of_the_band() -> None:
+    # A camera 0.5 m above the floor: the configured band (0.6 m below the camera) holds the floor from 0.8 m
+    # on, so the fixed-band scan ends on the floor in most bearings. The scanner finds the floor and keeps the
+    # band above it; its scan then follows the walls and furniture, as the rendered depth has them.
+    cfg = FreeSpaceConfig()
+    pairs, cam, poses = _rendered_pairs(0.5, (30, 90, 150))
+    rig = StereoRig.rectified(cam.width, cam.height, focal_px=cam.focal_px, baseline_m=cam.baseline_m)
+    scanner = RangeScanner(rig, cfg)
+    agree_scanner, agree_fixed = [], []
+    for (left, right, depth), T in zip(pairs, poses, strict=True):
+        floor, _ = horizontal_surfaces(dense_heights(left, right, rig, cfg))
+        assert abs(floor - 0.5) <= 0.06, floor
+        truth = _true_scan_range(depth, T, cam, band_top_m=0.5 + cfg.band_above_m)
+        for scan, agree in (
+            (scanner.scan(left, right), agree_scanner),
+            (range_scan(left, right, rig, cfg), agree_fixed),
+        ):
+            cols = np.round(scan[:, 0] * cam.focal_px / 4 / scan[:, 2] + (cam.cx + 0.5) / 4 - 0.5).astype(int)
+            agree.append(np.abs(scan[:, 2] - truth[cols]) <= 0.15 * truth[cols])
+    below, above = scanner.band_m()
+    assert 0.25 <= below <= 0.31 and above == cfg.band_above_m  # 0.55 of the way down to the floor
+    share_scanner = float(np.mean(np.concatenate(agree_scanner)))
+    share_fixed = float(np.mean(np.concatenate(agree_fixed)))
+    assert share_scanner >= 0.8, share_scanner
+    assert share_fixed <= 0.5, share_fixed
+
+
+def test_range_scanner_leaves_the_band_of_a_camera_well_above_the_floor() -> None:
+    # At the default 1.2 m the floor is farther down than the band reaches: the scans are the fixed band's.
+    cfg = FreeSpaceConfig()
+    pairs, cam, _ = _rendered_pairs(1.2, (30, 90, 150))
+    rig = StereoRig.rectified(cam.width, cam.height, focal_px=cam.focal_px, baseline_m=cam.baseline_m)
+    scanner = RangeScanner(rig, cfg)
+    for left, right, _ in pairs:
+        floor, _ = horizontal_surfaces(dense_heights(left, right, rig, cfg))
+        assert abs(floor - 1.2) <= 0.08, floor
+        np.testing.assert_array_equal(scanner.scan(left, right), range_scan(left, right, rig, cfg))
+    assert scanner.band_m() == (cfg.band_below_m, cfg.band_above_m)
+    flat = np.full((480, 640), 128, np.uint8)
+    assert np.isnan(horizontal_surfaces(dense_heights(flat, flat, rig, cfg))).all()
+    with pytest.raises(ConfigError, match="surface_band_frac"):
+        FreeSpaceConfig(surface_band_frac=0.0)

@@ -335,7 +335,7 @@ def write_landmarks_npz(
         landmarks: the :class:`~vision_submaps.types.StereoLandmarks` (all fields are stored).
         n_regions: number of left-image regions.
         t_frontend_ms: front-end time, milliseconds.
-        scan_m: optional (M, 3) range scan of :func:`vision_submaps.freespace.range_scan`.
+        scan_m: optional (M, 3) range scan of :meth:`vision_submaps.freespace.RangeScanner.scan`.
     """
     path = Path(path)
     tmp = _atomic_path(path).with_suffix(".npz")

@@ -11,6 +11,12 @@ corridor's width along a corridor.
    axis, so the camera is assumed roughly level: within ~15° the band still holds walls and excludes floor
    and ceiling up to a few metres). Per image column the nearest point of the band (the third largest
    disparity of the column, robust to speckle) is the obstacle in that bearing: a virtual 2D laser scan.
+   The band must not reach the floor or the ceiling, or every column would end where the floor enters it
+   (a camera 0.5 m above the floor sees it 0.6 m below from 0.8 m on). :class:`RangeScanner` therefore
+   finds them in the dense points (:func:`horizontal_surfaces`: a floor or ceiling is the one surface whose
+   points pile up at a single height) and keeps the band within ``surface_band_frac`` of the way to them
+   (the farthest floor and ceiling seen in the last ``surface_window`` scans: a floor is the lowest level
+   surface, so a table top that hides it for a while does not move the band). For the default 1.2 m camera height the floor is 1.2 m down and the band is unchanged.
 2. :class:`FreeSpaceMap` (world frame, floor plan). A log-odds occupancy grid of ``cell_m`` cells on the
    plane orthogonal to the vertical given at the first scan. Each scan ray marks the cells it crosses as
    free up to ``1 - free_margin`` of its range (stereo depth error grows with range: the margin keeps a
@@ -69,11 +75,15 @@ class FreeSpaceConfig:
     free_logodds: float = -0.3  # a cell is free below this log-odds
     max_width_m: float = 8.0  # free widths are searched up to this many metres (wider: inf)
     heading_window_m: float = 0.5  # metres of recent travel whose direction the width is measured across
+    surface_band_frac: float = (
+        0.55  # the band reaches at most this fraction of the way to the floor / ceiling
+    )
+    surface_window: int = 50  # scans over which the farthest floor and ceiling seen are kept
 
     #: The fields the range scans depend on (the rest set up the grid): a cache of scans is valid across the rest.
     SCAN_FIELDS: ClassVar[tuple[str, ...]] = (
         "enabled", "scale", "min_depth_m", "block_px", "band_below_m", "band_above_m", "max_range_m",
-        "every_frames",
+        "every_frames", "surface_band_frac", "surface_window",
     )  # fmt: skip
 
     def __post_init__(self) -> None:
@@ -86,23 +96,36 @@ class FreeSpaceConfig:
                 raise ConfigError(f"freespace config: {name} must be > 0, got {getattr(self, name)}")
         if not 0.0 <= float(self.free_margin) < 1.0:
             raise ConfigError(f"freespace config: free_margin must be in [0, 1), got {self.free_margin}")
+        if not 0.0 < float(self.surface_band_frac) <= 1.0 or int(self.surface_window) < 1:
+            raise ConfigError(
+                "freespace config: surface_band_frac must be in (0, 1] and surface_window >= 1, got "
+                f"{self.surface_band_frac} and {self.surface_window}"
+            )
 
 
-def range_scan(
+@dataclass(frozen=True)
+class DenseHeights:
+    """Dense disparity of one rectified pair at the reduced resolution, with each pixel's height coordinate."""
+
+    disparity_px: NDArray[np.float32]  # (h, w) disparity at the reduced scale, pixels (<= 0.5: none)
+    height_m: NDArray[np.float32]  # (h, w) the point's coordinate along the image-down axis, metres
+    focal_px: float  # focal length at the reduced scale, pixels
+    cx_px: float  # principal point x at the reduced scale, pixels
+    baseline_m: float  # stereo baseline, metres
+
+    @property
+    def valid(self) -> NDArray[np.bool_]:
+        """(h, w) pixels with a disparity."""
+        return self.disparity_px > 0.5
+
+
+def dense_heights(
     left: NDArray[np.uint8], right: NDArray[np.uint8], rig: StereoRig, cfg: FreeSpaceConfig | None = None
-) -> Array:
-    """Virtual 2D range scan of a rectified pair: the nearest point of the height band per image column.
+) -> DenseHeights:
+    """Dense disparity (``cv2.StereoSGBM`` at ``1 / cfg.scale`` resolution) and the heights of its points.
 
-    Args:
-        left: (H, W) uint8 rectified left image.
-        right: (H, W) uint8 rectified right image.
-        rig: the rectified rig (``focal_px``, ``cx_px``, ``cy_px``, ``baseline_m``).
-        cfg: parameters.
-
-    Returns:
-        (M, 3) float64 points in the left camera frame, metres, ordered by image column (left to right);
-        their y is the band point's height coordinate (image-down axis). Columns without a valid disparity
-        in the band are left out; a flat image gives (0, 3).
+    Raises:
+        InputError: the images are not two grey images of one size.
     """
     cfg = cfg or FreeSpaceConfig()
     if left.shape != right.shape or left.ndim != 2:
@@ -123,23 +146,156 @@ def range_scan(
     n_disp = 16 * max(1, math.ceil(f * b / cfg.min_depth_m / 16.0))
     n_disp = min(n_disp, 16 * max(1, (size[0] // 2) // 16))
     disp = _matcher(n_disp, int(cfg.block_px)).compute(l_img, r_img).astype(np.float32) / 16.0
-    valid = disp > 0.5
-    if not np.any(valid):
-        return np.zeros((0, 3))
     rows = np.arange(disp.shape[0], dtype=np.float32)[:, None] - cy
     # Height coordinate of each pixel's point: y = (v - cy) z / f = (v - cy) b / d.
     y = rows * b / np.maximum(disp, 0.5)
-    band = valid & (y >= -cfg.band_above_m) & (y <= cfg.band_below_m)
+    return DenseHeights(disp, y, f, cx, b)
+
+
+#: :func:`horizontal_surfaces`: histogram bin width, the heights nearer the camera than any floor or ceiling, the
+#: range of the points that check a candidate, and the share of them allowed beyond it.
+_SURFACE_BIN_M = 0.02
+_SURFACE_MIN_M = 0.15
+_SURFACE_NEAR_M = 3.0
+_SURFACE_BEYOND_FRAC = 0.15
+
+
+def horizontal_surfaces(dense: DenseHeights, max_m: float = 5.0) -> tuple[float, float]:
+    """The floor's distance below the camera and the ceiling's above it in one pair, metres (NaN: not seen).
+
+    A level surface puts all its points at one height coordinate, a wall spreads them over its rows. In the
+    histogram of the valid points' heights (2 cm bins, smoothed over 5) a level surface is a local maximum
+    holding at least 1.5 image rows' worth of points and three times the median non-empty bin. The floor
+    candidate is the lowest such maximum below the camera, the ceiling candidate the highest one above. A
+    candidate is the floor (ceiling) only if nothing much is seen beyond it: of the points within 3 m below
+    (above) the camera, at most 15 % lie farther than 1.1 times its distance plus 5 cm (depth noise). A table
+    top hiding a floor that has no peak of its own fails this test on the floor seen around and under it (on
+    the rendered worlds: 25-70 % beyond table tops, at most 6 % beyond floors).
+
+    Args:
+        dense: the pair's :func:`dense_heights`.
+        max_m: surfaces farther than this from the camera's height are not looked for, metres.
+    """
+    valid = dense.valid
+    y = dense.height_m[valid].astype(np.float64)
+    edges = np.arange(-max_m, max_m + 0.5 * _SURFACE_BIN_M, _SURFACE_BIN_M)
+    counts, _ = np.histogram(y, bins=edges)
+    smooth = np.convolve(counts, np.array([1.0, 2.0, 3.0, 2.0, 1.0]) / 9.0, mode="same")
+    centres = 0.5 * (edges[:-1] + edges[1:])
+    nonzero = smooth[smooth > 0]
+    if nonzero.size == 0:
+        return math.nan, math.nan
+    need = max(1.5 * dense.disparity_px.shape[1], 3.0 * float(np.median(nonzero)))
+    padded = np.r_[-1.0, smooth, -1.0]
+    peak = (smooth >= need) & (smooth >= padded[:-2]) & (smooth >= padded[2:])
+    z = dense.focal_px * dense.baseline_m / dense.disparity_px[valid].astype(np.float64)
+    near_y = y[z <= _SURFACE_NEAR_M]
+    out = []
+    for sign in (1.0, -1.0):  # below the camera (floor), then above it (ceiling)
+        side = peak & (sign * centres >= _SURFACE_MIN_M)
+        if not side.any():
+            out.append(math.nan)
+            continue
+        dist = float((sign * centres[side]).max())
+        near = sign * near_y[sign * near_y >= _SURFACE_MIN_M]
+        beyond = float(np.mean(near > 1.1 * dist + 0.05)) if near.size else 0.0
+        out.append(dist if beyond <= _SURFACE_BEYOND_FRAC else math.nan)
+    return out[0], out[1]
+
+
+def band_scan(
+    dense: DenseHeights, below_m: float, above_m: float, cfg: FreeSpaceConfig | None = None
+) -> Array:
+    """The virtual 2D range scan of :func:`range_scan` from a pair's dense points and a height band.
+
+    Args:
+        dense: the pair's :func:`dense_heights`.
+        below_m: the band reaches this far below the camera's height, metres.
+        above_m: and this far above it, metres.
+        cfg: parameters (``max_range_m``).
+
+    Returns:
+        (M, 3) float64 points in the left camera frame, as :func:`range_scan`.
+    """
+    cfg = cfg or FreeSpaceConfig()
+    disp, y = dense.disparity_px, dense.height_m
+    valid = dense.valid
+    if not np.any(valid):
+        return np.zeros((0, 3))
+    band = valid & (y >= -above_m) & (y <= below_m)
     d_band = np.where(band, disp, 0.0)
     k = min(3, d_band.shape[0])
     d_col = np.partition(d_band, d_band.shape[0] - k, axis=0)[d_band.shape[0] - k]
     cols = np.flatnonzero(d_col > 0.5)
     if cols.size == 0:
         return np.zeros((0, 3))
+    f, b = dense.focal_px, dense.baseline_m
     z = f * b / d_col[cols].astype(np.float64)
-    x = (cols - cx) * z / f
+    x = (cols - dense.cx_px) * z / f
     keep = z <= cfg.max_range_m
     return np.stack([x[keep], np.zeros(int(keep.sum())), z[keep]], axis=1)
+
+
+def range_scan(
+    left: NDArray[np.uint8], right: NDArray[np.uint8], rig: StereoRig, cfg: FreeSpaceConfig | None = None
+) -> Array:
+    """Virtual 2D range scan of a rectified pair: the nearest point of the height band per image column.
+
+    The band is the configured one (``band_below_m``, ``band_above_m``); :class:`RangeScanner` keeps it off
+    the floor and ceiling over a sequence.
+
+    Args:
+        left: (H, W) uint8 rectified left image.
+        right: (H, W) uint8 rectified right image.
+        rig: the rectified rig (``focal_px``, ``cx_px``, ``cy_px``, ``baseline_m``).
+        cfg: parameters.
+
+    Returns:
+        (M, 3) float64 points in the left camera frame, metres, ordered by image column (left to right);
+        their y is the band point's height coordinate (image-down axis). Columns without a valid disparity
+        in the band are left out; a flat image gives (0, 3).
+    """
+    cfg = cfg or FreeSpaceConfig()
+    return band_scan(dense_heights(left, right, rig, cfg), cfg.band_below_m, cfg.band_above_m, cfg)
+
+
+class RangeScanner:
+    """Range scans of a sequence's pairs with the height band kept off the floor and the ceiling.
+
+    Each pair's floor and ceiling distances (:func:`horizontal_surfaces`) are kept for the last
+    ``cfg.surface_window`` scans, and the farthest of each counts: the floor is the lowest level surface, and a
+    table top or bed close in front of the camera can hide it for a few scans. The band then reaches at most
+    ``cfg.surface_band_frac`` of the way to each (never more than the configured ``band_below_m`` /
+    ``band_above_m``). Until a floor has been seen the configured band is used: a floor that is not seen is
+    not in the band either.
+
+    Args:
+        rig: the rectified rig.
+        cfg: parameters.
+    """
+
+    def __init__(self, rig: StereoRig, cfg: FreeSpaceConfig | None = None) -> None:
+        self.rig = rig
+        self.cfg = cfg or FreeSpaceConfig()
+        # Per scan: the floor's and ceiling's distance from the camera's height, metres (NaN: not seen).
+        self._surfaces: deque[tuple[float, float]] = deque(maxlen=int(self.cfg.surface_window))
+
+    def band_m(self) -> tuple[float, float]:
+        """The band the next scan uses: (metres below, metres above the camera's height)."""
+        cfg = self.cfg
+        band = [float(cfg.band_below_m), float(cfg.band_above_m)]
+        for side in (0, 1):
+            seen = [s[side] for s in self._surfaces if math.isfinite(s[side])]
+            if seen:
+                band[side] = min(band[side], cfg.surface_band_frac * max(seen))
+        return band[0], band[1]
+
+    def scan(self, left: NDArray[np.uint8], right: NDArray[np.uint8]) -> Array:
+        """The pair's range scan (as :func:`range_scan`), after updating the floor and ceiling estimates."""
+        dense = dense_heights(left, right, self.rig, self.cfg)
+        self._surfaces.append(horizontal_surfaces(dense))
+        below, above = self.band_m()
+        return band_scan(dense, below, above, self.cfg)
 
 
 @functools.lru_cache(maxsize=4)

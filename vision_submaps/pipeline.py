@@ -32,7 +32,7 @@ from .areas import AreaConfig, AreaDecision, make_area_detector
 from .baselines import BASELINES, BaselineConfig, make_baseline
 from .ekf import StereoCamera as MapCamera
 from .errors import ConfigError, VisionSubmapsError
-from .freespace import FreeSpace, FreeSpaceConfig, range_scan
+from .freespace import FreeSpace, FreeSpaceConfig, RangeScanner
 from .geometry import se3_inverse, transform_points
 from .mapping import LocalMapper, LocalMapState, MapperConfig
 from .rig import StereoRig
@@ -132,6 +132,9 @@ class Pipeline:
         self.detector = make_detector(self.cfg)
         self.topology = TopologicalMap(self.cfg.revisit)
         self.freespace = FreeSpace(self.cfg.freespace)
+        self.scanner = RangeScanner(
+            rig, self.cfg.freespace
+        )  # range scans, the band kept off floor and ceiling
         self.closed: dict[int, LocalMapState] = {}
         self.frames_done = 0
         # Where the active map came from, for the revisit checks of its first frames: (first frame, parent map).
@@ -146,6 +149,8 @@ class Pipeline:
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)  # the front end is rebuilt on the next pair
+        if "scanner" not in state:  # a checkpoint written before the scanner kept state
+            self.scanner = RangeScanner(self.rig, self.cfg.freespace)
 
     def close(self) -> None:
         """Release the front end's worker thread and process."""
@@ -166,8 +171,8 @@ class Pipeline:
     ) -> tuple[StereoLandmarks, int, float, Array | None]:
         """The per-pair stages alone: (stereo landmarks, number of left regions, milliseconds, range scan).
 
-        The range scan (:func:`vision_submaps.freespace.range_scan`, (M, 3) camera frame) is made on every
-        ``freespace.every_frames``-th frame; it is None on the others and when ``freespace.enabled`` is off.
+        The range scan (:meth:`vision_submaps.freespace.RangeScanner.scan`, (M, 3) camera frame) is made on
+        every ``freespace.every_frames``-th frame; it is None on the others and when ``freespace.enabled`` is off.
         """
         if self.frontend is None:
             self.frontend = StereoFrontend(self.rig, self.cfg.stereo)
@@ -176,11 +181,7 @@ class Pipeline:
         fe = self.frontend.process(left, right)
         self._sparse_scene = self.frontend.sparse_scene
         fs = self.cfg.freespace
-        scan = (
-            range_scan(left, right, self.rig, fs)
-            if fs.enabled and frame_index % fs.every_frames == 0
-            else None
-        )
+        scan = self.scanner.scan(left, right) if fs.enabled and frame_index % fs.every_frames == 0 else None
         return fe.landmarks, len(fe.regions_left), 1e3 * (time.perf_counter() - t0), scan
 
     def prefetch(self, right: NDArray[np.uint8]) -> bool:
