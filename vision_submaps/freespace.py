@@ -11,12 +11,14 @@ corridor's width along a corridor.
    axis, so the camera is assumed roughly level: within ~15° the band still holds walls and excludes floor
    and ceiling up to a few metres). Per image column the nearest point of the band (the third largest
    disparity of the column, robust to speckle) is the obstacle in that bearing: a virtual 2D laser scan.
-   The band must not reach the floor or the ceiling, or every column would end where the floor enters it
-   (a camera 0.5 m above the floor sees it 0.6 m below from 0.8 m on). :class:`RangeScanner` therefore
-   finds them in the dense points (:func:`horizontal_surfaces`: a floor or ceiling is the one surface whose
-   points pile up at a single height) and keeps the band within ``surface_band_frac`` of the way to them
-   (the farthest floor and ceiling seen in the last ``surface_window`` scans: a floor is the lowest level
-   surface, so a table top that hides it for a while does not move the band). For the default 1.2 m camera height the floor is 1.2 m down and the band is unchanged.
+   The band must not reach the floor, or every column would end where the floor enters it (a camera 0.5 m
+   above the floor sees it 0.6 m below from 0.8 m on). :class:`RangeScanner` therefore finds the floor in
+   the dense points (:func:`horizontal_surfaces`: the lowest surface whose points pile up at a single
+   height, with little seen beyond it) and keeps the band within ``surface_band_frac`` of the way down to
+   it (the farthest floor seen in the last ``surface_window`` scans, so a table top that hides the floor for
+   a while does not move the band). For the default 1.2 m camera height the floor is out of reach and the
+   band is unchanged. The band above is left as configured: level surfaces seen above a camera are as often
+   shelf boards and door heads, which are obstacles, as a ceiling within 1.1 m of it.
 2. :class:`FreeSpaceMap` (world frame, floor plan). A log-odds occupancy grid of ``cell_m`` cells on the
    plane orthogonal to the vertical given at the first scan. Each scan ray marks the cells it crosses as
    free up to ``1 - free_margin`` of its range (stereo depth error grows with range: the margin keeps a
@@ -75,10 +77,8 @@ class FreeSpaceConfig:
     free_logodds: float = -0.3  # a cell is free below this log-odds
     max_width_m: float = 8.0  # free widths are searched up to this many metres (wider: inf)
     heading_window_m: float = 0.5  # metres of recent travel whose direction the width is measured across
-    surface_band_frac: float = (
-        0.55  # the band reaches at most this fraction of the way to the floor / ceiling
-    )
-    surface_window: int = 50  # scans over which the farthest floor and ceiling seen are kept
+    surface_band_frac: float = 0.55  # the band reaches at most this fraction of the way down to the floor
+    surface_window: int = 50  # scans over which the farthest floor seen is kept
 
     #: The fields the range scans depend on (the rest set up the grid): a cache of scans is valid across the rest.
     SCAN_FIELDS: ClassVar[tuple[str, ...]] = (
@@ -153,11 +153,13 @@ def dense_heights(
 
 
 #: :func:`horizontal_surfaces`: histogram bin width, the heights nearer the camera than any floor or ceiling, the
-#: range of the points that check a candidate, and the share of them allowed beyond it.
+#: range of the points that check a candidate, the share of them allowed beyond it, and the smallest share of
+#: the valid points a level surface's (smoothed) bin holds.
 _SURFACE_BIN_M = 0.02
 _SURFACE_MIN_M = 0.15
 _SURFACE_NEAR_M = 3.0
 _SURFACE_BEYOND_FRAC = 0.15
+_SURFACE_MIN_SHARE = 0.01
 
 
 def horizontal_surfaces(dense: DenseHeights, max_m: float = 5.0) -> tuple[float, float]:
@@ -165,7 +167,8 @@ def horizontal_surfaces(dense: DenseHeights, max_m: float = 5.0) -> tuple[float,
 
     A level surface puts all its points at one height coordinate, a wall spreads them over its rows. In the
     histogram of the valid points' heights (2 cm bins, smoothed over 5) a level surface is a local maximum
-    holding at least 1.5 image rows' worth of points and three times the median non-empty bin. The floor
+    holding at least 1 % of the points and three times the median non-empty bin (on the rendered worlds a
+    floor's bin holds 2-10 %, a wall's 0.3-0.6 %). The floor
     candidate is the lowest such maximum below the camera, the ceiling candidate the highest one above. A
     candidate is the floor (ceiling) only if nothing much is seen beyond it: of the points within 3 m below
     (above) the camera, at most 15 % lie farther than 1.1 times its distance plus 5 cm (depth noise). A table
@@ -185,7 +188,7 @@ def horizontal_surfaces(dense: DenseHeights, max_m: float = 5.0) -> tuple[float,
     nonzero = smooth[smooth > 0]
     if nonzero.size == 0:
         return math.nan, math.nan
-    need = max(1.5 * dense.disparity_px.shape[1], 3.0 * float(np.median(nonzero)))
+    need = max(_SURFACE_MIN_SHARE * y.size, 3.0 * float(np.median(nonzero)))
     padded = np.r_[-1.0, smooth, -1.0]
     peak = (smooth >= need) & (smooth >= padded[:-2]) & (smooth >= padded[2:])
     z = dense.focal_px * dense.baseline_m / dense.disparity_px[valid].astype(np.float64)
@@ -242,7 +245,7 @@ def range_scan(
     """Virtual 2D range scan of a rectified pair: the nearest point of the height band per image column.
 
     The band is the configured one (``band_below_m``, ``band_above_m``); :class:`RangeScanner` keeps it off
-    the floor and ceiling over a sequence.
+    the floor over a sequence.
 
     Args:
         left: (H, W) uint8 rectified left image.
@@ -260,14 +263,14 @@ def range_scan(
 
 
 class RangeScanner:
-    """Range scans of a sequence's pairs with the height band kept off the floor and the ceiling.
+    """Range scans of a sequence's pairs with the height band kept off the floor.
 
-    Each pair's floor and ceiling distances (:func:`horizontal_surfaces`) are kept for the last
-    ``cfg.surface_window`` scans, and the farthest of each counts: the floor is the lowest level surface, and a
-    table top or bed close in front of the camera can hide it for a few scans. The band then reaches at most
-    ``cfg.surface_band_frac`` of the way to each (never more than the configured ``band_below_m`` /
-    ``band_above_m``). Until a floor has been seen the configured band is used: a floor that is not seen is
-    not in the band either.
+    Each pair's floor distance (:func:`horizontal_surfaces`) is kept for the last ``cfg.surface_window``
+    scans, and the farthest counts: the floor is the lowest level surface, and a table top or bed close in
+    front of the camera can hide it for a few scans. The band then reaches at most ``cfg.surface_band_frac``
+    of the way down to it (never more than the configured ``band_below_m``; ``band_above_m`` is used as it
+    is, see the module docstring). Until a floor has been seen the configured band is used: a floor that is
+    not seen is not in the band either.
 
     Args:
         rig: the rectified rig.
@@ -277,23 +280,22 @@ class RangeScanner:
     def __init__(self, rig: StereoRig, cfg: FreeSpaceConfig | None = None) -> None:
         self.rig = rig
         self.cfg = cfg or FreeSpaceConfig()
-        # Per scan: the floor's and ceiling's distance from the camera's height, metres (NaN: not seen).
-        self._surfaces: deque[tuple[float, float]] = deque(maxlen=int(self.cfg.surface_window))
+        # Per scan: the floor's distance below the camera's height, metres (NaN: not seen).
+        self._floor: deque[float] = deque(maxlen=int(self.cfg.surface_window))
 
     def band_m(self) -> tuple[float, float]:
         """The band the next scan uses: (metres below, metres above the camera's height)."""
         cfg = self.cfg
-        band = [float(cfg.band_below_m), float(cfg.band_above_m)]
-        for side in (0, 1):
-            seen = [s[side] for s in self._surfaces if math.isfinite(s[side])]
-            if seen:
-                band[side] = min(band[side], cfg.surface_band_frac * max(seen))
-        return band[0], band[1]
+        below = float(cfg.band_below_m)
+        seen = [d for d in self._floor if math.isfinite(d)]
+        if seen:
+            below = min(below, cfg.surface_band_frac * max(seen))
+        return below, float(cfg.band_above_m)
 
     def scan(self, left: NDArray[np.uint8], right: NDArray[np.uint8]) -> Array:
-        """The pair's range scan (as :func:`range_scan`), after updating the floor and ceiling estimates."""
+        """The pair's range scan (as :func:`range_scan`), after updating the floor estimate."""
         dense = dense_heights(left, right, self.rig, self.cfg)
-        self._surfaces.append(horizontal_surfaces(dense))
+        self._floor.append(horizontal_surfaces(dense)[0])
         below, above = self.band_m()
         return band_scan(dense, below, above, self.cfg)
 
