@@ -201,6 +201,22 @@ def test_camera_yaw_follows_path():
     assert np.median(np.abs(err)) < np.deg2rad(5.0)
 
 
+def test_camera_tilt_looks_down_at_the_given_angle():
+    w = load_world("studio")
+    still = {"pitch_wobble_deg": 0.0, "roll_wobble_deg": 0.0, "yaw_wobble_deg": 0.0, "bob_m": 0.0}
+    _, level = camera_poses(w.trajectory("tour"), CameraConfig(**still))
+    _, tilted = camera_poses(w.trajectory("tour"), CameraConfig(tilt_deg=12.0, **still))
+    # The optical axis (camera z) points 12 degrees below the horizon, the image-down axis (camera y) 12 degrees
+    # off the vertical towards the back; the positions and headings are the level camera's.
+    assert np.allclose(tilted[:, 2, 2], -np.sin(np.deg2rad(12.0)), atol=1e-9)
+    assert np.allclose(tilted[:, 2, 1], -np.cos(np.deg2rad(12.0)), atol=1e-9)
+    assert np.allclose(level[:, 2, 2], 0.0, atol=1e-9)
+    assert np.allclose(tilted[:, :3, 3], level[:, :3, 3])
+    assert np.allclose(tilted[:, :3, 0], level[:, :3, 0], atol=1e-9)
+    with pytest.raises(ConfigError, match="tilt_deg"):
+        CameraConfig(tilt_deg=75.0)
+
+
 # ------------------------------------------------------------------------------------------- determinism
 
 

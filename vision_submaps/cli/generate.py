@@ -133,8 +133,9 @@ def generate(
         [],
         "--camera",
         help="Set a camera parameter, KEY=VALUE (repeatable): width, height, focal_px, cx_px, cy_px, "
-        "baseline_m, rate_hz, height_m (above the floor), and the wobble and smoothing terms of the "
-        "synthetic_worlds docs. Default: 640x480, focal 400 px, baseline 0.12 m, 20 Hz, 1.2 m high.",
+        "baseline_m, rate_hz, height_m (above the floor), tilt_deg (looking down), and the wobble and "
+        "smoothing terms of the synthetic_worlds docs. Default: 640x480, focal 400 px, baseline 0.12 m, "
+        "20 Hz, 1.2 m high, level.",
         rich_help_panel=_WORLD_PANEL,
     ),
     workers: int = typer.Option(None, "--workers", min=1, help="Rendering processes (default: up to 2)."),

@@ -748,6 +748,7 @@ class CameraConfig:
     baseline_m: float = 0.12  # stereo baseline, metres (right camera at +x of the left one)
     rate_hz: float = 20.0  # frame rate, frames per second
     height_m: float = 1.2  # height of the left camera above the floor, metres
+    tilt_deg: float = 0.0  # fixed downward tilt of the optical axis (mounting pitch), degrees; < 0 looks up
     yaw_smoothing_s: float = 0.6  # Gaussian sigma of the heading smoothing, seconds
     corner_rounding: int = 4  # Chaikin corner-cutting iterations applied to the waypoint polyline
     pitch_wobble_deg: float = 1.5  # amplitude of the slow pitch oscillation, degrees
@@ -772,6 +773,10 @@ class CameraConfig:
             value = getattr(self, name)
             if value is not None and not (np.isfinite(float(value)) and 0.0 <= float(value) <= size - 1):
                 raise ConfigError(f"camera.{name} must lie in the image, [0, {size - 1}] px, got {value!r}")
+        if not (np.isfinite(float(self.tilt_deg)) and abs(float(self.tilt_deg)) <= 60.0):
+            raise ConfigError(
+                f"camera.tilt_deg must be a number of degrees in [-60, 60], got {self.tilt_deg!r}"
+            )
         others = (
             "yaw_smoothing_s",
             "pitch_wobble_deg",
@@ -888,8 +893,8 @@ def look_at(eye_w: ArrayLike, target_w: ArrayLike) -> Array:
 def camera_poses(traj: Trajectory, cam: CameraConfig, seed: int = 0) -> tuple[Array, Array]:
     """Timestamps and left-camera poses of a trajectory.
 
-    The camera looks along the smoothed path heading, ``cam.height_m`` above the floor, with small seeded
-    pitch, roll, yaw and height oscillations (walking wobble).
+    The camera looks along the smoothed path heading, ``cam.height_m`` above the floor and tilted down by
+    ``cam.tilt_deg``, with small seeded pitch, roll, yaw and height oscillations (walking wobble).
 
     Returns:
         ``(t, T_world_cam)``: (N,) float64 timestamps in seconds (frame i at i / rate) and (N, 4, 4) float64
@@ -901,7 +906,10 @@ def camera_poses(traj: Trajectory, cam: CameraConfig, seed: int = 0) -> tuple[Ar
     rng = np.random.default_rng([seed, 7])
     ph = rng.uniform(0, 2 * np.pi, 4)
     fr = rng.uniform(0.8, 1.25, 3)
-    pitch = np.deg2rad(cam.pitch_wobble_deg) * np.sin(2 * np.pi * 0.23 * fr[0] * t + ph[0])
+    # Positive pitch turns the optical axis up (the rotation below), so the downward tilt enters negated.
+    pitch = np.deg2rad(cam.pitch_wobble_deg) * np.sin(2 * np.pi * 0.23 * fr[0] * t + ph[0]) - np.deg2rad(
+        cam.tilt_deg
+    )
     roll = np.deg2rad(cam.roll_wobble_deg) * np.sin(2 * np.pi * 0.31 * fr[1] * t + ph[1])
     yaw = yaw + np.deg2rad(cam.yaw_wobble_deg) * np.sin(2 * np.pi * 0.17 * fr[2] * t + ph[2])
     z = cam.height_m + cam.bob_m * np.sin(2 * np.pi * cam.bob_hz * t + ph[3])
