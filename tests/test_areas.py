@@ -373,3 +373,26 @@ def test_camera_level_and_crossing_dips_options_at_the_doorway_and_in_one_room()
         assert _first_split("single_room", **opts)[0] is None
     dips, _ = _first_split("room_corridor", crossing_dips=3)
     assert base is not None and dips is not None and dips <= base
+
+
+def test_persistence_covers_the_same_time_at_any_frame_rate() -> None:
+    from vision_submaps.pipeline import Pipeline, PipelineConfig
+    from vision_submaps.rig import StereoRig
+
+    cfg = AreaConfig()
+    assert (cfg.persist_runs, cfg.crossing_runs, cfg.persist_rate_hz) == (12, 12, 20.0)
+    assert cfg.at_rate(20.0) == cfg
+    assert (cfg.at_rate(10.0).persist_runs, cfg.at_rate(10.0).crossing_runs) == (6, 6)
+    assert cfg.at_rate(30.0).persist_runs == 18 and cfg.at_rate(15.0).persist_runs == 9
+    assert cfg.at_rate(5.0).persist_runs == 6  # never fewer than persist_min_runs ...
+    assert AreaConfig(persist_runs=4, crossing_runs=3).at_rate(40.0).persist_runs == 4  # ... nor than asked
+    assert cfg.at_rate(float("nan")) == cfg and AreaConfig(persist_rate_hz=0.0).at_rate(10.0) == AreaConfig(
+        persist_rate_hz=0.0
+    )
+    with pytest.raises(ConfigError, match="persist_rate_hz"):
+        AreaConfig(persist_rate_hz=-1.0)
+    # The pipeline builds its detector for the sequence's rate; the configuration it records stays as given.
+    rig = StereoRig.rectified(640, 480, focal_px=400.0, baseline_m=0.12)
+    pipe = Pipeline(rig, PipelineConfig(), rate_hz=10.0)
+    assert pipe.detector.config.persist_runs == 6 and pipe.cfg.areas.persist_runs == 12
+    assert Pipeline(rig, PipelineConfig()).detector.config.persist_runs == 12

@@ -200,6 +200,10 @@ class AreaConfig:
     persist_runs: int = 12  # consecutive partitions that must agree before a split is accepted
     persist_overlap: float = 0.6  # Jaccard overlap of the new cluster between consecutive partitions
     crossing_runs: int = 12  # of those, the last partitions in which the camera tests must hold too
+    # persist_runs and crossing_runs are counted at this frame rate (Hz); a sequence at another rate gets as
+    # many as cover the same time, and at least persist_min_runs (at_rate). 0: the counts are used as given.
+    persist_rate_hz: float = 20.0
+    persist_min_runs: int = 6  # fewest partitions a rate-scaled persistence asks for
     # Which of the cuts passing the graph tests the camera tests are asked of: "deepest" (the deepest only) or
     # "deepest_crossed" (the deepest whose camera tests hold, else the deepest); see PersistentAreaDetector.
     camera_level: CameraLevel = "deepest"
@@ -226,6 +230,7 @@ class AreaConfig:
             "view_window",
             "persist_runs",
             "crossing_runs",
+            "persist_min_runs",
             "max_depth",
             "adaptive_window",
         )
@@ -234,6 +239,8 @@ class AreaConfig:
                 raise ConfigError(f"area config: {name} must be >= 1, got {getattr(self, name)}")
         if not float(self.motion_window_m) >= 0.0:
             raise ConfigError(f"area config: motion_window_m must be >= 0, got {self.motion_window_m}")
+        if not (math.isfinite(float(self.persist_rate_hz)) and float(self.persist_rate_hz) >= 0.0):
+            raise ConfigError(f"area config: persist_rate_hz must be >= 0, got {self.persist_rate_hz}")
         if self.crossing_evidence not in get_args(CrossingEvidence):
             raise ConfigError(
                 f"area config: crossing_evidence must be one of {', '.join(get_args(CrossingEvidence))}, "
@@ -275,6 +282,27 @@ class AreaConfig:
         ):
             if not float(getattr(self, name)) > 0.0:
                 raise ConfigError(f"area config: {name} must be > 0, got {getattr(self, name)}")
+
+    def at_rate(self, rate_hz: float) -> AreaConfig:
+        """This configuration for a sequence at ``rate_hz``: the persistence counts scaled to cover the same time.
+
+        The persistence (``persist_runs``, ``crossing_runs``) is a time: the cut of a camera sweeping past one
+        wall lasts as long as the sweep, and a door crossing should be decided within about half a metre of
+        walking. The counts are given for ``persist_rate_hz``; at another rate each becomes
+        ``round(count * rate_hz / persist_rate_hz)``, and at least ``persist_min_runs`` (a count below that
+        is kept as it is). 12 partitions at 20 Hz (0.6 s) are 6 at 10 Hz and 18 at 30 Hz; at 5 Hz they stay
+        6 (1.2 s). On rendered worlds at 10 Hz, 6 and 12 gave the same results (chain, ring/loop,
+        return_trip, narrow_quick: 13 of 14 transitions each); at 5 Hz, 6 found 10 of 12 against 8 of 12
+        (docs/area_detection.md). Unchanged when ``persist_rate_hz`` is 0 or the rate is unknown (NaN).
+        """
+        base = float(self.persist_rate_hz)
+        if base <= 0.0 or not (math.isfinite(rate_hz) and rate_hz > 0.0):
+            return self
+
+        def scaled(n: int) -> int:
+            return n if n <= self.persist_min_runs else max(self.persist_min_runs, round(n * rate_hz / base))
+
+        return replace(self, persist_runs=scaled(self.persist_runs), crossing_runs=scaled(self.crossing_runs))
 
     @staticmethod
     def from_dict(values: Mapping[str, Any]) -> AreaConfig:

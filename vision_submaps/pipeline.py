@@ -79,15 +79,27 @@ class PipelineConfig:
             raise ConfigError(f"checkpoint_every must be >= 0, got {self.checkpoint_every}")
 
 
-def make_detector(cfg: PipelineConfig) -> Any:
-    """The area detector of a configuration: a spectral detector (``areas``) or a baseline."""
+def make_detector(cfg: PipelineConfig, rate_hz: float = math.nan) -> Any:
+    """The area detector of a configuration: a spectral detector (``areas``) or a baseline.
+
+    Args:
+        cfg: the configuration.
+        rate_hz: the sequence's frame rate; the spectral detector's persistence is scaled to it
+            (:meth:`AreaConfig.at_rate`; NaN: the counts as configured).
+    """
     if cfg.method in BASELINES:
         return make_baseline(cfg.method, cfg.areas, cfg.baselines)
     if cfg.method != "spectral":
         raise ConfigError(
             f"unknown method {cfg.method!r}; expected 'spectral' or one of {', '.join(BASELINES)}"
         )
-    return make_area_detector(cfg.areas)
+    areas = cfg.areas.at_rate(rate_hz)
+    if areas.persist_runs != cfg.areas.persist_runs:
+        log.info(
+            "area detector: the cut must persist %d partitions (%d at %.0f Hz) at this sequence's %.1f Hz",
+            areas.persist_runs, cfg.areas.persist_runs, cfg.areas.persist_rate_hz, rate_hz,
+        )  # fmt: skip
+    return make_area_detector(areas)
 
 
 @dataclass(frozen=True)
@@ -119,9 +131,11 @@ class Pipeline:
     Args:
         rig: the rig of the rectified frames (``Sequence.rectified_rig``).
         cfg: the configuration.
+        rate_hz: the sequence's frame rate (``Sequence.rate_hz``), to which the area detector's persistence
+            is scaled (:meth:`vision_submaps.areas.AreaConfig.at_rate`); NaN: the configured counts.
     """
 
-    def __init__(self, rig: StereoRig, cfg: PipelineConfig | None = None) -> None:
+    def __init__(self, rig: StereoRig, cfg: PipelineConfig | None = None, rate_hz: float = math.nan) -> None:
         self.cfg = cfg or PipelineConfig()
         self.rig = rig
         StereoCamera.from_rig(rig)  # checks the rig now; the front end itself starts with the first pair
@@ -129,7 +143,7 @@ class Pipeline:
         self.frontend: StereoFrontend | None = None
         self._sparse_scene = False  # StereoFrontend.sparse_scene, kept across checkpoints
         self.mapper = LocalMapper(MapCamera.from_rig(rig), self.cfg.mapping)
-        self.detector = make_detector(self.cfg)
+        self.detector = make_detector(self.cfg, rate_hz)
         self.topology = TopologicalMap(self.cfg.revisit)
         self.freespace = FreeSpace(self.cfg.freespace)
         self.scanner = RangeScanner(

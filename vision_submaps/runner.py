@@ -10,6 +10,7 @@ output as an uninterrupted run. The pipeline never reads ground truth.
 from __future__ import annotations
 
 import logging
+import math
 import pickle
 import platform
 import time
@@ -221,6 +222,9 @@ def _run_json(out: Path, seq: Sequence, cfg: PipelineConfig, extra: dict[str, An
         # rectified (False: the pipeline rectified it with the rig's calibration).
         "rig": {**seq.rectified_rig.summary(), "rectified_input": seq.rig.is_rectified},
         "config": to_dict(cfg),
+        # The frame rate, and the area detector's persistence at that rate (AreaConfig.at_rate).
+        "rate_hz": seq.rate_hz if math.isfinite(seq.rate_hz) else None,
+        "persist_runs_at_rate": cfg.areas.at_rate(seq.rate_hz).persist_runs,
     }
     data.update(extra)
     write_json(out / "run.json", data)
@@ -290,7 +294,7 @@ def run_sequence(
         if overwrite or not out.exists():  # an existing folder is refused just below, without the check
             check_sequence_rectified(seq, cfg, total)
         writer = ResultsWriter(out, overwrite=overwrite)
-        pipe = Pipeline(seq.rectified_rig, cfg)
+        pipe = Pipeline(seq.rectified_rig, cfg, rate_hz=seq.rate_hz)
         series = _Series()
         start = 0
     recorder = None
