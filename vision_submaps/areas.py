@@ -78,7 +78,8 @@ marks the robot's entry into a new area. Two detectors are registered (:func:`ma
     6. *Eq. (8) and persistence*: the cut satisfies the paper's thresholds (``evidence_ncut_max`` and
        ``evidence_lambda2_max``, by default the paper's 0.3 and 0.25) and 1-5 hold for ``persist_runs``
        consecutive partitions with the same cut (Jaccard overlap of the new cluster at least
-       ``persist_overlap``): 12 partitions, 0.6 s at 20 Hz with ``partition_every=1``, is long enough that a
+       ``persist_overlap``): 12 partitions, 0.6 s at 20 Hz with ``partition_every=1`` (at other frame rates
+       the run scales the counts to the same time, :meth:`AreaConfig.at_rate`), is long enough that a
        cut that only appears while the camera sweeps past one wall of a room does not survive, and short
        enough that a door crossing is decided within about half a metre of walking. ``crossing_runs``
        (default: all 12) sets how many of the last partitions the camera tests (3 and 4) must hold in; the
