@@ -146,9 +146,8 @@ class Pipeline:
         self.detector = make_detector(self.cfg, rate_hz)
         self.topology = TopologicalMap(self.cfg.revisit)
         self.freespace = FreeSpace(self.cfg.freespace)
-        self.scanner = RangeScanner(
-            rig, self.cfg.freespace
-        )  # range scans, the band kept off floor and ceiling
+        # Range scans for the free space, their height band kept off the floor.
+        self.scanner = RangeScanner(rig, self.cfg.freespace)
         self.closed: dict[int, LocalMapState] = {}
         self.frames_done = 0
         # Where the active map came from, for the revisit checks of its first frames: (first frame, parent map).
