@@ -188,6 +188,11 @@ def test_range_scanner_keeps_the_floor_out_of_the_band() -> None:
     share_fixed = float(np.mean(np.concatenate(agree_fixed)))
     assert share_scanner >= 0.8, share_scanner
     assert share_fixed <= 0.5, share_fixed
+    # Once no floor has been seen for surface_window scans, the configured band is back.
+    flat = np.full_like(pairs[0][0], 128)
+    for _ in range(cfg.surface_window):
+        scanner.scan(flat, flat)
+    assert scanner.band_m() == (cfg.band_below_m, cfg.band_above_m)
 
 
 def test_range_scanner_leaves_the_band_of_a_camera_well_above_the_floor() -> None:

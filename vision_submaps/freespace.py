@@ -282,6 +282,7 @@ class RangeScanner:
         self.cfg = cfg or FreeSpaceConfig()
         # Per scan: the floor's distance below the camera's height, metres (NaN: not seen).
         self._floor: deque[float] = deque(maxlen=int(self.cfg.surface_window))
+        self._logged_below_m = float(self.cfg.band_below_m)  # the band last reported in the log
 
     def band_m(self) -> tuple[float, float]:
         """The band the next scan uses: (metres below, metres above the camera's height)."""
@@ -297,6 +298,11 @@ class RangeScanner:
         dense = dense_heights(left, right, self.rig, self.cfg)
         self._floor.append(horizontal_surfaces(dense)[0])
         below, above = self.band_m()
+        if abs(below - self._logged_below_m) > 0.05:
+            seen = [d for d in self._floor if math.isfinite(d)]
+            floor = f"floor {max(seen):.2f} m below the camera" if seen else "no floor seen lately"
+            logger.info("free space: %s, the scan band reaches %.2f m down", floor, below)
+            self._logged_below_m = below
         return band_scan(dense, below, above, self.cfg)
 
 
