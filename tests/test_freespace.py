@@ -133,13 +133,16 @@ def test_front_end_cache_key_follows_the_scan_fields_only() -> None:
     assert _stereo_key(replace(base, freespace=replace(base.freespace, every_frames=3))) != key
 
 
-def _rendered_pairs(height_m: float, frames: tuple[int, ...]) -> tuple[list, CameraConfig, np.ndarray]:
-    """Rendered pairs of office_corridor/room_to_corridor with the camera ``height_m`` above the floor."""
+def _rendered_pairs(
+    height_m: float, frames: tuple[int, ...], tilt_deg: float = 0.0
+) -> tuple[list, CameraConfig, np.ndarray]:
+    """Rendered pairs of office_corridor/room_to_corridor with the camera ``height_m`` above the floor, tilted
+    down by ``tilt_deg``."""
     from vision_submaps.synthetic.render import build_scene, render_stereo_pair
     from vision_submaps.synthetic.world import camera_poses, load_world
 
     world = load_world("office_corridor")
-    cam = CameraConfig(height_m=height_m)
+    cam = CameraConfig(height_m=height_m, tilt_deg=tilt_deg)
     _, poses = camera_poses(world.trajectory("room_to_corridor"), cam)
     scene = build_scene(world)
     pairs = [render_stereo_pair(scene, poses[k], cam, seed=k) for k in frames]
@@ -210,3 +213,62 @@ def test_range_scanner_leaves_the_band_of_a_camera_well_above_the_floor() -> Non
     assert np.isnan(horizontal_surfaces(dense_heights(flat, flat, rig, cfg))).all()
     with pytest.raises(ConfigError, match="surface_band_frac"):
         FreeSpaceConfig(surface_band_frac=0.0)
+
+
+def _agreement_by_bearing(
+    scan: np.ndarray, depth: np.ndarray, T_world_cam: np.ndarray, cam: CameraConfig, lo_m: float, hi_m: float
+) -> np.ndarray:
+    """Per scan point: whether its floor-plan range is within 15 % of the rendered depth's nearest surface with
+    a world height in [lo_m, hi_m] at the same floor-plan bearing (1° bins)."""
+    h, w = depth.shape
+    v, u = np.mgrid[0:h, 0:w]
+    z = depth.astype(np.float64)
+    finite = np.isfinite(z)
+    zz = np.where(finite, z, 0.0)
+    p_cam = np.stack([(u - cam.cx) * zz / cam.focal_px, (v - cam.cy) * zz / cam.focal_px, zz], axis=-1)
+    R = T_world_cam[:3, :3]
+    p_w = p_cam.reshape(-1, 3) @ R.T
+    height = p_w[:, 2] + T_world_cam[2, 3]
+    wall = finite.reshape(-1) & (height >= lo_m) & (height <= hi_m)
+    heading = np.arctan2(R[1, 2], R[0, 2])  # the optical axis on the floor plan
+
+    def bins(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        bearing = np.degrees(np.angle(np.exp(1j * (np.arctan2(q[:, 1], q[:, 0]) - heading))))
+        return np.floor(bearing).astype(int) + 90, np.hypot(q[:, 0], q[:, 1])
+
+    b_true, r_true = bins(p_w[wall])
+    nearest = np.full(181, np.inf)
+    np.minimum.at(nearest, np.clip(b_true, 0, 180), r_true)
+    b_scan, r_scan = bins(scan @ R.T)
+    ref = nearest[np.clip(b_scan, 0, 180)]
+    return np.abs(r_scan - ref) <= 0.15 * ref
+
+
+def test_range_scanner_levels_the_scans_of_a_tilted_camera() -> None:
+    # A camera 1.2 m high looking 20° down: along its image-down axis the band holds the floor from about 1.6 m
+    # ahead. The scanner finds the tilt from the floor, measures heights along the floor's normal and levels
+    # the points; its scans then follow the walls on the floor plan as the rendered depth has them.
+    from vision_submaps.freespace import floor_tilt
+
+    cfg = FreeSpaceConfig()
+    pairs, cam, poses = _rendered_pairs(1.2, (30, 90, 150), tilt_deg=20.0)
+    rig = StereoRig.rectified(cam.width, cam.height, focal_px=cam.focal_px, baseline_m=cam.baseline_m)
+    scanner = RangeScanner(rig, cfg)
+    band = (1.2 - cfg.band_below_m, 1.2 + cfg.band_above_m)
+    agree_scanner, agree_fixed = [], []
+    for (left, right, depth), T in zip(pairs, poses, strict=True):
+        tilt = math.degrees(floor_tilt(dense_heights(left, right, rig, cfg)))
+        assert abs(tilt - 20.0) <= 2.0, tilt
+        agree_scanner.append(_agreement_by_bearing(scanner.scan(left, right), depth, T, cam, *band))
+        agree_fixed.append(_agreement_by_bearing(range_scan(left, right, rig, cfg), depth, T, cam, *band))
+    assert abs(math.degrees(scanner.tilt_rad()) - 20.0) <= 1.5
+    share_scanner = float(np.mean(np.concatenate(agree_scanner)))
+    share_fixed = float(np.mean(np.concatenate(agree_fixed)))
+    assert share_scanner >= 0.8, share_scanner
+    assert share_fixed <= 0.5, share_fixed
+    # A level camera's small wobble is no tilt: its scans stay those of the image-down band.
+    level, _, _ = _rendered_pairs(1.2, (30, 90), tilt_deg=0.0)
+    scanner = RangeScanner(rig, cfg)
+    for left, right, _ in level:
+        np.testing.assert_array_equal(scanner.scan(left, right), range_scan(left, right, rig, cfg))
+    assert scanner.tilt_rad() == 0.0

@@ -41,7 +41,7 @@ import functools
 import logging
 import math
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, ClassVar
 
 import cv2
@@ -79,11 +79,13 @@ class FreeSpaceConfig:
     heading_window_m: float = 0.5  # metres of recent travel whose direction the width is measured across
     surface_band_frac: float = 0.55  # the band reaches at most this fraction of the way down to the floor
     surface_window: int = 50  # scans over which the farthest floor seen is kept
+    tilt_min_deg: float = 5.0  # a camera tilt found from the floor below this is taken as level, degrees
+    tilt_max_deg: float = 30.0  # tilts up and down searched for the floor, degrees
 
     #: The fields the range scans depend on (the rest set up the grid): a cache of scans is valid across the rest.
     SCAN_FIELDS: ClassVar[tuple[str, ...]] = (
         "enabled", "scale", "min_depth_m", "block_px", "band_below_m", "band_above_m", "max_range_m",
-        "every_frames", "surface_band_frac", "surface_window",
+        "every_frames", "surface_band_frac", "surface_window", "tilt_min_deg", "tilt_max_deg",
     )  # fmt: skip
 
     def __post_init__(self) -> None:
@@ -96,6 +98,11 @@ class FreeSpaceConfig:
                 raise ConfigError(f"freespace config: {name} must be > 0, got {getattr(self, name)}")
         if not 0.0 <= float(self.free_margin) < 1.0:
             raise ConfigError(f"freespace config: free_margin must be in [0, 1), got {self.free_margin}")
+        if not 0.0 <= float(self.tilt_min_deg) <= float(self.tilt_max_deg) <= 60.0:
+            raise ConfigError(
+                "freespace config: need 0 <= tilt_min_deg <= tilt_max_deg <= 60, got "
+                f"{self.tilt_min_deg} and {self.tilt_max_deg}"
+            )
         if not 0.0 < float(self.surface_band_frac) <= 1.0 or int(self.surface_window) < 1:
             raise ConfigError(
                 "freespace config: surface_band_frac must be in (0, 1] and surface_window >= 1, got "
@@ -111,12 +118,36 @@ class DenseHeights:
     height_m: NDArray[np.float32]  # (h, w) the point's coordinate along the image-down axis, metres
     focal_px: float  # focal length at the reduced scale, pixels
     cx_px: float  # principal point x at the reduced scale, pixels
+    cy_px: float  # principal point y at the reduced scale, pixels
     baseline_m: float  # stereo baseline, metres
+    tilt_rad: float = 0.0  # heights are along the image-down axis turned by this about the camera x axis
 
     @property
     def valid(self) -> NDArray[np.bool_]:
         """(h, w) pixels with a disparity."""
         return self.disparity_px > 0.5
+
+    @property
+    def down_cam(self) -> Array:
+        """(3,) the direction the heights are measured along (downwards), camera frame."""
+        return np.array([0.0, math.cos(self.tilt_rad), math.sin(self.tilt_rad)])
+
+    def tilted(self, tilt_rad: float) -> DenseHeights:
+        """The same points with heights along the vertical of a camera tilted down by ``tilt_rad``.
+
+        A camera looking down by t has the floor's downward normal at (0, cos t, sin t) in its frame, so a
+        point's height below the camera is y cos t + z sin t.
+        """
+        if tilt_rad == self.tilt_rad:
+            return self
+        y = self._image_down_heights()
+        z = self.focal_px * self.baseline_m / np.maximum(self.disparity_px, 0.5)
+        h = (y * math.cos(tilt_rad) + z * math.sin(tilt_rad)).astype(np.float32)
+        return replace(self, height_m=h, tilt_rad=float(tilt_rad))
+
+    def _image_down_heights(self) -> NDArray[np.float32]:
+        rows = np.arange(self.disparity_px.shape[0], dtype=np.float32)[:, None] - self.cy_px
+        return (rows * self.baseline_m / np.maximum(self.disparity_px, 0.5)).astype(np.float32)
 
 
 def dense_heights(
@@ -149,7 +180,7 @@ def dense_heights(
     rows = np.arange(disp.shape[0], dtype=np.float32)[:, None] - cy
     # Height coordinate of each pixel's point: y = (v - cy) z / f = (v - cy) b / d.
     y = rows * b / np.maximum(disp, 0.5)
-    return DenseHeights(disp, y, f, cx, b)
+    return DenseHeights(disp, y, f, cx, cy, b)
 
 
 #: :func:`horizontal_surfaces`: histogram bin width, the heights nearer the camera than any floor or ceiling, the
@@ -206,6 +237,43 @@ def horizontal_surfaces(dense: DenseHeights, max_m: float = 5.0) -> tuple[float,
     return out[0], out[1]
 
 
+def floor_tilt(dense: DenseHeights, max_deg: float = 30.0) -> float:
+    """The downward tilt of the camera that makes the floor level in one pair's dense points, radians.
+
+    For each tilt t in [-max_deg, max_deg] (2° steps, then 0.5° around the best) the points' heights along
+    (0, cos t, sin t) are histogrammed as in :func:`horizontal_surfaces`; the floor is level at the tilt whose
+    largest bin below the camera is the fullest. NaN when that bin does not make a level surface there (no
+    floor in view).
+
+    Args:
+        dense: the pair's :func:`dense_heights` (heights along the image-down axis).
+        max_deg: the largest tilt searched, degrees.
+    """
+    valid = dense.valid
+    if not np.any(valid):
+        return math.nan
+    y = dense.height_m[valid].astype(np.float64)
+    z = dense.focal_px * dense.baseline_m / dense.disparity_px[valid].astype(np.float64)
+    near = z <= 2.0 * _SURFACE_NEAR_M
+    step = max(1, int(near.sum()) // 3000)  # about 3000 points are enough to find the floor's tilt
+    y, z = y[near][::step], z[near][::step]
+    n_bins = int(5.0 / _SURFACE_BIN_M)
+    kernel = np.array([1.0, 2.0, 3.0, 2.0, 1.0]) / 9.0
+
+    def peak(t: float) -> float:
+        h = y * math.cos(t) + z * math.sin(t)
+        idx = np.floor((h - _SURFACE_MIN_M) / _SURFACE_BIN_M).astype(np.int64)
+        idx = idx[(idx >= 0) & (idx < n_bins)]
+        return float(np.convolve(np.bincount(idx, minlength=n_bins), kernel, mode="same").max())
+
+    coarse = np.radians(np.arange(-max_deg, max_deg + 1e-9, 2.0))
+    best = float(coarse[int(np.argmax([peak(t) for t in coarse]))])
+    fine = best + np.radians(np.arange(-1.5, 1.5 + 1e-9, 0.5))
+    best = float(fine[int(np.argmax([peak(t) for t in fine]))])
+    floor, _ = horizontal_surfaces(dense.tilted(best))
+    return best if math.isfinite(floor) else math.nan
+
+
 def band_scan(
     dense: DenseHeights, below_m: float, above_m: float, cfg: FreeSpaceConfig | None = None
 ) -> Array:
@@ -228,15 +296,28 @@ def band_scan(
     band = valid & (y >= -above_m) & (y <= below_m)
     d_band = np.where(band, disp, 0.0)
     k = min(3, d_band.shape[0])
-    d_col = np.partition(d_band, d_band.shape[0] - k, axis=0)[d_band.shape[0] - k]
+    f, b = dense.focal_px, dense.baseline_m
+    if dense.tilt_rad == 0.0:
+        d_col = np.partition(d_band, d_band.shape[0] - k, axis=0)[d_band.shape[0] - k]
+        cols = np.flatnonzero(d_col > 0.5)
+        if cols.size == 0:
+            return np.zeros((0, 3))
+        z = f * b / d_col[cols].astype(np.float64)
+        x = (cols - dense.cx_px) * z / f
+        keep = z <= cfg.max_range_m
+        return np.stack([x[keep], np.zeros(int(keep.sum())), z[keep]], axis=1)
+    # A tilted camera: the column's point, levelled onto the horizontal plane through the camera.
+    row = np.argpartition(d_band, d_band.shape[0] - k, axis=0)[d_band.shape[0] - k]
+    d_col = d_band[row, np.arange(d_band.shape[1])]
     cols = np.flatnonzero(d_col > 0.5)
     if cols.size == 0:
         return np.zeros((0, 3))
-    f, b = dense.focal_px, dense.baseline_m
     z = f * b / d_col[cols].astype(np.float64)
-    x = (cols - dense.cx_px) * z / f
-    keep = z <= cfg.max_range_m
-    return np.stack([x[keep], np.zeros(int(keep.sum())), z[keep]], axis=1)
+    pts = np.stack([(cols - dense.cx_px) * z / f, (row[cols] - dense.cy_px) * z / f, z], axis=1)
+    down = dense.down_cam
+    pts -= (pts @ down)[:, None] * down[None, :]
+    keep = np.linalg.norm(pts, axis=1) <= cfg.max_range_m
+    return pts[keep]
 
 
 def range_scan(
@@ -263,7 +344,7 @@ def range_scan(
 
 
 class RangeScanner:
-    """Range scans of a sequence's pairs with the height band kept off the floor.
+    """Range scans of a sequence's pairs with the height band kept off the floor, for a level or tilted camera.
 
     Each pair's floor distance (:func:`horizontal_surfaces`) is kept for the last ``cfg.surface_window``
     scans, and the farthest counts: the floor is the lowest level surface, and a table top or bed close in
@@ -271,6 +352,13 @@ class RangeScanner:
     of the way down to it (never more than the configured ``band_below_m``; ``band_above_m`` is used as it
     is, see the module docstring). Until a floor has been seen the configured band is used: a floor that is
     not seen is not in the band either.
+
+    A camera mounted looking down (or up) has its image-down axis off the vertical, so a band along that axis
+    reaches the floor ahead of it (at 20° from about 1.6 m on). Each scan also finds the tilt that makes the
+    floor level (:func:`floor_tilt`); when the median of the last ``surface_window`` tilts is at least
+    ``tilt_min_deg``, heights are measured along the floor's normal and the scan points are levelled onto the
+    horizontal plane through the camera. Below it the camera is taken as level: its scans are exactly those
+    of the image-down band.
 
     Args:
         rig: the rectified rig.
@@ -282,7 +370,15 @@ class RangeScanner:
         self.cfg = cfg or FreeSpaceConfig()
         # Per scan: the floor's distance below the camera's height, metres (NaN: not seen).
         self._floor: deque[float] = deque(maxlen=int(self.cfg.surface_window))
+        # Per scan: the tilt that makes the floor level, radians (NaN: no floor).
+        self._tilt: deque[float] = deque(maxlen=int(self.cfg.surface_window))
         self._logged_below_m = float(self.cfg.band_below_m)  # the band last reported in the log
+
+    def tilt_rad(self) -> float:
+        """The camera's downward tilt the scans use, radians (0: level, below ``tilt_min_deg``)."""
+        seen = [t for t in self._tilt if math.isfinite(t)]
+        tilt = float(np.median(seen)) if seen else 0.0
+        return tilt if abs(tilt) >= math.radians(self.cfg.tilt_min_deg) else 0.0
 
     def band_m(self) -> tuple[float, float]:
         """The band the next scan uses: (metres below, metres above the camera's height)."""
@@ -296,6 +392,8 @@ class RangeScanner:
     def scan(self, left: NDArray[np.uint8], right: NDArray[np.uint8]) -> Array:
         """The pair's range scan (as :func:`range_scan`), after updating the floor estimate."""
         dense = dense_heights(left, right, self.rig, self.cfg)
+        self._tilt.append(floor_tilt(dense, self.cfg.tilt_max_deg))
+        dense = dense.tilted(self.tilt_rad())
         self._floor.append(horizontal_surfaces(dense)[0])
         below, above = self.band_m()
         if abs(below - self._logged_below_m) > 0.05:
