@@ -193,6 +193,8 @@ _SURFACE_MIN_M = 0.15
 _SURFACE_NEAR_M = 3.0
 _SURFACE_BEYOND_FRAC = 0.15
 _SURFACE_MIN_SHARE = 0.01
+#: :func:`floor_tilt`: how much fuller the floor's bin must be at a tilt than level for the tilt to count.
+_TILT_MIN_GAIN = 1.5
 
 
 def horizontal_surfaces(dense: DenseHeights, max_m: float = 5.0) -> tuple[float, float]:
@@ -244,8 +246,11 @@ def floor_tilt(dense: DenseHeights, max_deg: float = 30.0) -> float:
 
     For each tilt t in [-max_deg, max_deg] (2° steps, then 0.5° around the best) the points' heights along
     (0, cos t, sin t) are histogrammed as in :func:`horizontal_surfaces`; the floor is level at the tilt whose
-    largest bin below the camera is the fullest. NaN when that bin does not make a level surface there (no
-    floor in view).
+    largest bin below the camera is the fullest. That tilt is kept only if its bin holds at least 1.5 times
+    the level camera's (tilt 0): at the wrong tilt a floor is smeared over many bins (on renders tilted 10°
+    and 20°, the true tilt's bin held 1.3-4.0 times the level one's, 1.6 in the median at 10°), while a level
+    camera's best tilt gains 0-20 % by chance (up to 70 % on a few scans at 1.7 m, where the floor is far).
+    NaN when the chosen tilt's bin does not make a level surface (no floor in view).
 
     Args:
         dense: the pair's :func:`dense_heights` (heights along the image-down axis).
@@ -271,7 +276,10 @@ def floor_tilt(dense: DenseHeights, max_deg: float = 30.0) -> float:
     coarse = np.radians(np.arange(-max_deg, max_deg + 1e-9, 2.0))
     best = float(coarse[int(np.argmax([peak(t) for t in coarse]))])
     fine = best + np.radians(np.arange(-1.5, 1.5 + 1e-9, 0.5))
-    best = float(fine[int(np.argmax([peak(t) for t in fine]))])
+    scores = [peak(t) for t in fine]
+    best = float(fine[int(np.argmax(scores))])
+    if max(scores) < _TILT_MIN_GAIN * peak(0.0):
+        best = 0.0  # no clearly better level than the image-down axis's
     floor, _ = horizontal_surfaces(dense.tilted(best))
     return best if math.isfinite(floor) else math.nan
 
