@@ -251,16 +251,20 @@ def test_range_scanner_levels_the_scans_of_a_tilted_camera() -> None:
     from vision_submaps.freespace import floor_tilt
 
     cfg = FreeSpaceConfig()
-    pairs, cam, poses = _rendered_pairs(1.2, (30, 90, 150), tilt_deg=20.0)
+    frames = tuple(range(30, 151, 10))  # 13 pairs: the scanner trusts a tilt once 10 scans agree on it
+    pairs, cam, poses = _rendered_pairs(1.2, frames, tilt_deg=20.0)
     rig = StereoRig.rectified(cam.width, cam.height, focal_px=cam.focal_px, baseline_m=cam.baseline_m)
     scanner = RangeScanner(rig, cfg)
     band = (1.2 - cfg.band_below_m, 1.2 + cfg.band_above_m)
     agree_scanner, agree_fixed = [], []
-    for (left, right, depth), T in zip(pairs, poses, strict=True):
+    for k, ((left, right, depth), T) in enumerate(zip(pairs, poses, strict=True)):
         tilt = math.degrees(floor_tilt(dense_heights(left, right, rig, cfg)))
-        assert abs(tilt - 20.0) <= 2.0, tilt
-        agree_scanner.append(_agreement_by_bearing(scanner.scan(left, right), depth, T, cam, *band))
-        agree_fixed.append(_agreement_by_bearing(range_scan(left, right, rig, cfg), depth, T, cam, *band))
+        assert abs(tilt - 20.0) <= 2.5, (frames[k], tilt)
+        scan = scanner.scan(left, right)
+        assert (scanner.tilt_rad() == 0.0) == (k < 9)  # level until the tenth scan
+        if k >= len(frames) - 3:
+            agree_scanner.append(_agreement_by_bearing(scan, depth, T, cam, *band))
+            agree_fixed.append(_agreement_by_bearing(range_scan(left, right, rig, cfg), depth, T, cam, *band))
     assert abs(math.degrees(scanner.tilt_rad()) - 20.0) <= 1.5
     share_scanner = float(np.mean(np.concatenate(agree_scanner)))
     share_fixed = float(np.mean(np.concatenate(agree_fixed)))

@@ -195,6 +195,9 @@ _SURFACE_BEYOND_FRAC = 0.15
 _SURFACE_MIN_SHARE = 0.01
 #: :func:`floor_tilt`: how much fuller the floor's bin must be at a tilt than level for the tilt to count.
 _TILT_MIN_GAIN = 1.5
+#: :meth:`RangeScanner.tilt_rad`: scans with a floor needed, and the largest spread of their tilts, degrees.
+_TILT_MIN_SCANS = 10
+_TILT_MAX_IQR_DEG = 4.0
 
 
 def horizontal_surfaces(dense: DenseHeights, max_m: float = 5.0) -> tuple[float, float]:
@@ -365,10 +368,10 @@ class RangeScanner:
 
     A camera mounted looking down (or up) has its image-down axis off the vertical, so a band along that axis
     reaches the floor ahead of it (at 20° from about 1.6 m on). Each scan also finds the tilt that makes the
-    floor level (:func:`floor_tilt`); when the median of the last ``surface_window`` tilts is at least
-    ``tilt_min_deg``, heights are measured along the floor's normal and the scan points are levelled onto the
-    horizontal plane through the camera. Below it the camera is taken as level: its scans are exactly those
-    of the image-down band.
+    floor level (:func:`floor_tilt`); when the recent tilts agree on one of at least ``tilt_min_deg``
+    (:meth:`tilt_rad`), heights are measured along the floor's normal and the scan points are levelled onto
+    the horizontal plane through the camera. Otherwise the camera is taken as level: its scans are exactly
+    those of the image-down band.
 
     Args:
         rig: the rectified rig.
@@ -385,10 +388,20 @@ class RangeScanner:
         self._logged_below_m = float(self.cfg.band_below_m)  # the band last reported in the log
 
     def tilt_rad(self) -> float:
-        """The camera's downward tilt the scans use, radians (0: level, below ``tilt_min_deg``)."""
-        seen = [t for t in self._tilt if math.isfinite(t)]
-        tilt = float(np.median(seen)) if seen else 0.0
-        return tilt if abs(tilt) >= math.radians(self.cfg.tilt_min_deg) else 0.0
+        """The camera's downward tilt the scans use, radians.
+
+        The median of the last ``surface_window`` scans' :func:`floor_tilt`, when at least 10 of them found a
+        floor and their interquartile range is within 4° (a mounting tilt is steady; the chance tilts of a
+        level camera with a distant or poorly seen floor scatter over tens of degrees). 0 (level) otherwise,
+        and when the median is below ``tilt_min_deg``.
+        """
+        seen = np.array([t for t in self._tilt if math.isfinite(t)])
+        if seen.size < _TILT_MIN_SCANS:
+            return 0.0
+        q25, tilt, q75 = np.percentile(seen, [25.0, 50.0, 75.0])
+        if q75 - q25 > math.radians(_TILT_MAX_IQR_DEG) or abs(tilt) < math.radians(self.cfg.tilt_min_deg):
+            return 0.0
+        return float(tilt)
 
     def band_m(self) -> tuple[float, float]:
         """The band the next scan uses: (metres below, metres above the camera's height)."""
