@@ -6,8 +6,8 @@ camera's path, which narrows to the opening's width where the camera walks throu
 corridor's width along a corridor.
 
 1. :func:`range_scan` (per stereo pair, camera frame). Dense disparity of the rectified pair at a reduced
-   resolution (``cv2.StereoSGBM``, ``scale`` 4: 160x120 for 640x480, ≈ 2 ms per pair), kept in a horizontal band
-   of heights around the camera's (``band_below_m``, ``band_above_m``; heights along the camera's image-down
+   resolution (``cv2.StereoSGBM``, ``scale`` 4: 160x120 for 640x480; ≈ 3.5 ms per pair with the floor and
+   tilt searches), kept in a horizontal band of heights around the camera's (``band_below_m``, ``band_above_m``; heights along the camera's image-down
    axis for a level camera, along the floor's normal for a tilted one, see :class:`RangeScanner`). Per image
    column the nearest point of the band (the third largest
    disparity of the column, robust to speckle) is the obstacle in that bearing: a virtual 2D laser scan.
