@@ -7,11 +7,11 @@ corridor's width along a corridor.
 
 1. :func:`range_scan` (per stereo pair, camera frame). Dense disparity of the rectified pair at a reduced
    resolution (``cv2.StereoSGBM``, ``scale`` 4: 160x120 for 640x480; ≈ 3.5 ms per pair with the floor and
-   tilt searches), kept in a horizontal band of heights around the camera's (``band_below_m``, ``band_above_m``; heights along the camera's image-down
-   axis for a level camera, along the floor's normal for a tilted one, see :class:`RangeScanner`). Per image
-   column the nearest point of the band (the third largest
-   disparity of the column, robust to speckle) is the obstacle in that bearing: a virtual 2D laser scan.
-   The band must not reach the floor, or every column would end where the floor enters it (a camera 0.5 m
+   tilt searches), kept in a horizontal band of heights around the camera's (``band_below_m``,
+   ``band_above_m``; heights along the camera's image-down axis for a level camera, along the floor's normal
+   for a tilted one, see :class:`RangeScanner`). Per image column the nearest point of the band (the third
+   largest disparity of the column, robust to speckle) is the obstacle in that bearing: a virtual 2D laser
+   scan. The band must not reach the floor, or every column would end where the floor enters it (a camera 0.5 m
    above the floor sees it 0.6 m below from 0.8 m on). :class:`RangeScanner` therefore finds the floor in
    the dense points (:func:`horizontal_surfaces`: the lowest surface whose points pile up at a single
    height, with little seen beyond it) and keeps the band within ``surface_band_frac`` of the way down to
@@ -19,8 +19,9 @@ corridor's width along a corridor.
    a while does not move the band). For the default 1.2 m camera height the floor is out of reach and the
    band is unchanged. The band above is left as configured: level surfaces seen above a camera are as often
    shelf boards and door heads, which are obstacles, as a ceiling within 1.1 m of it. A camera tilted by
-   ``tilt_min_deg`` or more (found from the floor, :func:`floor_tilt`) has its heights measured along the
-   floor's normal and its scan points levelled onto the horizontal plane through it.
+   ``tilt_min_deg`` or more (found from the floor, :func:`floor_tilt`, and steady over recent scans) has its
+   heights measured along the floor's normal and its scan points levelled onto the horizontal plane through
+   it.
 2. :class:`FreeSpaceMap` (world frame, floor plan). A log-odds occupancy grid of ``cell_m`` cells on the
    plane orthogonal to the vertical given at the first scan. Each scan ray marks the cells it crosses as
    free up to ``1 - free_margin`` of its range (stereo depth error grows with range: the margin keeps a
