@@ -149,20 +149,27 @@ def _rendered_pairs(
     return pairs, cam, poses[list(frames)]
 
 
-def _true_scan_range(
-    depth: np.ndarray, T_world_cam: np.ndarray, cam: CameraConfig, band_top_m: float
-) -> np.ndarray:
-    """Per column of the 4x reduced image: the nearest depth of a surface between 0.15 m above the floor and
-    ``band_top_m`` (world heights), from the rendered depth (inf where there is none)."""
+def _rendered_points(depth: np.ndarray, cam: CameraConfig) -> tuple[np.ndarray, np.ndarray]:
+    """The rendered depth's points (H, W, 3) in the camera frame (0 where nothing is seen) and where they exist."""
     h, w = depth.shape
     v, u = np.mgrid[0:h, 0:w]
     z = depth.astype(np.float64)
     finite = np.isfinite(z)
     zz = np.where(finite, z, 0.0)
     p_cam = np.stack([(u - cam.cx) * zz / cam.focal_px, (v - cam.cy) * zz / cam.focal_px, zz], axis=-1)
+    return p_cam, finite
+
+
+def _true_scan_range(
+    depth: np.ndarray, T_world_cam: np.ndarray, cam: CameraConfig, band_top_m: float
+) -> np.ndarray:
+    """Per column of the 4x reduced image: the nearest depth of a surface between 0.15 m above the floor and
+    ``band_top_m`` (world heights), from the rendered depth (inf where there is none)."""
+    p_cam, finite = _rendered_points(depth, cam)
     height = p_cam @ T_world_cam[:3, :3].T[:, 2] + T_world_cam[2, 3]
     wall = finite & (height >= 0.15) & (height <= band_top_m)
-    zw = np.where(wall, z, np.inf)
+    zw = np.where(wall, p_cam[..., 2], np.inf)
+    h, w = depth.shape
     return zw.reshape(h, w // 4, 4).min(axis=(0, 2))
 
 
@@ -220,12 +227,7 @@ def _agreement_by_bearing(
 ) -> np.ndarray:
     """Per scan point: whether its floor-plan range is within 15 % of the rendered depth's nearest surface with
     a world height in [lo_m, hi_m] at the same floor-plan bearing (1° bins)."""
-    h, w = depth.shape
-    v, u = np.mgrid[0:h, 0:w]
-    z = depth.astype(np.float64)
-    finite = np.isfinite(z)
-    zz = np.where(finite, z, 0.0)
-    p_cam = np.stack([(u - cam.cx) * zz / cam.focal_px, (v - cam.cy) * zz / cam.focal_px, zz], axis=-1)
+    p_cam, finite = _rendered_points(depth, cam)
     R = T_world_cam[:3, :3]
     p_w = p_cam.reshape(-1, 3) @ R.T
     height = p_w[:, 2] + T_world_cam[2, 3]
