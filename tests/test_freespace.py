@@ -15,7 +15,7 @@ from vision_submaps.freespace import (
     FreeSpaceMap,
     RangeScanner,
     dense_heights,
-    horizontal_surfaces,
+    floor_distance,
     range_scan,
 )
 from vision_submaps.rig import StereoRig
@@ -183,7 +183,7 @@ def test_range_scanner_keeps_the_floor_out_of_the_band() -> None:
     scanner = RangeScanner(rig, cfg)
     agree_scanner, agree_fixed = [], []
     for (left, right, depth), T in zip(pairs, poses, strict=True):
-        floor, _ = horizontal_surfaces(dense_heights(left, right, rig, cfg))
+        floor = floor_distance(dense_heights(left, right, rig, cfg))
         assert abs(floor - 0.5) <= 0.06, floor
         truth = _true_scan_range(depth, T, cam, band_top_m=0.5 + cfg.band_above_m)
         for scan, agree in (
@@ -212,12 +212,12 @@ def test_range_scanner_leaves_the_band_of_a_camera_well_above_the_floor() -> Non
     rig = StereoRig.rectified(cam.width, cam.height, focal_px=cam.focal_px, baseline_m=cam.baseline_m)
     scanner = RangeScanner(rig, cfg)
     for left, right, _ in pairs:
-        floor, _ = horizontal_surfaces(dense_heights(left, right, rig, cfg))
+        floor = floor_distance(dense_heights(left, right, rig, cfg))
         assert abs(floor - 1.2) <= 0.08, floor
         np.testing.assert_array_equal(scanner.scan(left, right), range_scan(left, right, rig, cfg))
     assert scanner.band_m() == (cfg.band_below_m, cfg.band_above_m)
     flat = np.full((480, 640), 128, np.uint8)
-    assert np.isnan(horizontal_surfaces(dense_heights(flat, flat, rig, cfg))).all()
+    assert math.isnan(floor_distance(dense_heights(flat, flat, rig, cfg)))
     with pytest.raises(ConfigError, match="surface_band_frac"):
         FreeSpaceConfig(surface_band_frac=0.0)
 

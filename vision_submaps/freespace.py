@@ -13,7 +13,7 @@ corridor's width along a corridor.
    largest disparity of the column, robust to speckle) is the obstacle in that bearing: a virtual 2D laser
    scan. The band must not reach the floor, or every column would end where the floor enters it (a camera 0.5 m
    above the floor sees it 0.6 m below from 0.8 m on). :class:`RangeScanner` therefore finds the floor in
-   the dense points (:func:`horizontal_surfaces`: the lowest surface whose points pile up at a single
+   the dense points (:func:`floor_distance`: the lowest surface whose points pile up at a single
    height, with little seen beyond it) and keeps the band within ``surface_band_frac`` of the way down to
    it (the farthest floor seen in the last ``surface_window`` scans, so a table top that hides the floor for
    a while does not move the band). For the default 1.2 m camera height the floor is out of reach and the
@@ -135,6 +135,11 @@ class DenseHeights:
         """(3,) the direction the heights are measured along (downwards), camera frame."""
         return np.array([0.0, math.cos(self.tilt_rad), math.sin(self.tilt_rad)])
 
+    @property
+    def depth_m(self) -> NDArray[np.float64]:
+        """(h, w) the points' depth z = f b / d, metres (meaningful where :attr:`valid`)."""
+        return self.focal_px * self.baseline_m / np.maximum(self.disparity_px, 0.5).astype(np.float64)
+
     def tilted(self, tilt_rad: float) -> DenseHeights:
         """The same points with heights along the vertical of a camera tilted down by ``tilt_rad``.
 
@@ -143,14 +148,15 @@ class DenseHeights:
         """
         if tilt_rad == self.tilt_rad:
             return self
-        y = self._image_down_heights()
-        z = self.focal_px * self.baseline_m / np.maximum(self.disparity_px, 0.5)
-        h = (y * math.cos(tilt_rad) + z * math.sin(tilt_rad)).astype(np.float32)
+        y = _image_down_heights(self.disparity_px, self.cy_px, self.baseline_m)
+        h = (y * math.cos(tilt_rad) + self.depth_m * math.sin(tilt_rad)).astype(np.float32)
         return replace(self, height_m=h, tilt_rad=float(tilt_rad))
 
-    def _image_down_heights(self) -> NDArray[np.float32]:
-        rows = np.arange(self.disparity_px.shape[0], dtype=np.float32)[:, None] - self.cy_px
-        return (rows * self.baseline_m / np.maximum(self.disparity_px, 0.5)).astype(np.float32)
+
+def _image_down_heights(disp: NDArray[np.float32], cy_px: float, baseline_m: float) -> NDArray[np.float32]:
+    """Height coordinate of each pixel's point along the image-down axis: y = (v - cy) z / f = (v - cy) b / d."""
+    rows = np.arange(disp.shape[0], dtype=np.float32)[:, None] - cy_px
+    return (rows * baseline_m / np.maximum(disp, 0.5)).astype(np.float32, copy=False)
 
 
 def dense_heights(
@@ -180,15 +186,12 @@ def dense_heights(
     n_disp = 16 * max(1, math.ceil(f * b / cfg.min_depth_m / 16.0))
     n_disp = min(n_disp, 16 * max(1, (size[0] // 2) // 16))
     disp = _matcher(n_disp, int(cfg.block_px)).compute(l_img, r_img).astype(np.float32) / 16.0
-    rows = np.arange(disp.shape[0], dtype=np.float32)[:, None] - cy
-    # Height coordinate of each pixel's point: y = (v - cy) z / f = (v - cy) b / d.
-    y = rows * b / np.maximum(disp, 0.5)
-    return DenseHeights(disp, y, f, cx, cy, b)
+    return DenseHeights(disp, _image_down_heights(disp, cy, b), f, cx, cy, b)
 
 
-#: :func:`horizontal_surfaces`: histogram bin width, the heights nearer the camera than any floor or ceiling, the
-#: range of the points that check a candidate, the share of them allowed beyond it, and the smallest share of
-#: the valid points a level surface's (smoothed) bin holds.
+#: :func:`floor_distance`: histogram bin width, the heights nearer the camera than any floor, the range of the
+#: points that check a candidate, the share of them allowed beyond it, and the smallest share of the valid
+#: points a level surface's (smoothed) bin holds.
 _SURFACE_BIN_M = 0.02
 _SURFACE_MIN_M = 0.15
 _SURFACE_NEAR_M = 3.0
@@ -201,18 +204,25 @@ _TILT_MIN_SCANS = 10
 _TILT_MAX_IQR_DEG = 4.0
 
 
-def horizontal_surfaces(dense: DenseHeights, max_m: float = 5.0) -> tuple[float, float]:
-    """The floor's distance below the camera and the ceiling's above it in one pair, metres (NaN: not seen).
+def _smoothed_histogram(h: NDArray[np.float64], lo_m: float, hi_m: float) -> NDArray[np.float64]:
+    """Counts of heights ``h`` in 2 cm bins from ``lo_m`` to ``hi_m``, smoothed by a 5-bin triangle."""
+    n_bins = int(round((hi_m - lo_m) / _SURFACE_BIN_M))
+    idx = np.floor((h - lo_m) / _SURFACE_BIN_M).astype(np.int64)
+    counts = np.bincount(idx[(idx >= 0) & (idx < n_bins)], minlength=n_bins)
+    return np.convolve(counts, np.array([1.0, 2.0, 3.0, 2.0, 1.0]) / 9.0, mode="same")
+
+
+def floor_distance(dense: DenseHeights, max_m: float = 5.0) -> float:
+    """The floor's distance below the camera in one pair, metres (NaN: not seen).
 
     A level surface puts all its points at one height coordinate, a wall spreads them over its rows. In the
-    histogram of the valid points' heights (2 cm bins, smoothed over 5) a level surface is a local maximum
-    holding at least 1 % of the points and three times the median non-empty bin (on the rendered worlds a
-    floor's bin holds 2-10 %, a wall's 0.3-0.6 %). The floor
-    candidate is the lowest such maximum below the camera, the ceiling candidate the highest one above. A
-    candidate is the floor (ceiling) only if nothing much is seen beyond it: of the points within 3 m below
-    (above) the camera, at most 15 % lie farther than 1.1 times its distance plus 5 cm (depth noise). A table
-    top hiding a floor that has no peak of its own fails this test on the floor seen around and under it (on
-    the rendered worlds: 25-70 % beyond table tops, at most 6 % beyond floors).
+    histogram of the valid points' heights (2 cm bins from ``-max_m`` to ``max_m``, smoothed over 5) a level
+    surface is a local maximum holding at least 1 % of the points and three times the median non-empty bin
+    (on the rendered worlds a floor's bin holds 2-10 %, a wall's 0.3-0.6 %). The floor candidate is the
+    lowest such maximum below the camera. It is the floor only if nothing much is seen beyond it: of the
+    points within 3 m below the camera, at most 15 % lie farther down than 1.1 times its distance plus 5 cm
+    (depth noise). A table top hiding a floor that has no peak of its own fails this test on the floor seen
+    around and under it (on the rendered worlds: 25-70 % beyond table tops, at most 6 % beyond floors).
 
     Args:
         dense: the pair's :func:`dense_heights`.
@@ -220,36 +230,27 @@ def horizontal_surfaces(dense: DenseHeights, max_m: float = 5.0) -> tuple[float,
     """
     valid = dense.valid
     y = dense.height_m[valid].astype(np.float64)
-    edges = np.arange(-max_m, max_m + 0.5 * _SURFACE_BIN_M, _SURFACE_BIN_M)
-    counts, _ = np.histogram(y, bins=edges)
-    smooth = np.convolve(counts, np.array([1.0, 2.0, 3.0, 2.0, 1.0]) / 9.0, mode="same")
-    centres = 0.5 * (edges[:-1] + edges[1:])
+    smooth = _smoothed_histogram(y, -max_m, max_m)
+    centres = -max_m + (np.arange(smooth.size) + 0.5) * _SURFACE_BIN_M
     nonzero = smooth[smooth > 0]
     if nonzero.size == 0:
-        return math.nan, math.nan
+        return math.nan
     need = max(_SURFACE_MIN_SHARE * y.size, 3.0 * float(np.median(nonzero)))
     padded = np.r_[-1.0, smooth, -1.0]
-    peak = (smooth >= need) & (smooth >= padded[:-2]) & (smooth >= padded[2:])
-    z = dense.focal_px * dense.baseline_m / dense.disparity_px[valid].astype(np.float64)
-    near_y = y[z <= _SURFACE_NEAR_M]
-    out = []
-    for sign in (1.0, -1.0):  # below the camera (floor), then above it (ceiling)
-        side = peak & (sign * centres >= _SURFACE_MIN_M)
-        if not side.any():
-            out.append(math.nan)
-            continue
-        dist = float((sign * centres[side]).max())
-        near = sign * near_y[sign * near_y >= _SURFACE_MIN_M]
-        beyond = float(np.mean(near > 1.1 * dist + 0.05)) if near.size else 0.0
-        out.append(dist if beyond <= _SURFACE_BEYOND_FRAC else math.nan)
-    return out[0], out[1]
+    peak = (smooth >= need) & (smooth >= padded[:-2]) & (smooth >= padded[2:]) & (centres >= _SURFACE_MIN_M)
+    if not peak.any():
+        return math.nan
+    dist = float(centres[peak].max())
+    near = y[(dense.depth_m[valid] <= _SURFACE_NEAR_M) & (y >= _SURFACE_MIN_M)]
+    beyond = float(np.mean(near > 1.1 * dist + 0.05)) if near.size else 0.0
+    return dist if beyond <= _SURFACE_BEYOND_FRAC else math.nan
 
 
 def floor_tilt(dense: DenseHeights, max_deg: float = 30.0) -> float:
     """The downward tilt of the camera that makes the floor level in one pair's dense points, radians.
 
     For each tilt t in [-max_deg, max_deg] (2° steps, then 0.5° around the best) the points' heights along
-    (0, cos t, sin t) are histogrammed as in :func:`horizontal_surfaces`; the floor is level at the tilt whose
+    (0, cos t, sin t) are histogrammed as in :func:`floor_distance`; the floor is level at the tilt whose
     largest bin below the camera is the fullest. That tilt is kept only if its bin holds at least 1.5 times
     the level camera's (tilt 0): at the wrong tilt a floor is smeared over many bins (on renders tilted 10°
     and 20°, the true tilt's bin held 1.3-4.0 times the level one's, 1.6 in the median at 10°), while a level
@@ -264,18 +265,13 @@ def floor_tilt(dense: DenseHeights, max_deg: float = 30.0) -> float:
     if not np.any(valid):
         return math.nan
     y = dense.height_m[valid].astype(np.float64)
-    z = dense.focal_px * dense.baseline_m / dense.disparity_px[valid].astype(np.float64)
+    z = dense.depth_m[valid]
     near = z <= 2.0 * _SURFACE_NEAR_M
     step = max(1, int(near.sum()) // 3000)  # about 3000 points are enough to find the floor's tilt
     y, z = y[near][::step], z[near][::step]
-    n_bins = int(5.0 / _SURFACE_BIN_M)
-    kernel = np.array([1.0, 2.0, 3.0, 2.0, 1.0]) / 9.0
 
     def peak(t: float) -> float:
-        h = y * math.cos(t) + z * math.sin(t)
-        idx = np.floor((h - _SURFACE_MIN_M) / _SURFACE_BIN_M).astype(np.int64)
-        idx = idx[(idx >= 0) & (idx < n_bins)]
-        return float(np.convolve(np.bincount(idx, minlength=n_bins), kernel, mode="same").max())
+        return float(_smoothed_histogram(y * math.cos(t) + z * math.sin(t), _SURFACE_MIN_M, 5.0).max())
 
     coarse = np.radians(np.arange(-max_deg, max_deg + 1e-9, 2.0))
     best = float(coarse[int(np.argmax([peak(t) for t in coarse]))])
@@ -284,8 +280,7 @@ def floor_tilt(dense: DenseHeights, max_deg: float = 30.0) -> float:
     best = float(fine[int(np.argmax(scores))])
     if max(scores) < _TILT_MIN_GAIN * peak(0.0):
         best = 0.0  # no clearly better level than the image-down axis's
-    floor, _ = horizontal_surfaces(dense.tilted(best))
-    return best if math.isfinite(floor) else math.nan
+    return best if math.isfinite(floor_distance(dense.tilted(best))) else math.nan
 
 
 def band_scan(
@@ -310,28 +305,22 @@ def band_scan(
     band = valid & (y >= -above_m) & (y <= below_m)
     d_band = np.where(band, disp, 0.0)
     k = min(3, d_band.shape[0])
-    f, b = dense.focal_px, dense.baseline_m
-    if dense.tilt_rad == 0.0:
-        d_col = np.partition(d_band, d_band.shape[0] - k, axis=0)[d_band.shape[0] - k]
-        cols = np.flatnonzero(d_col > 0.5)
-        if cols.size == 0:
-            return np.zeros((0, 3))
-        z = f * b / d_col[cols].astype(np.float64)
-        x = (cols - dense.cx_px) * z / f
-        keep = z <= cfg.max_range_m
-        return np.stack([x[keep], np.zeros(int(keep.sum())), z[keep]], axis=1)
-    # A tilted camera: the column's point, levelled onto the horizontal plane through the camera.
     row = np.argpartition(d_band, d_band.shape[0] - k, axis=0)[d_band.shape[0] - k]
     d_col = d_band[row, np.arange(d_band.shape[1])]
     cols = np.flatnonzero(d_col > 0.5)
     if cols.size == 0:
         return np.zeros((0, 3))
-    z = f * b / d_col[cols].astype(np.float64)
-    pts = np.stack([(cols - dense.cx_px) * z / f, (row[cols] - dense.cy_px) * z / f, z], axis=1)
+    f = dense.focal_px
+    z = f * dense.baseline_m / d_col[cols].astype(np.float64)
+    x = (cols - dense.cx_px) * z / f
+    if dense.tilt_rad == 0.0:  # level: the point at the camera's height, within max_range_m of depth
+        keep = z <= cfg.max_range_m
+        return np.stack([x[keep], np.zeros(int(keep.sum())), z[keep]], axis=1)
+    # A tilted camera: the column's point, levelled onto the horizontal plane through the camera.
+    pts = np.stack([x, (row[cols] - dense.cy_px) * z / f, z], axis=1)
     down = dense.down_cam
     pts -= (pts @ down)[:, None] * down[None, :]
-    keep = np.linalg.norm(pts, axis=1) <= cfg.max_range_m
-    return pts[keep]
+    return pts[np.linalg.norm(pts, axis=1) <= cfg.max_range_m]
 
 
 def range_scan(
@@ -360,7 +349,7 @@ def range_scan(
 class RangeScanner:
     """Range scans of a sequence's pairs with the height band kept off the floor, for a level or tilted camera.
 
-    Each pair's floor distance (:func:`horizontal_surfaces`) is kept for the last ``cfg.surface_window``
+    Each pair's floor distance (:func:`floor_distance`) is kept for the last ``cfg.surface_window``
     scans, and the farthest counts: the floor is the lowest level surface, and a table top or bed close in
     front of the camera can hide it for a few scans. The band then reaches at most ``cfg.surface_band_frac``
     of the way down to it (never more than the configured ``band_below_m``; ``band_above_m`` is used as it
@@ -404,13 +393,17 @@ class RangeScanner:
             return 0.0
         return float(tilt)
 
+    def floor_m(self) -> float:
+        """The farthest floor of the last ``surface_window`` scans below the camera, metres (NaN: none)."""
+        return max((d for d in self._floor if math.isfinite(d)), default=math.nan)
+
     def band_m(self) -> tuple[float, float]:
         """The band the next scan uses: (metres below, metres above the camera's height)."""
         cfg = self.cfg
+        floor = self.floor_m()
         below = float(cfg.band_below_m)
-        seen = [d for d in self._floor if math.isfinite(d)]
-        if seen:
-            below = min(below, cfg.surface_band_frac * max(seen))
+        if math.isfinite(floor):
+            below = min(below, cfg.surface_band_frac * floor)
         return below, float(cfg.band_above_m)
 
     def scan(self, left: NDArray[np.uint8], right: NDArray[np.uint8]) -> Array:
@@ -418,12 +411,12 @@ class RangeScanner:
         dense = dense_heights(left, right, self.rig, self.cfg)
         self._tilt.append(floor_tilt(dense, self.cfg.tilt_max_deg))
         dense = dense.tilted(self.tilt_rad())
-        self._floor.append(horizontal_surfaces(dense)[0])
+        self._floor.append(floor_distance(dense))
         below, above = self.band_m()
         if abs(below - self._logged_below_m) > 0.05:
-            seen = [d for d in self._floor if math.isfinite(d)]
-            floor = f"floor {max(seen):.2f} m below the camera" if seen else "no floor seen lately"
-            logger.info("free space: %s, the scan band reaches %.2f m down", floor, below)
+            floor = self.floor_m()
+            seen = f"floor {floor:.2f} m below the camera" if math.isfinite(floor) else "no floor seen lately"
+            logger.info("free space: %s, the scan band reaches %.2f m down", seen, below)
             self._logged_below_m = below
         return band_scan(dense, below, above, self.cfg)
 

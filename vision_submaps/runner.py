@@ -211,7 +211,8 @@ def plot_with_truth(results: str | Path, res: dict[str, Any], report: dict[str, 
     )
 
 
-def _run_json(out: Path, seq: Sequence, cfg: PipelineConfig, extra: dict[str, Any]) -> None:
+def _run_json(out: Path, seq: Sequence, pipe: Pipeline, extra: dict[str, Any]) -> None:
+    cfg = pipe.cfg
     data = {
         "package": "vision_submaps",
         "version": __version__,
@@ -222,9 +223,9 @@ def _run_json(out: Path, seq: Sequence, cfg: PipelineConfig, extra: dict[str, An
         # rectified (False: the pipeline rectified it with the rig's calibration).
         "rig": {**seq.rectified_rig.summary(), "rectified_input": seq.rig.is_rectified},
         "config": to_dict(cfg),
-        # The frame rate, and the area detector's persistence at that rate (AreaConfig.at_rate).
+        # The frame rate, and the persistence the area detector runs with at that rate (AreaConfig.at_rate).
         "rate_hz": seq.rate_hz if math.isfinite(seq.rate_hz) else None,
-        "persist_runs_at_rate": cfg.areas.at_rate(seq.rate_hz).persist_runs,
+        "persist_runs_at_rate": pipe.detector.config.persist_runs,
     }
     data.update(extra)
     write_json(out / "run.json", data)
@@ -304,7 +305,7 @@ def run_sequence(
         recorder = RerunRecorder(rerun_path)
     K_rect = seq.rectified_rig.K_rect
     state = "running"
-    _run_json(out, seq, cfg, {"state": state, "frames_total": total})
+    _run_json(out, seq, pipe, {"state": state, "frames_total": total})
     t_start = time.perf_counter()
     n_done_here = 0
     # The front end runs its own two threads (left and right image); nested thread pools inside OpenCV and
@@ -406,7 +407,7 @@ def run_sequence(
         _run_json(
             out,
             seq,
-            cfg,
+            pipe,
             {
                 "state": state,
                 "frames_total": total,

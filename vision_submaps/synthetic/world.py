@@ -907,9 +907,8 @@ def camera_poses(traj: Trajectory, cam: CameraConfig, seed: int = 0) -> tuple[Ar
     ph = rng.uniform(0, 2 * np.pi, 4)
     fr = rng.uniform(0.8, 1.25, 3)
     # Positive pitch turns the optical axis up (the rotation below), so the downward tilt enters negated.
-    pitch = np.deg2rad(cam.pitch_wobble_deg) * np.sin(2 * np.pi * 0.23 * fr[0] * t + ph[0]) - np.deg2rad(
-        cam.tilt_deg
-    )
+    tilt = np.deg2rad(cam.tilt_deg)
+    pitch = np.deg2rad(cam.pitch_wobble_deg) * np.sin(2 * np.pi * 0.23 * fr[0] * t + ph[0]) - tilt
     roll = np.deg2rad(cam.roll_wobble_deg) * np.sin(2 * np.pi * 0.31 * fr[1] * t + ph[1])
     yaw = yaw + np.deg2rad(cam.yaw_wobble_deg) * np.sin(2 * np.pi * 0.17 * fr[2] * t + ph[2])
     z = cam.height_m + cam.bob_m * np.sin(2 * np.pi * cam.bob_hz * t + ph[3])
