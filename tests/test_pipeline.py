@@ -57,8 +57,8 @@ def test_outputs_and_columns(short_run: Path) -> None:
     run = json.loads((short_run / "run.json").read_text())
     assert run["state"] == "finished" and run["frames_done"] == 70 and "config" in run and "version" in run
     assert run["rig"]["rectified_input"] is True  # the synthetic sequence is recorded rectified
-    # The rendered sequence is at 20 Hz, the rate the persistence is counted at: the detector's 12 partitions.
-    assert abs(run["rate_hz"] - 20.0) < 1e-3 and run["persist_runs_at_rate"] == 12
+    # Every 4th frame of the 20 Hz render: 5 Hz, so the detector's 12 partitions (at 20 Hz) become its 6.
+    assert abs(run["rate_hz"] - 5.0) < 1e-6 and run["persist_runs_at_rate"] == 6
     for name in ("ncut_lambda2.png", "map_topdown.png"):
         assert (short_run / "plots" / name).stat().st_size > 10_000
     assert not (short_run / "checkpoint.pkl").exists()
