@@ -423,6 +423,23 @@ def test_path_too_close_to_a_wall_is_rejected(tmp_path):
         check_clearance(w, w.trajectory("t"), CameraConfig())
 
 
+def test_camera_that_would_leave_the_rooms_vertically_is_rejected(tmp_path):
+    w = load_world(_write(tmp_path, _MINIMAL.replace("width_m: 1.4}", "width_m: 1.4, height_m: 1.9}")))
+    t = w.trajectory("t")
+    # Below the floor at the bottom of its rise and fall.
+    with pytest.raises(ConfigError, match="bob_m 1.3 must be below camera.height_m 1.2"):
+        CameraConfig(bob_m=1.3)
+    # Through the 1.9 m door: 1.2 + 0.3 m clears it, 1.6 + 0.3 m does not. Within one room only the 2.6 m ceiling
+    # counts: 2.0 + 0.5 m clears it, 2.2 + 0.4 m does not.
+    assert check_clearance(w, t, CameraConfig(bob_m=0.3)) == pytest.approx(0.7, abs=1e-3)
+    with pytest.raises(ConfigError, match="passes from 'a' into 'b'.*1.90 m above.*top of the door, 1.9 m"):
+        check_clearance(w, t, CameraConfig(height_m=1.6, bob_m=0.3))
+    one_room = load_world(_write(tmp_path, _MINIMAL.replace("[[1.5, 2], [7, 2]]", "[[1.5, 2], [3, 2]]")))
+    assert check_clearance(one_room, one_room.trajectory("t"), CameraConfig(height_m=2.0, bob_m=0.5)) > 0.6
+    with pytest.raises(ConfigError, match="in 'a' with the camera up to 2.60 m.*below the ceiling, 2.6 m"):
+        check_clearance(one_room, one_room.trajectory("t"), CameraConfig(height_m=2.2, bob_m=0.4))
+
+
 def test_render_workers_that_cannot_start_raise_instead_of_waiting(tmp_path):
     # Each spawned worker rebuilds the scene from the world file; without it every worker fails to start.
     src = _write(tmp_path, _MINIMAL)

@@ -789,6 +789,11 @@ class CameraConfig:
             value = float(getattr(self, name))
             if not (np.isfinite(value) and value >= 0.0):
                 raise ConfigError(f"camera.{name} must be a number >= 0, got {getattr(self, name)!r}")
+        if float(self.bob_m) >= float(self.height_m):
+            raise ConfigError(
+                f"camera.bob_m {self.bob_m} must be below camera.height_m {self.height_m}: the camera would go "
+                "through the floor at the bottom of its rise and fall"
+            )
         if not (isinstance(self.corner_rounding, (int, np.integer)) and 0 <= self.corner_rounding <= 10):
             raise ConfigError(
                 f"camera.corner_rounding must be an integer in [0, 10], got {self.corner_rounding!r}"
@@ -931,7 +936,9 @@ def check_clearance(world: World, traj: Trajectory, cam: CameraConfig) -> float:
     """Smallest floor-plan distance (m) from the camera path to a wall or furniture.
 
     Raises:
-        ConfigError: when it is below ``world.min_clearance_m`` or the path leaves every area.
+        ConfigError: when it is below ``world.min_clearance_m``, the path leaves every area, or the camera's
+            highest point (``cam.height_m + cam.bob_m``) is within 5 cm of a ceiling it walks under or of the
+            top of a door it walks through.
     """
     xy, _ = camera_path(traj, cam)
     d = obstacle_distance(world, xy)
@@ -943,7 +950,27 @@ def check_clearance(world: World, traj: Trajectory, cam: CameraConfig) -> float:
             f"min_clearance_m; a door jamb counts as a wall, so a door narrower than {2 * world.min_clearance_m:g} m "
             "needs a lower value)"
         )
+    top = float(cam.height_m + cam.bob_m)  # the highest the camera gets above the floor
+    visited: list[str] = []
     for k, p in enumerate(xy):
-        if world.area_at(float(p[0]), float(p[1])) is None:
+        name = world.area_at(float(p[0]), float(p[1]))
+        if name is None:
             raise ConfigError(f"world {world.name!r} trajectory {traj.name!r}: frame {k} leaves every area")
+        if visited and name != visited[-1]:
+            # The camera passes from one area into the next through one of the doors between them.
+            doors = [d.height_m for d in world.doors if set(d.areas) == {name, visited[-1]}]
+            if doors and top > max(doors) - 0.05:
+                raise ConfigError(
+                    f"world {world.name!r} trajectory {traj.name!r}: frame {k} passes from {visited[-1]!r} into "
+                    f"{name!r} with the camera up to {top:.2f} m above the floor (camera height_m + bob_m); it "
+                    f"must stay 5 cm below the top of the door, {max(doors):g} m"
+                )
+        if not visited or name != visited[-1]:
+            visited.append(name)
+            if top > world.area(name).height_m - 0.05:
+                raise ConfigError(
+                    f"world {world.name!r} trajectory {traj.name!r}: frame {k} is in {name!r} with the camera up to "
+                    f"{top:.2f} m above the floor (camera height_m + bob_m); it must stay 5 cm below the "
+                    f"ceiling, {world.area(name).height_m:g} m"
+                )
     return float(d[i])
