@@ -302,6 +302,27 @@ def test_loop_recognition_changes_the_map_but_is_not_an_area_change(tmp_path: Pa
     assert rep["transitions"]["false_splits"] == [] and rep["transitions"]["f1"] == pytest.approx(1.0)
 
 
+def test_a_skipped_frame_is_reported_on_its_own_line_above_the_progress_bar(
+    short_sequence: Path, tmp_path: Path
+) -> None:
+    seq = open_sequence(short_sequence)
+    copy = tmp_path / "seq"
+    with SequenceWriter(copy, seq.rectified_rig, rate_hz=5.0) as w:
+        for i, frame in enumerate(seq):
+            if i == 4:
+                break
+            w.add(frame.timestamp_s, frame.left, frame.right)
+    gone = open_sequence(copy).frames[1].left_path
+    gone.unlink()
+    result = runner.invoke(app, ["run", str(copy), "--out", str(tmp_path / "res")])
+    assert result.exit_code == 0, result.output
+    lines = result.stderr.replace("\r", "\n").splitlines()
+    warned = [ln for ln in lines if "do not exist and were skipped" in ln]
+    assert len(warned) == 1 and warned[0].startswith("WARNING vision_submaps.sequence: "), lines
+    assert gone.name in warned[0]
+    assert "finished: 3 frames" in result.stdout
+
+
 def test_unrectified_pairs_and_empty_runs_are_refused_before_writing(
     short_sequence: Path, tmp_path: Path
 ) -> None:

@@ -89,6 +89,9 @@ def test_euroc_rig_round_trip(tmp_path: Path) -> None:
         rig.baseline_m, rel=1e-12
     )
     assert "rate_hz: 20.0" in cam0.read_text()
+    # A rate measured from timestamps (1 / median step) is written as the rate, not its rounding error.
+    cam0, _ = write_euroc_rig(tmp_path / "r0.yaml", tmp_path / "r1.yaml", rig, 1.0 / (0.15 - 0.1))
+    assert "rate_hz: 20.0\n" in cam0.read_text()
     ideal = StereoRig.rectified(320, 240, 200.0, 0.12)
     cam0, cam1 = write_euroc_rig(tmp_path / "i0.yaml", tmp_path / "i1.yaml", ideal)
     again = read_euroc_rig(cam0, cam1)

@@ -709,7 +709,7 @@ def _euroc_sensor_yaml(
         "# Camera specific definitions.",
     ]
     if rate_hz is not None and math.isfinite(rate_hz):
-        lines.append(f"rate_hz: {float(rate_hz)!r}")
+        lines.append(f"rate_hz: {float(f'{rate_hz:.10g}')!r}")  # 20.0, not a rate from timestamps' rounding
     lines += [
         f"resolution: [{int(image_size[0])}, {int(image_size[1])}]",
         "camera_model: pinhole",

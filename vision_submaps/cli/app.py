@@ -26,6 +26,18 @@ console = Console(stderr=False)
 err_console = Console(stderr=True)
 
 _state = {"debug": False}
+_LOG_FORMAT = "%(levelname)s %(name)s: %(message)s"
+
+
+class BarSafeLogHandler(logging.Handler):
+    """Log records written with ``tqdm.write``: on their own line above an active progress bar, instead of
+    appended to the bar's line and then drawn over by it."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            tqdm.write(self.format(record), file=sys.stderr)
+        except Exception:
+            self.handleError(record)
 
 
 class LazyBar:
@@ -73,7 +85,9 @@ def _root(
     """Stereo region landmarks, EKF-SLAM and spectral new-area detection for hybrid metric-topological maps."""
     _state["debug"] = debug
     level = logging.DEBUG if debug else (logging.INFO if verbose else logging.WARNING)
-    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s", force=True)
+    handler = BarSafeLogHandler()
+    handler.setFormatter(logging.Formatter(_LOG_FORMAT))
+    logging.basicConfig(level=level, handlers=[handler], force=True)
 
 
 def handle_errors(func: F) -> F:
