@@ -151,6 +151,46 @@ def test_euroc_pairs_by_timestamp(tmp_path: Path, euroc_micro: Path) -> None:
     assert seq2.groundtruth is None
 
 
+def _shift_right_stamps(mav0: Path, shift_ns: dict[int, int]) -> None:
+    """Give cam1's images of an EuRoC folder other timestamps (line index in data.csv -> shift, ns)."""
+    csv = mav0 / "cam1" / "data.csv"
+    lines = csv.read_text().splitlines()
+    for k, shift in shift_ns.items():
+        stamp, name = lines[k + 1].split(",")
+        new = f"{int(stamp) + shift}.png"
+        (mav0 / "cam1" / "data" / name).rename(mav0 / "cam1" / "data" / new)
+        lines[k + 1] = f"{int(stamp) + shift},{new}"
+    csv.write_text("\n".join(lines) + "\n")
+
+
+def test_euroc_pairs_cameras_stamped_apart_and_never_mis_pairs(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    """Right stamps a little off the left ones (cameras stamped separately) pair with their nearest left image;
+    one off by 40 % of the frame period is left out, and neither neighbour takes it."""
+    from vision_submaps.sequence import write_euroc
+
+    src = open_sequence(make_project_sequence(tmp_path / "seq", n=6))  # 10 Hz: 100 ms apart
+    euroc = write_euroc(src, tmp_path / "euroc")
+    _shift_right_stamps(euroc / "mav0", {0: 1_500_000, 1: -3_000_000, 2: 40_000_000, 4: 9_000_000})
+    with caplog.at_level("INFO", logger="vision_submaps.sequence"):
+        seq = open_sequence(euroc)
+    assert len(seq) == 5
+    by_time = {round(f.timestamp_s, 6): f for f in seq.frames}
+    assert sorted(by_time) == pytest.approx([0.0, 0.1, 0.3, 0.4, 0.5])  # the left stamps
+    for f, k in zip(seq.frames, (0, 1, 3, 4, 5), strict=True):
+        assert np.array_equal(seq.load(f).right, src.load(src.frames[k]).right)
+    assert "3 pair(s) matched by nearest timestamp" in caplog.text and "up to 9 ms" in caplog.text
+    assert any("1 left image(s) without a right partner" in n for n in seq.skipped)
+    assert any("1 right image(s) without a left partner" in n for n in seq.skipped)
+    # A timestamp listed twice is a broken list.
+    csv = euroc / "mav0" / "cam0" / "data.csv"
+    lines = csv.read_text().splitlines()
+    csv.write_text("\n".join([*lines, lines[-1]]) + "\n")
+    with pytest.raises(SequenceError, match=r"cam0/data.csv.*line 8: timestamp \d+ is listed twice"):
+        open_sequence(euroc)
+
+
 def test_rectified_copy_of_euroc(tmp_path: Path) -> None:
     """`rectify` of the real EuRoC frames: row misalignment well below 0.5 px (several px before)."""
     from vision_submaps.cli.sequences import rectify

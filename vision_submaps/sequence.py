@@ -300,11 +300,59 @@ def open_sequence(path: str | Path, skip_unreadable: bool = False) -> Sequence:
     return seq
 
 
+#: Left and right timestamps that differ by at most this fraction of the frame period belong to one pair.
+PAIR_TOLERANCE_FRAC = 0.1
+
+
+def _nearest_pairs(left: list[int], right: list[int], tol: int) -> list[tuple[int, int]]:
+    """Mutually nearest (left, right) timestamps at most ``tol`` apart (both lists sorted)."""
+    if not left or not right or tol <= 0:
+        return []
+    lt, rt = np.asarray(left, dtype=np.int64), np.asarray(right, dtype=np.int64)
+
+    def nearest(a: NDArray[np.int64], b: NDArray[np.int64]) -> NDArray[np.intp]:
+        k = np.clip(np.searchsorted(b, a), 1, b.size - 1) if b.size > 1 else np.zeros(a.size, np.intp)
+        if b.size > 1:
+            k = np.where(np.abs(b[k - 1] - a) <= np.abs(b[k] - a), k - 1, k)
+        return k
+
+    to_r, to_l = nearest(lt, rt), nearest(rt, lt)
+    return [
+        (int(lt[i]), int(rt[j]))
+        for i, j in enumerate(to_r)
+        if to_l[j] == i and abs(int(rt[j]) - int(lt[i])) <= tol
+    ]
+
+
 def _pair_by_timestamp(
     path: Path, left: dict[int, Path], right: dict[int, Path], scale_s: float
 ) -> tuple[list[FrameRef], list[str]]:
-    """Pair left/right images with equal integer timestamps; report unpaired and missing files."""
+    """Pair left/right images by timestamp; report unpaired and missing files.
+
+    Equal timestamps pair first (hardware-triggered rigs stamp both images alike). The others pair with their
+    mutually nearest partner when the two differ by at most ``PAIR_TOLERANCE_FRAC`` of the frame period (the
+    median step of the left timestamps): two cameras stamped separately differ by a little every frame, and a
+    neighbouring frame is ten times farther away, so nothing is mis-paired. The pair takes the left image's
+    timestamp.
+    """
     notes = []
+    stamps_l = sorted(left)
+    period = int(np.median(np.diff(stamps_l))) if len(stamps_l) > 1 else 0
+    exact = set(left) & set(right)
+    near = _nearest_pairs(
+        sorted(set(left) - exact), sorted(set(right) - exact), int(PAIR_TOLERANCE_FRAC * period)
+    )
+    if near:
+        worst = max(abs(r - lft) for lft, r in near) * scale_s
+        log.info(
+            "%s: %d pair(s) matched by nearest timestamp (left and right differ by up to %.3g ms)",
+            path,
+            len(near),
+            1e3 * worst,
+        )
+    right = dict(right)
+    for lft, r in near:
+        right[lft] = right.pop(r)
     only_left = sorted(set(left) - set(right))
     only_right = sorted(set(right) - set(left))
     if only_left:
@@ -351,6 +399,10 @@ def _read_euroc_list(csv_path: Path) -> dict[int, Path]:
             raise SequenceError(
                 csv_path, f"line {k}: timestamp '{parts[0]}' is not an integer (ns)"
             ) from None
+        if stamp in out:
+            raise SequenceError(
+                csv_path, f"line {k}: timestamp {stamp} is listed twice (also for {out[stamp].name})"
+            )
         out[stamp] = csv_path.parent / "data" / parts[1]
     return out
 
