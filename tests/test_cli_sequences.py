@@ -186,3 +186,36 @@ def test_import_pairs_makes_a_sequence_from_two_folders(tmp_path: Path) -> None:
     )
     assert res.exit_code == 1 and "left_03.png" in res.output and "64x40" in res.output
     assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+
+
+def test_info_and_rectify_a_fisheye_sequence(tmp_path: Path) -> None:
+    import numpy as np
+
+    from vision_submaps.geometry import so3_exp
+    from vision_submaps.rig import StereoRig, read_rig, write_rig
+    from vision_submaps.sequence import open_sequence
+
+    seq = make_project_sequence(tmp_path / "seq")  # 160x120 images
+    K = np.array([[80.0, 0.0, 80.0], [0.0, 80.0, 60.0], [0.0, 0.0, 1.0]])
+    D = np.array([0.01, -0.005, 0.001, 0.0])
+    write_rig(
+        seq / "rig.yaml",
+        StereoRig(
+            K,
+            D,
+            K,
+            D,
+            so3_exp([0.0, 0.02, 0.0]),
+            [-0.1, 0.0, 0.0],
+            (160, 120),
+            distortion_model="equidistant",
+        ),
+    )
+    result = runner.invoke(app, ["info", str(seq)])
+    assert result.exit_code == 0, result.output
+    assert "equidistant (fisheye)" in result.output
+    result = runner.invoke(app, ["rectify", str(seq), "--out", str(tmp_path / "copy")])
+    assert result.exit_code == 0, result.output
+    rectified = read_rig(tmp_path / "copy" / "rig.yaml")
+    assert rectified.is_rectified and rectified.distortion_model == "radtan"
+    assert rectified.focal_px == open_sequence(seq).rectified_rig.focal_px

@@ -466,3 +466,132 @@ def test_read_any_rig_on_real_euroc() -> None:
     assert truth.baseline_m == pytest.approx(0.110, abs=1e-3) and truth.image_size == (752, 480)
     for path in (seq, seq / "mav0", seq / "mav0" / "cam0" / "sensor.yaml"):
         assert read_any_rig(path).allclose(truth, atol=0.0), path
+
+
+# ------------------------------------------------------------------ fisheye (equidistant) rigs
+
+
+def fisheye_rig() -> tuple[StereoRig, np.ndarray, np.ndarray]:
+    """A wide-angle equidistant rig, and the rotations ``Q_left``, ``Q_right`` of its cameras from two parallel
+    cameras 0.12 m apart (``p_cam = Q p_parallel``)."""
+    K = np.array([[150.0, 0.0, 161.0], [0.0, 149.0, 118.0], [0.0, 0.0, 1.0]])
+    D = np.array([0.02, -0.01, 0.004, -0.001])
+    Ql, Qr = so3_exp([0.0, 0.05, 0.01]), so3_exp([-0.04, -0.02, 0.0])
+    R = Qr @ Ql.T
+    t = -0.12 * Qr[:, 0]
+    return StereoRig(K, D, K.copy(), D.copy(), R, t, (320, 240), "fisheye", "equidistant"), Ql, Qr
+
+
+def fisheye_view(image: np.ndarray, K0: np.ndarray, rig: StereoRig, Q: np.ndarray, side: str) -> np.ndarray:
+    """What a camera of ``rig`` at the same place sees of a pinhole image ``image`` (camera matrix ``K0``),
+    turned by ``Q``: each raw pixel's ray is followed back into the pinhole image (bilinear)."""
+    w, h = rig.image_size
+    K, D = (rig.K_left, rig.dist_left) if side == "left" else (rig.K_right, rig.dist_right)
+    uv = np.stack(np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64)), -1).reshape(
+        -1, 1, 2
+    )
+    ray = cv2.fisheye.undistortPoints(uv, K, D).reshape(-1, 2)
+    ray = np.c_[ray, np.ones(len(ray))] @ Q  # into the pinhole camera: Q^T r
+    p = ray @ K0.T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        mx = np.where(p[:, 2] > 0, p[:, 0] / p[:, 2], -1.0).reshape(h, w).astype(np.float32)
+        my = np.where(p[:, 2] > 0, p[:, 1] / p[:, 2], -1.0).reshape(h, w).astype(np.float32)
+    return cv2.remap(image, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+
+
+def test_fisheye_rig_rectifies_points_onto_common_rows() -> None:
+    rig, Ql, Qr = fisheye_rig()
+    assert not rig.is_rectified and rig.summary()["distortion_model"] == "equidistant"
+    rng = np.random.default_rng(3)
+    X = np.c_[rng.uniform(-1.5, 1.5, 200), rng.uniform(-1.0, 1.0, 200), rng.uniform(1.5, 6.0, 200)]
+    Xl = X @ Ql.T  # the points in the left fisheye camera
+    Xr = Xl @ rig.R_right_left.T + rig.t_right_left_m
+    pl = cv2.fisheye.projectPoints(Xl.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), rig.K_left, rig.dist_left)[
+        0
+    ]
+    pr = cv2.fisheye.projectPoints(
+        Xr.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), rig.K_right, rig.dist_right
+    )[0]
+    ql, qr = rig.rectify_points(pl.reshape(-1, 2), "left"), rig.rectify_points(pr.reshape(-1, 2), "right")
+    assert np.max(np.abs(ql[:, 1] - qr[:, 1])) < 1e-4
+    Z = (Xl @ rig.R1.T)[:, 2]  # depth in the rectified left camera
+    assert rig.baseline_m == pytest.approx(0.12, rel=1e-9)
+    np.testing.assert_allclose(ql[:, 0] - qr[:, 0], rig.focal_px * 0.12 / Z, rtol=1e-5)
+    from vision_submaps.calibration import rectified_epipolar_errors
+
+    assert np.max(rectified_epipolar_errors(rig, pl.reshape(-1, 2), pr.reshape(-1, 2))) < 1e-4
+
+
+def test_fisheye_rig_formats_round_trip_and_refuse_what_does_not_fit(tmp_path: Path) -> None:
+    rig, _, _ = fisheye_rig()
+    cam0, cam1 = write_euroc_rig(tmp_path / "cam0" / "sensor.yaml", tmp_path / "cam1" / "sensor.yaml", rig)
+    assert "distortion_model: equidistant" in cam0.read_text()
+    again = read_euroc_rig(cam0, cam1)
+    assert again.distortion_model == "equidistant" and again.allclose(rig, atol=1e-12)
+    assert np.allclose(again.P2, rig.P2, atol=1e-9)  # T read as a column of T_BS: rectified all the same
+    back = read_rig(write_rig(tmp_path / "rig.yaml", rig))
+    assert back.distortion_model == "equidistant" and back.allclose(rig, atol=1e-12)
+    assert np.allclose(back.P2, rig.P2, atol=1e-9)
+    assert "distortion_model" not in write_rig(tmp_path / "radtan.yaml", raw_rig()).read_text()
+    # A fisheye lens without distortion coefficients is still a fisheye: never taken as rectified.
+    flat = StereoRig(
+        rig.K_left,
+        np.zeros(4),
+        rig.K_left,
+        np.zeros(4),
+        np.eye(3),
+        [-0.1, 0, 0],
+        (320, 240),
+        distortion_model="equidistant",
+    )
+    assert not flat.is_rectified and not flat.allclose(
+        StereoRig(rig.K_left, np.zeros(4), rig.K_left, np.zeros(4), np.eye(3), [-0.1, 0, 0], (320, 240))
+    )
+    kalibr = tmp_path / "camchain.yaml"
+    kalibr.write_text(
+        "cam0:\n  camera_model: pinhole\n  intrinsics: [150.0, 149.0, 161.0, 118.0]\n"
+        "  distortion_model: equidistant\n  distortion_coeffs: [0.02, -0.01, 0.004, -0.001]\n"
+        "  resolution: [320, 240]\ncam1:\n  camera_model: pinhole\n  intrinsics: [150.0, 149.0, 161.0, 118.0]\n"
+        "  distortion_model: radtan\n  distortion_coeffs: [0.02, -0.01, 0.004, -0.001]\n"
+        "  resolution: [320, 240]\n  T_cn_cnm1:\n  - [1.0, 0.0, 0.0, -0.12]\n  - [0.0, 1.0, 0.0, 0.0]\n"
+        "  - [0.0, 0.0, 1.0, 0.0]\n  - [0.0, 0.0, 0.0, 1.0]\n"
+    )
+    with pytest.raises(CalibrationError, match="camchain.yaml: the cameras have different lens models"):
+        read_kalibr_rig(kalibr)
+    kalibr.write_text(kalibr.read_text().replace("distortion_model: radtan", "distortion_model: equidistant"))
+    assert read_kalibr_rig(kalibr).distortion_model == "equidistant"
+    kalibr.write_text(
+        kalibr.read_text().replace(
+            "[0.02, -0.01, 0.004, -0.001]\n  resolution", "[0.02, -0.01, 0.004, -0.001, 0.0]\n  resolution", 1
+        )
+    )
+    with pytest.raises(CalibrationError, match="equidistant distortion needs 4 coefficients"):
+        read_kalibr_rig(kalibr)
+    from vision_submaps.calibration import ChessboardSpec
+    from vision_submaps.errors import ConfigError
+    from vision_submaps.synthetic.boards import render_board_set
+
+    with pytest.raises(ConfigError, match="radial-tangential lenses; the rig \\(fisheye\\) has equidistant"):
+        render_board_set(ChessboardSpec(9, 6, 0.03), rig)
+    bad = cam0.read_text().replace("equidistant", "omni")
+    cam0.write_text(bad)
+    with pytest.raises(CalibrationError, match="distortion model 'omni' is not supported"):
+        read_euroc_rig(cam0, cam1)
+
+
+def test_fisheye_pairs_are_rectified_onto_common_rows(small_ring_loop: Path) -> None:
+    """Rendered pairs seen through a rotated fisheye rig: the rig's rectification puts matches on one row."""
+    from vision_submaps.sequence import open_sequence
+
+    rendered = open_sequence(small_ring_loop)
+    K0 = rendered.rectified_rig.K_rect
+    rig, Ql, Qr = fisheye_rig()
+    raw_dy, rect_dy = [], []
+    for frame in list(rendered)[:3]:
+        raw_l = fisheye_view(frame.left, K0, rig, Ql, "left")
+        raw_r = fisheye_view(frame.right, K0, rig, Qr, "right")
+        raw_dy.append(row_misalignment_px(raw_l, raw_r)[0])
+        dy, n = row_misalignment_px(*rig.rectify_pair(raw_l, raw_r))
+        assert n >= 30
+        rect_dy.append(dy)
+    assert min(raw_dy) > 3.0 and max(rect_dy) < 0.5, (raw_dy, rect_dy)

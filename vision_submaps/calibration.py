@@ -50,8 +50,6 @@ DISTORTION_MODELS: dict[str, tuple[int, int]] = {
     "rational": (cv2.CALIB_RATIONAL_MODEL, 8),  # k1 k2 p1 p2 k3 k4 k5 k6
 }
 _DIST_NAMES = ("k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6")
-# Convergence of the iterative point undistortion (the default runs 5 iterations without checking).
-_UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 100, 1e-10)
 _CALIB_CRITERIA = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 200, 1e-12)
 
 
@@ -873,7 +871,7 @@ def rectified_epipolar_errors(rig: StereoRig, points_left_px: Array, points_righ
     """Rectified vertical disparity ``|y_left - y_right|`` of corresponding raw points, pixels.
 
     Args:
-        rig: the rig (its ``R1, P1, R2, P2``: ``cv2.stereoRectify`` with alpha 0, zero disparity).
+        rig: the rig (its rectification, :meth:`StereoRig.rectify_points`).
         points_left_px: (N, 2) raw left image points, pixels.
         points_right_px: (N, 2) the corresponding raw right image points, pixels.
 
@@ -882,22 +880,8 @@ def rectified_epipolar_errors(rig: StereoRig, points_left_px: Array, points_righ
     """
     if points_left_px.shape[0] == 0:
         return np.zeros(0)
-    yl = cv2.undistortPoints(
-        points_left_px.reshape(-1, 1, 2),
-        rig.K_left,
-        rig.dist_left,
-        R=rig.R1,
-        P=rig.P1,
-        criteria=_UNDISTORT_CRITERIA,
-    ).reshape(-1, 2)[:, 1]
-    yr = cv2.undistortPoints(
-        points_right_px.reshape(-1, 1, 2),
-        rig.K_right,
-        rig.dist_right,
-        R=rig.R2,
-        P=rig.P2,
-        criteria=_UNDISTORT_CRITERIA,
-    ).reshape(-1, 2)[:, 1]
+    yl = rig.rectify_points(points_left_px, "left")[:, 1]
+    yr = rig.rectify_points(points_right_px, "right")[:, 1]
     return np.abs(np.asarray(yl, np.float64) - np.asarray(yr, np.float64))
 
 

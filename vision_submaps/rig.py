@@ -4,7 +4,12 @@ The rig file is OpenCV FileStorage YAML with the names of OpenCV's ``stereo_cali
 ``calib/README.md``): ``M1, D1, M2, D2`` (left/right camera matrix and distortion), ``R, T`` (the right camera
 from the left camera: ``p_right = R p_left + T``, T in metres), ``R1, R2, P1, P2, Q`` (rectification, written
 for other tools; on reading they are recomputed from the calibration so they can never disagree with it),
-``image_width``, ``image_height``.
+``image_width``, ``image_height``, and ``distortion_model: equidistant`` for fisheye lenses (absent: OpenCV's
+radial-tangential model).
+
+Two lens models: OpenCV's radial-tangential (``cv2.stereoRectify``) and the equidistant fisheye model
+(Kannala-Brandt ``k1..k4``, ``cv2.fisheye``; Kalibr's and TUM-VI's "equidistant"). Both cameras of a rig use
+the same model.
 
 Importers turn other calibration formats into a :class:`StereoRig`: EuRoC ``sensor.yaml`` pairs, KITTI odometry
 ``calib.txt`` and Kalibr ``camchain.yaml``; :func:`write_euroc_rig` writes a rig as a EuRoC ``sensor.yaml`` pair.
@@ -18,6 +23,7 @@ from __future__ import annotations
 import functools
 import math
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -33,6 +39,21 @@ from .geometry import is_rotation, se3, se3_inverse
 Array = NDArray[np.float64]
 
 #: Tolerances under which a rig counts as already rectified (images pass through untouched).
+#: Lens models of :class:`StereoRig` (``distortion_model``).
+DISTORTION_MODELS = ("radtan", "equidistant")
+#: Names other formats give them (EuRoC/Kalibr ``distortion_model``, ROS ``plumb_bob``, ...).
+_MODEL_NAMES = {
+    "radtan": "radtan",
+    "radial-tangential": "radtan",
+    "plumb_bob": "radtan",
+    "none": "radtan",
+    "equidistant": "equidistant",
+    "fisheye": "equidistant",
+    "kannala-brandt": "equidistant",
+    "kannala_brandt": "equidistant",
+}
+#: Convergence of the iterative point undistortion (the default runs 5 iterations without checking).
+_UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 100, 1e-10)
 _RECTIFIED_ROT_TOL = 1e-9
 _RECTIFIED_TRANS_TOL = 1e-9
 
@@ -71,6 +92,9 @@ class StereoRig:
             horizontal rig with the right camera on the right).
         image_size: (width, height) of both images, pixels.
         source: where the rig came from (a file name), used in error messages only.
+        distortion_model: the lens model of both cameras: ``"radtan"`` (OpenCV's radial-tangential, k1 k2 p1
+            p2 [k3 ...]) or ``"equidistant"`` (fisheye, Kannala-Brandt k1 k2 k3 k4, ``cv2.fisheye``; the
+            model Kalibr calls equidistant, e.g. TUM-VI's).
     """
 
     K_left: Array
@@ -81,10 +105,12 @@ class StereoRig:
     t_right_left_m: Array
     image_size: tuple[int, int]
     source: str = field(default="<rig>", compare=False)
+    distortion_model: str = "radtan"
 
     def __post_init__(self) -> None:
         def fix(name: str, shape: tuple[int, ...] | None) -> None:
-            value = np.asarray(getattr(self, name), dtype=np.float64)
+            # An owned, contiguous copy: cv2.fisheye refuses views such as a column of a 4x4 transform.
+            value = np.array(getattr(self, name), dtype=np.float64)
             if shape is None:
                 value = value.reshape(-1)
                 if value.size not in (0, 4, 5, 8, 12, 14):
@@ -99,6 +125,11 @@ class StereoRig:
                 raise CalibrationError(self.source, f"{name} has non-finite values")
             object.__setattr__(self, name, value)
 
+        if self.distortion_model not in DISTORTION_MODELS:
+            raise CalibrationError(
+                self.source,
+                f"distortion model {self.distortion_model!r} is not one of {', '.join(DISTORTION_MODELS)}",
+            )
         for name, shape in (
             ("K_left", (3, 3)),
             ("K_right", (3, 3)),
@@ -108,6 +139,14 @@ class StereoRig:
             ("t_right_left_m", (3,)),
         ):
             fix(name, shape)
+        if self.distortion_model == "equidistant":
+            for name in ("dist_left", "dist_right"):
+                d = getattr(self, name)
+                if d.size not in (0, 4):
+                    raise CalibrationError(
+                        self.source, f"{name} has {d.size} coefficients; the equidistant model has 4 (k1..k4)"
+                    )
+                object.__setattr__(self, name, d if d.size else np.zeros(4))
         width, height = (int(v) for v in self.image_size)
         if width <= 0 or height <= 0:
             raise CalibrationError(self.source, f"image size {width}x{height} is not positive")
@@ -123,7 +162,7 @@ class StereoRig:
 
     def allclose(self, other: StereoRig, atol: float = 1e-9) -> bool:
         """True when both rigs have the same image size and numerically equal calibration (within ``atol``)."""
-        if self.image_size != other.image_size:
+        if self.image_size != other.image_size or self.distortion_model != other.distortion_model:
             return False
         pairs = [
             (self.K_left, other.K_left),
@@ -178,10 +217,12 @@ class StereoRig:
     # ------------------------------------------------------------------ rectification
     @property
     def is_rectified(self) -> bool:
-        """True when the images are already rectified: no distortion, parallel axes, equal K, horizontal baseline."""
+        """True when the images are already rectified: pinhole cameras without distortion (a fisheye lens is
+        never one), parallel axes, equal K, horizontal baseline."""
         t = self.t_right_left_m
         return bool(
-            np.all(np.abs(self.dist_left) < 1e-12)
+            self.distortion_model == "radtan"
+            and np.all(np.abs(self.dist_left) < 1e-12)
             and np.all(np.abs(self.dist_right) < 1e-12)
             and np.allclose(self.R_right_left, np.eye(3), atol=_RECTIFIED_ROT_TOL)
             and np.allclose(self.K_left, self.K_right, atol=1e-9)
@@ -203,17 +244,33 @@ class StereoRig:
             f, cx, cy = K[0, 0], K[0, 2], K[1, 2]
             Q = np.array([[1, 0, 0, -cx], [0, 1, 0, -cy], [0, 0, 0, f], [0, 0, 1.0 / b, 0]], dtype=np.float64)
             return Rectification(np.eye(3), np.eye(3), P1, P2, Q)
-        R1, R2, P1, P2, Q, _, _ = cv2.stereoRectify(
-            self.K_left,
-            self.dist_left,
-            self.K_right,
-            self.dist_right,
-            self.image_size,
-            self.R_right_left,
-            self.t_right_left_m.reshape(3, 1),
-            flags=cv2.CALIB_ZERO_DISPARITY,
-            alpha=0.0,
-        )
+        if self.distortion_model == "equidistant":
+            # balance 0: the rectified images show only what both fisheye images see, as alpha 0 below.
+            R1, R2, P1, P2, Q = cv2.fisheye.stereoRectify(
+                self.K_left,
+                self.dist_left,
+                self.K_right,
+                self.dist_right,
+                self.image_size,
+                self.R_right_left,
+                self.t_right_left_m.reshape(3, 1),
+                cv2.CALIB_ZERO_DISPARITY,
+                newImageSize=self.image_size,
+                balance=0.0,
+                fov_scale=1.0,
+            )
+        else:
+            R1, R2, P1, P2, Q, _, _ = cv2.stereoRectify(
+                self.K_left,
+                self.dist_left,
+                self.K_right,
+                self.dist_right,
+                self.image_size,
+                self.R_right_left,
+                self.t_right_left_m.reshape(3, 1),
+                flags=cv2.CALIB_ZERO_DISPARITY,
+                alpha=0.0,
+            )
         if abs(P2[1, 3]) > abs(P2[0, 3]):
             raise CalibrationError(
                 self.source,
@@ -286,13 +343,39 @@ class StereoRig:
         self,
     ) -> tuple[tuple[NDArray[np.int16], NDArray[np.uint16]], tuple[NDArray[np.int16], NDArray[np.uint16]]]:
         rect = self.rectification
-        left = cv2.initUndistortRectifyMap(
-            self.K_left, self.dist_left, rect.R1, rect.P1, self.image_size, cv2.CV_16SC2
+        init = (
+            cv2.fisheye.initUndistortRectifyMap
+            if self.distortion_model == "equidistant"
+            else cv2.initUndistortRectifyMap
         )
-        right = cv2.initUndistortRectifyMap(
-            self.K_right, self.dist_right, rect.R2, rect.P2, self.image_size, cv2.CV_16SC2
-        )
+        left = init(self.K_left, self.dist_left, rect.R1, rect.P1, self.image_size, cv2.CV_16SC2)
+        right = init(self.K_right, self.dist_right, rect.R2, rect.P2, self.image_size, cv2.CV_16SC2)
         return (left[0], left[1]), (right[0], right[1])
+
+    def rectify_points(self, points_px: Array, side: str = "left") -> Array:
+        """Raw image points of one camera → their pixel coordinates in the rectified image of that camera.
+
+        Args:
+            points_px: (N, 2) raw image points, pixels.
+            side: ``"left"`` or ``"right"``.
+
+        Returns:
+            (N, 2) float64 rectified pixel coordinates.
+        """
+        pts = np.asarray(points_px, dtype=np.float64).reshape(-1, 1, 2)
+        if pts.shape[0] == 0:
+            return np.zeros((0, 2))
+        rect = self.rectification
+        K, D, R, P = (
+            (self.K_left, self.dist_left, rect.R1, rect.P1)
+            if side == "left"
+            else (self.K_right, self.dist_right, rect.R2, rect.P2)
+        )
+        if self.distortion_model == "equidistant":
+            out = cv2.fisheye.undistortPoints(pts, K, D, R=R, P=P, criteria=_UNDISTORT_CRITERIA)
+        else:
+            out = cv2.undistortPoints(pts, K, D, R=R, P=P, criteria=_UNDISTORT_CRITERIA)
+        return np.asarray(out, dtype=np.float64).reshape(-1, 2)
 
     def rectified_rig(self) -> StereoRig:
         """The ideal rig that describes this rig's rectified images (what ``rectify`` writes next to them)."""
@@ -345,6 +428,7 @@ class StereoRig:
         return {
             "image_size": f"{self.image_size[0]}x{self.image_size[1]}",
             "rectified_input": self.is_rectified,
+            "distortion_model": self.distortion_model,
             "focal_px": round(self.focal_px, 3),
             "baseline_m": round(self.baseline_m, 5),
             "principal_point_px": [round(self.cx_px, 3), round(self.cy_px, 3)],
@@ -358,7 +442,8 @@ _RIG_MATRICES = ("M1", "D1", "M2", "D2", "R", "T")
 
 
 def write_rig(path: str | Path, rig: StereoRig) -> Path:
-    """Write ``rig`` as OpenCV FileStorage YAML (``M1 D1 M2 D2 R T R1 R2 P1 P2 Q image_width image_height``)."""
+    """Write ``rig`` as OpenCV FileStorage YAML (``M1 D1 M2 D2 R T R1 R2 P1 P2 Q image_width image_height``, and
+    ``distortion_model: equidistant`` for a fisheye rig)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp.yaml")
@@ -374,6 +459,8 @@ def write_rig(path: str | Path, rig: StereoRig) -> Path:
         fs.write("D2", rig.dist_right.reshape(1, -1))
         fs.write("R", rig.R_right_left)
         fs.write("T", rig.t_right_left_m.reshape(3, 1))
+        if rig.distortion_model != "radtan":  # OpenCV's own files have no such field: radtan
+            fs.write("distortion_model", rig.distortion_model)
         rect = rig.rectification
         fs.write("R1", rect.R1)
         fs.write("R2", rect.R2)
@@ -534,8 +621,14 @@ def read_rig(path: str | Path) -> StereoRig:
             )
         values = {name: _read_matrix_node(fs, path, name) for name in _RIG_MATRICES}
         width, height = (_read_size_node(fs, path, name) for name in ("image_width", "image_height"))
+        node = fs.getNode("distortion_model")
+        model = "radtan" if node.empty() else str(node.string() if node.isString() else "")
     finally:
         fs.release()
+    if model not in DISTORTION_MODELS:
+        raise CalibrationError(
+            path, f"'distortion_model' is {model!r}; expected one of {', '.join(DISTORTION_MODELS)}"
+        )
     _check_camera_matrix(path, values["M1"], "'M1'")
     _check_camera_matrix(path, values["M2"], "'M2'")
     return StereoRig(
@@ -547,6 +640,7 @@ def read_rig(path: str | Path) -> StereoRig:
         values["T"],
         (width, height),
         source=str(path),
+        distortion_model=model,
     )
 
 
@@ -613,22 +707,43 @@ def _resolution(path: Path, value: object, name: str = "resolution") -> tuple[in
     return int(res[0]), int(res[1])
 
 
-def _distortion(path: Path, model: object, coeffs: object, name: str = "distortion_coefficients") -> Array:
-    """Radial-tangential coefficients ``k1 k2 p1 p2 [k3]`` (none: an ideal lens, 4 zeros)."""
-    model = str(model or "radtan").lower()
-    if model not in ("radtan", "radial-tangential", "plumb_bob", "none"):
-        raise CalibrationError(path, f"distortion model '{model}' is not supported (radial-tangential only)")
+def _distortion(
+    path: Path, model: object, coeffs: object, name: str = "distortion_coefficients"
+) -> tuple[str, Array]:
+    """The lens model and its coefficients: radial-tangential ``k1 k2 p1 p2 [k3]`` (none: an ideal lens, 4
+    zeros) or equidistant (fisheye) ``k1 k2 k3 k4``.
+
+    Returns:
+        (model, coefficients): the model as :data:`DISTORTION_MODELS` names it.
+    """
+    given = str(model or "radtan").lower()
+    if given not in _MODEL_NAMES:
+        raise CalibrationError(
+            path, f"distortion model '{given}' is not supported (radial-tangential or equidistant)"
+        )
+    kind = _MODEL_NAMES[given]
     try:
         arr = np.asarray(coeffs if coeffs is not None else [], dtype=np.float64).ravel()
     except (TypeError, ValueError):
         raise CalibrationError(path, f"'{name}' is not a list of numbers ({str(coeffs)[:40]!r})") from None
-    if arr.size not in (0, 4, 5):
-        raise CalibrationError(
-            path, f"radial-tangential distortion needs 4 or 5 coefficients, got {arr.size}"
-        )
+    sizes = (0, 4, 5) if kind == "radtan" else (0, 4)
+    if arr.size not in sizes:
+        need = "4 or 5 coefficients" if kind == "radtan" else "4 coefficients (k1..k4)"
+        label = "radial-tangential" if kind == "radtan" else "equidistant"
+        raise CalibrationError(path, f"{label} distortion needs {need}, got {arr.size}")
     if not np.all(np.isfinite(arr)):
         raise CalibrationError(path, f"'{name}' has non-finite values")
-    return arr if arr.size else np.zeros(4)
+    return kind, (arr if arr.size else np.zeros(4))
+
+
+def _one_model(path: Path, models: Sequence[str]) -> str:
+    """The rig's lens model: both cameras must have the same one."""
+    if len(set(models)) != 1:
+        raise CalibrationError(
+            path,
+            f"the cameras have different lens models ({' and '.join(models)}); one model for both is needed",
+        )
+    return models[0]
 
 
 def read_euroc_rig(cam0_yaml: str | Path, cam1_yaml: str | Path) -> StereoRig:
@@ -659,16 +774,18 @@ def read_euroc_rig(cam0_yaml: str | Path, cam1_yaml: str | Path) -> StereoRig:
         raise CalibrationError(
             p1, "resolution {}x{} differs from cam0's {}x{}".format(*cams[1][3], *cams[0][3])
         )
+    model = _one_model(p1, [cams[0][2][0], cams[1][2][0]])
     T_right_left = se3_inverse(cams[1][0]) @ cams[0][0]
     return StereoRig(
         cams[0][1],
-        cams[0][2],
+        cams[0][2][1],
         cams[1][1],
-        cams[1][2],
+        cams[1][2][1],
         T_right_left[:3, :3],
         T_right_left[:3, 3],
         cams[0][3],
         source=str(p0.parent.parent),
+        distortion_model=model,
     )
 
 
@@ -689,11 +806,13 @@ def _euroc_sensor_yaml(
     T_body_cam: Array,
     rate_hz: float | None,
     comment: str,
+    model: str = "radtan",
 ) -> str:
-    """The text of one EuRoC/ASL camera ``sensor.yaml`` (pinhole, radial-tangential), for ``path``."""
+    """The text of one EuRoC/ASL camera ``sensor.yaml`` (pinhole; radial-tangential or equidistant), for
+    ``path``."""
     if abs(K[0, 1]) > 1e-12:
         raise CalibrationError(path, f"skew {K[0, 1]} cannot be written as EuRoC intrinsics")
-    d = _distortion(path, "radial-tangential", dist)
+    _, d = _distortion(path, model, dist)
     lines = [
         "%YAML:1.0",
         "# General sensor definitions.",
@@ -714,7 +833,7 @@ def _euroc_sensor_yaml(
         f"resolution: [{int(image_size[0])}, {int(image_size[1])}]",
         "camera_model: pinhole",
         f"intrinsics: {_yaml_list([K[0, 0], K[1, 1], K[0, 2], K[1, 2]])} # fu, fv, cu, cv",
-        "distortion_model: radial-tangential",
+        f"distortion_model: {'equidistant' if model == 'equidistant' else 'radial-tangential'}",
         f"distortion_coefficients: {_yaml_list(d)}",
     ]
     return "\n".join(lines) + "\n"
@@ -733,7 +852,7 @@ def write_euroc_rig(
         cam0_yaml: the left camera's file (``mav0/cam0/sensor.yaml``).
         cam1_yaml: the right camera's file (``mav0/cam1/sensor.yaml``).
         rig: the rig; pinhole cameras without skew, radial-tangential distortion (4 or 5 coefficients, or
-            none for an ideal camera, written as 4 zeros).
+            none for an ideal camera, written as 4 zeros) or equidistant (4 coefficients).
         rate_hz: frame rate written as ``rate_hz`` (omitted when None or not finite).
 
     Returns:
@@ -747,7 +866,14 @@ def write_euroc_rig(
     paths = (Path(cam0_yaml), Path(cam1_yaml))
     texts = [
         _euroc_sensor_yaml(
-            paths[0], rig.K_left, rig.dist_left, rig.image_size, np.eye(4), rate_hz, "left camera"
+            paths[0],
+            rig.K_left,
+            rig.dist_left,
+            rig.image_size,
+            np.eye(4),
+            rate_hz,
+            "left camera",
+            rig.distortion_model,
         ),
         _euroc_sensor_yaml(
             paths[1],
@@ -757,6 +883,7 @@ def write_euroc_rig(
             se3_inverse(T_right_left),
             rate_hz,
             "right camera",
+            rig.distortion_model,
         ),
     ]
     for p, text in zip(paths, texts, strict=True):
@@ -806,7 +933,8 @@ def read_kitti_rig(calib_txt: str | Path, image_size: tuple[int, int]) -> Stereo
 
 
 def read_kalibr_rig(camchain_yaml: str | Path) -> StereoRig:
-    """Import a stereo rig from a Kalibr ``camchain.yaml`` (``cam0`` left, ``cam1`` right, pinhole-radtan).
+    """Import a stereo rig from a Kalibr ``camchain.yaml`` (``cam0`` left, ``cam1`` right; pinhole cameras with
+    radtan or equidistant distortion).
 
     ``cam1.T_cn_cnm1`` is the transform from cam0 to cam1, i.e. right-from-left.
     """
@@ -844,13 +972,14 @@ def read_kalibr_rig(camchain_yaml: str | Path) -> StereoRig:
     T = _transform(path, cam1["T_cn_cnm1"], "cam1.T_cn_cnm1")
     return StereoRig(
         cams[0][0],
-        cams[0][1],
+        cams[0][1][1],
         cams[1][0],
-        cams[1][1],
+        cams[1][1][1],
         T[:3, :3],
         T[:3, 3],
         cams[0][2],
         source=str(path),
+        distortion_model=_one_model(path, [cams[0][1][0], cams[1][1][0]]),
     )
 
 

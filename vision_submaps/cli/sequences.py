@@ -57,6 +57,9 @@ def info(
     table.add_row(
         "rig", "rectified input" if rig.is_rectified else f"raw (rectified on the fly), {rig.source}"
     )
+    if not rig.is_rectified:
+        fisheye = rig.distortion_model == "equidistant"
+        table.add_row("lens model", "equidistant (fisheye)" if fisheye else "radial-tangential")
     table.add_row("rectified baseline", f"{rig.baseline_m:.4f} m")
     table.add_row("rectified focal length", f"{rig.focal_px:.2f} px")
     table.add_row("rectified principal point", f"({rig.cx_px:.2f}, {rig.cy_px:.2f}) px")

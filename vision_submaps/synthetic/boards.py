@@ -575,8 +575,16 @@ def render_board_set(
 
     Returns:
         The rendered pairs with the true corner projections and board poses.
+
+    Raises:
+        ConfigError: the rig's lenses are not radial-tangential (the renderer projects with that model).
     """
     rig = board_test_rig() if rig is None else rig
+    if rig.distortion_model != "radtan":
+        raise ConfigError(
+            f"board rendering models radial-tangential lenses; the rig ({rig.source}) has "
+            f"{rig.distortion_model} ones"
+        )
     rng = np.random.default_rng(config.seed)
     n_partial = int(round(config.partial_fraction * config.n_pairs))
     # Spread the partial views over the sequence instead of bunching them at the end.
