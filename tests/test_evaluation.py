@@ -169,7 +169,9 @@ def test_recognition_of_a_young_map_is_not_a_transition(tmp_path: Path) -> None:
     assert [e["detected_frame"] for e in report["transitions"]["per_transition"]] == [42, 91]
 
 
-def test_truth_of_a_euroc_recording_with_an_area_annotation(tmp_path: Path, small_ring_loop: Path) -> None:
+def test_truth_of_a_euroc_recording_with_an_area_annotation(
+    tmp_path: Path, small_ring_loop: Path, caplog: pytest.LogCaptureFixture
+) -> None:
     from vision_submaps.sequence import open_sequence, write_euroc
 
     src_dir = small_ring_loop
@@ -180,6 +182,32 @@ def test_truth_of_a_euroc_recording_with_an_area_annotation(tmp_path: Path, smal
     assert np.allclose(truth.positions_m, ref.positions_m, atol=1e-9)
     assert np.allclose(truth.timestamps_s, ref.timestamps_s, atol=1e-9)
     assert truth.frame_areas is not None and list(truth.frame_areas[3:5]) == ["lab", "north_corridor"]
+    # The same areas keyed by timestamp (EuRoC's nanoseconds, or seconds) give the same truth; the annotated
+    # times need not be the frames' exactly.
+    stamps = [round(f.timestamp_s * 1e9) for f in open_sequence(out).frames]
+    areas = list(truth.frame_areas)
+    (out / "areas.csv").write_text(
+        "#timestamp [ns],area\n"
+        + "".join(f"{t + 3_000_000},{a}\n" for t, a in zip(stamps, areas, strict=True))
+    )
+    by_ns = read_truth(out)
+    assert by_ns.transitions == truth.transitions and list(by_ns.frame_areas) == areas
+    (out / "areas.csv").write_text(
+        f"timestamp_s,area\n{stamps[0] * 1e-9:.3f},lab\n{stamps[4] * 1e-9 - 0.01:.3f},hall\n"
+    )
+    assert read_truth(out).transitions == [(4, "lab", "hall")]
+    (out / "areas.csv").write_text(f"timestamp,area\n0.0,lab\n{stamps[-1] * 1e-9 + 60:.3f},hall\n")
+    with pytest.raises(InputError, match=r"areas.csv: 1 annotated time\(s\) match no frame"):
+        read_truth(out)
+    # Frame numbers of a recording whose pairing skipped a frame count the kept frames: said in a warning.
+    (out / "areas.csv").write_text("frame,area\n0,lab\n4,north_corridor\n")
+    first_right = sorted((out / "mav0" / "cam1" / "data").iterdir())[0]
+    first_right.unlink()
+    with caplog.at_level("WARNING", logger="vision_submaps.evaluation"):
+        read_truth(out)
+    assert (
+        "frames were skipped while pairing the recording" in caplog.text and "timestamp column" in caplog.text
+    )
     (out / "areas.csv").unlink()
     with pytest.raises(InputError, match="no area annotation"):
         read_truth(out)

@@ -34,6 +34,7 @@ Definitions (documented once, used by ``evaluate`` and ``compare``):
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -368,8 +369,10 @@ def read_truth(path: str | Path) -> Truth:
       the camera poses from its own ground truth (interpolated between the poses around each frame, each at
       most 50 ms away, or the nearest within 50 ms: see :func:`associate_poses`; turned from the raw into the
       rectified left camera, whose poses ``trajectory.tum`` holds) and the areas
-      from an annotation file ``areas.csv`` in the sequence folder (as ``vision-submaps generate --layout
-      euroc`` writes it).
+      from an annotation file ``areas.csv`` in the sequence folder: ``frame,area`` (as ``vision-submaps
+      generate --layout euroc`` writes it; frames counted after pairing, with a warning when the pairing
+      skipped some) or ``timestamp,area`` (EuRoC's ``#timestamp [ns]``, or seconds; each row goes to the
+      nearest frame, :func:`_timestamped_areas`).
     * An annotation file: a CSV with a header ``frame,area`` (the area of each annotated frame; a transition
       is every frame whose area differs from the previous annotated frame's) or ``frame,from_area,to_area``
       (transitions listed directly).
@@ -436,7 +439,18 @@ def _truth_from_recording(path: Path) -> Truth:
     if not ann.is_file():
         raise InputError(ann, "no area annotation (a CSV frame,area naming the area of the annotated frames)")
     times = np.array([f.timestamp_s for f in seq.frames], dtype=np.float64)
-    areas = _truth_from_annotation(ann, n_frames=times.size)
+    by_time = _timestamped_areas(ann, times)
+    if by_time is not None:
+        areas = _truth_from_rows(ann, by_time[0], by_time[1], times.size)
+    else:
+        if seq.skipped:
+            log.warning(
+                "%s: frames were skipped while pairing the recording (%s); the frame numbers of the annotation "
+                "count the frames that were kept (annotate with a timestamp column to be independent of that)",
+                ann,
+                seq.skipped[0],
+            )
+        areas = _truth_from_annotation(ann, n_frames=times.size)
     frame_areas = areas.frame_areas
     if seq.groundtruth is None:
         return Truth(times, None, None, areas.transitions, frame_areas, source=ann)
@@ -452,6 +466,55 @@ def _truth_from_recording(path: Path) -> Truth:
     return Truth(
         times, poses[:, :3, 3].copy(), poses, areas.transitions, frame_areas, source=ann, pose_valid=valid
     )
+
+
+def _timestamped_areas(path: Path, frame_times_s: Array) -> tuple[list[int], list[dict[str, str]]] | None:
+    """Rows of an annotation keyed by timestamp (header ``timestamp,area``, as EuRoC's ``#timestamp [ns]``),
+    each given the frame nearest its time; None when the file is keyed by frame.
+
+    The timestamp column is in nanoseconds (``timestamp``, ``timestamp [ns]``, ``timestamp_ns``) or seconds
+    (``timestamp [s]``, ``timestamp_s``, or values with a decimal point). A row more than half a frame period
+    from every frame is an error.
+
+    Raises:
+        InputError: a timestamp that is not a number, matches no frame, or two rows on one frame.
+    """
+    with path.open(newline="") as f:
+        lines = [ln for ln in f.read().splitlines() if ln.strip()]
+    if not lines:
+        return None
+    header = [c.strip() for c in lines[0].lstrip("#").split(",")]
+    if not header[0].lower().startswith("timestamp"):
+        return None
+    if "area" not in header:
+        raise InputError(path, f"expected columns timestamp,area (has {', '.join(header)})")
+    col = header.index("area")
+    unit = header[0].lower().replace(" ", "")
+    rows = [[v.strip() for v in ln.split(",")] for ln in lines[1:] if not ln.startswith("#")]
+    if not rows:
+        raise InputError(path, "annotation file has no rows")
+    seconds = unit.endswith(("[s]", "_s")) or (
+        not unit.endswith(("[ns]", "_ns")) and any("." in r[0] for r in rows)
+    )
+    try:
+        stamps = np.array([float(r[0]) for r in rows]) * (1.0 if seconds else 1e-9)
+    except ValueError:
+        raise InputError(path, f"the {header[0]!r} column must hold numbers") from None
+    if any(len(r) <= col for r in rows):
+        raise InputError(path, "a row has no area")
+    period = float(np.median(np.diff(frame_times_s))) if frame_times_s.size > 1 else math.inf
+    idx = np.searchsorted(frame_times_s, stamps)
+    lo, hi = np.clip(idx - 1, 0, frame_times_s.size - 1), np.clip(idx, 0, frame_times_s.size - 1)
+    k = np.where(np.abs(frame_times_s[lo] - stamps) <= np.abs(frame_times_s[hi] - stamps), lo, hi)
+    far = np.abs(frame_times_s[k] - stamps) > 0.5 * period
+    if np.any(far):
+        t = float(stamps[np.flatnonzero(far)[0]])
+        raise InputError(
+            path,
+            f"{int(far.sum())} annotated time(s) match no frame (first {t:.3f} s; frames at "
+            f"{frame_times_s[0]:.3f}–{frame_times_s[-1]:.3f} s)",
+        )
+    return [int(v) for v in k], [{"frame": str(int(v)), "area": r[col]} for v, r in zip(k, rows, strict=True)]
 
 
 def associate_poses(
@@ -516,6 +579,13 @@ def _truth_from_annotation(path: Path, n_frames: int | None = None) -> Truth:
         frame_of = [int(r["frame"]) for r in rows]
     except ValueError:
         raise InputError(path, "column 'frame' must hold integers") from None
+    return _truth_from_rows(path, frame_of, rows, n_frames)
+
+
+def _truth_from_rows(
+    path: Path, frame_of: list[int], rows: list[dict[str, str]], n_frames: int | None
+) -> Truth:
+    """:func:`_truth_from_annotation` once each row's frame is known."""
     # Rows in frame order (a hand-written file may list them in any order); a frame listed twice is ambiguous.
     order = sorted(range(len(rows)), key=frame_of.__getitem__)
     rows = [rows[k] for k in order]
