@@ -569,3 +569,27 @@ def test_cli_generate_renders_the_camera_it_is_given(tmp_path):
         res = runner.invoke(app, ["generate", "studio", "--out", str(tmp_path / "x"), "--camera", setting])
         assert res.exit_code == 1 and message in res.output, (setting, res.output)
         assert not (tmp_path / "x").exists()
+
+
+def test_cli_generate_renders_with_the_image_noise_it_is_given(tmp_path):
+    from vision_submaps.cli import app
+
+    runner = CliRunner()
+    images = {}
+    for noise in ("0", "6"):
+        out = tmp_path / f"n{noise}"
+        args = ["generate", "studio", "--out", str(out), "--frames", "1", "--workers", "1"]
+        res = runner.invoke(app, [*args, "--render", f"noise_sigma_dn={noise}", "--render", "vignetting=0"])
+        assert res.exit_code == 0, res.output
+        seq = open_sequence(out)
+        images[noise] = seq.load(seq.frames[0]).left.astype(np.float64)
+    diff = images["6"] - images["0"]
+    assert np.std(diff) == pytest.approx(6.0, rel=0.1)  # the same pose and scene; only the noise differs
+    for setting, message in [
+        ("nosie_sigma_dn=3", "unknown configuration key 'render.nosie_sigma_dn'"),
+        ("noise_sigma_dn=-1", "render.noise_sigma_dn must be in [0, 100]"),
+        ("vignetting=1.5", "render.vignetting must be in [0, 1)"),
+        ("wall_texels_per_m=0", "render.wall_texels_per_m must be a positive number"),
+    ]:
+        res = runner.invoke(app, ["generate", "studio", "--out", str(tmp_path / "x"), "--render", setting])
+        assert res.exit_code == 1 and message in res.output, (setting, res.output)

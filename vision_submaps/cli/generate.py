@@ -45,6 +45,21 @@ def camera_from_settings(settings: list[str]) -> CameraConfig:
     return from_dict(CameraConfig, data, "camera")
 
 
+def render_from_settings(settings: list[str], colour: bool = False) -> RenderConfig:
+    """The renderer's settings from ``key=value`` strings (``RenderConfig`` fields, e.g. ``noise_sigma_dn=4``).
+
+    Raises:
+        ConfigError: an unknown key (the known ones are listed) or a value out of range.
+    """
+    data = apply_overrides({}, settings)
+    nested = [k for k, v in data.items() if isinstance(v, dict)]
+    if nested:
+        raise ConfigError(f"--render takes KEY=VALUE with a RenderConfig field as KEY, got '{nested[0]}.…'")
+    if colour:
+        data["colour"] = True
+    return from_dict(RenderConfig, data, "render")
+
+
 def _generate_world(
     world: str,
     trajectory: str | None,
@@ -57,6 +72,7 @@ def _generate_world(
     layout: str = "vision_submaps",
     stride: int = 1,
     camera: CameraConfig | None = None,
+    render: RenderConfig | None = None,
 ) -> Path:
     if layout not in _OUT_LAYOUTS:
         raise ConfigError(f"--layout must be one of {', '.join(_OUT_LAYOUTS)}, got {layout!r}")
@@ -79,7 +95,7 @@ def _generate_world(
             overwrite=overwrite,
             stride=stride,
             camera=camera,
-            render=RenderConfig(colour=colour),
+            render=render if render is not None else RenderConfig(colour=colour),
             workers=workers,
             progress=progress,
         )
@@ -138,6 +154,13 @@ def generate(
         "20 Hz, 1.2 m high, level.",
         rich_help_panel=_WORLD_PANEL,
     ),
+    render: list[str] = typer.Option(
+        [],
+        "--render",
+        help="Set a renderer parameter, KEY=VALUE (repeatable): noise_sigma_dn (image noise, grey levels; "
+        "default 1.2), vignetting (0.12), right_gain (0.985), wall/floor/ceiling_texels_per_m (200/100/60).",
+        rich_help_panel=_WORLD_PANEL,
+    ),
     workers: int = typer.Option(None, "--workers", min=1, help="Rendering processes (default: up to 2)."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace the output folder if it exists."),
 ) -> None:
@@ -151,7 +174,8 @@ def generate(
     if out is None:
         raise ConfigError("--out DIR is required")
     cam = camera_from_settings(camera)
+    look = render_from_settings(render, colour)
     path = _generate_world(
-        world, trajectory, out, frames, seed, colour, workers, overwrite, layout, stride, cam
+        world, trajectory, out, frames, seed, colour, workers, overwrite, layout, stride, cam, look
     )
     console.print(f"wrote {path}")

@@ -21,6 +21,7 @@ The renderer is deterministic: textures come from the world seed, image noise fr
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import dataclass, field
 
 import cv2
@@ -55,6 +56,23 @@ class RenderConfig:
     right_gain: float = 0.985  # brightness of the right camera relative to the left one
     background_dn: int = 110  # value of pixels that see no surface (there should be none in closed worlds)
     skirting_m: float = 0.08  # height of the dark skirting board along the bottom of walls, metres
+
+    def __post_init__(self) -> None:
+        positive = ("wall_texels_per_m", "floor_texels_per_m", "ceiling_texels_per_m", "tile_m", "near_m")
+        for name in positive:
+            value = float(getattr(self, name))
+            if not (math.isfinite(value) and value > 0.0):
+                raise ConfigError(f"render.{name} must be a positive number, got {getattr(self, name)!r}")
+        checks = (
+            ("noise_sigma_dn", 0.0 <= float(self.noise_sigma_dn) <= 100.0, "in [0, 100] grey levels"),
+            ("vignetting", 0.0 <= float(self.vignetting) < 1.0, "in [0, 1)"),
+            ("right_gain", 0.0 < float(self.right_gain) <= 10.0, "in (0, 10]"),
+            ("background_dn", 0 <= int(self.background_dn) <= 255, "in [0, 255]"),
+            ("skirting_m", 0.0 <= float(self.skirting_m) <= 1.0, "in [0, 1] m"),
+        )
+        for name, ok, what in checks:
+            if not ok:
+                raise ConfigError(f"render.{name} must be {what}, got {getattr(self, name)!r}")
 
 
 @dataclass
