@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -302,16 +303,23 @@ def test_loop_recognition_changes_the_map_but_is_not_an_area_change(tmp_path: Pa
     assert rep["transitions"]["false_splits"] == [] and rep["transitions"]["f1"] == pytest.approx(1.0)
 
 
+def first_pairs(
+    source: Path, out: Path, n: int = 4, right: Callable[[int, np.ndarray], np.ndarray] | None = None
+) -> Path:
+    """The first ``n`` pairs of a sequence as a new one; ``right(i, image)`` may change the right images."""
+    seq = open_sequence(source)
+    with SequenceWriter(out, seq.rectified_rig, rate_hz=5.0) as w:
+        for i, frame in enumerate(seq):
+            if i == n:
+                break
+            w.add(frame.timestamp_s, frame.left, frame.right if right is None else right(i, frame.right))
+    return out
+
+
 def test_a_skipped_frame_is_reported_on_its_own_line_above_the_progress_bar(
     short_sequence: Path, tmp_path: Path
 ) -> None:
-    seq = open_sequence(short_sequence)
-    copy = tmp_path / "seq"
-    with SequenceWriter(copy, seq.rectified_rig, rate_hz=5.0) as w:
-        for i, frame in enumerate(seq):
-            if i == 4:
-                break
-            w.add(frame.timestamp_s, frame.left, frame.right)
+    copy = first_pairs(short_sequence, tmp_path / "seq")
     gone = open_sequence(copy).frames[1].left_path
     gone.unlink()
     result = runner.invoke(app, ["run", str(copy), "--out", str(tmp_path / "res")])
@@ -328,25 +336,16 @@ def test_unrectified_pairs_and_empty_runs_are_refused_before_writing(
 ) -> None:
     """Pairs whose right image is 8 rows off (declared rectified), nothing to process, an unknown method: one
     error each, and no results folder."""
-    seq = open_sequence(short_sequence)
-    shifted = tmp_path / "shifted"
-    with SequenceWriter(shifted, seq.rectified_rig, rate_hz=5.0) as w:
-        for i, frame in enumerate(seq):
-            if i == 4:
-                break
-            w.add(frame.timestamp_s, frame.left, np.roll(frame.right, 8, axis=0))
+    shifted = first_pairs(short_sequence, tmp_path / "shifted", right=lambda i, im: np.roll(im, 8, axis=0))
     out = tmp_path / "res"
     with pytest.raises(SequenceError, match=r"median \|dy\| = [7-9]\.\d+ px.*NOT rectified"):
         run_sequence(shifted, out)
     assert not out.exists()
     run_sequence(short_sequence, tmp_path / "ok", max_frames=2, plots=False)  # the original pairs pass
     # One off-row pair among good ones (e.g. a repetitive texture fooling the row-free matching) is not enough.
-    one_bad = tmp_path / "one_bad"
-    with SequenceWriter(one_bad, seq.rectified_rig, rate_hz=5.0) as w:
-        for i, frame in enumerate(seq):
-            if i == 4:
-                break
-            w.add(frame.timestamp_s, frame.left, np.roll(frame.right, 8, axis=0) if i == 0 else frame.right)
+    one_bad = first_pairs(
+        short_sequence, tmp_path / "one_bad", right=lambda i, im: np.roll(im, 8, axis=0) if i == 0 else im
+    )
     assert run_sequence(one_bad, tmp_path / "one_bad_res", plots=False).state == "finished"
     with pytest.raises(SequenceError, match="nothing to process"):
         run_sequence(short_sequence, out, max_frames=0)

@@ -244,33 +244,22 @@ class StereoRig:
             f, cx, cy = K[0, 0], K[0, 2], K[1, 2]
             Q = np.array([[1, 0, 0, -cx], [0, 1, 0, -cy], [0, 0, 0, f], [0, 0, 1.0 / b, 0]], dtype=np.float64)
             return Rectification(np.eye(3), np.eye(3), P1, P2, Q)
+        pair = (
+            self.K_left,
+            self.dist_left,
+            self.K_right,
+            self.dist_right,
+            self.image_size,
+            self.R_right_left,
+            self.t_right_left_m.reshape(3, 1),
+        )
         if self.distortion_model == "equidistant":
             # balance 0: the rectified images show only what both fisheye images see, as alpha 0 below.
             R1, R2, P1, P2, Q = cv2.fisheye.stereoRectify(
-                self.K_left,
-                self.dist_left,
-                self.K_right,
-                self.dist_right,
-                self.image_size,
-                self.R_right_left,
-                self.t_right_left_m.reshape(3, 1),
-                cv2.CALIB_ZERO_DISPARITY,
-                newImageSize=self.image_size,
-                balance=0.0,
-                fov_scale=1.0,
+                *pair, cv2.CALIB_ZERO_DISPARITY, newImageSize=self.image_size, balance=0.0, fov_scale=1.0
             )
         else:
-            R1, R2, P1, P2, Q, _, _ = cv2.stereoRectify(
-                self.K_left,
-                self.dist_left,
-                self.K_right,
-                self.dist_right,
-                self.image_size,
-                self.R_right_left,
-                self.t_right_left_m.reshape(3, 1),
-                flags=cv2.CALIB_ZERO_DISPARITY,
-                alpha=0.0,
-            )
+            R1, R2, P1, P2, Q, _, _ = cv2.stereoRectify(*pair, flags=cv2.CALIB_ZERO_DISPARITY, alpha=0.0)
         if abs(P2[1, 3]) > abs(P2[0, 3]):
             raise CalibrationError(
                 self.source,

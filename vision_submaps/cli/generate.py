@@ -32,17 +32,22 @@ def _print_cases() -> None:
     console.print(table)
 
 
+def _flat_settings(settings: list[str], option: str, cls: str) -> dict[str, object]:
+    """``key=value`` strings of one option as a flat mapping (no dotted keys)."""
+    data = apply_overrides({}, settings)
+    nested = [k for k, v in data.items() if isinstance(v, dict)]
+    if nested:
+        raise ConfigError(f"{option} takes KEY=VALUE with a {cls} field as KEY, got '{nested[0]}.…'")
+    return data
+
+
 def camera_from_settings(settings: list[str]) -> CameraConfig:
     """The rendered camera from ``key=value`` strings (``CameraConfig`` fields); the default camera without any.
 
     Raises:
         ConfigError: an unknown key (the known ones are listed) or a value out of range.
     """
-    data = apply_overrides({}, settings)
-    nested = [k for k, v in data.items() if isinstance(v, dict)]
-    if nested:
-        raise ConfigError(f"--camera takes KEY=VALUE with a CameraConfig field as KEY, got '{nested[0]}.…'")
-    return from_dict(CameraConfig, data, "camera")
+    return from_dict(CameraConfig, _flat_settings(settings, "--camera", "CameraConfig"), "camera")
 
 
 def render_from_settings(settings: list[str], colour: bool = False) -> RenderConfig:
@@ -51,10 +56,7 @@ def render_from_settings(settings: list[str], colour: bool = False) -> RenderCon
     Raises:
         ConfigError: an unknown key (the known ones are listed) or a value out of range.
     """
-    data = apply_overrides({}, settings)
-    nested = [k for k, v in data.items() if isinstance(v, dict)]
-    if nested:
-        raise ConfigError(f"--render takes KEY=VALUE with a RenderConfig field as KEY, got '{nested[0]}.…'")
+    data = _flat_settings(settings, "--render", "RenderConfig")
     if colour:
         data["colour"] = True
     return from_dict(RenderConfig, data, "render")
