@@ -502,6 +502,8 @@ def fisheye_view(image: np.ndarray, K0: np.ndarray, rig: StereoRig, Q: np.ndarra
 def test_fisheye_rig_rectifies_points_onto_common_rows() -> None:
     rig, Ql, Qr = fisheye_rig()
     assert not rig.is_rectified and rig.summary()["distortion_model"] == "equidistant"
+    # The rectified camera keeps the lenses' focal length (balance 0 alone would give less, a wider view).
+    assert rig.focal_px == pytest.approx(149.0, rel=1e-6)
     rng = np.random.default_rng(3)
     X = np.c_[rng.uniform(-1.5, 1.5, 200), rng.uniform(-1.0, 1.0, 200), rng.uniform(1.5, 6.0, 200)]
     Xl = X @ Ql.T  # the points in the left fisheye camera

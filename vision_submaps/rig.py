@@ -254,10 +254,23 @@ class StereoRig:
             self.t_right_left_m.reshape(3, 1),
         )
         if self.distortion_model == "equidistant":
-            # balance 0: the rectified images show only what both fisheye images see, as alpha 0 below.
-            R1, R2, P1, P2, Q = cv2.fisheye.stereoRectify(
-                *pair, cv2.CALIB_ZERO_DISPARITY, newImageSize=self.image_size, balance=0.0, fov_scale=1.0
-            )
+            # Balance 0 keeps only what both fisheye images see, as alpha 0 below. Its focal length can be
+            # far below the lenses' (60 px for TUM-VI's 190 px: a 154° pinhole view, a third of the centre's
+            # resolution), so the rectified focal length is kept at the lenses' own at least: the centre keeps
+            # its detail and the periphery, which a pinhole image cannot hold anyway, is cut.
+            f_lens = float(min(self.K_left[0, 0], self.K_left[1, 1], self.K_right[0, 0], self.K_right[1, 1]))
+            fov_scale = 1.0
+            for _ in range(2):
+                R1, R2, P1, P2, Q = cv2.fisheye.stereoRectify(
+                    *pair,
+                    cv2.CALIB_ZERO_DISPARITY,
+                    newImageSize=self.image_size,
+                    balance=0.0,
+                    fov_scale=fov_scale,
+                )
+                if P1[0, 0] >= f_lens * (1.0 - 1e-9):
+                    break
+                fov_scale *= float(P1[0, 0]) / f_lens
         else:
             R1, R2, P1, P2, Q, _, _ = cv2.stereoRectify(*pair, flags=cv2.CALIB_ZERO_DISPARITY, alpha=0.0)
         if abs(P2[1, 3]) > abs(P2[0, 3]):
