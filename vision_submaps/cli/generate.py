@@ -160,7 +160,8 @@ def generate(
         [],
         "--render",
         help="Set a renderer parameter, KEY=VALUE (repeatable): noise_sigma_dn (image noise, grey levels; "
-        "default 1.2), vignetting (0.12), right_gain (0.985), wall/floor/ceiling_texels_per_m (200/100/60).",
+        "default 1.2), vignetting (0.12), right_gain (0.985), wall_texels_per_m (200), floor_texels_per_m (100), "
+        "ceiling_texels_per_m (60).",
         rich_help_panel=_WORLD_PANEL,
     ),
     workers: int = typer.Option(None, "--workers", min=1, help="Rendering processes (default: up to 2)."),
