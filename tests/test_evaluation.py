@@ -200,11 +200,12 @@ def test_truth_of_a_euroc_recording_with_an_area_annotation(
     with pytest.raises(InputError, match=r"areas.csv: 1 annotated time\(s\) match no frame"):
         read_truth(out)
     # Frame numbers of a recording whose pairing skipped a frame count the kept frames: said in a warning.
-    (out / "areas.csv").write_text("frame,area\n0,lab\n4,north_corridor\n")
+    # (A first comment line without columns stays a comment.)
+    (out / "areas.csv").write_text("# annotated by hand\nframe,area\n0,lab\n4,north_corridor\n")
     first_right = sorted((out / "mav0" / "cam1" / "data").iterdir())[0]
     first_right.unlink()
     with caplog.at_level("WARNING", logger="vision_submaps.evaluation"):
-        read_truth(out)
+        assert read_truth(out).transitions == [(4, "lab", "north_corridor")]
     assert (
         "frames were skipped while pairing the recording" in caplog.text and "timestamp column" in caplog.text
     )

@@ -536,6 +536,17 @@ def test_cli_generate_list_and_render(tmp_path):
     assert res.exit_code == 1 and "min_clearance_m" in res.output and "pair" not in res.output
 
 
+def assert_generate_refuses(tmp_path, option, cases):
+    """``generate studio OPTION SETTING`` fails with exit code 1 and the message, and writes nothing, for each
+    (setting, message)."""
+    from vision_submaps.cli import app
+
+    for setting, message in cases:
+        res = CliRunner().invoke(app, ["generate", "studio", "--out", str(tmp_path / "x"), option, setting])
+        assert res.exit_code == 1 and message in res.output, (setting, res.output)
+        assert not (tmp_path / "x").exists()
+
+
 def test_cli_generate_renders_the_camera_it_is_given(tmp_path):
     from vision_submaps.cli import app
 
@@ -559,16 +570,17 @@ def test_cli_generate_renders_the_camera_it_is_given(tmp_path):
     assert np.allclose(
         seq.groundtruth.T_world_cam, read_tum(default / "groundtruth" / "poses.tum")[1], atol=1e-6
     )
-    for setting, message in [
-        ("widht=3", "unknown configuration key 'camera.widht'"),
-        ("focal_px=-1", "camera.focal_px must be a positive number"),
-        ("width=abc", "camera.width: expected an integer"),
-        ("cx_px=900", "camera.cx_px must lie in the image"),
-        ("a.b=1", "--camera takes KEY=VALUE"),
-    ]:
-        res = runner.invoke(app, ["generate", "studio", "--out", str(tmp_path / "x"), "--camera", setting])
-        assert res.exit_code == 1 and message in res.output, (setting, res.output)
-        assert not (tmp_path / "x").exists()
+    assert_generate_refuses(
+        tmp_path,
+        "--camera",
+        [
+            ("widht=3", "unknown configuration key 'camera.widht'"),
+            ("focal_px=-1", "camera.focal_px must be a positive number"),
+            ("width=abc", "camera.width: expected an integer"),
+            ("cx_px=900", "camera.cx_px must lie in the image"),
+            ("a.b=1", "--camera takes KEY=VALUE"),
+        ],
+    )
 
 
 def test_cli_generate_renders_with_the_image_noise_it_is_given(tmp_path):
@@ -585,11 +597,13 @@ def test_cli_generate_renders_with_the_image_noise_it_is_given(tmp_path):
         images[noise] = seq.load(seq.frames[0]).left.astype(np.float64)
     diff = images["6"] - images["0"]
     assert np.std(diff) == pytest.approx(6.0, rel=0.1)  # the same pose and scene; only the noise differs
-    for setting, message in [
-        ("nosie_sigma_dn=3", "unknown configuration key 'render.nosie_sigma_dn'"),
-        ("noise_sigma_dn=-1", "render.noise_sigma_dn must be in [0, 100]"),
-        ("vignetting=1.5", "render.vignetting must be in [0, 1)"),
-        ("wall_texels_per_m=0", "render.wall_texels_per_m must be a positive number"),
-    ]:
-        res = runner.invoke(app, ["generate", "studio", "--out", str(tmp_path / "x"), "--render", setting])
-        assert res.exit_code == 1 and message in res.output, (setting, res.output)
+    assert_generate_refuses(
+        tmp_path,
+        "--render",
+        [
+            ("nosie_sigma_dn=3", "unknown configuration key 'render.nosie_sigma_dn'"),
+            ("noise_sigma_dn=-1", "render.noise_sigma_dn must be in [0, 100]"),
+            ("vignetting=1.5", "render.vignetting must be in [0, 1)"),
+            ("wall_texels_per_m=0", "render.wall_texels_per_m must be a positive number"),
+        ],
+    )

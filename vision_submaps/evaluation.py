@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -43,10 +44,11 @@ import numpy as np
 from numpy.typing import NDArray
 from sklearn.metrics import adjusted_rand_score, normalized_mutual_info_score
 
-from .errors import InputError
+from .errors import InputError, SequenceError
 from .formats import read_csv, read_json, read_tum
 from .geometry import se3_inverse, so3_exp, so3_log
 from .rig import StereoRig, read_rig
+from .sequence import nearest_index, open_sequence
 from .topology import RECOGNISED_EVENT
 
 log = logging.getLogger(__name__)
@@ -424,9 +426,6 @@ def _truth_from_recording(path: Path) -> Truth:
     Raises:
         InputError: not a readable recording, no ``areas.csv``, or no frame has a ground-truth pose.
     """
-    from .errors import SequenceError
-    from .sequence import open_sequence
-
     try:
         seq = open_sequence(path)
     except SequenceError as exc:
@@ -439,18 +438,7 @@ def _truth_from_recording(path: Path) -> Truth:
     if not ann.is_file():
         raise InputError(ann, "no area annotation (a CSV frame,area naming the area of the annotated frames)")
     times = np.array([f.timestamp_s for f in seq.frames], dtype=np.float64)
-    by_time = _timestamped_areas(ann, times)
-    if by_time is not None:
-        areas = _truth_from_rows(ann, by_time[0], by_time[1], times.size)
-    else:
-        if seq.skipped:
-            log.warning(
-                "%s: frames were skipped while pairing the recording (%s); the frame numbers of the annotation "
-                "count the frames that were kept (annotate with a timestamp column to be independent of that)",
-                ann,
-                seq.skipped[0],
-            )
-        areas = _truth_from_annotation(ann, n_frames=times.size)
+    areas = _truth_from_annotation(ann, n_frames=times.size, frame_times_s=times, skipped=seq.skipped)
     frame_areas = areas.frame_areas
     if seq.groundtruth is None:
         return Truth(times, None, None, areas.transitions, frame_areas, source=ann)
@@ -468,44 +456,22 @@ def _truth_from_recording(path: Path) -> Truth:
     )
 
 
-def _timestamped_areas(path: Path, frame_times_s: Array) -> tuple[list[int], list[dict[str, str]]] | None:
-    """Rows of an annotation keyed by timestamp (header ``timestamp,area``, as EuRoC's ``#timestamp [ns]``),
-    each given the frame nearest its time; None when the file is keyed by frame.
-
-    The timestamp column is in nanoseconds (``timestamp``, ``timestamp [ns]``, ``timestamp_ns``) or seconds
-    (``timestamp [s]``, ``timestamp_s``, or values with a decimal point). A row more than half a frame period
-    from every frame is an error.
+def _frames_of_timestamps(path: Path, column: str, values: list[str], frame_times_s: Array) -> list[int]:
+    """The frame nearest each annotated time (a ``timestamp`` column, see :func:`_truth_from_annotation`).
 
     Raises:
-        InputError: a timestamp that is not a number, matches no frame, or two rows on one frame.
+        InputError: a value that is not a number, or a time more than half a frame period from every frame.
     """
-    with path.open(newline="") as f:
-        lines = [ln for ln in f.read().splitlines() if ln.strip()]
-    if not lines:
-        return None
-    header = [c.strip() for c in lines[0].lstrip("#").split(",")]
-    if not header[0].lower().startswith("timestamp"):
-        return None
-    if "area" not in header:
-        raise InputError(path, f"expected columns timestamp,area (has {', '.join(header)})")
-    col = header.index("area")
-    unit = header[0].lower().replace(" ", "")
-    rows = [[v.strip() for v in ln.split(",")] for ln in lines[1:] if not ln.startswith("#")]
-    if not rows:
-        raise InputError(path, "annotation file has no rows")
+    unit = column.lower().replace(" ", "")
     seconds = unit.endswith(("[s]", "_s")) or (
-        not unit.endswith(("[ns]", "_ns")) and any("." in r[0] for r in rows)
+        not unit.endswith(("[ns]", "_ns")) and any("." in v for v in values)
     )
     try:
-        stamps = np.array([float(r[0]) for r in rows]) * (1.0 if seconds else 1e-9)
+        stamps = np.array([float(v) for v in values]) * (1.0 if seconds else 1e-9)
     except ValueError:
-        raise InputError(path, f"the {header[0]!r} column must hold numbers") from None
-    if any(len(r) <= col for r in rows):
-        raise InputError(path, "a row has no area")
+        raise InputError(path, f"the {column!r} column must hold numbers") from None
     period = float(np.median(np.diff(frame_times_s))) if frame_times_s.size > 1 else math.inf
-    idx = np.searchsorted(frame_times_s, stamps)
-    lo, hi = np.clip(idx - 1, 0, frame_times_s.size - 1), np.clip(idx, 0, frame_times_s.size - 1)
-    k = np.where(np.abs(frame_times_s[lo] - stamps) <= np.abs(frame_times_s[hi] - stamps), lo, hi)
+    k = nearest_index(frame_times_s, stamps)
     far = np.abs(frame_times_s[k] - stamps) > 0.5 * period
     if np.any(far):
         t = float(stamps[np.flatnonzero(far)[0]])
@@ -514,7 +480,7 @@ def _timestamped_areas(path: Path, frame_times_s: Array) -> tuple[list[int], lis
             f"{int(far.sum())} annotated time(s) match no frame (first {t:.3f} s; frames at "
             f"{frame_times_s[0]:.3f}–{frame_times_s[-1]:.3f} s)",
         )
-    return [int(v) for v in k], [{"frame": str(int(v)), "area": r[col]} for v, r in zip(k, rows, strict=True)]
+    return [int(v) for v in k]
 
 
 def associate_poses(
@@ -561,31 +527,49 @@ def associate_poses(
     return out, valid
 
 
-def _truth_from_annotation(path: Path, n_frames: int | None = None) -> Truth:
-    """Transitions of an annotation file; with ``n_frames`` and a ``frame,area`` file annotated from frame 0,
-    also the area of every frame (each row's area holds until the next row).
+def _truth_from_annotation(
+    path: Path,
+    n_frames: int | None = None,
+    frame_times_s: Array | None = None,
+    skipped: Sequence[str] = (),
+) -> Truth:
+    """Transitions of an annotation file; with ``n_frames`` and a file annotated from its first frame, also
+    the area of every frame (each row's area holds until the next row).
 
+    Rows are keyed by ``frame`` or, for a recording (``frame_times_s`` given), by a first column
+    ``timestamp`` (EuRoC's ``#timestamp [ns]``; nanoseconds, or seconds for ``timestamp_s``, ``timestamp [s]``
+    or values with a decimal point): each row goes to the nearest frame. Frame numbers count the frames the
+    pairing kept, so ``skipped`` (the pairing's notes) makes a frame-keyed annotation of a recording warn.
     Rows may come in any order (they are sorted by frame).
 
     Raises:
-        InputError: no rows, unknown columns, a non-integer frame, or a frame listed twice.
+        InputError: no rows, unknown columns, a non-integer frame or time, a time far from every frame, or a
+            frame listed twice.
     """
-    rows = read_csv(path, required=("frame",))
+    rows = read_csv(path)
     if not rows:
         raise InputError(path, "annotation file has no rows")
+    first = next(iter(rows[0]))
+    times = frame_times_s if first.lower().startswith("timestamp") else None
+    key = first if times is not None else "frame"
+    if key not in rows[0]:
+        raise InputError(path, f"missing column(s) frame (has {', '.join(rows[0])})")
     if "to_area" not in rows[0] and "area" not in rows[0]:
-        raise InputError(path, "expected columns frame,area or frame,from_area,to_area")
-    try:
-        frame_of = [int(r["frame"]) for r in rows]
-    except ValueError:
-        raise InputError(path, "column 'frame' must hold integers") from None
-    return _truth_from_rows(path, frame_of, rows, n_frames)
-
-
-def _truth_from_rows(
-    path: Path, frame_of: list[int], rows: list[dict[str, str]], n_frames: int | None
-) -> Truth:
-    """:func:`_truth_from_annotation` once each row's frame is known."""
+        raise InputError(path, f"expected columns {key},area or {key},from_area,to_area")
+    if times is not None:
+        frame_of = _frames_of_timestamps(path, first, [r[first] for r in rows], times)
+    else:
+        try:
+            frame_of = [int(r["frame"]) for r in rows]
+        except ValueError:
+            raise InputError(path, "column 'frame' must hold integers") from None
+        if skipped and frame_times_s is not None:
+            log.warning(
+                "%s: frames were skipped while pairing the recording (%s); the frame numbers of the annotation "
+                "count the frames that were kept (annotate with a timestamp column to be independent of that)",
+                path,
+                skipped[0],
+            )
     # Rows in frame order (a hand-written file may list them in any order); a frame listed twice is ambiguous.
     order = sorted(range(len(rows)), key=frame_of.__getitem__)
     rows = [rows[k] for k in order]
@@ -676,8 +660,6 @@ def detector_name(run: dict[str, Any]) -> str | None:
 def _sequence_times(run: dict[str, Any], truth_path: Path) -> tuple[Path, Array] | None:
     """Timestamps of the sequence a run processed (``input`` of ``run.json``), when it is still readable and
     is not the truth's own sequence; None otherwise."""
-    from .errors import SequenceError
-    from .sequence import open_sequence
 
     if not run.get("input"):
         return None

@@ -12,7 +12,7 @@ import json
 import os
 import shutil
 import uuid
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -261,12 +261,26 @@ def read_ply(path: str | Path) -> dict[str, NDArray[Any]]:
 
 
 def read_csv(path: str | Path, required: Sequence[str] = ()) -> list[dict[str, str]]:
-    """Read a CSV with a header row into a list of dicts; ``required`` columns must exist."""
+    """Read a CSV with a header row into a list of dicts; ``required`` columns must exist.
+
+    Lines starting with ``#`` are comments, except a first one that holds several columns: that is the header
+    with a ``#`` in front, as EuRoC writes it (``#timestamp [ns],filename``).
+    """
     path = Path(path)
     if not path.is_file():
         raise InputError(path, "file not found")
+
+    def lines(f: Iterable[str]) -> Iterator[str]:
+        first = True
+        for line in f:
+            if not line.strip():
+                continue
+            if not line.startswith("#") or (first and "," in line):
+                yield line
+            first = False
+
     with path.open(newline="") as f:
-        reader = csv.DictReader(line for line in f if not line.startswith("#") or line.startswith("#frame"))
+        reader = csv.DictReader(lines(f))
         if reader.fieldnames is None:
             raise InputError(path, "empty CSV file (no header)")
         names = [n.strip().lstrip("#") for n in reader.fieldnames]

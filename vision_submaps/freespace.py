@@ -261,9 +261,14 @@ def floor_tilt(dense: DenseHeights, max_deg: float = 30.0) -> float:
         dense: the pair's :func:`dense_heights` (heights along the image-down axis).
         max_deg: the largest tilt searched, degrees.
     """
+    return _tilt_and_floor(dense, max_deg)[0]
+
+
+def _tilt_and_floor(dense: DenseHeights, max_deg: float) -> tuple[float, float]:
+    """:func:`floor_tilt` and the :func:`floor_distance` at that tilt (NaN, NaN: no floor), computed once."""
     valid = dense.valid
     if not np.any(valid):
-        return math.nan
+        return math.nan, math.nan
     y = dense.height_m[valid].astype(np.float64)
     z = dense.depth_m[valid]
     near = z <= 2.0 * _SURFACE_NEAR_M
@@ -274,13 +279,17 @@ def floor_tilt(dense: DenseHeights, max_deg: float = 30.0) -> float:
         return float(_smoothed_histogram(y * math.cos(t) + z * math.sin(t), _SURFACE_MIN_M, 5.0).max())
 
     coarse = np.radians(np.arange(-max_deg, max_deg + 1e-9, 2.0))
-    best = float(coarse[int(np.argmax([peak(t) for t in coarse]))])
+    coarse_scores = [peak(t) for t in coarse]
+    best = float(coarse[int(np.argmax(coarse_scores))])
     fine = best + np.radians(np.arange(-1.5, 1.5 + 1e-9, 0.5))
     scores = [peak(t) for t in fine]
     best = float(fine[int(np.argmax(scores))])
-    if max(scores) < _TILT_MIN_GAIN * peak(0.0):
+    at_zero = np.flatnonzero(np.abs(coarse) < 1e-12)  # the level score is on the coarse grid when it holds 0
+    level = coarse_scores[int(at_zero[0])] if at_zero.size else peak(0.0)
+    if max(scores) < _TILT_MIN_GAIN * level:
         best = 0.0  # no clearly better level than the image-down axis's
-    return best if math.isfinite(floor_distance(dense.tilted(best))) else math.nan
+    floor = floor_distance(dense.tilted(best))
+    return (best, floor) if math.isfinite(floor) else (math.nan, math.nan)
 
 
 def band_scan(
@@ -409,9 +418,12 @@ class RangeScanner:
     def scan(self, left: NDArray[np.uint8], right: NDArray[np.uint8]) -> Array:
         """The pair's range scan (as :func:`range_scan`), after updating the floor estimate."""
         dense = dense_heights(left, right, self.rig, self.cfg)
-        self._tilt.append(floor_tilt(dense, self.cfg.tilt_max_deg))
-        dense = dense.tilted(self.tilt_rad())
-        self._floor.append(floor_distance(dense))
+        tilt, floor_at_tilt = _tilt_and_floor(dense, self.cfg.tilt_max_deg)
+        self._tilt.append(tilt)
+        used = self.tilt_rad()
+        dense = dense.tilted(used)
+        # The floor at the tilt used; floor_tilt measured it already when it chose the same tilt (a level camera).
+        self._floor.append(floor_at_tilt if used == tilt else floor_distance(dense))
         below, above = self.band_m()
         if abs(below - self._logged_below_m) > 0.05:
             floor = self.floor_m()

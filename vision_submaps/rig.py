@@ -52,6 +52,12 @@ _MODEL_NAMES = {
     "kannala-brandt": "equidistant",
     "kannala_brandt": "equidistant",
 }
+#: Per model: its name in EuRoC/Kalibr files, the coefficient counts those files may hold (0: an ideal lens),
+#: and how a message says them.
+_MODEL_FILE_FORMS = {
+    "radtan": ("radial-tangential", (0, 4, 5), "4 or 5 coefficients"),
+    "equidistant": ("equidistant", (0, 4), "4 coefficients (k1..k4)"),
+}
 #: Convergence of the iterative point undistortion (the default runs 5 iterations without checking).
 _UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 100, 1e-10)
 _RECTIFIED_ROT_TOL = 1e-9
@@ -259,18 +265,21 @@ class StereoRig:
             # resolution), so the rectified focal length is kept at the lenses' own at least: the centre keeps
             # its detail and the periphery, which a pinhole image cannot hold anyway, is cut.
             f_lens = float(min(self.K_left[0, 0], self.K_left[1, 1], self.K_right[0, 0], self.K_right[1, 1]))
-            fov_scale = 1.0
-            for _ in range(2):
-                R1, R2, P1, P2, Q = cv2.fisheye.stereoRectify(
-                    *pair,
-                    cv2.CALIB_ZERO_DISPARITY,
-                    newImageSize=self.image_size,
-                    balance=0.0,
-                    fov_scale=fov_scale,
+
+            def fisheye(fov_scale: float) -> tuple[Array, ...]:
+                return tuple(
+                    cv2.fisheye.stereoRectify(
+                        *pair,
+                        cv2.CALIB_ZERO_DISPARITY,
+                        newImageSize=self.image_size,
+                        balance=0.0,
+                        fov_scale=fov_scale,
+                    )
                 )
-                if P1[0, 0] >= f_lens * (1.0 - 1e-9):
-                    break
-                fov_scale *= float(P1[0, 0]) / f_lens
+
+            R1, R2, P1, P2, Q = fisheye(1.0)
+            if P1[0, 0] < f_lens:  # the new focal length is the balance's divided by fov_scale
+                R1, R2, P1, P2, Q = fisheye(float(P1[0, 0]) / f_lens)
         else:
             R1, R2, P1, P2, Q, _, _ = cv2.stereoRectify(*pair, flags=cv2.CALIB_ZERO_DISPARITY, alpha=0.0)
         if abs(P2[1, 3]) > abs(P2[0, 3]):
@@ -368,6 +377,8 @@ class StereoRig:
         if pts.shape[0] == 0:
             return np.zeros((0, 2))
         rect = self.rectification
+        if side not in ("left", "right"):
+            raise ValueError(f"side must be 'left' or 'right', got {side!r}")
         K, D, R, P = (
             (self.K_left, self.dist_left, rect.R1, rect.P1)
             if side == "left"
@@ -728,10 +739,8 @@ def _distortion(
         arr = np.asarray(coeffs if coeffs is not None else [], dtype=np.float64).ravel()
     except (TypeError, ValueError):
         raise CalibrationError(path, f"'{name}' is not a list of numbers ({str(coeffs)[:40]!r})") from None
-    sizes = (0, 4, 5) if kind == "radtan" else (0, 4)
+    label, sizes, need = _MODEL_FILE_FORMS[kind]
     if arr.size not in sizes:
-        need = "4 or 5 coefficients" if kind == "radtan" else "4 coefficients (k1..k4)"
-        label = "radial-tangential" if kind == "radtan" else "equidistant"
         raise CalibrationError(path, f"{label} distortion needs {need}, got {arr.size}")
     if not np.all(np.isfinite(arr)):
         raise CalibrationError(path, f"'{name}' has non-finite values")
@@ -835,7 +844,7 @@ def _euroc_sensor_yaml(
         f"resolution: [{int(image_size[0])}, {int(image_size[1])}]",
         "camera_model: pinhole",
         f"intrinsics: {_yaml_list([K[0, 0], K[1, 1], K[0, 2], K[1, 2]])} # fu, fv, cu, cv",
-        f"distortion_model: {'equidistant' if model == 'equidistant' else 'radial-tangential'}",
+        f"distortion_model: {_MODEL_FILE_FORMS[model][0]}",
         f"distortion_coefficients: {_yaml_list(d)}",
     ]
     return "\n".join(lines) + "\n"

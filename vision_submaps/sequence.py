@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 import yaml
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from .errors import InputError, OutputError, SequenceError
 from .formats import StagedFolder, list_images, read_csv, read_image, read_tum, write_csv, write_image
@@ -304,19 +304,20 @@ def open_sequence(path: str | Path, skip_unreadable: bool = False) -> Sequence:
 PAIR_TOLERANCE_FRAC = 0.1
 
 
+def nearest_index(sorted_values: ArrayLike, queries: ArrayLike) -> NDArray[np.intp]:
+    """For each query, the index of the nearest of ``sorted_values`` (increasing, at least one value)."""
+    v, q = np.asarray(sorted_values), np.asarray(queries)
+    k = np.searchsorted(v, q)
+    lo, hi = np.clip(k - 1, 0, v.size - 1), np.clip(k, 0, v.size - 1)
+    return np.where(np.abs(v[lo] - q) <= np.abs(v[hi] - q), lo, hi)
+
+
 def _nearest_pairs(left: list[int], right: list[int], tol: int) -> list[tuple[int, int]]:
     """Mutually nearest (left, right) timestamps at most ``tol`` apart (both lists sorted)."""
     if not left or not right or tol <= 0:
         return []
     lt, rt = np.asarray(left, dtype=np.int64), np.asarray(right, dtype=np.int64)
-
-    def nearest(a: NDArray[np.int64], b: NDArray[np.int64]) -> NDArray[np.intp]:
-        k = np.clip(np.searchsorted(b, a), 1, b.size - 1) if b.size > 1 else np.zeros(a.size, np.intp)
-        if b.size > 1:
-            k = np.where(np.abs(b[k - 1] - a) <= np.abs(b[k] - a), k - 1, k)
-        return k
-
-    to_r, to_l = nearest(lt, rt), nearest(rt, lt)
+    to_r, to_l = nearest_index(rt, lt), nearest_index(lt, rt)
     return [
         (int(lt[i]), int(rt[j]))
         for i, j in enumerate(to_r)

@@ -932,6 +932,10 @@ def camera_poses(traj: Trajectory, cam: CameraConfig, seed: int = 0) -> tuple[Ar
     return t, T
 
 
+#: The camera's highest point must stay this far below a ceiling or the top of a door, metres.
+_HEADROOM_M = 0.05
+
+
 def check_clearance(world: World, traj: Trajectory, cam: CameraConfig) -> float:
     """Smallest floor-plan distance (m) from the camera path to a wall or furniture.
 
@@ -951,26 +955,27 @@ def check_clearance(world: World, traj: Trajectory, cam: CameraConfig) -> float:
             "needs a lower value)"
         )
     top = float(cam.height_m + cam.bob_m)  # the highest the camera gets above the floor
-    visited: list[str] = []
+    prev: str | None = None  # the area of the previous frame
     for k, p in enumerate(xy):
         name = world.area_at(float(p[0]), float(p[1]))
         if name is None:
             raise ConfigError(f"world {world.name!r} trajectory {traj.name!r}: frame {k} leaves every area")
-        if visited and name != visited[-1]:
+        if name == prev:
+            continue
+        if prev is not None:
             # The camera passes from one area into the next through one of the doors between them.
-            doors = [d.height_m for d in world.doors if set(d.areas) == {name, visited[-1]}]
-            if doors and top > max(doors) - 0.05:
+            doors = [d.height_m for d in world.doors if set(d.areas) == {name, prev}]
+            if doors and top > max(doors) - _HEADROOM_M:
                 raise ConfigError(
-                    f"world {world.name!r} trajectory {traj.name!r}: frame {k} passes from {visited[-1]!r} into "
+                    f"world {world.name!r} trajectory {traj.name!r}: frame {k} passes from {prev!r} into "
                     f"{name!r} with the camera up to {top:.2f} m above the floor (camera height_m + bob_m); it "
                     f"must stay 5 cm below the top of the door, {max(doors):g} m"
                 )
-        if not visited or name != visited[-1]:
-            visited.append(name)
-            if top > world.area(name).height_m - 0.05:
-                raise ConfigError(
-                    f"world {world.name!r} trajectory {traj.name!r}: frame {k} is in {name!r} with the camera up to "
-                    f"{top:.2f} m above the floor (camera height_m + bob_m); it must stay 5 cm below the "
-                    f"ceiling, {world.area(name).height_m:g} m"
-                )
+        if top > world.area(name).height_m - _HEADROOM_M:
+            raise ConfigError(
+                f"world {world.name!r} trajectory {traj.name!r}: frame {k} is in {name!r} with the camera up to "
+                f"{top:.2f} m above the floor (camera height_m + bob_m); it must stay 5 cm below the "
+                f"ceiling, {world.area(name).height_m:g} m"
+            )
+        prev = name
     return float(d[i])
