@@ -332,6 +332,33 @@ def test_a_turn_right_after_the_door_still_crosses_through_the_doorway() -> None
     assert reasons == {"motion": "not_moving_into_new", "doorway": ""}
 
 
+def test_doorway_width_limits_single_and_double_doors() -> None:
+    """The doorway test on a free-width profile along 6 m of travel with its narrowest point at 3 m: an
+    ordinary door (up to 1.6 m) needs the way 25 % wider on both sides, double doors (up to 1.8 m) 50 %."""
+    from vision_submaps.areas import PersistentAreaDetector
+
+    travelled = np.round(np.arange(61) * 0.1, 6)
+
+    def door(narrowest: float, around: float, **cfg: float) -> int | None:
+        det = PersistentAreaDetector(AreaConfig(**cfg))  # type: ignore[arg-type]
+        widths = np.full(61, around)
+        widths[29:32] = narrowest  # a 0.2 m deep passage at 2.9-3.1 m
+        widths[:5] = np.nan  # no width at the start (unknown is no evidence)
+        det._track_width = list(widths)
+        return det._doorway(travelled)
+
+    assert door(1.0, 1.3) == 29  # an ordinary door: 30 % wider on both sides
+    assert door(1.5, 2.2) == 29  # 47 %
+    assert door(1.65, 3.5) == 29  # double doors (1.8 m, read 0.15 m narrower) between two rooms
+    assert door(1.65, 2.2) is None  # 33 %: not enough for a double door
+    assert door(1.75, 2.6) is None  # 2.6 < 1.75 * 1.5
+    assert door(1.75, 2.65) == 29
+    assert door(2.0, 2.5) is None  # a corridor's narrower stretch
+    assert door(1.95, 4.0) is None  # wider than a double door: a gap between furniture
+    assert door(1.95, 4.0, doorway_wide_max_width_m=2.0) == 29
+    assert door(1.65, 3.5, doorway_wide_max_width_m=0.0) is None  # the wide tier switched off
+
+
 def test_the_passage_through_a_point_spans_a_step_on_either_side() -> None:
     from vision_submaps.areas import _passage
 

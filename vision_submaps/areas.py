@@ -60,7 +60,12 @@ marks the robot's entry into a new area. Two detectors are registered (:func:`ma
        :mod:`vision_submaps.freespace`), the camera must also have walked through a doorway in its last
        ``doorway_window_m`` (4 m) of travel, and be ``doorway_margin_m`` (0.3 m) past it: a narrow minimum
        of the free width (at most ``doorway_max_width_m``, 1.6 m), with the way wider by 25 % within
-       1.5 m before it and again between it and the camera (:meth:`PersistentAreaDetector._doorway`). The
+       1.5 m before it and again between it and the camera (:meth:`PersistentAreaDetector._doorway`). A
+       wider minimum, up to ``doorway_wide_max_width_m`` (1.8 m), counts when the way is wider by 50 %
+       (``doorway_wide_widening``) on both sides: double doors, whose 1.8 m opening reads 1.65 m in the grid
+       (the free margin), join two rooms, and a corridor's narrower stretch does not widen by half. (Up to
+       2.0 m, a 1.95 m gap between furniture a metre before a door passed for the door and split the room
+       early; measured on 20 validation runs, ``docs/area_detection.md``.) The
        entry is then dated at the doorway. This is the free-space cue the landmarks cannot give: region
        landmarks lie on textured surfaces, never on a door frame, and the covisibility graph of a long
        corridor is a chain whose middle is as valid a cut as a doorway (the camera never sees both ends
@@ -176,6 +181,8 @@ class AreaConfig:
     crossing_evidence: CrossingEvidence = "both"  # "boundary", "doorway", "both" or "either" (module doc)
     doorway_max_width_m: float = 1.6  # metres; the narrowest free width of a doorway passage
     doorway_widening: float = 0.25  # the free width must grow by this fraction before and after the doorway
+    doorway_wide_max_width_m: float = 1.8  # metres; a wider doorway (double doors), with the widening below
+    doorway_wide_widening: float = 0.5  # the widening a doorway wider than doorway_max_width_m needs
     doorway_span_m: float = 1.5  # metres of track before the doorway searched for the wider way
     doorway_window_m: float = 4.0  # metres of recent travel searched for the doorway
     doorway_margin_m: float = 0.3  # metres the camera must have walked past the doorway
@@ -259,8 +266,14 @@ class AreaConfig:
             )
         if int(self.crossing_dips) < 0:
             raise ConfigError(f"area config: crossing_dips must be >= 0, got {self.crossing_dips}")
-        if not float(self.doorway_widening) >= 0.0 or not float(self.doorway_margin_m) >= 0.0:
-            raise ConfigError("area config: doorway_widening and doorway_margin_m must be >= 0")
+        for name in (
+            "doorway_widening",
+            "doorway_wide_widening",
+            "doorway_margin_m",
+            "doorway_wide_max_width_m",
+        ):
+            if not float(getattr(self, name)) >= 0.0:
+                raise ConfigError(f"area config: {name} must be >= 0, got {getattr(self, name)}")
         for name in (
             "view_min_new",
             "separation_max_overlap",
@@ -886,8 +899,9 @@ class PersistentAreaDetector(AreaDetector):
         minimum: in the last ``doorway_window_m`` of travel, the camera at least ``doorway_margin_m`` past
         it, the narrowest width is at most ``doorway_max_width_m`` and the way is wider by the factor
         ``1 + doorway_widening`` somewhere within ``doorway_span_m`` before it and somewhere between it and
-        the camera. A corridor keeps its width (no minimum); the first metre of a track, where the grid
-        holds only the first views' cone, has no wider way before it.
+        the camera; a narrowest width up to ``doorway_wide_max_width_m`` needs the factor
+        ``1 + doorway_wide_widening`` instead (double doors). A corridor keeps its width (no minimum); the
+        first metre of a track, where the grid holds only the first views' cone, has no wider way before it.
         """
         cfg = self.config
         w = np.asarray(self._track_width, dtype=np.float64)
@@ -901,9 +915,12 @@ class PersistentAreaDetector(AreaDetector):
         idx = np.flatnonzero(window)
         k = int(idx[np.argmin(w[idx])])
         w_k = float(w[k])
-        if w_k > cfg.doorway_max_width_m:
+        if w_k <= cfg.doorway_max_width_m:
+            wider = w_k * (1.0 + cfg.doorway_widening)
+        elif w_k <= cfg.doorway_wide_max_width_m:
+            wider = w_k * (1.0 + cfg.doorway_wide_widening)
+        else:
             return None
-        wider = w_k * (1.0 + cfg.doorway_widening)
         before = (s >= s[k] - cfg.doorway_span_m) & (np.arange(s.size) < k)
         after = np.arange(s.size) > k
         # Unknown widths (NaN) are no evidence; an infinite width (open space beyond the search) is wider.
