@@ -660,7 +660,6 @@ def detector_name(run: dict[str, Any]) -> str | None:
 def _sequence_times(run: dict[str, Any], truth_path: Path) -> tuple[Path, Array] | None:
     """Timestamps of the sequence a run processed (``input`` of ``run.json``), when it is still readable and
     is not the truth's own sequence; None otherwise."""
-
     if not run.get("input"):
         return None
     src = Path(run["input"])

@@ -38,7 +38,6 @@ from .geometry import is_rotation, se3, se3_inverse
 
 Array = NDArray[np.float64]
 
-#: Tolerances under which a rig counts as already rectified (images pass through untouched).
 #: Lens models of :class:`StereoRig` (``distortion_model``).
 DISTORTION_MODELS = ("radtan", "equidistant")
 #: Names other formats give them (EuRoC/Kalibr ``distortion_model``, ROS ``plumb_bob``, ...).
@@ -60,6 +59,7 @@ _MODEL_FILE_FORMS = {
 }
 #: Convergence of the iterative point undistortion (the default runs 5 iterations without checking).
 _UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 100, 1e-10)
+#: Tolerances under which a rig counts as already rectified (images pass through untouched).
 _RECTIFIED_ROT_TOL = 1e-9
 _RECTIFIED_TRANS_TOL = 1e-9
 
@@ -146,11 +146,12 @@ class StereoRig:
         ):
             fix(name, shape)
         if self.distortion_model == "equidistant":
+            _, sizes, need = _MODEL_FILE_FORMS["equidistant"]
             for name in ("dist_left", "dist_right"):
                 d = getattr(self, name)
-                if d.size not in (0, 4):
+                if d.size not in sizes:
                     raise CalibrationError(
-                        self.source, f"{name} has {d.size} coefficients; the equidistant model has 4 (k1..k4)"
+                        self.source, f"{name} has {d.size} coefficients; the equidistant model needs {need}"
                     )
                 object.__setattr__(self, name, d if d.size else np.zeros(4))
         width, height = (int(v) for v in self.image_size)
@@ -373,12 +374,12 @@ class StereoRig:
         Returns:
             (N, 2) float64 rectified pixel coordinates.
         """
+        if side not in ("left", "right"):
+            raise ValueError(f"side must be 'left' or 'right', got {side!r}")
         pts = np.asarray(points_px, dtype=np.float64).reshape(-1, 1, 2)
         if pts.shape[0] == 0:
             return np.zeros((0, 2))
         rect = self.rectification
-        if side not in ("left", "right"):
-            raise ValueError(f"side must be 'left' or 'right', got {side!r}")
         K, D, R, P = (
             (self.K_left, self.dist_left, rect.R1, rect.P1)
             if side == "left"

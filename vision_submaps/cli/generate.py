@@ -68,13 +68,12 @@ def _generate_world(
     out: Path,
     frames: int | None,
     seed: int,
-    colour: bool,
+    render: RenderConfig,
     workers: int | None,
     overwrite: bool,
     layout: str = "vision_submaps",
     stride: int = 1,
     camera: CameraConfig | None = None,
-    render: RenderConfig | None = None,
 ) -> Path:
     if layout not in _OUT_LAYOUTS:
         raise ConfigError(f"--layout must be one of {', '.join(_OUT_LAYOUTS)}, got {layout!r}")
@@ -97,7 +96,7 @@ def _generate_world(
             overwrite=overwrite,
             stride=stride,
             camera=camera,
-            render=render if render is not None else RenderConfig(colour=colour),
+            render=render,
             workers=workers,
             progress=progress,
         )
@@ -176,9 +175,18 @@ def generate(
         raise ConfigError("give a WORLD to render (or --list to see them)")
     if out is None:
         raise ConfigError("--out DIR is required")
-    cam = camera_from_settings(camera)
     look = render_from_settings(render, colour)
     path = _generate_world(
-        world, trajectory, out, frames, seed, colour, workers, overwrite, layout, stride, cam, look
+        world,
+        trajectory,
+        out,
+        frames,
+        seed,
+        look,
+        workers,
+        overwrite,
+        layout,
+        stride,
+        camera_from_settings(camera),
     )
     console.print(f"wrote {path}")
