@@ -42,10 +42,13 @@ from typing import Any
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from vision_submaps.ekf import StereoCamera, StereoEkf, observe
-from vision_submaps.types import StereoLandmarks
+from vision_submaps.camera.stereo_camera import StereoCamera
+from vision_submaps.core.types import StereoLandmarks
+from vision_submaps.mapping.ekf import StereoEkf, observe
 
-CAM = StereoCamera(focal_px=400.0, cx_px=319.5, cy_px=239.5, baseline_m=0.12, width_px=640, height_px=480)
+CAM = StereoCamera(
+    fx_px=400.0, fy_px=400.0, cx_px=319.5, cy_px=239.5, baseline_m=0.12, width_px=640, height_px=480
+)
 
 
 def _filled_filter(n_landmarks: int, rng: np.random.Generator) -> StereoEkf:
@@ -80,9 +83,9 @@ def bench_update(n_landmarks: int, n_obs: int, repeats: int, seed: int = 0) -> t
 
 def bench_mapper(n_frames: int = 120, seed: int = 0) -> dict[str, float]:
     """Median per-step times of ``LocalMapper.process`` on random points around a forward-moving camera."""
-    from vision_submaps.ekf import triangulate_stereo
-    from vision_submaps.geometry import so3_exp
-    from vision_submaps.mapping import LocalMapper, MapperConfig
+    from vision_submaps.core.geometry import so3_exp
+    from vision_submaps.mapping.ekf import triangulate_stereo
+    from vision_submaps.mapping.mapper import LocalMapper, MapperConfig
 
     rng = np.random.default_rng(seed)
     world = np.column_stack(
@@ -237,10 +240,10 @@ def bench_filter_nees(runs: int, cartesian: bool) -> None:
 
 def bench_rendered(overrides: list[str]) -> None:
     """Print the ATE of the map stage on the rendered room → corridor sequence through the real front end."""
-    from vision_submaps.geometry import se3_inverse
-    from vision_submaps.mapping import LocalMapper, MapperConfig
-    from vision_submaps.sequence import open_sequence
-    from vision_submaps.stereo import StereoFrontend
+    from vision_submaps.core.geometry import se3_inverse
+    from vision_submaps.datasets.sequence import open_sequence
+    from vision_submaps.frontend.stereo import StereoFrontend
+    from vision_submaps.mapping.mapper import LocalMapper, MapperConfig
     from vision_submaps.synthetic.generate import cached_sequence
 
     config = _config(overrides, base=MapperConfig())

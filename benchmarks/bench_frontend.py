@@ -35,12 +35,13 @@ import cv2
 import numpy as np
 import torch
 
-from vision_submaps.config import load_config
-from vision_submaps.regions import detect_regions
-from vision_submaps.rig import read_euroc_rig
-from vision_submaps.runner import single_threaded_libraries
-from vision_submaps.sequence import open_sequence
-from vision_submaps.stereo import StereoCamera, StereoConfig, StereoFrontend
+from vision_submaps.camera.rig import read_euroc_rig
+from vision_submaps.camera.stereo_camera import StereoCamera
+from vision_submaps.core.config import load_config
+from vision_submaps.datasets.sequence import open_sequence
+from vision_submaps.frontend.regions import detect_regions
+from vision_submaps.frontend.stereo import StereoConfig, StereoFrontend
+from vision_submaps.run.runner import single_threaded_libraries
 
 DEFAULT_DATA = Path(
     os.environ.get("VISION_SUBMAPS_DATA", Path(__file__).resolve().parents[2] / "shared" / "data")
@@ -61,7 +62,9 @@ def euroc_640(data: Path, n: int) -> tuple[StereoCamera, list[tuple[np.ndarray, 
         pairs.append(
             (np.ascontiguousarray(left[:, x0 : x0 + 640]), np.ascontiguousarray(right[:, x0 : x0 + 640]))
         )
-    cam = StereoCamera(rig.focal_px, float(rig.K_rect[1, 1]), rig.cx_px - x0, rig.cy_px, rig.baseline_m)
+    cam = StereoCamera(
+        rig.focal_px, float(rig.K_rect[1, 1]), rig.cx_px - x0, rig.cy_px, rig.baseline_m, 640, 480
+    )
     return cam, pairs
 
 

@@ -13,9 +13,9 @@ import time
 
 import numpy as np
 
-from vision_submaps.areas import AreaConfig, make_area_detector, mostly_in
-from vision_submaps.covisibility import CovisibilityGraph
-from vision_submaps.spectral import SpectralConfig, bisect
+from vision_submaps.areas.covisibility import CovisibilityGraph
+from vision_submaps.areas.detector import AreaConfig, make_area_detector, mostly_in
+from vision_submaps.areas.spectral import SpectralConfig, bisect
 from vision_submaps.synthetic.streams import make_stream
 
 

@@ -23,12 +23,12 @@ from pathlib import Path
 
 import numpy as np
 
-from vision_submaps.config import load_config
-from vision_submaps.formats import read_csv, read_tum
-from vision_submaps.freespace import FreeSpace, FreeSpaceConfig, RangeScanner
-from vision_submaps.pipeline import PipelineConfig
-from vision_submaps.runner import run_sequence
-from vision_submaps.sequence import open_sequence
+from vision_submaps.areas.freespace import FreeSpace, FreeSpaceConfig, RangeScanner
+from vision_submaps.core.config import load_config
+from vision_submaps.core.formats import read_csv, read_tum
+from vision_submaps.datasets.sequence import open_sequence
+from vision_submaps.run.pipeline import PipelineConfig
+from vision_submaps.run.runner import run_sequence
 
 
 def _time_free_space(seq: Path, poses: np.ndarray) -> tuple[float, float]:

@@ -37,8 +37,11 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from vision_submaps.descriptors import DescriptorConfig, RegionDescriptor
-from vision_submaps.regions import (
+from vision_submaps.camera.rig import StereoRig
+from vision_submaps.camera.stereo_camera import StereoCamera
+from vision_submaps.datasets.sequence import open_sequence
+from vision_submaps.frontend.descriptors import DescriptorConfig, RegionDescriptor
+from vision_submaps.frontend.regions import (
     EllipseRegions,
     RegionConfig,
     as_grey_u8,
@@ -47,9 +50,7 @@ from vision_submaps.regions import (
     ellipse_iou,
     plain_mser_regions,
 )
-from vision_submaps.rig import StereoRig
-from vision_submaps.sequence import open_sequence
-from vision_submaps.stereo import StereoCamera, StereoConfig, StereoFrontend
+from vision_submaps.frontend.stereo import StereoConfig, StereoFrontend
 
 DEFAULT_DATA = Path(
     os.environ.get("VISION_SUBMAPS_DATA", Path(__file__).resolve().parents[2] / "shared" / "data")

@@ -8,10 +8,17 @@ from __future__ import annotations
 
 from importlib.metadata import PackageNotFoundError, version
 
-from .errors import CalibrationError, ConfigError, InputError, OutputError, SequenceError, VisionSubmapsError
-from .rig import StereoRig, read_rig, write_rig
-from .sequence import Sequence, StereoFrame, open_sequence
-from .types import StereoLandmarks
+from vision_submaps.camera.rig import StereoRig, read_rig, write_rig
+from vision_submaps.core.errors import (
+    CalibrationError,
+    ConfigError,
+    InputError,
+    OutputError,
+    SequenceError,
+    VisionSubmapsError,
+)
+from vision_submaps.core.types import StereoLandmarks
+from vision_submaps.datasets.sequence import Sequence, StereoFrame, open_sequence
 
 try:
     __version__ = version("vision-submaps")

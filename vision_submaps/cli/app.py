@@ -12,7 +12,7 @@ import typer
 from rich.console import Console
 from tqdm import tqdm
 
-from ..errors import VisionSubmapsError
+from vision_submaps.core.errors import VisionSubmapsError
 
 app = typer.Typer(
     name="vision-submaps",

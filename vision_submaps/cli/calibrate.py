@@ -9,7 +9,7 @@ import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from ..calibration import (
+from vision_submaps.calibration.solve import (
     DISTORTION_MODELS,
     BoardSpec,
     CalibrationConfig,
@@ -24,8 +24,9 @@ from ..calibration import (
     note_missing_boards,
     write_report,
 )
-from ..errors import ConfigError, OutputError
-from ..rig import write_rig
+from vision_submaps.camera.rig import write_rig
+from vision_submaps.core.errors import ConfigError, OutputError
+
 from .app import app, console, err_console, handle_errors
 
 logger = logging.getLogger(__name__)
@@ -205,7 +206,12 @@ def generate_boards(
     ),
 ) -> None:
     """Render calibration board pairs seen by a known raw stereo rig (exact ground truth in truth.yaml)."""
-    from ..synthetic.boards import BoardRenderConfig, board_test_rig, render_board_set, write_board_set
+    from vision_submaps.synthetic.boards import (
+        BoardRenderConfig,
+        board_test_rig,
+        render_board_set,
+        write_board_set,
+    )
 
     if board == "chessboard":
         spec: BoardSpec = ChessboardSpec(9, 6, 0.03)

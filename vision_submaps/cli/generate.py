@@ -9,12 +9,13 @@ from pathlib import Path
 import typer
 from rich.table import Table
 
-from ..config import apply_overrides, from_dict
-from ..errors import ConfigError, OutputError
-from ..sequence import open_sequence, write_euroc
-from ..synthetic.generate import list_cases, render_sequence
-from ..synthetic.render import RenderConfig
-from ..synthetic.world import CameraConfig, load_world
+from vision_submaps.core.config import apply_overrides, from_dict
+from vision_submaps.core.errors import ConfigError, OutputError
+from vision_submaps.datasets.sequence import open_sequence, write_euroc
+from vision_submaps.synthetic.generate import list_cases, render_sequence
+from vision_submaps.synthetic.render import RenderConfig
+from vision_submaps.synthetic.world import CameraConfig, load_world
+
 from .app import LazyBar, app, console, handle_errors
 
 _WORLD_PANEL = "Synthetic worlds"

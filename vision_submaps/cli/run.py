@@ -12,12 +12,13 @@ from rich import box
 from rich.table import Table
 from tqdm import tqdm
 
-from ..areas import detector_names
-from ..baselines import BASELINES
-from ..config import load_config
-from ..errors import ConfigError
-from ..pipeline import PipelineConfig
-from ..runner import RunSummary, plot_with_truth, run_sequence
+from vision_submaps.areas.baselines import BASELINES
+from vision_submaps.areas.detector import detector_names
+from vision_submaps.core.config import load_config
+from vision_submaps.core.errors import ConfigError
+from vision_submaps.run.pipeline import PipelineConfig
+from vision_submaps.run.runner import RunSummary, plot_with_truth, run_sequence
+
 from .app import LazyBar, app, console, handle_errors
 from .evaluate import print_evaluation
 
@@ -160,8 +161,8 @@ def compare_cmd(
     set_: list[str] = typer.Option([], "--set", help="Override a setting for every method (repeatable)."),
 ) -> None:
     """Compare the area detectors and the baselines on the synthetic worlds (one table)."""
-    from ..experiments import METHODS, CaseRun, compare
-    from ..synthetic.generate import list_cases
+    from vision_submaps.evaluation.experiments import METHODS, CaseRun, compare
+    from vision_submaps.synthetic.generate import list_cases
 
     cases = (
         [tuple(c.split("/", 1)) for c in case] if case else [(c.world, c.trajectory) for c in list_cases()]
@@ -194,10 +195,10 @@ def demo(
     ),
 ) -> None:
     """Render the default synthetic world (cached), run the pipeline on it, evaluate it and show the plots."""
-    from ..evaluation import evaluate_results, read_results
-    from ..experiments import DEMO_CASE, method_config
-    from ..formats import write_json
-    from ..synthetic.generate import cached_sequence
+    from vision_submaps.core.formats import write_json
+    from vision_submaps.evaluation.experiments import DEMO_CASE, method_config
+    from vision_submaps.evaluation.metrics import evaluate_results, read_results
+    from vision_submaps.synthetic.generate import cached_sequence
 
     w, t = world or DEMO_CASE[0], trajectory or DEMO_CASE[1]
     console.print(f"[bold]1/3[/] synthetic world {w}/{t} (rendered once, then cached)")

@@ -21,10 +21,10 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from ..calibration import BoardSpec, CharucoSpec, ChessboardSpec
-from ..errors import ConfigError, OutputError
-from ..geometry import se3, so3_exp
-from ..rig import StereoRig, write_rig
+from vision_submaps.calibration.solve import BoardSpec, CharucoSpec, ChessboardSpec
+from vision_submaps.camera.rig import StereoRig, write_rig
+from vision_submaps.core.errors import ConfigError, OutputError
+from vision_submaps.core.geometry import se3, so3_exp
 
 logger = logging.getLogger(__name__)
 

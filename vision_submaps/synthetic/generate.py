@@ -36,7 +36,8 @@ import numpy as np
 import yaml
 from numpy.typing import NDArray
 
-from ..errors import ConfigError, OutputError, VisionSubmapsError
+from vision_submaps.core.errors import ConfigError, OutputError, VisionSubmapsError
+
 from .render import RENDER_VERSION, RenderConfig, Scene, build_scene, render_stereo_pair
 from .world import (
     CameraConfig,
@@ -283,8 +284,8 @@ def render_sequence(
         OutputError: ``out_dir`` exists and ``overwrite`` is False, or cannot be written.
         ConfigError: unknown world/trajectory, a path too close to walls, or ``frames`` out of range.
     """
-    from ..formats import StagedFolder, write_csv, write_tum
-    from ..rig import StereoRig, write_rig
+    from vision_submaps.camera.rig import StereoRig, write_rig
+    from vision_submaps.core.formats import StagedFolder, write_csv, write_tum
 
     out = Path(out_dir)
     if out.exists() and not overwrite:

@@ -28,8 +28,9 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import ConfigError
-from ..geometry import se3_inverse
+from vision_submaps.core.errors import ConfigError
+from vision_submaps.core.geometry import se3_inverse
+
 from . import textures
 from .world import SIDES, CameraConfig, Decoration, World, furniture_box, wall_frame
 

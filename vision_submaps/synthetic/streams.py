@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import ConfigError
+from vision_submaps.core.errors import ConfigError
 
 logger = logging.getLogger(__name__)
 
@@ -151,7 +151,7 @@ class Stream:
     def range_scan(
         self, frame: int, fov_deg: float = 77.3, n_rays: int = 160, max_range_m: float = 8.0
     ) -> Array:
-        """Exact virtual range scan of one frame (the input of :class:`vision_submaps.freespace.FreeSpace`).
+        """Exact virtual range scan of one frame (the input of :class:`vision_submaps.areas.freespace.FreeSpace`).
 
         Rays at camera height across the horizontal field of view hit the floor plan's wall faces (door gaps
         open); rays that hit nothing within ``max_range_m`` are left out.

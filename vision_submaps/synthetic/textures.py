@@ -19,7 +19,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import ConfigError
+from vision_submaps.core.errors import ConfigError
 
 log = logging.getLogger(__name__)
 

@@ -7,7 +7,7 @@ named *trajectories* (floor-plan waypoints walked at a constant speed). The worl
 floor at z = 0; x and y are floor-plan coordinates in metres.
 
 The file format is documented in ``docs/synthetic_worlds.md``; the worlds shipped with the project live in
-``sequences/worlds/``. Loading validates everything and raises :class:`~vision_submaps.errors.InputError`
+``sequences/worlds/``. Loading validates everything and raises :class:`~vision_submaps.core.errors.InputError`
 naming the file and the offending key.
 """
 
@@ -24,7 +24,8 @@ import numpy as np
 import yaml
 from numpy.typing import ArrayLike, NDArray
 
-from ..errors import ConfigError, InputError
+from vision_submaps.core.errors import ConfigError, InputError
+
 from . import textures
 
 log = logging.getLogger(__name__)

@@ -1,0 +1,356 @@
+"""The whole pipeline on a short rendered sequence: outputs, trajectory accuracy, bad input, resume, CLI."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from vision_submaps.cli import app
+from vision_submaps.core.errors import ConfigError, OutputError, SequenceError
+from vision_submaps.core.formats import read_csv, read_ply, read_tum
+from vision_submaps.datasets.sequence import SequenceWriter, open_sequence
+from vision_submaps.evaluation.metrics import evaluate_results
+from vision_submaps.run.pipeline import PipelineConfig
+from vision_submaps.run.results import FRAME_COLUMNS
+from vision_submaps.run.runner import run_sequence
+from vision_submaps.synthetic.generate import render_sequence
+
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def short_sequence(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The room → corridor world at 5 fps (every 4th frame), its first 70 frames (~10 m of travel)."""
+    out = tmp_path_factory.mktemp("seq") / "office"
+    return render_sequence("office_corridor", "room_to_corridor", out, frames=70, stride=4, workers=1)
+
+
+@pytest.fixture(scope="module")
+def short_run(short_sequence: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("run") / "results"
+    run_sequence(short_sequence, out, PipelineConfig(checkpoint_every=25))
+    return out
+
+
+def test_outputs_and_columns(short_run: Path) -> None:
+    rows = read_csv(short_run / "frames.csv")
+    assert len(rows) == 70
+    assert list(rows[0]) == list(FRAME_COLUMNS)
+    assert all(int(r["n_stereo"]) > 0 for r in rows)
+    assert sum(int(r["predicted_only"]) for r in rows) == 0
+    t, T = read_tum(short_run / "trajectory.tum")
+    assert len(t) == 70 and np.allclose(T[0], np.eye(4), atol=1e-9)  # world = first camera
+    assert np.allclose(t, [float(r["timestamp_s"]) for r in rows])
+    ply = read_ply(short_run / "landmarks.ply")
+    assert len(ply["x"]) > 50 and set(ply) >= {"x", "y", "z", "landmark_id", "local_map"}
+    maps = json.loads((short_run / "local_maps.json").read_text())
+    assert maps["local_maps"][0]["id"] == 0 and maps["local_maps"][0]["first_frame"] == 0
+    assert set(np.concatenate([m["landmark_ids"] for m in maps["local_maps"]]).tolist()) == set(
+        ply["landmark_id"].tolist()
+    )
+    run = json.loads((short_run / "run.json").read_text())
+    assert run["state"] == "finished" and run["frames_done"] == 70 and "config" in run and "version" in run
+    assert run["rig"]["rectified_input"] is True  # the synthetic sequence is recorded rectified
+    # Every 4th frame of the 20 Hz render: 5 Hz, so the detector's 12 partitions (at 20 Hz) become its 6.
+    assert abs(run["rate_hz"] - 5.0) < 1e-6 and run["persist_runs_at_rate"] == 6
+    for name in ("ncut_lambda2.png", "map_topdown.png"):
+        assert (short_run / "plots" / name).stat().st_size > 10_000
+    assert not (short_run / "checkpoint.pkl").exists()
+
+
+def test_trajectory_accuracy(short_run: Path, short_sequence: Path) -> None:
+    """ATE RMSE ≤ 1 % of the distance travelled on the rendered world (exact ground truth)."""
+    rep = evaluate_results(short_run, short_sequence)
+    traj = rep["trajectory"]
+    assert traj["travelled_m"] > 8.0
+    assert traj["ate_percent_of_travel"] < 1.0
+
+
+def test_refuses_existing_results_and_bad_config(
+    short_sequence: Path, short_run: Path, tmp_path: Path
+) -> None:
+    with pytest.raises(OutputError, match="exists"):
+        run_sequence(short_sequence, short_run, max_frames=2)
+    with pytest.raises(OutputError, match="nothing to resume"):
+        run_sequence(short_sequence, tmp_path / "fresh", resume=True)
+    result = runner.invoke(
+        app, ["run", str(short_sequence), "--out", str(tmp_path / "r"), "--set", "areas.nope=1"]
+    )
+    assert result.exit_code == 1 and "unknown configuration key 'areas.nope'" in result.output
+    with pytest.raises(ConfigError, match="unknown method"):
+        from vision_submaps.run.pipeline import make_detector
+
+        make_detector(PipelineConfig(method="nope"))
+
+
+def test_interrupted_run_resumes_to_the_same_output(
+    short_sequence: Path, short_run: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / "interrupted"
+
+    def stop_at_40(done: int, total: int, fps: float) -> None:
+        if done == 40:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_sequence(short_sequence, out, PipelineConfig(checkpoint_every=25), progress=stop_at_40)
+    assert json.loads((out / "run.json").read_text())["state"] == "interrupted"
+    assert len(read_csv(out / "frames.csv")) == 40  # nothing already processed is lost
+    # The checkpoint is refused for another sequence and for another configuration, and stays usable.
+    other = dataclasses.replace(
+        open_sequence(short_sequence), frames=open_sequence(short_sequence).frames[:60]
+    )
+    with pytest.raises(OutputError, match="another sequence"):
+        run_sequence(other, out, resume=True)
+    with pytest.raises(OutputError, match="keeps the configuration"):
+        run_sequence(short_sequence, out, PipelineConfig(checkpoint_every=7), resume=True)
+    run_sequence(short_sequence, out, PipelineConfig(checkpoint_every=25), resume=True)
+    a = read_csv(out / "frames.csv")
+    b = read_csv(short_run / "frames.csv")
+    keys = [c for c in FRAME_COLUMNS if not c.startswith("t_")]  # timings differ, nothing else may
+    assert [[r[k] for k in keys] for r in a] == [[r[k] for k in keys] for r in b]
+    assert (out / "trajectory.tum").read_text() == (short_run / "trajectory.tum").read_text()
+
+
+def test_cli_run_and_evaluate(short_sequence: Path, tmp_path: Path) -> None:
+    out = tmp_path / "cli"
+    result = runner.invoke(
+        app, ["run", str(short_sequence), "--out", str(out), "--max-frames", "12", "--detector", "paper"]
+    )
+    assert result.exit_code == 0, result.output
+    assert "12 frames" in result.output
+    assert json.loads((out / "run.json").read_text())["config"]["areas"]["detector"] == "paper"
+    result = runner.invoke(app, ["evaluate", str(out), "--truth", str(short_sequence)])
+    assert result.exit_code == 0, result.output
+    assert (out / "evaluation.json").is_file() and "ATE" in result.output
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    result = runner.invoke(app, ["evaluate", str(empty), "--truth", str(short_sequence)])
+    assert result.exit_code == 1 and "frames.csv not found" in result.output
+
+
+def test_evaluate_leaves_a_run_without_plots_alone(short_sequence: Path, tmp_path: Path) -> None:
+    out = tmp_path / "noplots"
+    run_sequence(short_sequence, out, PipelineConfig(checkpoint_every=0), max_frames=6, plots=False)
+    result = runner.invoke(app, ["evaluate", str(out), "--truth", str(short_sequence)])
+    assert result.exit_code == 0, result.output
+    assert (out / "evaluation.json").is_file() and not (out / "plots" / "ncut_lambda2.png").exists()
+
+
+def test_evaluate_redraws_the_cut_plot_with_the_truth(
+    short_run: Path, short_sequence: Path, tmp_path: Path
+) -> None:
+    import shutil
+
+    from vision_submaps.evaluation.metrics import read_results
+    from vision_submaps.run.runner import plot_with_truth
+
+    out = tmp_path / "copy"
+    shutil.copytree(short_run, out)
+    drawn_by_run = (out / "plots" / "ncut_lambda2.png").read_bytes()
+    res = read_results(out)
+    rep = evaluate_results(out, short_sequence, loaded=res)
+    assert rep == evaluate_results(out, short_sequence)  # the preloaded results give the same report
+    path = plot_with_truth(out, res, rep)
+    assert path == out / "plots" / "ncut_lambda2.png" and path.stat().st_size > 10_000
+    assert path.read_bytes() != drawn_by_run  # redrawn, with the true transitions
+
+
+def test_single_threaded_libraries_restores_the_limits() -> None:
+    import cv2
+    from threadpoolctl import threadpool_info
+
+    from vision_submaps.run.runner import single_threaded_libraries
+
+    before = cv2.getNumThreads()
+    cv2.setNumThreads(2)
+    blas = [p["num_threads"] for p in threadpool_info()]
+    try:
+        with pytest.raises(RuntimeError, match="inside"), single_threaded_libraries():
+            assert cv2.getNumThreads() == 1 and all(p["num_threads"] == 1 for p in threadpool_info())
+            raise RuntimeError("inside")
+        assert cv2.getNumThreads() == 2 and [p["num_threads"] for p in threadpool_info()] == blas
+    finally:
+        cv2.setNumThreads(before)
+
+
+def test_recognitions_are_map_changes_but_not_area_changes() -> None:
+    from types import SimpleNamespace
+
+    from vision_submaps.run.runner import _Series
+
+    series = _Series()
+    for frame, new_area, event in (
+        (0, 0, "no_cut"),
+        (1, 1, "split"),
+        (2, 1, "recognised"),
+        (3, 1, "reenter"),
+    ):
+        row = {"ncut": 0.1, "lambda2": 0.2, "local_map": frame, "new_area": bool(new_area), "event": event}
+        series.add(SimpleNamespace(frame=frame, row=row, T_world_cam=np.eye(4)))  # type: ignore[arg-type]
+    assert series.events == [1, 3] and series.recognitions == [2]
+
+
+def test_frontend_cache_gives_the_same_run(short_sequence: Path, short_run: Path, tmp_path: Path) -> None:
+    """A run fed from the front-end cache (as ``compare`` does) equals a run that computes everything."""
+    cache = tmp_path / "cache"
+    first = tmp_path / "first"
+    run_sequence(
+        short_sequence, first, PipelineConfig(checkpoint_every=0), max_frames=30, frontend_cache=cache
+    )
+    assert len(list(cache.glob("*.npz"))) == 30
+    second = tmp_path / "second"
+    run_sequence(
+        short_sequence, second, PipelineConfig(checkpoint_every=0), max_frames=30, frontend_cache=cache
+    )
+    keys = [c for c in FRAME_COLUMNS if c not in ("t_map_ms", "t_areas_ms", "t_total_ms")]
+    a, b, c = (read_csv(p / "frames.csv") for p in (first, second, short_run))
+    assert [[r[k] for k in keys] for r in a] == [[r[k] for k in keys] for r in b]
+    keys = [k for k in keys if not k.startswith("t_")]
+    assert [[r[k] for k in keys] for r in a] == [[r[k] for k in keys] for r in c[:30]]
+
+
+def test_prefetched_right_images_give_the_same_run(
+    short_sequence: Path, short_run: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The runner sends each next right image to the front end's worker ahead of its pair; a run without that
+    (``prefetch_right`` off) gives the same frames, and so does ``short_run``."""
+    from vision_submaps.frontend.stereo import StereoFrontend
+
+    sent: list[bool] = []
+    prefetch = StereoFrontend.prefetch
+
+    def counted(self: StereoFrontend, right: np.ndarray) -> bool:
+        sent.append(prefetch(self, right))
+        return sent[-1]
+
+    used: list[bool] = []
+    take = StereoFrontend._take_prefetched
+
+    def taken(self: StereoFrontend, grey: np.ndarray, rcfg: Any) -> bool:
+        used.append(take(self, grey, rcfg))
+        return used[-1]
+
+    monkeypatch.setattr(StereoFrontend, "prefetch", counted)
+    monkeypatch.setattr(StereoFrontend, "_take_prefetched", taken)
+    run_sequence(short_sequence, tmp_path / "with", PipelineConfig(checkpoint_every=0), plots=False)
+    # Every pair once the worker process has started (~1.5 s on a quiet machine); 29 of the 69 were counted
+    # with three other jobs on the two cores, so the bound leaves room for a slow start.
+    assert sum(sent) >= 10
+    assert sum(used) == sum(sent)  # and each one taken by its pair, none dropped
+    n_sent = len(sent)
+    run_sequence(
+        short_sequence,
+        tmp_path / "without",
+        PipelineConfig(checkpoint_every=0, prefetch_right=False),
+        plots=False,
+    )
+    assert len(sent) == n_sent  # switched off: not called
+    keys = [c for c in FRAME_COLUMNS if not c.startswith("t_")]
+    a, b, c = (read_csv(p / "frames.csv") for p in (tmp_path / "with", tmp_path / "without", short_run))
+    assert len(a) == len(b) == len(c) == 70
+    assert [[r[k] for k in keys] for r in a] == [[r[k] for k in keys] for r in b]
+    assert [[r[k] for k in keys] for r in a] == [[r[k] for k in keys] for r in c]
+
+
+def test_run_records_for_the_viewer(short_sequence: Path, tmp_path: Path) -> None:
+    pytest.importorskip("rerun")
+    rrd = tmp_path / "run.rrd"
+    result = runner.invoke(
+        app,
+        ["run", str(short_sequence), "--out", str(tmp_path / "r"), "--max-frames", "5", "--rerun", str(rrd)],
+    )
+    assert result.exit_code == 0, result.output
+    assert rrd.stat().st_size > 10_000
+
+
+def test_real_static_euroc_no_split_and_no_drift(euroc_micro: Path, tmp_path: Path) -> None:
+    """EuRoC V1_01 micro (the platform stands still): no area change, camera drift below 2 cm."""
+    out = tmp_path / "euroc"
+    summary = run_sequence(euroc_micro, out, PipelineConfig(checkpoint_every=0), plots=False)
+    assert summary.n_frames == 95 and summary.n_area_changes == 0
+    rig = json.loads((out / "run.json").read_text())["rig"]
+    assert rig["rectified_input"] is False and rig["image_size"] == "752x480"  # raw images, rectified here
+    _, T = read_tum(out / "trajectory.tum")
+    assert np.max(np.linalg.norm(T[:, :3, 3] - T[0, :3, 3], axis=1)) < 0.02
+
+
+@pytest.mark.slow
+def test_loop_recognition_changes_the_map_but_is_not_an_area_change(tmp_path: Path) -> None:
+    """ring/loop: the lab, re-entered through its other door, is recognised a few metres after the split."""
+    from vision_submaps.synthetic import cached_sequence
+
+    seq = cached_sequence("ring", "loop")
+    out = tmp_path / "ring"
+    summary = run_sequence(seq, out, PipelineConfig(checkpoint_every=0))
+    rows = read_csv(out / "frames.csv")
+    changed = [int(r["frame"]) for r in rows if r["new_area"] == "1"]
+    recognised = [int(r["frame"]) for r in rows if r["event"] == "recognised"]
+    assert len(recognised) == 1 and set(recognised) <= set(changed)
+    run = json.loads((out / "run.json").read_text())
+    assert run["recognition_frames"] == recognised
+    assert run["area_change_frames"] == [f for f in changed if f not in recognised]
+    assert summary.n_area_changes == run["area_changes"] == 4
+    rep = evaluate_results(out, seq)
+    assert rep["recognitions"] == recognised
+    assert rep["transitions"]["false_splits"] == [] and rep["transitions"]["f1"] == pytest.approx(1.0)
+
+
+def first_pairs(
+    source: Path, out: Path, n: int = 4, right: Callable[[int, np.ndarray], np.ndarray] | None = None
+) -> Path:
+    """The first ``n`` pairs of a sequence as a new one; ``right(i, image)`` may change the right images."""
+    seq = open_sequence(source)
+    with SequenceWriter(out, seq.rectified_rig, rate_hz=5.0) as w:
+        for i, frame in enumerate(seq):
+            if i == n:
+                break
+            w.add(frame.timestamp_s, frame.left, frame.right if right is None else right(i, frame.right))
+    return out
+
+
+def test_a_skipped_frame_is_reported_on_its_own_line_above_the_progress_bar(
+    short_sequence: Path, tmp_path: Path
+) -> None:
+    copy = first_pairs(short_sequence, tmp_path / "seq")
+    gone = open_sequence(copy).frames[1].left_path
+    gone.unlink()
+    result = runner.invoke(app, ["run", str(copy), "--out", str(tmp_path / "res")])
+    assert result.exit_code == 0, result.output
+    lines = result.stderr.replace("\r", "\n").splitlines()
+    warned = [ln for ln in lines if "do not exist and were skipped" in ln]
+    assert len(warned) == 1 and warned[0].startswith("WARNING vision_submaps.datasets.sequence: "), lines
+    assert gone.name in warned[0]
+    assert "finished: 3 frames" in result.stdout
+
+
+def test_unrectified_pairs_and_empty_runs_are_refused_before_writing(
+    short_sequence: Path, tmp_path: Path
+) -> None:
+    """Pairs whose right image is 8 rows off (declared rectified), nothing to process, an unknown method: one
+    error each, and no results folder."""
+    shifted = first_pairs(short_sequence, tmp_path / "shifted", right=lambda i, im: np.roll(im, 8, axis=0))
+    out = tmp_path / "res"
+    with pytest.raises(SequenceError, match=r"median \|dy\| = [7-9]\.\d+ px.*NOT rectified"):
+        run_sequence(shifted, out)
+    assert not out.exists()
+    run_sequence(short_sequence, tmp_path / "ok", max_frames=2, plots=False)  # the original pairs pass
+    # One off-row pair among good ones (e.g. a repetitive texture fooling the row-free matching) is not enough.
+    one_bad = first_pairs(
+        short_sequence, tmp_path / "one_bad", right=lambda i, im: np.roll(im, 8, axis=0) if i == 0 else im
+    )
+    assert run_sequence(one_bad, tmp_path / "one_bad_res", plots=False).state == "finished"
+    with pytest.raises(SequenceError, match="nothing to process"):
+        run_sequence(short_sequence, out, max_frames=0)
+    result = runner.invoke(app, ["run", str(short_sequence), "--out", str(out), "--set", "method=bogus"])
+    assert result.exit_code == 1 and "unknown method 'bogus'" in result.output
+    result = runner.invoke(app, ["run", str(short_sequence), "--out", str(out), "--detector", "foo"])
+    assert result.exit_code == 1 and "frame_spectral" in result.output and "persistent" in result.output
+    assert not out.exists()

@@ -1,0 +1,1 @@
+"""Stereo calibration from chessboard or ChArUco image pairs."""

@@ -1,0 +1,1 @@
+"""The stereo rig model (intrinsics, extrinsics, rectification) and its file formats."""

@@ -1,0 +1,1 @@
+"""Core types shared by every stage: errors, configuration loading, geometry, per-frame records and file formats."""

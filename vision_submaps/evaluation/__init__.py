@@ -1,0 +1,1 @@
+"""Evaluation against ground truth: area transitions, trajectory error, landmark partitions."""

@@ -1,0 +1,1 @@
+"""Front end: region landmarks (MSER ellipses), descriptors, stereo matching and triangulation."""

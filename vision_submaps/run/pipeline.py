@@ -1,0 +1,432 @@
+"""The pipeline: the one place where the stages are composed, frame by frame.
+
+    frames → regions/descriptors/stereo (:mod:`stereo`) → EKF local map (:mod:`mapping`)
+           → covisibility graph + area detector (:mod:`areas`) → local maps and topological map
+    frames → dense-stereo range scan (:mod:`freespace`) ─┘ (free width of the way, with the map's pose)
+
+Per frame: the front end gives the pair's stereo landmarks; the mapper predicts (visual odometry), associates
+them with the active local map and updates the EKF, returning the ids of the map landmarks matched in this
+frame; those ids drive the covisibility graph. Before the graph is consulted, the revisit check asks whether
+the current view belongs to a closed local map (descriptor recognition with a rigid 3D check); if so, the
+robot re-enters that map. Otherwise the area detector decides whether the spectral bisection marks a new
+area; on a split the mapper closes its map and opens a new one whose frame is the current camera pose,
+carrying over the landmarks of the new cluster.
+
+Landmark ids are unique across local maps. A landmark carried into a new map belongs to the new map; the
+closed map keeps the others. All poses written out are the rectified left camera in one world frame: the first
+camera pose.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vision_submaps.areas.baselines import BASELINES, BaselineConfig, make_baseline
+from vision_submaps.areas.detector import AreaConfig, AreaDecision, make_area_detector
+from vision_submaps.areas.freespace import FreeSpace, FreeSpaceConfig, RangeScanner
+from vision_submaps.areas.topology import RECOGNISED_EVENT, TopologicalMap, TopologyConfig
+from vision_submaps.camera.rig import StereoRig
+from vision_submaps.camera.stereo_camera import StereoCamera
+from vision_submaps.core.errors import ConfigError, VisionSubmapsError
+from vision_submaps.core.geometry import se3_inverse, transform_points
+from vision_submaps.core.types import StereoLandmarks
+from vision_submaps.frontend.stereo import StereoConfig, StereoFrontend
+from vision_submaps.mapping.mapper import LocalMapper, LocalMapState, MapperConfig
+
+log = logging.getLogger(__name__)
+
+Array = NDArray[np.float64]
+IdArray = NDArray[np.int64]
+
+
+@dataclass(frozen=True)
+class PipelineConfig:
+    """All settings of a run, one section per stage (a YAML file with these sections, see docs/results.md)."""
+
+    stereo: StereoConfig = field(default_factory=StereoConfig)  # front end: regions, descriptors, stereo
+    freespace: FreeSpaceConfig = field(
+        default_factory=FreeSpaceConfig
+    )  # dense-stereo range scans and free widths (doorway evidence)
+    mapping: MapperConfig = field(default_factory=MapperConfig)  # EKF local map and data association
+    areas: AreaConfig = field(default_factory=AreaConfig)  # covisibility graph and new-area detector
+    revisit: TopologyConfig = field(
+        default_factory=TopologyConfig
+    )  # recognising and re-entering closed local maps
+    baselines: BaselineConfig = field(default_factory=BaselineConfig)  # fixed_size / frame_spectral baselines
+    method: str = (
+        "spectral"  # "spectral" (areas.detector decides), or a baseline: "fixed_size", "frame_spectral"
+    )
+    checkpoint_every: int = 100  # frames between two checkpoints of the state (for --resume); 0 disables
+    revisit_window_frames: int = (
+        200  # a new local map keeps looking for a closed map it may be, this many frames
+    )
+    revisit_every_frames: int = 10  # frames between two of those checks
+    prefetch_right: bool = True  # detect the next right image while the later stages run (same results)
+
+    def __post_init__(self) -> None:
+        if self.method != "spectral" and self.method not in BASELINES:
+            raise ConfigError(
+                f"unknown method {self.method!r}; expected 'spectral' or one of {', '.join(BASELINES)}"
+            )
+        if self.checkpoint_every < 0:
+            raise ConfigError(f"checkpoint_every must be >= 0, got {self.checkpoint_every}")
+
+
+def make_detector(cfg: PipelineConfig, rate_hz: float = math.nan) -> Any:
+    """The area detector of a configuration: a spectral detector (``areas``) or a baseline.
+
+    Args:
+        cfg: the configuration.
+        rate_hz: the sequence's frame rate; the spectral detector's persistence is scaled to it
+            (:meth:`AreaConfig.at_rate`; NaN: the counts as configured).
+    """
+    if cfg.method in BASELINES:
+        return make_baseline(cfg.method, cfg.areas, cfg.baselines)
+    if cfg.method != "spectral":
+        raise ConfigError(
+            f"unknown method {cfg.method!r}; expected 'spectral' or one of {', '.join(BASELINES)}"
+        )
+    areas = cfg.areas.at_rate(rate_hz)
+    if areas.persist_runs != cfg.areas.persist_runs:
+        log.info(
+            "area detector: the cut must persist %d partitions (%d at %.0f Hz) at this sequence's %.1f Hz",
+            areas.persist_runs, cfg.areas.persist_runs, cfg.areas.persist_rate_hz, rate_hz,
+        )  # fmt: skip
+    return make_area_detector(areas)
+
+
+@dataclass(frozen=True)
+class FrameRecord:
+    """What the pipeline reports for one frame (one row of ``frames.csv`` plus the pose).
+
+    Attributes:
+        frame: frame index.
+        timestamp_s: seconds.
+        T_world_cam: (4, 4) rectified left camera in the world (the first camera).
+        row: the ``frames.csv`` values keyed by column name.
+        decision: the area detector's decision (None when the frame re-entered a map instead).
+        landmarks: the frame's stereo landmarks (front-end output).
+        matched_mask: (N,) bool, which of ``landmarks`` were associated with the local map.
+    """
+
+    frame: int
+    timestamp_s: float
+    T_world_cam: Array
+    row: dict[str, Any]
+    decision: AreaDecision | None
+    landmarks: StereoLandmarks
+    matched_mask: NDArray[np.bool_]
+
+
+class Pipeline:
+    """Stateful per-frame processing of a rectified stereo sequence.
+
+    Args:
+        rig: the rig of the rectified frames (``Sequence.rectified_rig``).
+        cfg: the configuration.
+        rate_hz: the sequence's frame rate (``Sequence.rate_hz``), to which the area detector's persistence
+            is scaled (:meth:`vision_submaps.areas.detector.AreaConfig.at_rate`); NaN: the configured counts.
+    """
+
+    def __init__(self, rig: StereoRig, cfg: PipelineConfig | None = None, rate_hz: float = math.nan) -> None:
+        self.cfg = cfg or PipelineConfig()
+        self.rig = rig
+        StereoCamera.from_rig(rig)  # checks the rig now; the front end itself starts with the first pair
+        # Built on the first pair that needs it (runs on cached front-end output never start its worker).
+        self.frontend: StereoFrontend | None = None
+        self._sparse_scene = False  # StereoFrontend.sparse_scene, kept across checkpoints
+        self.mapper = LocalMapper(StereoCamera.from_rig(rig), self.cfg.mapping)
+        self.detector = make_detector(self.cfg, rate_hz)
+        self.topology = TopologicalMap(self.cfg.revisit)
+        self.freespace = FreeSpace(self.cfg.freespace)
+        # Range scans for the free space, their height band kept off the floor.
+        self.scanner = RangeScanner(rig, self.cfg.freespace)
+        self.closed: dict[int, LocalMapState] = {}
+        self.frames_done = 0
+        # Where the active map came from, for the revisit checks of its first frames: (first frame, parent map).
+        self._young: tuple[int, int] | None = None
+
+    # -- checkpoints: the front end holds a thread, a worker process and torch modules and is rebuilt on the next
+    # pair; everything else pickles
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["frontend"] = None
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)  # the front end is rebuilt on the next pair
+        if "scanner" not in state:  # a checkpoint written before the scanner kept state
+            self.scanner = RangeScanner(self.rig, self.cfg.freespace)
+
+    def close(self) -> None:
+        """Release the front end's worker thread and process."""
+        if self.frontend is not None:
+            self.frontend.close()
+            self.frontend = None
+
+    # -- per frame
+    def process(
+        self, frame_index: int, timestamp_s: float, left: NDArray[np.uint8], right: NDArray[np.uint8]
+    ) -> FrameRecord:
+        """Run every stage on one rectified pair."""
+        landmarks, n_regions, t_frontend_ms, scan = self.front_end(left, right, frame_index)
+        return self.process_landmarks(frame_index, timestamp_s, landmarks, n_regions, t_frontend_ms, scan)
+
+    def front_end(
+        self, left: NDArray[np.uint8], right: NDArray[np.uint8], frame_index: int
+    ) -> tuple[StereoLandmarks, int, float, Array | None]:
+        """The per-pair stages alone: (stereo landmarks, number of left regions, milliseconds, range scan).
+
+        The range scan (:meth:`vision_submaps.areas.freespace.RangeScanner.scan`, (M, 3) camera frame) is made on
+        every ``freespace.every_frames``-th frame; it is None on the others and when ``freespace.enabled`` is off.
+        """
+        if self.frontend is None:
+            self.frontend = StereoFrontend(self.rig, self.cfg.stereo)
+            self.frontend.sparse_scene = self._sparse_scene  # a rebuilt front end (resume) keeps its mode
+        t0 = time.perf_counter()
+        fe = self.frontend.process(left, right)
+        self._sparse_scene = self.frontend.sparse_scene
+        fs = self.cfg.freespace
+        scan = self.scanner.scan(left, right) if fs.enabled and frame_index % fs.every_frames == 0 else None
+        return fe.landmarks, len(fe.regions_left), 1e3 * (time.perf_counter() - t0), scan
+
+    def prefetch(self, right: NDArray[np.uint8]) -> bool:
+        """Hand the next pair's right image to the front end ahead of :meth:`front_end`
+        (:meth:`StereoFrontend.prefetch`); False when nothing was sent (no front end or worker process yet)."""
+        return self.frontend.prefetch(right) if self.frontend is not None else False
+
+    def process_landmarks(
+        self,
+        frame_index: int,
+        timestamp_s: float,
+        landmarks: StereoLandmarks,
+        n_regions: int,
+        t_frontend_ms: float,
+        scan: Array | None = None,
+    ) -> FrameRecord:
+        """Every stage after the front end, on the frame's stereo landmarks and range scan.
+
+        The front end depends only on the images and the ``stereo`` and ``freespace`` configurations, so its
+        output can be computed once and reused by runs that differ in later stages (``compare``).
+        """
+        t1 = time.perf_counter()
+        mf = self.mapper.process(frame_index, timestamp_s, landmarks)
+        t2 = time.perf_counter()
+        lm = self.mapper.landmarks()
+        pts_world = (
+            transform_points(self.mapper.T_world_map, lm.position_map_m) if len(lm.ids) else np.zeros((0, 3))
+        )
+        self.topology.observe(frame_index, mf.new_ids, mf.T_world_cam[:3, 3])
+        # Every frame: the width at the current pose also changes on the frames without a scan.
+        width = (
+            self.freespace.update(scan, mf.T_world_cam, mf.T_world_cam[:3, 1])
+            if self.cfg.freespace.enabled
+            else None
+        )
+        decision = self.detector.update(
+            frame_index,
+            mf.matched_ids,
+            lm.ids,
+            pts_world,
+            mf.T_world_cam[:3, 3],
+            mf.removed_ids,
+            cam_down_world=mf.T_world_cam[:3, 1],
+            free_width_m=width,
+        )
+        event = ""
+        if decision.split:
+            event = self._transition(
+                frame_index, decision, lm.ids, lm.descriptor, pts_world, mf.matched_ids, mf.T_world_cam
+            )
+        elif self._young is not None:
+            event = self._late_revisit(frame_index, lm.ids, lm.descriptor, pts_world, mf.T_world_cam)
+        t3 = time.perf_counter()
+        T_world_cam = self.mapper.T_world_map @ self.mapper.T_map_cam if event else mf.T_world_cam
+        self.frames_done = frame_index + 1
+        row = {
+            "frame": frame_index,
+            "timestamp_s": f"{timestamp_s:.9f}",
+            "n_regions": n_regions,
+            "n_stereo": len(landmarks),
+            "n_landmarks": self.mapper.n_landmarks,
+            "n_matched": mf.n_matched,
+            "n_new": len(mf.new_ids),
+            "n_removed": len(mf.removed_ids),
+            "vo_ok": mf.vo_ok,
+            "predicted_only": mf.predicted_only,
+            "recovered": mf.recovered,
+            "free_width_m": math.nan if width is None else width,
+            "n_graph_nodes": decision.n_nodes,
+            "ncut": decision.ncut,
+            "lambda2": decision.lambda2,
+            "new_area": bool(event),
+            "event": event or decision.reason,
+            "local_map": self.mapper.map_id,
+            "t_frontend_ms": t_frontend_ms,
+            "t_map_ms": 1e3 * (t2 - t1),
+            "t_areas_ms": 1e3 * (t3 - t2),
+            "t_total_ms": t_frontend_ms + 1e3 * (t3 - t1),
+        }
+        matched_mask = np.zeros(len(landmarks), dtype=bool)
+        matched_mask[mf.matched_obs_index] = True
+        return FrameRecord(frame_index, timestamp_s, T_world_cam, row, decision, landmarks, matched_mask)
+
+    def _transition(
+        self,
+        frame_index: int,
+        decision: AreaDecision,
+        ids: IdArray,
+        descriptors: NDArray[np.float32],
+        pts_world: Array,
+        matched_ids: IdArray,
+        T_world_cam: Array,
+    ) -> str:
+        """Close the active map; enter a revisited closed map if the view is recognised, else a new one."""
+        carry = np.intersect1d(decision.new_map_ids, ids)
+        leaving = ~np.isin(ids, carry)
+        # What the camera sees of the area it enters: the new cluster plus this frame's matches. Recognising a
+        # closed map from this frame's matches alone fails with the few (10-30) landmarks a frame matches.
+        now = np.isin(ids, carry) | np.isin(ids, matched_ids)
+        old_id = self.mapper.map_id
+        ev = self.topology.transition(
+            frame_index,
+            ids[leaving],
+            descriptors[leaving],
+            pts_world[leaving],
+            carry,
+            descriptors[now],
+            pts_world[now],
+            T_world_cam,
+            entered_frame=decision.entered_frame,
+        )
+        if ev.kind == "revisit" and ev.revisit is not None and ev.active_map_id in self.closed:
+            state = self.closed.pop(ev.active_map_id)
+            # The active map's frame in the stored map's frame, through the drift-corrected world.
+            T_stored_current = (
+                se3_inverse(state.T_world_map) @ ev.revisit.T_stored_now @ self.mapper.T_world_map
+            )
+            self.closed[old_id] = self.mapper.switch_to_map(state, T_stored_current)
+            kind = "reenter"
+        else:
+            self.closed[old_id] = self.mapper.start_new_map(carry)
+            kind = "split"
+        self._young = (frame_index, old_id) if kind == "split" else None
+        if self.mapper.map_id != self.topology.active.id:
+            raise VisionSubmapsError(
+                f"frame {frame_index}: local map ids disagree (mapper {self.mapper.map_id}, topology {self.topology.active.id})"
+            )
+        self.detector.restart(frame_index, self.mapper.landmark_ids())
+        log.info(
+            "frame %d: %s, local map %d -> %d (%d landmarks carried)",
+            frame_index,
+            kind,
+            old_id,
+            self.mapper.map_id,
+            len(carry),
+        )
+        return kind
+
+    def _late_revisit(
+        self,
+        frame_index: int,
+        ids: IdArray,
+        descriptors: NDArray[np.float32],
+        pts_world: Array,
+        T_world_cam: Array,
+    ) -> str:
+        """Re-enter a closed map recognised in the first frames of a map created by a split.
+
+        At a split the recognition sees only what is visible from the doorway; when an area is re-entered
+        through another door, those are other surfaces than the ones its map holds, and the old walls come
+        into view a few metres later. So a new map keeps comparing its landmarks with the closed maps (not the
+        one it was split from, which the camera has just left) for ``revisit_window_frames`` frames; if one is
+        recognised, the robot continues in it. The active map changes (``new_area`` 1 in ``frames.csv``) but
+        the area does not — the split that created the young map was the area change — so the event is
+        ``"recognised"``, not ``"reenter"``, and the evaluation does not count it as a transition.
+
+        Returns:
+            ``"recognised"`` when the active map changed, else ``""``.
+        """
+        assert self._young is not None
+        first, parent = self._young
+        age = frame_index - first
+        if age > self.cfg.revisit_window_frames:
+            self._young = None
+            return ""
+        if age == 0 or age % self.cfg.revisit_every_frames or len(ids) == 0:
+            return ""
+        if self.topology.find_revisit(descriptors, pts_world, exclude=(parent,)) is None:
+            return ""
+        old_id = self.mapper.map_id
+        ev = self.topology.transition(
+            frame_index,
+            ids,
+            descriptors,
+            pts_world,
+            np.zeros(0, dtype=np.int64),
+            descriptors,
+            pts_world,
+            T_world_cam,
+            exclude=(parent,),
+            recognition=True,
+        )
+        if ev.kind != "revisit" or ev.revisit is None or ev.active_map_id not in self.closed:
+            raise VisionSubmapsError(
+                f"frame {frame_index}: revisit recognised but not confirmed by the topological map"
+            )
+        state = self.closed.pop(ev.active_map_id)
+        T_stored_current = se3_inverse(state.T_world_map) @ ev.revisit.T_stored_now @ self.mapper.T_world_map
+        self.closed[old_id] = self.mapper.switch_to_map(state, T_stored_current)
+        self.detector.restart(frame_index, self.mapper.landmark_ids())
+        self._young = None
+        log.info(
+            "frame %d: recognised closed local map %d from new map %d; re-entered",
+            frame_index,
+            self.mapper.map_id,
+            old_id,
+        )
+        return RECOGNISED_EVENT
+
+    # -- results
+    def landmarks_world(self) -> tuple[Array, IdArray, IdArray]:
+        """Every landmark of every local map in the world frame: positions (N, 3), ids (N,), local map (N,).
+
+        A landmark that several maps hold (carried over at a split) is reported with the map it was last in.
+        """
+        active = self.mapper.landmarks()
+        sources: list[tuple[int, Array, IdArray, Array]] = [
+            (self.mapper.map_id, self.mapper.T_world_map, active.ids, active.position_map_m)
+        ]
+        for map_id, state in self.closed.items():
+            sources.append((map_id, state.T_world_map, state.ids, state.landmarks_m))
+        pts, ids, maps = [], [], []
+        seen: set[int] = set()
+        for map_id, T, lid, P in sources:
+            keep = np.array([int(i) not in seen for i in lid], dtype=bool)
+            seen.update(int(i) for i in lid)
+            if np.any(keep):
+                pts.append(transform_points(T, P[keep]))
+                ids.append(lid[keep])
+                maps.append(np.full(int(keep.sum()), map_id, dtype=np.int64))
+        if not pts:
+            return np.zeros((0, 3)), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+        return np.vstack(pts), np.concatenate(ids), np.concatenate(maps)
+
+    def local_maps_json(self) -> dict[str, Any]:
+        """``local_maps.json``: local maps (id, first/last frame, landmark ids, T_world_map) and the edges."""
+        data = self.topology.to_dict()
+        _, ids, maps = self.landmarks_world()
+        for entry in data["local_maps"]:
+            mine = np.sort(ids[maps == entry["id"]])
+            entry["landmark_ids"] = mine.tolist()
+            entry["n_landmarks"] = int(mine.size)
+            if entry["id"] == self.mapper.map_id:
+                entry["T_world_map"] = self.mapper.T_world_map.tolist()
+        return data
