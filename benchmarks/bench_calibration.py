@@ -17,7 +17,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from vision_submaps.calibration.solve import (
+from vision_submaps.calibration import (
     BoardSpec,
     CharucoSpec,
     ChessboardSpec,

@@ -44,7 +44,8 @@ from threadpoolctl import threadpool_limits
 
 from vision_submaps.camera.stereo_camera import StereoCamera
 from vision_submaps.core.types import StereoLandmarks
-from vision_submaps.mapping.ekf import StereoEkf, observe
+from vision_submaps.mapping.ekf import StereoEkf
+from vision_submaps.mapping.observation import observe
 
 CAM = StereoCamera(
     fx_px=400.0, fy_px=400.0, cx_px=319.5, cy_px=239.5, baseline_m=0.12, width_px=640, height_px=480
@@ -84,8 +85,8 @@ def bench_update(n_landmarks: int, n_obs: int, repeats: int, seed: int = 0) -> t
 def bench_mapper(n_frames: int = 120, seed: int = 0) -> dict[str, float]:
     """Median per-step times of ``LocalMapper.process`` on random points around a forward-moving camera."""
     from vision_submaps.core.geometry import so3_exp
-    from vision_submaps.mapping.ekf import triangulate_stereo
-    from vision_submaps.mapping.mapper import LocalMapper, MapperConfig
+    from vision_submaps.mapping import LocalMapper, MapperConfig
+    from vision_submaps.mapping.observation import triangulate_stereo
 
     rng = np.random.default_rng(seed)
     world = np.column_stack(
@@ -148,7 +149,7 @@ def _config(overrides: list[str], base: Any = None) -> Any:
     """``base`` (default: the simulation's ``MapperConfig``) with ``FIELD=VALUE`` / ``odometry.FIELD=VALUE``
     overrides."""
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the simulation lives in the tests
-    from tests.test_mapping import SIM_CONFIG
+    from tests.mapping.test_mapping import SIM_CONFIG
 
     config = SIM_CONFIG if base is None else base
     changes = _parse(overrides)
@@ -165,7 +166,7 @@ def bench_nees(runs: int, seed0: int, overrides: list[str], sim_overrides: list[
 
     config = _config(overrides)
     sim_args = _parse(sim_overrides)
-    from tests.test_mapping import run_mapper, simulate
+    from tests.mapping.test_mapping import run_mapper, simulate
 
     per_run, ate = [], []
     for r in range(runs):
@@ -184,7 +185,7 @@ def bench_nees(runs: int, seed0: int, overrides: list[str], sim_overrides: list[
 def bench_long(runs: int, overrides: list[str]) -> None:
     """Print pose NEES of the last 60 frames, ATE and association precision of 240-frame room → corridor runs."""
     config = _config(overrides)
-    from tests.test_mapping import run_mapper, simulate
+    from tests.mapping.test_mapping import run_mapper, simulate
 
     seeds = [7] + list(range(21, 20 + runs))  # 7 is the run of tests/test_mapping.py
     last, ate, prec = [], [], []
@@ -224,7 +225,7 @@ def bench_filter_nees(runs: int, cartesian: bool) -> None:
     from scipy.stats import chi2
 
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-    from tests.test_ekf import _simulate_filter_run
+    from tests.mapping.test_ekf import _simulate_filter_run
 
     per_run = [
         float(np.mean(_simulate_filter_run(100 + r, 60, check_every_step=False, inverse_depth=not cartesian)))
@@ -243,7 +244,7 @@ def bench_rendered(overrides: list[str]) -> None:
     from vision_submaps.core.geometry import se3_inverse
     from vision_submaps.datasets.sequence import open_sequence
     from vision_submaps.frontend.stereo import StereoFrontend
-    from vision_submaps.mapping.mapper import LocalMapper, MapperConfig
+    from vision_submaps.mapping import LocalMapper, MapperConfig
     from vision_submaps.synthetic.generate import cached_sequence
 
     config = _config(overrides, base=MapperConfig())

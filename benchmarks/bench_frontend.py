@@ -35,12 +35,13 @@ import cv2
 import numpy as np
 import torch
 
-from vision_submaps.camera.rig import read_euroc_rig
+from vision_submaps.camera.dataset_rigs import read_euroc_rig
 from vision_submaps.camera.stereo_camera import StereoCamera
 from vision_submaps.core.config import load_config
 from vision_submaps.datasets.sequence import open_sequence
+from vision_submaps.frontend.config import StereoConfig
 from vision_submaps.frontend.regions import detect_regions
-from vision_submaps.frontend.stereo import StereoConfig, StereoFrontend
+from vision_submaps.frontend.stereo import StereoFrontend
 from vision_submaps.run.runner import single_threaded_libraries
 
 DEFAULT_DATA = Path(

@@ -13,8 +13,10 @@ import time
 
 import numpy as np
 
+from vision_submaps.areas.config import AreaConfig
 from vision_submaps.areas.covisibility import CovisibilityGraph
-from vision_submaps.areas.detector import AreaConfig, make_area_detector, mostly_in
+from vision_submaps.areas.evidence import mostly_in
+from vision_submaps.areas.registry import make_area_detector
 from vision_submaps.areas.spectral import SpectralConfig, bisect
 from vision_submaps.synthetic.streams import make_stream
 

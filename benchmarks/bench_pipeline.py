@@ -23,10 +23,11 @@ from pathlib import Path
 
 import numpy as np
 
-from vision_submaps.areas.freespace import FreeSpace, FreeSpaceConfig, RangeScanner
+from vision_submaps.areas.freespace import FreeSpace
 from vision_submaps.core.config import load_config
 from vision_submaps.core.formats import read_csv, read_tum
 from vision_submaps.datasets.sequence import open_sequence
+from vision_submaps.frontend.rangescan import FreeSpaceConfig, RangeScanner
 from vision_submaps.run.pipeline import PipelineConfig
 from vision_submaps.run.runner import run_sequence
 

@@ -40,17 +40,17 @@ from numpy.typing import NDArray
 from vision_submaps.camera.rig import StereoRig
 from vision_submaps.camera.stereo_camera import StereoCamera
 from vision_submaps.datasets.sequence import open_sequence
+from vision_submaps.frontend.config import StereoConfig
 from vision_submaps.frontend.descriptors import DescriptorConfig, RegionDescriptor
+from vision_submaps.frontend.ellipses import ellipse_axes, ellipse_iou
 from vision_submaps.frontend.regions import (
     EllipseRegions,
     RegionConfig,
     as_grey_u8,
     detect_regions,
-    ellipse_axes,
-    ellipse_iou,
     plain_mser_regions,
 )
-from vision_submaps.frontend.stereo import StereoConfig, StereoFrontend
+from vision_submaps.frontend.stereo import StereoFrontend
 
 DEFAULT_DATA = Path(
     os.environ.get("VISION_SUBMAPS_DATA", Path(__file__).resolve().parents[2] / "shared" / "data")

@@ -4,7 +4,7 @@ The expensive part of a run (regions, descriptors, stereo, EKF) does not depend 
 first split. ``build`` runs it once per case with no area detection and saves, per frame, what the detector
 sees (matched ids, the map's ids and world positions, the camera pose, removed ids) plus every landmark's
 descriptor, to ``<cache>/<case>.npz``. ``table`` replays any detector over those files in seconds and scores it
-with :func:`vision_submaps.evaluation.metrics.match_transitions` (tolerance 1 m of true travel).
+with :func:`vision_submaps.evaluation.transitions.match_transitions` (tolerance 1 m of true travel).
 
 Replay approximation: after a replayed split the landmarks closed with the old local map are no longer
 matched (as in the pipeline, where the mapper drops them); the pipeline would instead create new landmarks
@@ -30,9 +30,10 @@ from typing import Any
 import numpy as np
 
 from vision_submaps.areas.baselines import BaselineConfig, make_baseline
-from vision_submaps.areas.detector import AreaConfig, make_area_detector
+from vision_submaps.areas.config import AreaConfig
+from vision_submaps.areas.registry import make_area_detector
 from vision_submaps.areas.topology import TopologicalMap, TopologyConfig
-from vision_submaps.evaluation.metrics import EvaluationConfig, match_transitions, read_truth
+from vision_submaps.evaluation import EvaluationConfig, match_transitions, read_truth
 
 CACHE = Path(os.environ.get("VISION_SUBMAPS_REPLAY", "/tmp/vision_submaps_replay"))
 #: The real static sequence (shared data folder, as the tests find it: $VISION_SUBMAPS_DATA or ../shared/data).
@@ -125,8 +126,9 @@ def build(case: str) -> Path:
 
 def widths(case: str) -> Path:
     """Free widths at the camera per frame (:mod:`vision_submaps.areas.freespace`), from the images and cached poses."""
-    from vision_submaps.areas.freespace import FreeSpace, FreeSpaceConfig, RangeScanner
+    from vision_submaps.areas.freespace import FreeSpace
     from vision_submaps.datasets.sequence import open_sequence
+    from vision_submaps.frontend.rangescan import FreeSpaceConfig, RangeScanner
 
     z = np.load(_cache_file(case))
     poses = z["T_world_cam"]

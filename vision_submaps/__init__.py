@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from importlib.metadata import PackageNotFoundError, version
 
-from vision_submaps.camera.rig import StereoRig, read_rig, write_rig
+from vision_submaps.camera import StereoRig, read_rig, write_rig
 from vision_submaps.core.errors import (
     CalibrationError,
     ConfigError,
@@ -18,7 +18,7 @@ from vision_submaps.core.errors import (
     VisionSubmapsError,
 )
 from vision_submaps.core.types import StereoLandmarks
-from vision_submaps.datasets.sequence import Sequence, StereoFrame, open_sequence
+from vision_submaps.datasets import Sequence, StereoFrame, open_sequence
 
 try:
     __version__ = version("vision-submaps")

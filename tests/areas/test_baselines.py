@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from vision_submaps.areas.baselines import BaselineConfig, make_baseline
-from vision_submaps.areas.detector import AreaConfig
+from vision_submaps.areas.config import AreaConfig
 from vision_submaps.synthetic.streams import make_stream
 
 

@@ -9,15 +9,16 @@ import cv2
 import numpy as np
 import pytest
 
-from vision_submaps.calibration.solve import CharucoSpec, ChessboardSpec, detect_board
-from vision_submaps.camera.rig import StereoRig, read_rig
+from vision_submaps.calibration.boards import CharucoSpec, ChessboardSpec, detect_board
+from vision_submaps.camera.opencv_yaml import read_rig
+from vision_submaps.camera.rig import StereoRig
 from vision_submaps.core.errors import ConfigError, OutputError
 from vision_submaps.core.geometry import se3, so3_exp, so3_log
+from vision_submaps.synthetic.board_render import project_board
 from vision_submaps.synthetic.boards import (
     BoardRenderConfig,
     BoardSet,
     board_test_rig,
-    project_board,
     render_board_set,
     render_pair,
     write_board_set,

@@ -12,7 +12,7 @@ import pytest
 from typer.testing import CliRunner
 
 from tests.conftest import shared_data
-from vision_submaps.calibration.solve import (
+from vision_submaps.calibration import (
     BoardDetection,
     CalibrationConfig,
     CharucoSpec,
@@ -30,7 +30,8 @@ from vision_submaps.calibration.solve import (
     rectified_epipolar_errors,
     write_report,
 )
-from vision_submaps.camera.rig import StereoRig, read_rig, write_rig
+from vision_submaps.camera.opencv_yaml import read_rig, write_rig
+from vision_submaps.camera.rig import StereoRig
 from vision_submaps.cli import app
 from vision_submaps.core.errors import CalibrationError, ConfigError, InputError
 from vision_submaps.core.geometry import so3_log
@@ -408,7 +409,7 @@ def test_calibrated_rig_file_drives_rectify_and_run(
 ) -> None:
     """Rendered raw pairs -> calibrate -> rig.yaml -> raw sequence -> rectify -> run, with no editing."""
     from vision_submaps.camera.rig import row_misalignment_px
-    from vision_submaps.datasets.sequence import SequenceWriter, open_sequence
+    from vision_submaps.datasets import SequenceWriter, open_sequence
 
     runner = CliRunner()
     boards = tmp_path / "boards"

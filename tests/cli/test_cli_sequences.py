@@ -59,7 +59,8 @@ def test_errors_are_one_line_with_exit_code_1(tmp_path: Path) -> None:
 
 def test_info_warns_when_the_images_do_not_match_the_rig(tmp_path: Path) -> None:
     """`info` shows the size of the images on disk and warns when the rig is calibrated for another size."""
-    from vision_submaps.camera.rig import StereoRig, write_rig
+    from vision_submaps.camera.opencv_yaml import write_rig
+    from vision_submaps.camera.rig import StereoRig
 
     seq = make_project_sequence(tmp_path / "seq")  # 160x120 images
     result = runner.invoke(app, ["info", str(seq)])
@@ -149,7 +150,8 @@ def test_import_pairs_makes_a_sequence_from_two_folders(tmp_path: Path) -> None:
     the rig copied; unequal folders and images of the wrong size are one error each, and nothing is written."""
     import numpy as np
 
-    from vision_submaps.camera.rig import StereoRig, write_rig
+    from vision_submaps.camera.opencv_yaml import write_rig
+    from vision_submaps.camera.rig import StereoRig
     from vision_submaps.core.formats import write_image
     from vision_submaps.datasets.sequence import open_sequence
 
@@ -190,7 +192,8 @@ def test_import_pairs_makes_a_sequence_from_two_folders(tmp_path: Path) -> None:
 def test_info_and_rectify_a_fisheye_sequence(tmp_path: Path) -> None:
     import numpy as np
 
-    from vision_submaps.camera.rig import StereoRig, read_rig, write_rig
+    from vision_submaps.camera.opencv_yaml import read_rig, write_rig
+    from vision_submaps.camera.rig import StereoRig
     from vision_submaps.core.geometry import so3_exp
     from vision_submaps.datasets.sequence import open_sequence
 

@@ -14,7 +14,7 @@ from vision_submaps.camera.rig import StereoRig, row_misalignment_px
 from vision_submaps.core.errors import InputError, OutputError, SequenceError
 from vision_submaps.core.formats import write_tum
 from vision_submaps.core.geometry import se3, so3_exp
-from vision_submaps.datasets.sequence import SequenceWriter, open_sequence
+from vision_submaps.datasets import SequenceWriter, open_sequence
 
 
 def textured(seed: int, size: tuple[int, int] = (160, 120)) -> np.ndarray:
@@ -93,7 +93,7 @@ def test_failed_write_leaves_nothing(tmp_path: Path) -> None:
 def test_euroc_export_copies_the_area_annotation_only_when_frames_match(
     tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:
-    from vision_submaps.datasets.sequence import write_euroc
+    from vision_submaps.datasets.euroc import write_euroc
 
     root = make_project_sequence(tmp_path / "seq")
     (root / "groundtruth" / "areas.csv").write_text("frame,area\n0,lab\n3,hall\n")
@@ -167,12 +167,12 @@ def test_euroc_pairs_cameras_stamped_apart_and_never_mis_pairs(
 ) -> None:
     """Right stamps a little off the left ones (cameras stamped separately) pair with their nearest left image;
     one off by 40 % of the frame period is left out, and neither neighbour takes it."""
-    from vision_submaps.datasets.sequence import write_euroc
+    from vision_submaps.datasets.euroc import write_euroc
 
     src = open_sequence(make_project_sequence(tmp_path / "seq", n=6))  # 10 Hz: 100 ms apart
     euroc = write_euroc(src, tmp_path / "euroc")
     _shift_right_stamps(euroc / "mav0", {0: 1_500_000, 1: -3_000_000, 2: 40_000_000, 4: 9_000_000})
-    with caplog.at_level("INFO", logger="vision_submaps.datasets.sequence"):
+    with caplog.at_level("INFO", logger="vision_submaps.datasets.pairing"):
         seq = open_sequence(euroc)
     assert len(seq) == 5
     by_time = {round(f.timestamp_s, 6): f for f in seq.frames}
@@ -273,8 +273,8 @@ def test_frame_reader_reads_ahead_only_when_asked(tmp_path: Path) -> None:
 def test_rendered_world_round_trips_through_the_euroc_layout(tmp_path: Path, small_ring_loop: Path) -> None:
     """A rendered world written as EuRoC reads back with the same frames, rig, poses and area truth."""
     from vision_submaps.core.geometry import so3_log
-    from vision_submaps.datasets.sequence import write_euroc
-    from vision_submaps.evaluation.metrics import read_truth
+    from vision_submaps.datasets.euroc import write_euroc
+    from vision_submaps.evaluation.truth import read_truth
 
     # Every 40th frame of ring/loop: the camera leaves the lab for the north corridor at kept frame 4.
     src_dir = small_ring_loop
@@ -317,7 +317,7 @@ def test_rendered_world_round_trips_through_the_euroc_layout(tmp_path: Path, sma
 
 def test_raw_rig_round_trips_through_the_euroc_layout(tmp_path: Path) -> None:
     """A distorted, rotated rig survives sensor.yaml (T_BS of cam1 = T_left_right) and is rectified alike."""
-    from vision_submaps.datasets.sequence import write_euroc
+    from vision_submaps.datasets.euroc import write_euroc
 
     K = np.array([[110.0, 0.0, 81.0], [0.0, 108.0, 58.5], [0.0, 0.0, 1.0]])
     K2 = np.array([[112.0, 0.0, 79.0], [0.0, 111.0, 61.0], [0.0, 0.0, 1.0]])

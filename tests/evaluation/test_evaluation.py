@@ -9,7 +9,7 @@ import pytest
 
 from vision_submaps.core.errors import InputError
 from vision_submaps.core.geometry import se3, so3_exp, so3_log
-from vision_submaps.evaluation.metrics import (
+from vision_submaps.evaluation import (
     EvaluationConfig,
     match_transitions,
     partition_scores,
@@ -117,7 +117,7 @@ def test_loop_reentered() -> None:
 def test_recognition_of_a_young_map_is_not_a_transition(tmp_path: Path) -> None:
     import json
 
-    from vision_submaps.evaluation.metrics import evaluate_results
+    from vision_submaps.evaluation.evaluate import evaluate_results
 
     ann = tmp_path / "areas.csv"
     ann.write_text("frame,area\n0,lab\n41,corridor\n90,lab\n")
@@ -172,7 +172,7 @@ def test_recognition_of_a_young_map_is_not_a_transition(tmp_path: Path) -> None:
 def test_truth_of_a_euroc_recording_with_an_area_annotation(
     tmp_path: Path, small_ring_loop: Path, caplog: pytest.LogCaptureFixture
 ) -> None:
-    from vision_submaps.datasets.sequence import open_sequence, write_euroc
+    from vision_submaps.datasets import open_sequence, write_euroc
 
     src_dir = small_ring_loop
     out = write_euroc(open_sequence(src_dir), tmp_path / "euroc")
@@ -204,7 +204,7 @@ def test_truth_of_a_euroc_recording_with_an_area_annotation(
     (out / "areas.csv").write_text("# annotated by hand\nframe,area\n0,lab\n4,north_corridor\n")
     first_right = sorted((out / "mav0" / "cam1" / "data").iterdir())[0]
     first_right.unlink()
-    with caplog.at_level("WARNING", logger="vision_submaps.evaluation.metrics"):
+    with caplog.at_level("WARNING", logger="vision_submaps.evaluation.truth"):
         assert read_truth(out).transitions == [(4, "lab", "north_corridor")]
     assert (
         "frames were skipped while pairing the recording" in caplog.text and "timestamp column" in caplog.text
@@ -223,8 +223,8 @@ def test_truth_of_a_raw_recording_is_the_rectified_left_camera(tmp_path: Path) -
     from vision_submaps.camera.rig import StereoRig
     from vision_submaps.core.formats import write_tum
     from vision_submaps.core.geometry import se3_inverse
-    from vision_submaps.datasets.sequence import SequenceWriter, open_sequence, write_euroc
-    from vision_submaps.evaluation.metrics import evaluate_results
+    from vision_submaps.datasets import SequenceWriter, open_sequence, write_euroc
+    from vision_submaps.evaluation.evaluate import evaluate_results
 
     K = np.array([[110.0, 0.0, 81.0], [0.0, 108.0, 58.5], [0.0, 0.0, 1.0]])
     rig = StereoRig(
@@ -285,7 +285,7 @@ def test_truth_of_a_raw_recording_is_the_rectified_left_camera(tmp_path: Path) -
 
 
 def test_annotation_rows_in_any_order_and_duplicates(tmp_path: Path) -> None:
-    from vision_submaps.evaluation.metrics import _truth_from_annotation
+    from vision_submaps.evaluation.truth import _truth_from_annotation
 
     ann = tmp_path / "areas.csv"
     ann.write_text("frame,area\n41,corridor\n0,lab\n90,office\n")
@@ -316,7 +316,7 @@ def _write_sequence(root: Path, n: int, transitions: list[tuple[int, str, str]],
     1° further around y each frame, with poses, transitions and per-frame areas."""
     from vision_submaps.camera.rig import StereoRig
     from vision_submaps.core.formats import write_tum
-    from vision_submaps.datasets.sequence import SequenceWriter
+    from vision_submaps.datasets.project import SequenceWriter
 
     img = np.zeros((120, 160), dtype=np.uint8)
     times = [dt_s * k for k in range(n)]
@@ -365,7 +365,7 @@ def _write_results(
 
 def test_truth_of_another_sequence_is_refused(tmp_path: Path) -> None:
     """A run of one sequence scored against the truth of another gives an error, not scores."""
-    from vision_submaps.evaluation.metrics import evaluate_results
+    from vision_submaps.evaluation.evaluate import evaluate_results
 
     short = _write_sequence(tmp_path / "short", 15, [])
     long = _write_sequence(tmp_path / "long", 40, [(25, "corridor", "office")])
@@ -395,7 +395,7 @@ def test_truth_of_another_sequence_is_refused(tmp_path: Path) -> None:
 def test_run_stopped_early_is_scored_on_its_frames(tmp_path: Path) -> None:
     """--max-frames (fewer frames than the run's sequence) or an interrupted run: the truth is clipped to the
     processed frames, transitions after them are not missed, one warning; too few frames give no RPE."""
-    from vision_submaps.evaluation.metrics import evaluate_results
+    from vision_submaps.evaluation.evaluate import evaluate_results
 
     seq = _write_sequence(tmp_path / "seq", 40, [(8, "lab", "hall"), (30, "hall", "office")])
     res = _write_results(tmp_path / "res", 10, {9: 1}, {"input": str(seq), "state": "finished"})
@@ -425,7 +425,7 @@ def test_run_stopped_early_is_scored_on_its_frames(tmp_path: Path) -> None:
 
 
 def test_pose_association_interpolates_between_poses() -> None:
-    from vision_submaps.evaluation.metrics import associate_poses
+    from vision_submaps.evaluation.trajectory import associate_poses
 
     t_pose = np.arange(20, dtype=np.float64) * 0.01
     T = np.stack([_pose(k) for k in range(20)])
@@ -443,8 +443,8 @@ def test_pose_association_interpolates_between_poses() -> None:
 def test_partial_ground_truth_of_a_recording(tmp_path: Path) -> None:
     """Ground truth starting after the first images: trajectory on the covered frames, transitions on all of
     them (the travel before the ground truth from the estimated path), one warning; none covered: an error."""
-    from vision_submaps.datasets.sequence import open_sequence, write_euroc
-    from vision_submaps.evaluation.metrics import evaluate_results
+    from vision_submaps.datasets import open_sequence, write_euroc
+    from vision_submaps.evaluation.evaluate import evaluate_results
 
     seq = _write_sequence(tmp_path / "seq", 24, [(3, "lab", "hall")])
     euroc = write_euroc(open_sequence(seq), tmp_path / "euroc")
@@ -467,7 +467,7 @@ def test_partial_ground_truth_of_a_recording(tmp_path: Path) -> None:
 
 
 def test_tolerance_error_names_the_truth_file(tmp_path: Path) -> None:
-    from vision_submaps.evaluation.metrics import evaluate_results
+    from vision_submaps.evaluation.evaluate import evaluate_results
 
     res = _write_results(tmp_path / "res", 30, {12: 1})
     ann = tmp_path / "my_areas.csv"

@@ -14,8 +14,10 @@ import numpy as np
 import pytest
 
 from tests.conftest import REPO_ROOT, shared_data
+from vision_submaps.frontend.config import StereoConfig
+from vision_submaps.frontend.rectification import check_rectified
 from vision_submaps.frontend.regions import detect_regions
-from vision_submaps.frontend.stereo import StereoConfig, StereoFrontend, check_rectified
+from vision_submaps.frontend.stereo import StereoFrontend
 
 
 def middlebury(name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -52,7 +54,7 @@ def test_middlebury_disparity_at_region_centres(name: str, min_matches: int) -> 
 
 
 def euroc_pairs(indices: list[int]) -> tuple[Any, list[tuple[np.ndarray, np.ndarray]]]:
-    from vision_submaps.camera.rig import read_euroc_rig
+    from vision_submaps.camera.dataset_rigs import read_euroc_rig
 
     mav = shared_data("sequences", "euroc_v101_micro", "mav0")
     rig = read_euroc_rig(mav / "cam0" / "sensor.yaml", mav / "cam1" / "sensor.yaml")

@@ -1,4 +1,4 @@
-"""Region detection: ellipse geometry, recovery of drawn ellipses, overlap, nested suppression, bad input."""
+"""Region detection: recovery of drawn ellipses, nested MSER chains, the suppression options, bad input."""
 
 from __future__ import annotations
 
@@ -7,17 +7,7 @@ import numpy as np
 import pytest
 
 from vision_submaps.core.errors import ConfigError, InputError
-from vision_submaps.frontend.regions import (
-    RegionConfig,
-    detect_regions,
-    ellipse_axes,
-    ellipse_from_axes,
-    ellipse_iou,
-    nest_persistence,
-    plain_mser_regions,
-    suppress_nested,
-    unit_disk_samples,
-)
+from vision_submaps.frontend.regions import RegionConfig, detect_regions, plain_mser_regions
 
 
 def drawn_ellipses(seed: int = 0, n: int = 12):
@@ -36,16 +26,6 @@ def drawn_ellipses(seed: int = 0, n: int = 12):
                     -1, cv2.LINE_AA, shift=4)  # fmt: skip
         truth.append((c[0], c[1], a, b, ang))
     return img, np.asarray(truth)
-
-
-def test_axes_roundtrip() -> None:
-    rng = np.random.default_rng(1)
-    major, minor = rng.uniform(5, 30, 40), rng.uniform(1, 5, 40)
-    angle = rng.uniform(-89.9, 90, 40)
-    axes, ang = ellipse_axes(ellipse_from_axes(major, minor, angle))
-    np.testing.assert_allclose(axes[:, 0], major, rtol=1e-12)
-    np.testing.assert_allclose(axes[:, 1], minor, rtol=1e-12)
-    np.testing.assert_allclose(ang, angle, atol=1e-9)
 
 
 def test_drawn_ellipses_are_recovered() -> None:
@@ -70,38 +50,6 @@ def test_drawn_ellipses_are_recovered() -> None:
 def test_plain_mser_keeps_nested_duplicates() -> None:
     img, truth = drawn_ellipses()
     assert len(plain_mser_regions(img)) > len(truth)
-
-
-def test_ellipse_iou_matches_rasterised_overlap() -> None:
-    rng = np.random.default_rng(2)
-    yy, xx = np.mgrid[0:120:0.15, 0:120:0.15]
-    for _ in range(5):
-        c = rng.uniform(50, 70, (2, 2))
-        s = ellipse_from_axes(rng.uniform(10, 25, 2), rng.uniform(5, 10, 2), rng.uniform(-90, 90, 2))
-        masks = []
-        for k in range(2):
-            d = np.stack([xx - c[k, 0], yy - c[k, 1]], axis=-1)
-            masks.append(np.einsum("...i,ij,...j", d, np.linalg.inv(s[k]), d) <= 1.0)
-        truth = (masks[0] & masks[1]).sum() / (masks[0] | masks[1]).sum()
-        est = ellipse_iou(c[:1], s[:1], c[1:], s[1:], 400)[0]
-        assert abs(est - truth) < 0.02
-    same = ellipse_iou(c[:1], s[:1], c[:1], s[:1])
-    np.testing.assert_allclose(same, 1.0)
-
-
-def test_unit_disk_samples_are_uniform() -> None:
-    u = unit_disk_samples(1000)
-    r = np.linalg.norm(u, axis=1)
-    assert r.max() <= 1.0
-    assert abs(np.mean(r <= np.sqrt(0.5)) - 0.5) < 0.01  # half of the area lies inside radius 1/sqrt(2)
-
-
-def test_suppress_nested_keeps_one_per_nest() -> None:
-    c = np.array([[50.0, 50.0], [50.2, 50.1], [50.0, 50.0], [120.0, 40.0]])
-    s = ellipse_from_axes(np.array([10.0, 10.3, 20.0, 10.0]), np.array([6.0, 6.1, 12.0, 6.0]), np.zeros(4))
-    kept = suppress_nested(c, s, np.array([1.0, 2.0, 3.0, 0.5]), iou_max=0.8)
-    # 0 and 1 are near-identical (1 scores higher); 2 is a larger member of the nest, 3 is elsewhere.
-    assert sorted(kept.tolist()) == [1, 2, 3]
 
 
 def test_flat_black_and_bad_images() -> None:
@@ -161,16 +109,6 @@ def test_moments_of_nested_point_lists_equal_direct_sums() -> None:
         cov = np.cov(p.T, bias=True) + np.eye(2) / 12.0
         np.testing.assert_allclose(shape[k], 4.0 * cov, rtol=0, atol=1e-6)
         assert mean_grey[k] == pytest.approx(img[r[:, 1], r[:, 0]].mean(), abs=1e-9)
-
-
-def test_nest_persistence_counts_same_polarity_near_duplicates() -> None:
-    # Three concentric circles of radius 20-21 (pairwise IoU >= 0.9), a radius-30 circle (IoU <= 0.49 with
-    # them) and a dark radius-20.5 circle on the same centre: persistences 3, 3, 3, 1, 1.
-    radii = np.array([20.0, 20.5, 21.0, 30.0, 20.5])
-    center = np.tile([100.0, 100.0], (5, 1))
-    shape = ellipse_from_axes(radii, radii, np.zeros(5))
-    polarity = np.array([1, 1, 1, 1, -1], dtype=np.int8)
-    np.testing.assert_array_equal(nest_persistence(center, shape, polarity, 0.8), [3, 3, 3, 1, 1])
 
 
 def staircase_blobs(seed: int = 0):

@@ -1,5 +1,5 @@
-"""Stereo matching, triangulation and covariance: Jacobian vs finite differences, NEES on rendered planes,
-repeatability over consecutive rendered frames, bad input and the rectification check."""
+"""Stereo front end: disparity and NEES on rendered planes, repeatability over consecutive rendered frames, the
+parallel modes and the worker process, bad input and the rectification check."""
 
 from __future__ import annotations
 
@@ -12,16 +12,11 @@ from numpy.typing import NDArray
 
 from vision_submaps.camera.stereo_camera import StereoCamera
 from vision_submaps.core.errors import CalibrationError, ConfigError, InputError, VisionSubmapsError
-from vision_submaps.frontend.regions import detect_regions, ellipse_iou
-from vision_submaps.frontend.stereo import (
-    StereoConfig,
-    StereoFrontend,
-    backprojection_jacobian,
-    check_rectified,
-    match_and_triangulate,
-    triangulate,
-    triangulation_covariance,
-)
+from vision_submaps.frontend.config import StereoConfig
+from vision_submaps.frontend.ellipses import ellipse_iou
+from vision_submaps.frontend.rectification import check_rectified
+from vision_submaps.frontend.regions import detect_regions
+from vision_submaps.frontend.stereo import StereoFrontend, match_and_triangulate
 
 W, H = 640, 480
 CAM = StereoCamera(
@@ -92,53 +87,6 @@ def rendered_pair(seed: int, depth_m: float = 2.0, tilt_deg: float = 0.0, noise:
 
 def project(points: NDArray[np.float64]) -> NDArray[np.float64]:
     return (points @ K.T)[:, :2] / points[:, 2:3]
-
-
-# ------------------------------------------------------------------------------------------------------------
-# Triangulation maths
-# ------------------------------------------------------------------------------------------------------------
-
-
-def test_triangulate_inverts_projection() -> None:
-    rng = np.random.default_rng(0)
-    pts = np.c_[rng.uniform(-2, 2, 50), rng.uniform(-1, 1, 50), rng.uniform(1, 20, 50)]
-    uv = project(pts)
-    d = CAM.fx_px * CAM.baseline_m / pts[:, 2]
-    np.testing.assert_allclose(triangulate(uv, d, CAM), pts, rtol=1e-12, atol=1e-12)
-
-
-def test_jacobian_matches_central_differences() -> None:
-    cam = replace(CAM, fy_px=480.0)  # fx != fy exercises the aspect term
-    rng = np.random.default_rng(1)
-    uv = np.c_[rng.uniform(0, W, 20), rng.uniform(0, H, 20)]
-    d = rng.uniform(2, 80, 20)
-    jac = backprojection_jacobian(uv, d, cam)
-    eps = 1e-4
-    for k in range(3):
-        dp, dm = np.zeros(3), np.zeros(3)
-        dp[k], dm[k] = eps, -eps
-        fp = triangulate(uv + dp[:2], d + dp[2], cam)
-        fm = triangulate(uv + dm[:2], d + dm[2], cam)
-        np.testing.assert_allclose(jac[:, :, k], (fp - fm) / (2 * eps), rtol=1e-7, atol=1e-10)
-
-
-def test_covariance_is_spd_and_consistent_under_pixel_noise() -> None:
-    """NEES of points triangulated from noisy (u, v, d) has mean ≈ 3 with the propagated covariance."""
-    rng = np.random.default_rng(2)
-    n = 4000
-    pts = np.c_[rng.uniform(-1, 1, n), rng.uniform(-1, 1, n), rng.uniform(2, 6, n)]
-    uv = project(pts)
-    d = CAM.fx_px * CAM.baseline_m / pts[:, 2]
-    su, sv, sd = 0.3, 0.4, 0.2
-    uvn = uv + rng.normal(0, 1, (n, 2)) * [su, sv]
-    dn = d + rng.normal(0, sd, n)
-    est = triangulate(uvn, dn, CAM)
-    cov = triangulation_covariance(uvn, dn, CAM, su, sv, sd)
-    np.testing.assert_allclose(cov, np.transpose(cov, (0, 2, 1)))
-    assert np.all(np.linalg.eigvalsh(cov) > 0)
-    err = est - pts
-    nees = np.einsum("ni,nij,nj->n", err, np.linalg.inv(cov), err)
-    assert abs(np.mean(nees) - 3.0) < 0.15
 
 
 # ------------------------------------------------------------------------------------------------------------
@@ -280,7 +228,8 @@ def test_frontend_is_reusable_and_reports_timings() -> None:
 def test_cli_landmarks_writes_csv_and_overlay(tmp_path) -> None:
     from typer.testing import CliRunner
 
-    from vision_submaps.camera.rig import StereoRig, write_rig
+    from vision_submaps.camera.opencv_yaml import write_rig
+    from vision_submaps.camera.rig import StereoRig
     from vision_submaps.cli import app
 
     left, right, _ = rendered_pair(seed=9)
@@ -319,8 +268,9 @@ def test_synthetic_world_disparity_and_repeatability() -> None:
     """On a bundled synthetic world (renderer with depth ground truth): disparities match f·b/z at the region
     centres, and ≥ 70 % of the regions of frame t are found again in frame t+1 (projected with GT depth and
     pose)."""
+    from vision_submaps.synthetic.camera import CameraConfig, camera_poses
     from vision_submaps.synthetic.render import build_scene, render_stereo_pair
-    from vision_submaps.synthetic.world import CameraConfig, camera_poses, load_world
+    from vision_submaps.synthetic.world_file import load_world
 
     world = load_world("studio")
     cam = CameraConfig()

@@ -12,8 +12,8 @@ from threadpoolctl import threadpool_limits
 from vision_submaps.camera.stereo_camera import StereoCamera
 from vision_submaps.core.errors import CalibrationError, VisionSubmapsError
 from vision_submaps.core.geometry import so3_exp, so3_log
-from vision_submaps.mapping.ekf import (
-    StereoEkf,
+from vision_submaps.mapping.ekf import StereoEkf
+from vision_submaps.mapping.observation import (
     anchored_point,
     change_frame_jacobians,
     compose_pose,

@@ -24,8 +24,11 @@ from vision_submaps.camera.stereo_camera import StereoCamera
 from vision_submaps.core.errors import VisionSubmapsError
 from vision_submaps.core.geometry import se3, se3_inverse, so3_log
 from vision_submaps.core.types import StereoLandmarks
-from vision_submaps.mapping.ekf import StereoEkf, observe, triangulate_stereo
-from vision_submaps.mapping.mapper import LocalMapper, MapFrame, MapperConfig
+from vision_submaps.mapping.config import MapperConfig
+from vision_submaps.mapping.ekf import StereoEkf
+from vision_submaps.mapping.mapper import LocalMapper
+from vision_submaps.mapping.observation import observe, triangulate_stereo
+from vision_submaps.mapping.records import MapFrame
 
 CAM = StereoCamera(
     fx_px=400.0, fy_px=400.0, cx_px=319.5, cy_px=239.5, baseline_m=0.12, width_px=640, height_px=480

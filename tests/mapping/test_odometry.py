@@ -12,7 +12,7 @@ from vision_submaps.camera.stereo_camera import StereoCamera
 from vision_submaps.core.errors import ConfigError
 from vision_submaps.core.geometry import se3, so3_exp, so3_log
 from vision_submaps.core.types import StereoLandmarks
-from vision_submaps.mapping.ekf import observe, triangulate_stereo
+from vision_submaps.mapping.observation import observe, triangulate_stereo
 from vision_submaps.mapping.odometry import (
     OdometryConfig,
     constant_velocity_motion,

@@ -15,8 +15,8 @@ from typer.testing import CliRunner
 from vision_submaps.cli import app
 from vision_submaps.core.errors import ConfigError, OutputError, SequenceError
 from vision_submaps.core.formats import read_csv, read_ply, read_tum
-from vision_submaps.datasets.sequence import SequenceWriter, open_sequence
-from vision_submaps.evaluation.metrics import evaluate_results
+from vision_submaps.datasets import SequenceWriter, open_sequence
+from vision_submaps.evaluation.evaluate import evaluate_results
 from vision_submaps.run.pipeline import PipelineConfig
 from vision_submaps.run.results import FRAME_COLUMNS
 from vision_submaps.run.runner import run_sequence
@@ -149,8 +149,8 @@ def test_evaluate_redraws_the_cut_plot_with_the_truth(
 ) -> None:
     import shutil
 
-    from vision_submaps.evaluation.metrics import read_results
-    from vision_submaps.run.runner import plot_with_truth
+    from vision_submaps.evaluation.results import read_results
+    from vision_submaps.run.plots import plot_with_truth
 
     out = tmp_path / "copy"
     shutil.copytree(short_run, out)
@@ -184,9 +184,9 @@ def test_single_threaded_libraries_restores_the_limits() -> None:
 def test_recognitions_are_map_changes_but_not_area_changes() -> None:
     from types import SimpleNamespace
 
-    from vision_submaps.run.runner import _Series
+    from vision_submaps.run.recorder import RunSeries
 
-    series = _Series()
+    series = RunSeries()
     for frame, new_area, event in (
         (0, 0, "no_cut"),
         (1, 1, "split"),

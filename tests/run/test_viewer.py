@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from vision_submaps.core.errors import ConfigError, OutputError
-from vision_submaps.frontend.regions import ellipse_from_axes
+from vision_submaps.frontend.ellipses import ellipse_from_axes
 from vision_submaps.run.viewer import LOCAL_MAP_PALETTE, UNASSIGNED_COLOR, ellipse_polylines, local_map_colors
 
 
@@ -89,7 +89,7 @@ def test_local_map_colors_are_stable() -> None:
 
 
 def test_missing_rerun_names_the_extra(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
-    from vision_submaps import viewer
+    from vision_submaps.run import viewer
 
     monkeypatch.setitem(sys.modules, "rerun", None)  # makes `import rerun` raise ImportError
     with pytest.raises(ConfigError, match=re.escape('pip install "vision-submaps[viewer]"')):

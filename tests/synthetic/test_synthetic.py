@@ -15,6 +15,7 @@ from vision_submaps.core.errors import ConfigError, InputError, OutputError, Vis
 from vision_submaps.core.formats import read_tum
 from vision_submaps.datasets.sequence import open_sequence
 from vision_submaps.synthetic import generate as gen
+from vision_submaps.synthetic.camera import CameraConfig, camera_path, camera_poses, check_clearance, look_at
 from vision_submaps.synthetic.generate import (
     area_sequence,
     cached_sequence,
@@ -24,17 +25,8 @@ from vision_submaps.synthetic.generate import (
     transitions,
 )
 from vision_submaps.synthetic.render import RenderConfig, build_scene, project_points, render_stereo_pair
-from vision_submaps.synthetic.world import (
-    CameraConfig,
-    camera_path,
-    camera_poses,
-    check_clearance,
-    list_worlds,
-    load_world,
-    look_at,
-    obstacle_distance,
-    wall_frame,
-)
+from vision_submaps.synthetic.world import obstacle_distance, wall_frame
+from vision_submaps.synthetic.world_file import list_worlds, load_world
 
 SMALL = CameraConfig(width=320, height=240, focal_px=200.0)
 # Coarser textures build faster; geometry is unchanged.
@@ -162,7 +154,7 @@ def test_every_shipped_case_is_valid_and_listed():
 
 def test_every_validation_world_loads_and_is_walkable():
     # sequences/worlds/validation/README.md lists them with the number of areas each route visits.
-    root = Path(__file__).resolve().parents[1] / "sequences" / "worlds" / "validation"
+    root = Path(__file__).resolve().parents[2] / "sequences" / "worlds" / "validation"
     readme = (root / "README.md").read_text()
     files = sorted(root.glob("*.yaml"))
     assert len(files) >= 14

@@ -1,1 +1,37 @@
 """Area detection: covisibility graph, normalized spectral cut, evidence, free space and the topological map."""
+
+from .baselines import BASELINES, BaselineConfig, make_baseline
+from .config import AreaConfig
+from .covisibility import CovisibilityGraph, SimilarityMatrix
+from .detector import AreaDecision, AreaDetector, PaperAreaDetector
+from .freespace import FreeSpace, FreeSpaceMap
+from .persistent import PersistentAreaDetector
+from .registry import detector_names, make_area_detector
+from .spectral import Bisection, SpectralConfig, bisect, ncut_value
+from .topology import RECOGNISED_EVENT, LocalMap, MapEdge, TopologicalMap, TopologyConfig
+
+__all__ = [
+    "BASELINES",
+    "RECOGNISED_EVENT",
+    "AreaConfig",
+    "AreaDecision",
+    "AreaDetector",
+    "BaselineConfig",
+    "Bisection",
+    "CovisibilityGraph",
+    "FreeSpace",
+    "FreeSpaceMap",
+    "LocalMap",
+    "MapEdge",
+    "PaperAreaDetector",
+    "PersistentAreaDetector",
+    "SimilarityMatrix",
+    "SpectralConfig",
+    "TopologicalMap",
+    "TopologyConfig",
+    "bisect",
+    "detector_names",
+    "make_area_detector",
+    "make_baseline",
+    "ncut_value",
+]

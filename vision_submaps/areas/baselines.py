@@ -27,8 +27,9 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 
+from .config import AreaConfig
 from .covisibility import CovisibilityGraph
-from .detector import AreaConfig, AreaDecision
+from .detector import AreaDecision
 from .spectral import bisect
 
 BASELINES = ("fixed_size", "frame_spectral")

@@ -9,7 +9,7 @@ import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from vision_submaps.calibration.solve import (
+from vision_submaps.calibration import (
     DISTORTION_MODELS,
     BoardSpec,
     CalibrationConfig,
@@ -24,7 +24,7 @@ from vision_submaps.calibration.solve import (
     note_missing_boards,
     write_report,
 )
-from vision_submaps.camera.rig import write_rig
+from vision_submaps.camera.opencv_yaml import write_rig
 from vision_submaps.core.errors import ConfigError, OutputError
 
 from .app import app, console, err_console, handle_errors

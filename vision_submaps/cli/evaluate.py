@@ -10,7 +10,7 @@ from rich import box
 from rich.table import Table
 
 from vision_submaps.core.errors import ConfigError
-from vision_submaps.evaluation.metrics import EvaluationConfig
+from vision_submaps.evaluation.config import EvaluationConfig
 
 from .app import app, console, err_console, handle_errors
 
@@ -20,7 +20,7 @@ def _fmt(v: Any, spec: str) -> str:
 
 
 def print_evaluation(rep: dict[str, Any]) -> None:
-    """Print one report of :func:`vision_submaps.evaluation.metrics.evaluate_results`: its warnings (one line each),
+    """Print one report of :func:`vision_submaps.evaluation.evaluate.evaluate_results`: its warnings (one line each),
     the table of true transitions and the summary."""
     for line in rep.get("warnings", []):
         err_console.print(
@@ -85,7 +85,7 @@ def print_evaluation(rep: dict[str, Any]) -> None:
 
 def summary_table(reports: list[dict[str, Any]]) -> Table:
     """One row per results folder: detector, F1, false splits, missed, median |error|, ATE."""
-    from vision_submaps.evaluation.metrics import summary_row
+    from vision_submaps.evaluation.evaluate import summary_row
 
     table = Table(title="summary", box=box.SIMPLE_HEAD, pad_edge=False)
     rows = [summary_row(rep) for rep in reports]
@@ -126,8 +126,8 @@ def evaluate(
 ) -> None:
     """Score detected area changes (and trajectory, landmark partition) against ground truth."""
     from vision_submaps.core.formats import write_json
-    from vision_submaps.evaluation.metrics import evaluate_results, read_results, split_consistency
-    from vision_submaps.run.runner import plot_with_truth
+    from vision_submaps.evaluation import evaluate_results, read_results, split_consistency
+    from vision_submaps.run.plots import plot_with_truth
 
     if len(truth) not in (1, len(results)):
         raise ConfigError(

@@ -12,7 +12,9 @@ import typer
 from numpy.typing import NDArray
 
 from vision_submaps.core.errors import InputError, OutputError
-from vision_submaps.frontend.stereo import FrontendResult, StereoConfig, StereoFrontend, check_rectified
+from vision_submaps.frontend.config import StereoConfig
+from vision_submaps.frontend.rectification import check_rectified
+from vision_submaps.frontend.stereo import FrontendResult, StereoFrontend
 
 from .app import app, console, handle_errors
 
@@ -102,7 +104,7 @@ def landmarks(
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace existing output files."),
 ) -> None:
     """Detect, match and triangulate the region landmarks of one stereo pair."""
-    from vision_submaps.camera.rig import RIG_FORMATS, read_any_rig
+    from vision_submaps.camera.any_rig import RIG_FORMATS, read_any_rig
 
     img_l, img_r = _read_grey(left), _read_grey(right)
     size = (img_l.shape[1], img_l.shape[0])

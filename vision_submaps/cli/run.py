@@ -13,11 +13,12 @@ from rich.table import Table
 from tqdm import tqdm
 
 from vision_submaps.areas.baselines import BASELINES
-from vision_submaps.areas.detector import detector_names
+from vision_submaps.areas.registry import detector_names
 from vision_submaps.core.config import load_config
 from vision_submaps.core.errors import ConfigError
 from vision_submaps.run.pipeline import PipelineConfig
-from vision_submaps.run.runner import RunSummary, plot_with_truth, run_sequence
+from vision_submaps.run.plots import plot_with_truth
+from vision_submaps.run.runner import RunSummary, run_sequence
 
 from .app import LazyBar, app, console, handle_errors
 from .evaluate import print_evaluation
@@ -196,8 +197,8 @@ def demo(
 ) -> None:
     """Render the default synthetic world (cached), run the pipeline on it, evaluate it and show the plots."""
     from vision_submaps.core.formats import write_json
+    from vision_submaps.evaluation import evaluate_results, read_results
     from vision_submaps.evaluation.experiments import DEMO_CASE, method_config
-    from vision_submaps.evaluation.metrics import evaluate_results, read_results
     from vision_submaps.synthetic.generate import cached_sequence
 
     w, t = world or DEMO_CASE[0], trajectory or DEMO_CASE[1]

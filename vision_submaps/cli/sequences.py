@@ -12,7 +12,7 @@ from tqdm import tqdm
 from vision_submaps.core.errors import InputError
 from vision_submaps.core.formats import read_image, write_tum
 from vision_submaps.core.geometry import se3_inverse
-from vision_submaps.datasets.sequence import SequenceWriter, open_sequence
+from vision_submaps.datasets import SequenceWriter, open_sequence
 
 from .app import LazyBar, app, console, err_console, handle_errors
 
@@ -128,7 +128,7 @@ def import_pairs(
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace the output folder if it exists."),
 ) -> None:
     """Make a sequence from two folders of images and a rig file, ready for `info`, `rectify` and `run`."""
-    from vision_submaps.datasets.sequence import import_image_folders
+    from vision_submaps.datasets.project import import_image_folders
 
     with LazyBar("import") as progress:
         out_dir = import_image_folders(left, right, rig, out, rate_hz, overwrite, progress)

@@ -27,7 +27,11 @@ from vision_submaps.core.formats import write_json
 from vision_submaps.run.pipeline import PipelineConfig
 from vision_submaps.run.runner import run_sequence
 
-from .metrics import EvaluationConfig, evaluate_results, split_consistency
+from .config import EvaluationConfig
+from .evaluate import evaluate_results
+from .results import read_results
+from .transitions import split_consistency
+from .truth import read_truth
 
 log = logging.getLogger(__name__)
 
@@ -141,8 +145,6 @@ def loop_reentered(local_map: NDArray[np.int64], frame_areas: NDArray[np.str_]) 
 
 def _loop_ok(run: CaseRun) -> bool | None:
     from vision_submaps.synthetic.generate import cached_sequence
-
-    from .metrics import read_results, read_truth
 
     truth = read_truth(cached_sequence(run.world, run.trajectory))
     if truth.frame_areas is None:

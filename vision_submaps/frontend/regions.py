@@ -12,13 +12,10 @@ perception-based grouping mechanism". This module implements that idea with two 
   ``cv2.ximgproc.segmentation.createGraphSegmentation``). Slower; kept as a measured alternative
   (see docs/frontend.md).
 
-Every region becomes an ellipse with the same first and second moments as its pixel set, then the regions are
-kept by size, compactness (fill ratio) and contrast against a ring just outside them, and nested near-duplicates
-(MSER returns chains of nested regions) are suppressed greedily by ellipse overlap, keeping one per nest.
-
-Ellipse convention (shared with :class:`vision_submaps.core.types.StereoLandmarks`): the shape matrix is
-``Σ = 4 C`` with ``C`` the pixel covariance of the region, so that for a filled ellipse with semi-axes
-``a >= b`` the eigenvalues of ``Σ`` are ``a²`` and ``b²``; the ellipse is ``{x : (x-c)^T Σ^-1 (x-c) <= 1}``.
+Every region becomes an ellipse with the same first and second moments as its pixel set (the ellipse convention
+of :mod:`vision_submaps.frontend.ellipses`), then the regions are kept by size, compactness (fill ratio) and
+contrast against a ring just outside them, and nested near-duplicates (MSER returns chains of nested regions)
+are suppressed greedily by ellipse overlap, keeping one per nest (:mod:`vision_submaps.frontend.suppression`).
 """
 
 from __future__ import annotations
@@ -33,12 +30,13 @@ from numpy.typing import NDArray
 
 from vision_submaps.core.errors import ConfigError, InputError
 
+from .ellipses import chol2, ellipse_axes
+from .suppression import nest_persistence, overlapping_pairs, suppress_nested
+
 logger = logging.getLogger(__name__)
 
 DETECTORS = ("mser", "graph")
 NMS_KEEP = ("contrast", "largest", "smallest", "persistence")
-#: Overlapping ellipse pairs of :func:`overlapping_pairs`: (P,) first indices, (P,) second indices, (P,) IoU.
-OverlapPairs = tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.float64]]
 
 
 @dataclass(frozen=True)
@@ -145,138 +143,6 @@ class EllipseRegions:
             contrast=np.zeros((0,)),
             image_size=image_size,
         )
-
-
-# ---------------------------------------------------------------------------------------------------------------
-# Ellipse geometry (float64)
-# ---------------------------------------------------------------------------------------------------------------
-
-
-def ellipse_axes(shape_px2: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Semi-axes and major-axis angle of ellipse matrices.
-
-    Args:
-        shape_px2: (N, 2, 2) symmetric positive definite ellipse matrices Σ, pixels².
-
-    Returns:
-        ``(axes_px, angle_deg)``: (N, 2) semi-axes (major, minor) = sqrt of the eigenvalues of Σ, pixels, and
-        (N,) angle of the major axis from the x axis, degrees in (-90, 90].
-    """
-    s = np.asarray(shape_px2, dtype=np.float64)
-    a, b, c = s[:, 0, 0], s[:, 0, 1], s[:, 1, 1]
-    mean = 0.5 * (a + c)
-    rad = np.sqrt(np.maximum(0.25 * (a - c) ** 2 + b**2, 0.0))
-    lam1 = mean + rad
-    lam2 = np.maximum(mean - rad, 0.0)
-    axes = np.stack([np.sqrt(lam1), np.sqrt(lam2)], axis=1)
-    angle = np.degrees(0.5 * np.arctan2(2.0 * b, a - c))
-    angle = np.where(angle <= -90.0, angle + 180.0, angle)
-    return axes, angle
-
-
-def ellipse_from_axes(
-    major_px: NDArray[np.float64], minor_px: NDArray[np.float64], angle_deg: NDArray[np.float64]
-) -> NDArray[np.float64]:
-    """Ellipse matrices Σ = R diag(major², minor²) R^T from semi-axes and angle; (N,) each → (N, 2, 2)."""
-    th = np.radians(np.asarray(angle_deg, dtype=np.float64))
-    c, s = np.cos(th), np.sin(th)
-    a2, b2 = np.asarray(major_px, dtype=np.float64) ** 2, np.asarray(minor_px, dtype=np.float64) ** 2
-    out = np.empty((th.shape[0], 2, 2))
-    out[:, 0, 0] = c * c * a2 + s * s * b2
-    out[:, 1, 1] = s * s * a2 + c * c * b2
-    out[:, 0, 1] = out[:, 1, 0] = c * s * (a2 - b2)
-    return out
-
-
-def unit_disk_samples(n: int) -> NDArray[np.float64]:
-    """(n, 2) deterministic, nearly uniform points in the unit disk (Vogel's sunflower spiral)."""
-    k = np.arange(n, dtype=np.float64) + 0.5
-    r = np.sqrt(k / n)
-    th = k * np.pi * (3.0 - np.sqrt(5.0))
-    return np.stack([r * np.cos(th), r * np.sin(th)], axis=1)
-
-
-def _chol2(s: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Lower Cholesky factors of (N, 2, 2) SPD matrices, closed form."""
-    l11 = np.sqrt(np.maximum(s[:, 0, 0], 1e-300))
-    l21 = s[:, 1, 0] / l11
-    l22 = np.sqrt(np.maximum(s[:, 1, 1] - l21**2, 1e-300))
-    out = np.zeros_like(s)
-    out[:, 0, 0], out[:, 1, 0], out[:, 1, 1] = l11, l21, l22
-    return out
-
-
-def _inv2(s: NDArray[np.float64]) -> NDArray[np.float64]:
-    det = s[:, 0, 0] * s[:, 1, 1] - s[:, 0, 1] * s[:, 1, 0]
-    out = np.empty_like(s)
-    out[:, 0, 0], out[:, 1, 1] = s[:, 1, 1] / det, s[:, 0, 0] / det
-    out[:, 0, 1], out[:, 1, 0] = -s[:, 0, 1] / det, -s[:, 1, 0] / det
-    return out
-
-
-def ellipse_iou(
-    center_a: NDArray[np.float64],
-    shape_a: NDArray[np.float64],
-    center_b: NDArray[np.float64],
-    shape_b: NDArray[np.float64],
-    n_samples: int = 256,
-) -> NDArray[np.float64]:
-    """Intersection over union of pairs of ellipses, by deterministic sampling of both ellipses.
-
-    The intersection area is estimated twice (fraction of A's samples inside B times |A|, and vice versa) and
-    the two estimates averaged; with 256 samples the absolute error of the IoU is about 0.01.
-
-    Args:
-        center_a: (M, 2) centres of the first ellipses, pixels.
-        shape_a: (M, 2, 2) their matrices Σ, pixels².
-        center_b: (M, 2) centres of the second ellipses (paired with the first), pixels.
-        shape_b: (M, 2, 2) their matrices Σ, pixels².
-        n_samples: samples per ellipse.
-
-    Returns:
-        (M,) float64 IoU in [0, 1]; the overlap error of Mikolajczyk et al. is ``1 - IoU``.
-    """
-    ca, cb = np.asarray(center_a, np.float64), np.asarray(center_b, np.float64)
-    sa, sb = np.asarray(shape_a, np.float64), np.asarray(shape_b, np.float64)
-    if ca.shape[0] == 0:
-        return np.zeros((0,))
-    u = unit_disk_samples(n_samples)
-    # A sample of ellipse 1 is p = c1 + L1 u (L1: Cholesky factor of Σ1); with e = c1 - c2 and S = Σ2⁻¹ its
-    # quadratic form in ellipse 2 is q(u) = uᵀ(L1ᵀ S L1)u + 2 (L1ᵀ S e)ᵀu + eᵀ S e: six coefficients per pair
-    # against six fixed functions of the samples, one matrix product for all pairs and samples.
-    basis = np.stack([u[:, 0] ** 2, 2.0 * u[:, 0] * u[:, 1], u[:, 1] ** 2, 2.0 * u[:, 0], 2.0 * u[:, 1]])
-    basis = np.vstack([basis, np.ones((1, u.shape[0]))])
-
-    def frac_inside(
-        c1: NDArray[np.float64], s1: NDArray[np.float64], c2: NDArray[np.float64], s2: NDArray[np.float64]
-    ) -> NDArray[np.float64]:
-        l1 = _chol2(s1)
-        a, b, d = l1[:, 0, 0], l1[:, 1, 0], l1[:, 1, 1]  # L1 = [[a, 0], [b, d]]
-        inv = _inv2(s2)
-        s00, s01, s11 = inv[:, 0, 0], inv[:, 0, 1], inv[:, 1, 1]
-        e0, e1 = c1[:, 0] - c2[:, 0], c1[:, 1] - c2[:, 1]
-        se0, se1 = s00 * e0 + s01 * e1, s01 * e0 + s11 * e1  # S e
-        coef = np.empty((c1.shape[0], 6))
-        # L1ᵀ S L1 (symmetric: three entries) and L1ᵀ S e.
-        coef[:, 0] = a * a * s00 + 2.0 * a * b * s01 + b * b * s11
-        coef[:, 1] = a * d * s01 + b * d * s11
-        coef[:, 2] = d * d * s11
-        coef[:, 3] = a * se0 + b * se1
-        coef[:, 4] = d * se1
-        coef[:, 5] = e0 * se0 + e1 * se1
-        return np.asarray(np.count_nonzero(coef @ basis <= 1.0, axis=1) / u.shape[0], dtype=np.float64)
-
-    area_a = np.pi * np.sqrt(np.maximum(sa[:, 0, 0] * sa[:, 1, 1] - sa[:, 0, 1] * sa[:, 1, 0], 0.0))
-    area_b = np.pi * np.sqrt(np.maximum(sb[:, 0, 0] * sb[:, 1, 1] - sb[:, 0, 1] * sb[:, 1, 0], 0.0))
-    inter = 0.5 * (frac_inside(ca, sa, cb, sb) * area_a + frac_inside(cb, sb, ca, sa) * area_b)
-    inter = np.minimum(inter, np.minimum(area_a, area_b))
-    union = area_a + area_b - inter
-    return np.where(union > 0, inter / np.maximum(union, 1e-300), 0.0)
-
-
-# ---------------------------------------------------------------------------------------------------------------
-# Detection
-# ---------------------------------------------------------------------------------------------------------------
 
 
 def as_grey_u8(image: NDArray[np.generic], name: str = "image") -> NDArray[np.uint8]:
@@ -450,7 +316,7 @@ def _ring_mean(
     """Mean grey on the ellipse scaled by ``scale`` (bilinear samples at ``n_angles`` angles)."""
     th = np.linspace(0.0, 2.0 * np.pi, n_angles, endpoint=False)
     cx, cy = np.cos(th)[None, :] * scale, np.sin(th)[None, :] * scale
-    chol = _chol2(shape)
+    chol = chol2(shape)
     # Points c + L (cos, sin)·scale, (M, n_angles) per coordinate (explicit products: einsum is slower).
     mapx = (center[:, 0, None] + (chol[:, 0, 0, None] * cx + chol[:, 0, 1, None] * cy)).astype(np.float32)
     mapy = (center[:, 1, None] + (chol[:, 1, 0, None] * cx + chol[:, 1, 1, None] * cy)).astype(np.float32)
@@ -458,146 +324,34 @@ def _ring_mean(
     return np.asarray(vals, dtype=np.float64).mean(axis=1)
 
 
-def overlapping_pairs(
-    center_px: NDArray[np.float64], shape_px2: NDArray[np.float64], iou_min: float
-) -> OverlapPairs:
-    """All pairs of ellipses whose intersection over union exceeds ``iou_min``.
-
-    Only pairs that can reach that IoU are sampled: the area ratio must exceed ``iou_min`` (IoU <= small/large
-    area), the centres must be closer than the sum of the major axes, and their Mahalanobis offset in the larger
-    ellipse's metric must be below ``2 (1 - iou_min)``; the IoU itself is sampled (:func:`ellipse_iou`, 64
-    samples).
-
-    Args:
-        center_px: (N, 2) centres, pixels.
-        shape_px2: (N, 2, 2) ellipse matrices, pixels².
-        iou_min: IoU threshold in (0, 1).
-
-    Returns:
-        ``(i, j, iou)``: (P,) indices of the two ellipses of each pair (each unordered pair once) and (P,) their
-        IoU, every one above ``iou_min``.
-    """
-    n = center_px.shape[0]
-    area = np.sqrt(np.maximum(shape_px2[:, 0, 0] * shape_px2[:, 1, 1] - shape_px2[:, 0, 1] ** 2, 0.0))
-    major = ellipse_axes(shape_px2)[0][:, 0]
-    # Candidate pairs (i < j): IoU <= small/large area, so the log areas differ by less than -log(iou_min),
-    # and the centres of overlapping ellipses are closer than major_i + major_j. Regions sorted by log area
-    # make the first condition a band: for sorted position p, the positions q > p up to the first one with
-    # la[q] - la[p] >= max_gap (a slightly wider range from searchsorted, then the exact test).
-    log_area = np.log(np.maximum(area, 1e-300))
-    by_area = np.argsort(log_area, kind="stable")
-    la = log_area[by_area]
-    max_gap = -np.log(iou_min)
-    pos = np.arange(n)
-    hi = np.searchsorted(la, la + max_gap * (1.0 + 1e-9) + 1e-9, side="right")
-    count = np.maximum(hi - pos - 1, 0)
-    p_s = np.repeat(pos, count)
-    q_s = p_s + 1 + (np.arange(p_s.size) - np.repeat(np.cumsum(count) - count, count))
-    band = la[q_s] - la[p_s] < max_gap
-    p_s, q_s = p_s[band], q_s[band]
-    # Centre distance test on the area-sorted coordinates (contiguous gathers).
-    xs, ys, ms = center_px[by_area, 0], center_px[by_area, 1], major[by_area]
-    dx, dy, reach = xs[p_s] - xs[q_s], ys[p_s] - ys[q_s], ms[p_s] + ms[q_s]
-    near = dx * dx + dy * dy < reach * reach
-    ii, jj = by_area[p_s[near]], by_area[q_s[near]]
-    # Necessary condition before the sampled IoU: two discs of radius r offset by δ have IoU < t once
-    # δ > 2 (1 - t) r; measured in the metric of the larger ellipse (the smaller Mahalanobis offset).
-    big = np.where(area[ii] >= area[jj], ii, jj)
-    inv = _inv2(shape_px2[big])
-    dlt = center_px[ii] - center_px[jj]
-    maha2 = (
-        inv[:, 0, 0] * dlt[:, 0] ** 2
-        + 2 * inv[:, 0, 1] * dlt[:, 0] * dlt[:, 1]
-        + inv[:, 1, 1] * dlt[:, 1] ** 2
+def _shape_filter(
+    center: NDArray[np.float64],
+    shape: NDArray[np.float64],
+    area: NDArray[np.float64],
+    image_size: tuple[int, int],
+    cfg: RegionConfig,
+) -> NDArray[np.bool_]:
+    """(N,) bool: the candidates inside the image border with the size and compactness of ``cfg``."""
+    w, h = image_size
+    axes, _ = ellipse_axes(shape)
+    major, minor = axes[:, 0], axes[:, 1]
+    fill = area / np.maximum(np.pi * major * minor, 1e-12)
+    half_w, half_h = np.sqrt(shape[:, 0, 0]), np.sqrt(shape[:, 1, 1])
+    b = cfg.border_px
+    inside = (
+        (center[:, 0] - half_w >= b)
+        & (center[:, 0] + half_w <= w - 1 - b)
+        & (center[:, 1] - half_h >= b)
+        & (center[:, 1] + half_h <= h - 1 - b)
     )
-    close = maha2 <= (2.0 * (1.0 - iou_min)) ** 2
-    ii, jj = ii[close], jj[close]
-    iou = ellipse_iou(center_px[ii], shape_px2[ii], center_px[jj], shape_px2[jj], n_samples=64)
-    over = iou > iou_min
-    return ii[over].astype(np.intp), jj[over].astype(np.intp), iou[over]
-
-
-def _greedy_keep(order: NDArray[np.intp], ii: NDArray[np.intp], jj: NDArray[np.intp]) -> NDArray[np.intp]:
-    """Greedy suppression over conflicting pairs: visiting ``order`` (best first), a region is dropped iff a
-    region it conflicts with (``ii[k]``, ``jj[k]``) was visited before it and kept. Returns the kept indices in
-    visiting order."""
-    n = order.shape[0]
-    rank = np.empty(n, dtype=np.intp)
-    rank[order] = np.arange(n)
-    better, worse = np.where(rank[ii] < rank[jj], ii, jj), np.where(rank[ii] < rank[jj], jj, ii)
-    # Pairs by the rank of their worse region: when a region's pairs come up, every better region's fate is
-    # already settled (it was the worse region of earlier pairs, or of none and kept).
-    by_rank = np.argsort(rank[worse], kind="stable")
-    kept = [True] * n
-    for w_i, b_i in zip(worse[by_rank].tolist(), better[by_rank].tolist(), strict=True):
-        if kept[b_i]:
-            kept[w_i] = False
-    keep = np.asarray(kept, dtype=bool)
-    return order[keep[order]].astype(np.intp)
-
-
-def suppress_nested(
-    center_px: NDArray[np.float64],
-    shape_px2: NDArray[np.float64],
-    score: NDArray[np.float64],
-    iou_max: float,
-    pairs: OverlapPairs | None = None,
-) -> NDArray[np.intp]:
-    """Greedy non-maximum suppression of overlapping ellipses.
-
-    Regions are visited by decreasing ``score``; a region is kept unless a kept region overlaps it with an
-    intersection over union above ``iou_max`` (pairs from :func:`overlapping_pairs`).
-
-    Args:
-        center_px: (N, 2) centres, pixels.
-        shape_px2: (N, 2, 2) ellipse matrices, pixels².
-        score: (N,) larger is better.
-        iou_max: IoU above which the worse region is dropped.
-        pairs: precomputed :func:`overlapping_pairs` output at an IoU threshold <= ``iou_max`` (optional).
-
-    Returns:
-        (K,) indices of the kept regions, in decreasing score order.
-    """
-    n = center_px.shape[0]
-    if n == 0:
-        return np.zeros((0,), dtype=np.intp)
-    order = np.argsort(-score, kind="stable")
-    if iou_max >= 1.0:
-        return order.astype(np.intp)
-    ii, jj, iou = pairs if pairs is not None else overlapping_pairs(center_px, shape_px2, iou_max)
-    over = iou > iou_max
-    return _greedy_keep(order, ii[over], jj[over])
-
-
-def nest_persistence(
-    center_px: NDArray[np.float64],
-    shape_px2: NDArray[np.float64],
-    polarity: NDArray[np.int8],
-    nest_iou: float,
-    pairs: OverlapPairs | None = None,
-) -> NDArray[np.int64]:
-    """Persistence of each extremal region: how many regions of its nest are nearly the same region.
-
-    MSER reports a blob once per stable threshold range, as a chain of nested regions; a blob whose region
-    barely changes over many grey levels comes out as many near-identical members. The persistence of region
-    ``i`` is ``1 + #{j : polarity_j = polarity_i, IoU(i, j) > nest_iou}``: 1 for a region stable at one level
-    only, large for a blob that keeps its shape over a long range of thresholds (a discrete measure of the
-    stability that MSER maximises, Matas et al. 2002).
-
-    Args:
-        center_px: (N, 2) centres, pixels.
-        shape_px2: (N, 2, 2) ellipse matrices, pixels².
-        polarity: (N,) +1 bright / -1 dark regions.
-        nest_iou: IoU above which two regions of one polarity count as the same region.
-        pairs: precomputed :func:`overlapping_pairs` output at an IoU threshold <= ``nest_iou`` (optional).
-
-    Returns:
-        (N,) int64 persistence >= 1.
-    """
-    n = center_px.shape[0]
-    ii, jj, iou = pairs if pairs is not None else overlapping_pairs(center_px, shape_px2, nest_iou)
-    same = (iou > nest_iou) & (polarity[ii] == polarity[jj])
-    return 1 + np.bincount(ii[same], minlength=n) + np.bincount(jj[same], minlength=n)
+    return (
+        inside
+        & (area >= cfg.min_area_px)
+        & (area <= cfg.max_area_frac * h * w)
+        & (minor >= cfg.min_minor_px)
+        & (minor >= cfg.min_axis_ratio * major)
+        & (fill >= cfg.min_fill)
+    )
 
 
 def detect_regions(
@@ -633,25 +387,7 @@ def detect_regions(
     n_cand = center.shape[0]
     if n_cand == 0:
         return EllipseRegions.empty((w, h))
-    axes, _ = ellipse_axes(shape)
-    major, minor = axes[:, 0], axes[:, 1]
-    fill = area / np.maximum(np.pi * major * minor, 1e-12)
-    half_w, half_h = np.sqrt(shape[:, 0, 0]), np.sqrt(shape[:, 1, 1])
-    b = cfg.border_px
-    inside = (
-        (center[:, 0] - half_w >= b)
-        & (center[:, 0] + half_w <= w - 1 - b)
-        & (center[:, 1] - half_h >= b)
-        & (center[:, 1] + half_h <= h - 1 - b)
-    )
-    keep = (
-        inside
-        & (area >= cfg.min_area_px)
-        & (area <= cfg.max_area_frac * h * w)
-        & (minor >= cfg.min_minor_px)
-        & (minor >= cfg.min_axis_ratio * major)
-        & (fill >= cfg.min_fill)
-    )
+    keep = _shape_filter(center, shape, area, (w, h), cfg)
     center, shape, area, mean_in = center[keep], shape[keep], area[keep], mean_in[keep]
     contrast = (
         mean_in - _ring_mean(grey, center, shape, cfg.ring_scale) if center.shape[0] else np.zeros((0,))

@@ -2,15 +2,14 @@
 
 Two threads of one interpreter share its lock. MSER itself runs without it, but the numpy-heavy steps after
 it (moments of the point lists, filters, nested suppression, patch sampling, SIFT histograms) are many short
-calls that hand the lock back and forth when both images are processed at once: on EuRoC pairs the two threads
-spend 8–10 ms more CPU per pair than one thread doing both images (docs/frontend.md, "Speed"). An
-:class:`ImageWorker` runs the right image's steps, and half of the NCC refinement of the matches, in a child
-process (``python -m vision_submaps.frontend.worker``) instead, which has an interpreter of its own (the outputs
-are the same: every region, descriptor and match is computed by the same code on the same data). Requests and
-replies are pickles over the child's stdin and stdout; the child keeps the pair's images and the right regions,
-so later requests carry only indices and match parameters. Starting the child costs ≈ 1.5 s once per front end
-(importing torch); it says when it is ready, and the front end uses its thread until then. So the worker pays
-for sequences, not for a single pair.
+calls that hand the lock back and forth when both images are processed at once, which costs CPU time
+(docs/frontend.md, "Speed"). An :class:`ImageWorker` runs the right image's steps, and half of the NCC
+refinement of the matches, in a child process (``python -m vision_submaps.frontend.worker``) instead, which has
+an interpreter of its own (the outputs are the same: every region, descriptor and match is computed by the same
+code on the same data). Requests and replies are pickles over the child's stdin and stdout; the child keeps the
+pair's images and the right regions, so later requests carry only indices and match parameters. Starting the
+child costs ≈ 1.5 s once per front end (importing torch); it says when it is ready, and the front end uses its
+thread until then. So the worker pays for sequences, not for a single pair.
 
 The child limits OpenCV's, OpenMP's and BLAS's thread pools to one thread (the front end's two workers are the
 parent's thread and this process).
@@ -34,8 +33,8 @@ from numpy.typing import NDArray
 from vision_submaps.core.errors import VisionSubmapsError
 
 if TYPE_CHECKING:
+    from .config import StereoConfig
     from .regions import EllipseRegions, RegionConfig
-    from .stereo import StereoConfig
 
 log = logging.getLogger(__name__)
 
@@ -221,9 +220,10 @@ def _serve(inp: IO[bytes], out: IO[bytes]) -> None:
     """The child's loop: one reply per detect/describe request, until the input closes."""
     import cv2
 
+    from .config import StereoConfig
     from .descriptors import RegionDescriptor
+    from .matching import ncc_refine
     from .regions import detect_regions
-    from .stereo import StereoConfig, _ncc_refine
 
     cv2.setNumThreads(1)
     pickle.dump(("ready", None), out, protocol=pickle.HIGHEST_PROTOCOL)
@@ -262,7 +262,7 @@ def _serve(inp: IO[bytes], out: IO[bytes]) -> None:
             elif kind == "refine":
                 if grey is None or left is None:
                     raise VisionSubmapsError("refine before describe")
-                value = _ncc_refine(left, grey, message[1], message[2], message[3], cfg)
+                value = ncc_refine(left, grey, message[1], message[2], message[3], cfg)
             else:
                 raise VisionSubmapsError(f"unknown request {kind!r}")
             reply: tuple[str, Any] = ("ok", value)

@@ -14,7 +14,7 @@ uses this covariance only for its association gates (``MapperConfig.odometry_gat
 
 The relative pose is ``T_prev_cur`` (maps points of the current left camera into the previous one) and its
 error is ``dR = dR̂ exp([δφ]x)``, ``dt = dt̂ + δt``; covariances are ordered ``(δφ rad, δt m)``, as
-:func:`vision_submaps.mapping.ekf.compose_pose` expects.
+:func:`vision_submaps.mapping.observation.compose_pose` expects.
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ from vision_submaps.core.errors import ConfigError
 from vision_submaps.core.geometry import se3, so3_exp, so3_log
 from vision_submaps.core.types import StereoLandmarks
 
-from .ekf import observe, triangulate_stereo
+from .observation import observe, triangulate_stereo
 
 logger = logging.getLogger(__name__)
 

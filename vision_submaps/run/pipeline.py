@@ -23,22 +23,26 @@ import logging
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
 from vision_submaps.areas.baselines import BASELINES, BaselineConfig, make_baseline
-from vision_submaps.areas.detector import AreaConfig, AreaDecision, make_area_detector
-from vision_submaps.areas.freespace import FreeSpace, FreeSpaceConfig, RangeScanner
+from vision_submaps.areas.config import AreaConfig
+from vision_submaps.areas.detector import AreaDecision
+from vision_submaps.areas.freespace import FreeSpace
+from vision_submaps.areas.registry import make_area_detector
 from vision_submaps.areas.topology import RECOGNISED_EVENT, TopologicalMap, TopologyConfig
 from vision_submaps.camera.rig import StereoRig
 from vision_submaps.camera.stereo_camera import StereoCamera
 from vision_submaps.core.errors import ConfigError, VisionSubmapsError
 from vision_submaps.core.geometry import se3_inverse, transform_points
 from vision_submaps.core.types import StereoLandmarks
-from vision_submaps.frontend.stereo import StereoConfig, StereoFrontend
-from vision_submaps.mapping.mapper import LocalMapper, LocalMapState, MapperConfig
+from vision_submaps.frontend.config import StereoConfig
+from vision_submaps.frontend.rangescan import FreeSpaceConfig, RangeScanner
+from vision_submaps.frontend.stereo import StereoFrontend
+from vision_submaps.mapping import LocalMapper, LocalMapState, MapFrame, MapLandmarks, MapperConfig
 
 log = logging.getLogger(__name__)
 
@@ -100,6 +104,23 @@ def make_detector(cfg: PipelineConfig, rate_hz: float = math.nan) -> Any:
             areas.persist_runs, cfg.areas.persist_runs, cfg.areas.persist_rate_hz, rate_hz,
         )  # fmt: skip
     return make_area_detector(areas)
+
+
+class FrontEndOutput(NamedTuple):
+    """What the per-pair stages give for one frame (:meth:`Pipeline.front_end`; also what the front-end cache
+    holds, :func:`vision_submaps.core.formats.write_landmarks_npz`).
+
+    Attributes:
+        landmarks: the pair's stereo landmarks.
+        n_regions: number of left-image regions.
+        t_frontend_ms: front-end time, milliseconds.
+        scan: (M, 3) range scan in the camera frame, or None on frames without one.
+    """
+
+    landmarks: StereoLandmarks
+    n_regions: int
+    t_frontend_ms: float
+    scan: Array | None
 
 
 @dataclass(frozen=True)
@@ -181,8 +202,8 @@ class Pipeline:
 
     def front_end(
         self, left: NDArray[np.uint8], right: NDArray[np.uint8], frame_index: int
-    ) -> tuple[StereoLandmarks, int, float, Array | None]:
-        """The per-pair stages alone: (stereo landmarks, number of left regions, milliseconds, range scan).
+    ) -> FrontEndOutput:
+        """The per-pair stages alone: stereo landmarks, number of left regions, milliseconds, range scan.
 
         The range scan (:meth:`vision_submaps.areas.freespace.RangeScanner.scan`, (M, 3) camera frame) is made on
         every ``freespace.every_frames``-th frame; it is None on the others and when ``freespace.enabled`` is off.
@@ -195,7 +216,7 @@ class Pipeline:
         self._sparse_scene = self.frontend.sparse_scene
         fs = self.cfg.freespace
         scan = self.scanner.scan(left, right) if fs.enabled and frame_index % fs.every_frames == 0 else None
-        return fe.landmarks, len(fe.regions_left), 1e3 * (time.perf_counter() - t0), scan
+        return FrontEndOutput(fe.landmarks, len(fe.regions_left), 1e3 * (time.perf_counter() - t0), scan)
 
     def prefetch(self, right: NDArray[np.uint8]) -> bool:
         """Hand the next pair's right image to the front end ahead of :meth:`front_end`
@@ -240,21 +261,45 @@ class Pipeline:
             cam_down_world=mf.T_world_cam[:3, 1],
             free_width_m=width,
         )
-        event = ""
-        if decision.split:
-            event = self._transition(
-                frame_index, decision, lm.ids, lm.descriptor, pts_world, mf.matched_ids, mf.T_world_cam
-            )
-        elif self._young is not None:
-            event = self._late_revisit(frame_index, lm.ids, lm.descriptor, pts_world, mf.T_world_cam)
+        event = self._change_map(frame_index, decision, lm, pts_world, mf)
         t3 = time.perf_counter()
         T_world_cam = self.mapper.T_world_map @ self.mapper.T_map_cam if event else mf.T_world_cam
         self.frames_done = frame_index + 1
-        row = {
+        row = self._row(frame_index, timestamp_s, n_regions, len(landmarks), mf, width, decision, event)
+        row.update(_times(t_frontend_ms, t1, t2, t3))
+        matched_mask = np.zeros(len(landmarks), dtype=bool)
+        matched_mask[mf.matched_obs_index] = True
+        return FrameRecord(frame_index, timestamp_s, T_world_cam, row, decision, landmarks, matched_mask)
+
+    def _change_map(
+        self, frame_index: int, decision: AreaDecision, lm: MapLandmarks, pts_world: Array, mf: MapFrame
+    ) -> str:
+        """Act on the detector's decision: the event that changed the active map (``""`` when none did)."""
+        if decision.split:
+            return self._transition(
+                frame_index, decision, lm.ids, lm.descriptor, pts_world, mf.matched_ids, mf.T_world_cam
+            )
+        if self._young is not None:
+            return self._late_revisit(frame_index, lm.ids, lm.descriptor, pts_world, mf.T_world_cam)
+        return ""
+
+    def _row(
+        self,
+        frame_index: int,
+        timestamp_s: float,
+        n_regions: int,
+        n_stereo: int,
+        mf: MapFrame,
+        width: float | None,
+        decision: AreaDecision,
+        event: str,
+    ) -> dict[str, Any]:
+        """The ``frames.csv`` values of a frame but its times (:func:`_times`), after any change of map."""
+        return {
             "frame": frame_index,
             "timestamp_s": f"{timestamp_s:.9f}",
             "n_regions": n_regions,
-            "n_stereo": len(landmarks),
+            "n_stereo": n_stereo,
             "n_landmarks": self.mapper.n_landmarks,
             "n_matched": mf.n_matched,
             "n_new": len(mf.new_ids),
@@ -269,14 +314,7 @@ class Pipeline:
             "new_area": bool(event),
             "event": event or decision.reason,
             "local_map": self.mapper.map_id,
-            "t_frontend_ms": t_frontend_ms,
-            "t_map_ms": 1e3 * (t2 - t1),
-            "t_areas_ms": 1e3 * (t3 - t2),
-            "t_total_ms": t_frontend_ms + 1e3 * (t3 - t1),
         }
-        matched_mask = np.zeros(len(landmarks), dtype=bool)
-        matched_mask[mf.matched_obs_index] = True
-        return FrameRecord(frame_index, timestamp_s, T_world_cam, row, decision, landmarks, matched_mask)
 
     def _transition(
         self,
@@ -307,12 +345,7 @@ class Pipeline:
             entered_frame=decision.entered_frame,
         )
         if ev.kind == "revisit" and ev.revisit is not None and ev.active_map_id in self.closed:
-            state = self.closed.pop(ev.active_map_id)
-            # The active map's frame in the stored map's frame, through the drift-corrected world.
-            T_stored_current = (
-                se3_inverse(state.T_world_map) @ ev.revisit.T_stored_now @ self.mapper.T_world_map
-            )
-            self.closed[old_id] = self.mapper.switch_to_map(state, T_stored_current)
+            self._enter_closed(ev.active_map_id, ev.revisit.T_stored_now, old_id)
             kind = "reenter"
         else:
             self.closed[old_id] = self.mapper.start_new_map(carry)
@@ -381,9 +414,7 @@ class Pipeline:
             raise VisionSubmapsError(
                 f"frame {frame_index}: revisit recognised but not confirmed by the topological map"
             )
-        state = self.closed.pop(ev.active_map_id)
-        T_stored_current = se3_inverse(state.T_world_map) @ ev.revisit.T_stored_now @ self.mapper.T_world_map
-        self.closed[old_id] = self.mapper.switch_to_map(state, T_stored_current)
+        self._enter_closed(ev.active_map_id, ev.revisit.T_stored_now, old_id)
         self.detector.restart(frame_index, self.mapper.landmark_ids())
         self._young = None
         log.info(
@@ -393,6 +424,14 @@ class Pipeline:
             old_id,
         )
         return RECOGNISED_EVENT
+
+    def _enter_closed(self, map_id: int, T_stored_now: Array, old_id: int) -> None:
+        """Close the active map ``old_id`` and continue in the closed map ``map_id`` recognised at
+        ``T_stored_now`` (the camera in the stored map's frame)."""
+        state = self.closed.pop(map_id)
+        # The active map's frame in the stored map's frame, through the drift-corrected world.
+        T_stored_current = se3_inverse(state.T_world_map) @ T_stored_now @ self.mapper.T_world_map
+        self.closed[old_id] = self.mapper.switch_to_map(state, T_stored_current)
 
     # -- results
     def landmarks_world(self) -> tuple[Array, IdArray, IdArray]:
@@ -430,3 +469,14 @@ class Pipeline:
             if entry["id"] == self.mapper.map_id:
                 entry["T_world_map"] = self.mapper.T_world_map.tolist()
         return data
+
+
+def _times(t_frontend_ms: float, t1: float, t2: float, t3: float) -> dict[str, float]:
+    """The time columns of ``frames.csv`` from the front end's milliseconds and the clock before the map
+    stage (``t1``), after it (``t2``) and after the area stage (``t3``), seconds."""
+    return {
+        "t_frontend_ms": t_frontend_ms,
+        "t_map_ms": 1e3 * (t2 - t1),
+        "t_areas_ms": 1e3 * (t3 - t2),
+        "t_total_ms": t_frontend_ms + 1e3 * (t3 - t1),
+    }

@@ -1,11 +1,14 @@
 """Figures of a run: similarity matrix (paper Fig. 2), Ncut and λ2 per frame (Fig. 4), top-down map (Fig. 6b).
 
-Plain functions of arrays that write PNG files with matplotlib's non-interactive backend.
+Plain functions of arrays that write PNG files with matplotlib's non-interactive backend, and the cut plot
+of a results folder (``plots/ncut_lambda2.png``), which ``evaluate`` redraws with the true transitions.
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -13,12 +16,25 @@ matplotlib.use("Agg")  # files only; never open a window
 
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
 from numpy.typing import NDArray  # noqa: E402
+
+from vision_submaps.areas.config import AreaConfig  # noqa: E402
+
+from .results import read_run  # noqa: E402
 
 Array = NDArray[np.float64]
 
 _COLORS = plt.get_cmap("tab10")
 _EVENT_LABEL = "area change"  # the top view's marker of an area change (its legend entry is sized apart)
+
+
+def _save(fig: Figure, path: Path) -> Path:
+    """Write a figure to ``path`` and close it."""
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 def plot_similarity(
@@ -44,10 +60,7 @@ def plot_similarity(
     ax.set_xlabel("landmark (ordered)")
     ax.set_ylabel("landmark (ordered)")
     ax.set_title(title or f"similarity matrix ({n} landmarks)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_cut_series(
@@ -109,10 +122,7 @@ def plot_cut_series(
     if true_transitions is not None:
         title += ", dotted: true transition"
     ax[0].set_title(title, fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_topdown(
@@ -177,7 +187,67 @@ def plot_topdown(
         if set_sizes is not None:
             set_sizes([80.0 if text.get_text() == _EVENT_LABEL else 20.0])
     ax.set_title("landmarks by local map and trajectory (top view)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
+
+
+def plot_cuts(
+    out: Path,
+    frames: NDArray[np.int64],
+    ncut: NDArray[np.float64],
+    lambda2: NDArray[np.float64],
+    areas: AreaConfig,
+    events: NDArray[np.int64],
+    recognitions: NDArray[np.int64],
+    entries: NDArray[np.int64],
+    true_transitions: NDArray[np.int64] | None = None,
+) -> Path:
+    """``plots/ncut_lambda2.png`` (paper Fig. 4) of the results folder ``out`` with the thresholds of ``areas``."""
+    return plot_cut_series(
+        out / "plots" / "ncut_lambda2.png",
+        frames,
+        ncut,
+        lambda2,
+        areas.ncut_max,
+        areas.lambda2_max,
+        events,
+        true_transitions,
+        entries=entries,
+        recognitions=recognitions,
+    )
+
+
+def plot_with_truth(results: str | Path, res: dict[str, Any], report: dict[str, Any]) -> Path | None:
+    """Redraw ``plots/ncut_lambda2.png`` with the true transitions (dotted) once the truth is known.
+
+    Args:
+        results: the results folder.
+        res: what :func:`vision_submaps.evaluation.results.read_results` returned for it.
+        report: what :func:`vision_submaps.evaluation.evaluate.evaluate_results` returned for it.
+
+    Returns:
+        The plot, or None when the run wrote no plots (``run_sequence(..., plots=False)``: no
+        ``plots/ncut_lambda2.png``) or ``frames.csv`` has no ``ncut`` column.
+    """
+    out = Path(results)
+    rows = res["rows"]
+    if not (out / "plots" / "ncut_lambda2.png").is_file() or not rows or "ncut" not in rows[0]:
+        return None
+    areas = AreaConfig()
+    if (out / "run.json").is_file():
+        used = read_run(out).get("config", {}).get("areas", {})
+        areas = replace(
+            areas,
+            ncut_max=float(used.get("ncut_max", areas.ncut_max)),
+            lambda2_max=float(used.get("lambda2_max", areas.lambda2_max)),
+        )
+    return plot_cuts(
+        out,
+        res["frames"],
+        np.array([float(r["ncut"]) for r in rows]),
+        np.array([float(r["lambda2"]) for r in rows]),
+        areas,
+        np.array([d["decided_frame"] for d in report["decisions"]], dtype=np.int64),
+        np.array(report["recognitions"], dtype=np.int64),
+        np.array([d["entered_frame"] for d in report["decisions"]], dtype=np.int64),
+        np.array([e["true_frame"] for e in report["transitions"]["per_transition"]], dtype=np.int64),
+    )

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from vision_submaps.core.errors import OutputError
+from vision_submaps.core.formats import read_json
 
 log = logging.getLogger(__name__)
 
@@ -115,3 +116,8 @@ class ResultsWriter:
         for f in (self._frames, self._traj):
             if not f.closed:
                 f.close()
+
+
+def read_run(results: str | Path) -> dict[str, Any]:
+    """``run.json`` of a results folder."""
+    return dict(read_json(Path(results) / "run.json"))

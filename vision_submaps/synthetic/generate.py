@@ -38,20 +38,10 @@ from numpy.typing import NDArray
 
 from vision_submaps.core.errors import ConfigError, OutputError, VisionSubmapsError
 
+from .camera import CameraConfig, _gaussian_smooth, camera_path, camera_poses, check_clearance
 from .render import RENDER_VERSION, RenderConfig, Scene, build_scene, render_stereo_pair
-from .world import (
-    CameraConfig,
-    Trajectory,
-    World,
-    _gaussian_smooth,
-    camera_path,
-    camera_poses,
-    check_clearance,
-    furniture_box,
-    list_worlds,
-    load_world,
-    wall_frame,
-)
+from .world import Trajectory, World, furniture_box, wall_frame
+from .world_file import list_worlds, load_world
 
 log = logging.getLogger(__name__)
 
@@ -284,7 +274,8 @@ def render_sequence(
         OutputError: ``out_dir`` exists and ``overwrite`` is False, or cannot be written.
         ConfigError: unknown world/trajectory, a path too close to walls, or ``frames`` out of range.
     """
-    from vision_submaps.camera.rig import StereoRig, write_rig
+    from vision_submaps.camera.opencv_yaml import write_rig
+    from vision_submaps.camera.rig import StereoRig
     from vision_submaps.core.formats import StagedFolder, write_csv, write_tum
 
     out = Path(out_dir)

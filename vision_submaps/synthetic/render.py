@@ -32,7 +32,8 @@ from vision_submaps.core.errors import ConfigError
 from vision_submaps.core.geometry import se3_inverse
 
 from . import textures
-from .world import SIDES, CameraConfig, Decoration, World, furniture_box, wall_frame
+from .camera import CameraConfig
+from .world import SIDES, Decoration, World, furniture_box, wall_frame
 
 log = logging.getLogger(__name__)
 

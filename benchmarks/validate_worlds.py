@@ -1,0 +1,270 @@
+"""Area detection on worlds of two renderers in one table: the project's own cases and worldgen's V1–V6.
+
+``../shared/worldgen`` is a second renderer, not written by this project, with six validation scenarios
+(V1–V6: two rooms joined directly, a corridor with a room on each side, one cluttered hall, three rooms in a
+row, a 16 m corridor, out and back through one door). This script renders them once (cached in
+``--worlds``, with ``--jobs`` processes), renders the project's own cases (the world cache of
+``vision-submaps compare``), runs the pipeline on each, scores every run with ``evaluate`` against the
+sequence's truth (worldgen's ``areas.csv``) and prints one table: per case the true transitions, those found,
+the false splits, the |error| of the dated entry and of the decision (metres of travel), and F1 at 0.5 m and
+1.0 m, with pooled totals per renderer and over all cases.
+
+Use it to validate a change of the area detector, not to tune it: a rule that fixes one scenario and breaks
+another is not a fix.
+
+Usage:
+    python benchmarks/validate_worlds.py                        # every case, the default detector
+    python benchmarks/validate_worlds.py --cases V1,V4 --jobs 2
+    python benchmarks/validate_worlds.py --detector paper --set areas.ncut_max=0.25 --markdown
+
+Runs go to ``--out`` (default ``validation_results/``), one folder per case and configuration; a finished run
+(its ``run.json`` says ``finished``; the folder name holds a hash of the configuration) is reused with ``--reuse``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vision_submaps.core.config import apply_overrides, from_dict, to_dict
+from vision_submaps.core.formats import write_json
+from vision_submaps.evaluation import EvaluationConfig, evaluate_results, read_truth, travel_along_truth
+from vision_submaps.run.pipeline import PipelineConfig
+from vision_submaps.run.runner import run_sequence
+
+REPO = Path(__file__).resolve().parents[1]
+WORLDGEN = Path(os.environ.get("VISION_SUBMAPS_WORLDGEN", REPO.parent / "shared" / "worldgen"))
+#: worldgen's scenario keys and the folder names its ``--all`` writes.
+SCENARIOS = {
+    "V1": "V1_two_rooms_direct",
+    "V2": "V2_corridor_tee",
+    "V3": "V3_cluttered_hall",
+    "V4": "V4_three_rooms",
+    "V5": "V5_long_corridor",
+    "V6": "V6_out_and_back",
+}
+TOLERANCES_M = (0.5, 1.0)
+
+
+@dataclass(frozen=True)
+class Case:
+    """One sequence of the table: its key, the renderer that drew it and where it is."""
+
+    key: str
+    renderer: str  # "project" or "worldgen"
+    path: Path
+
+
+def default_worlds_dir() -> Path:
+    """Where worldgen's renders are cached: ``$VISION_SUBMAPS_VALIDATION_WORLDS`` or the user cache."""
+    env = os.environ.get("VISION_SUBMAPS_VALIDATION_WORLDS")
+    return Path(env) if env else Path.home() / ".cache" / "vision_submaps" / "worldgen"
+
+
+def worldgen_case(key: str, worlds: Path, jobs: int) -> Case:
+    """A worldgen scenario, rendered into ``worlds`` unless a complete render is there already."""
+    folder = _scenario_folder(key, worlds)
+    if not (folder / "areas.csv").is_file() or not (folder / "mav0" / "cam1" / "data.csv").is_file():
+        script = WORLDGEN / "render_world.py"
+        if not script.is_file():
+            raise SystemExit(f"worldgen not found at {WORLDGEN} (set VISION_SUBMAPS_WORLDGEN)")
+        folder = worlds / SCENARIOS[key]
+        print(f"rendering {key} into {folder} ({jobs} processes) ...", flush=True)
+        subprocess.run(
+            [sys.executable, str(script), "--scenario", key, "--out", str(folder), "--jobs", str(jobs)],
+            check=True,
+        )
+    return Case(key, "worldgen", folder)
+
+
+def _scenario_folder(key: str, worlds: Path) -> Path:
+    named = worlds / SCENARIOS[key]
+    if named.exists():
+        return named
+    plain = worlds / key
+    return plain if plain.exists() else named
+
+
+def project_cases() -> list[Case]:
+    """The project's own cases (those of ``vision-submaps compare``), rendered into the world cache."""
+    from vision_submaps.synthetic.generate import cached_sequence, list_cases
+
+    return [
+        Case(f"{c.world}/{c.trajectory}", "project", Path(cached_sequence(c.world, c.trajectory)))
+        for c in list_cases()
+    ]
+
+
+def config_id(cfg: PipelineConfig) -> str:
+    """A short hash of a configuration: runs of one configuration share a folder name."""
+    text = json.dumps(to_dict(cfg), sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:8]
+
+
+def run_case(case: Case, cfg: PipelineConfig, label: str, out_root: Path, reuse: bool) -> dict[str, Any]:
+    """Run the pipeline on one case (or reuse a finished run) and score it at every tolerance."""
+    out = out_root / case.key.replace("/", "-") / f"{label}-{config_id(cfg)}"
+    run_json = out / "run.json"
+    finished = run_json.is_file() and json.loads(run_json.read_text()).get("state") == "finished"
+    started = time.perf_counter()
+    if not (reuse and finished):
+        run_sequence(case.path, out, cfg, overwrite=True)
+    seconds = time.perf_counter() - started
+    reports = {
+        tol: evaluate_results(out, case.path, EvaluationConfig(tolerance_m=tol)) for tol in TOLERANCES_M
+    }
+    write_json(out / "evaluation.json", reports[1.0])
+    return score(case, reports, seconds)
+
+
+def score(case: Case, reports: dict[float, dict[str, Any]], seconds: float) -> dict[str, Any]:
+    """One row of the table from the evaluation reports of a run (1.0 m is the headline tolerance)."""
+    main = reports[1.0]["transitions"]
+    truth = read_truth(case.path)
+    travel = travel_along_truth(truth, None)
+    decided = {d["entered_frame"]: d["decided_frame"] for d in reports[1.0].get("decisions", [])}
+    entry_errors = [abs(t["error_m"]) for t in main["per_transition"] if t.get("detected_frame") is not None]
+    decision_errors = []
+    for t in main["per_transition"]:
+        frame = decided.get(t.get("detected_frame"))
+        if frame is not None and travel is not None:
+            decision_errors.append(float(travel[frame] - travel[t["true_frame"]]))
+    row = {
+        "case": case.key,
+        "renderer": case.renderer,
+        "true": main["n_true"],
+        "found": len(entry_errors),
+        "detected": main["n_detected"],
+        "false": len(main["false_splits"]),
+        "entry_error_m": float(np.median(entry_errors)) if entry_errors else math.nan,
+        "decision_error_m": max(decision_errors) if decision_errors else math.nan,
+        "ate_percent": reports[1.0].get("trajectory", {}).get("ate_percent_of_travel", math.nan),
+        "local_maps": reports[1.0].get("n_local_maps"),
+        "seconds": seconds,
+    }
+    for tol in TOLERANCES_M:
+        tr = reports[tol]["transitions"]
+        row[f"matched@{tol}"] = sum(1 for t in tr["per_transition"] if t.get("detected_frame") is not None)
+        row[f"f1@{tol}"] = tr["f1"]
+    return row
+
+
+def pooled(rows: list[dict[str, Any]], label: str) -> dict[str, Any]:
+    """Totals of several rows: transitions and splits summed, F1 of the sums, median of the entry errors."""
+    out: dict[str, Any] = {"case": label, "renderer": "", "seconds": sum(r["seconds"] for r in rows)}
+    for k in ("true", "found", "detected", "false"):
+        out[k] = sum(r[k] for r in rows)
+    for tol in TOLERANCES_M:
+        matched = sum(r[f"matched@{tol}"] for r in rows)
+        n_true, n_det = out["true"], out["detected"]
+        out[f"matched@{tol}"] = matched
+        out[f"f1@{tol}"] = 2 * matched / (n_true + n_det) if n_true + n_det else 1.0
+    errs = [r["entry_error_m"] for r in rows if np.isfinite(r["entry_error_m"])]
+    out["entry_error_m"] = float(np.median(errs)) if errs else math.nan
+    dec = [r["decision_error_m"] for r in rows if np.isfinite(r["decision_error_m"])]
+    out["decision_error_m"] = max(dec) if dec else math.nan
+    ate = [r["ate_percent"] for r in rows if np.isfinite(r["ate_percent"])]
+    out["ate_percent"] = float(np.median(ate)) if ate else math.nan
+    out["local_maps"] = ""
+    return out
+
+
+COLUMNS = [
+    ("case", "case", "{}"),
+    ("true", "true", "{}"),
+    ("found", "found (1.0 m)", "{}"),
+    ("false", "false splits", "{}"),
+    ("entry_error_m", "median |entry error| (m)", "{:.2f}"),
+    ("decision_error_m", "latest decision (m after)", "{:.2f}"),
+    ("f1@0.5", "F1 @0.5 m", "{:.2f}"),
+    ("f1@1.0", "F1 @1.0 m", "{:.2f}"),
+    ("ate_percent", "ATE (% of travel)", "{:.2f}"),
+    ("local_maps", "local maps", "{}"),
+]
+
+
+def _cell(row: dict[str, Any], key: str, fmt: str) -> str:
+    value = row.get(key)
+    if value is None or value == "" or (isinstance(value, float) and not np.isfinite(value)):
+        return "–"
+    return fmt.format(value)
+
+
+def print_table(rows: list[dict[str, Any]], markdown: bool) -> None:
+    """The table, as aligned text or as Markdown."""
+    header = [title for _, title, _ in COLUMNS]
+    body = [[_cell(r, k, f) for k, _, f in COLUMNS] for r in rows]
+    if markdown:
+        print("| " + " | ".join(header) + " |")
+        print("|" + "---|" * len(header))
+        for line in body:
+            print("| " + " | ".join(line) + " |")
+        return
+    widths = [max(len(h), *(len(b[i]) for b in body)) for i, h in enumerate(header)]
+    print("  ".join(h.ljust(w) for h, w in zip(header, widths, strict=True)))
+    for line in body:
+        print("  ".join(c.ljust(w) for c, w in zip(line, widths, strict=True)))
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--cases", default="all", help="comma list of V1..V6, 'worldgen', 'project' or 'all'")
+    ap.add_argument("--worlds", type=Path, default=None, help="cache folder of worldgen's renders")
+    ap.add_argument("--jobs", type=int, default=2, help="processes for rendering worldgen's scenarios")
+    ap.add_argument("--detector", default="default", help="area detector (areas.detector)")
+    ap.add_argument("--set", action="append", default=[], dest="overrides", help="KEY=VALUE (repeatable)")
+    ap.add_argument("--out", type=Path, default=Path("validation_results"))
+    ap.add_argument("--reuse", action="store_true", help="reuse finished runs of the same configuration")
+    ap.add_argument("--markdown", action="store_true")
+    ap.add_argument("--json", type=Path, default=None, help="also write the rows to this JSON file")
+    args = ap.parse_args(argv)
+
+    worlds = args.worlds or default_worlds_dir()
+    wanted = [c.strip() for c in args.cases.split(",") if c.strip()]
+    keys: list[str] = []
+    for w in wanted:
+        keys += {"all": ["project", *SCENARIOS], "worldgen": list(SCENARIOS)}.get(w, [w])
+    unknown = [k for k in keys if k != "project" and k not in SCENARIOS]
+    if unknown:
+        ap.error(
+            f"unknown case(s) {', '.join(unknown)}; expected {', '.join(SCENARIOS)}, worldgen, project, all"
+        )
+    cases = project_cases() if "project" in keys else []
+    cases += [worldgen_case(k, worlds, args.jobs) for k in SCENARIOS if k in keys]
+
+    cfg = from_dict(PipelineConfig, apply_overrides({}, [f"areas.detector={args.detector}", *args.overrides]))
+    rows = []
+    for case in cases:
+        print(f"{case.key}: running ...", flush=True)
+        rows.append(run_case(case, cfg, args.detector, args.out, args.reuse))
+        r = rows[-1]
+        print(
+            f"{case.key}: {r['found']}/{r['true']} found, {r['false']} false, {r['seconds']:.0f} s",
+            flush=True,
+        )
+    table = list(rows)
+    for renderer in ("project", "worldgen"):
+        part = [r for r in rows if r["renderer"] == renderer]
+        if part and len(part) < len(rows):
+            table.append(pooled(part, f"**{renderer}**" if args.markdown else f"[{renderer}]"))
+    table.append(pooled(rows, "**all**" if args.markdown else "[all]"))
+    print()
+    print_table(table, args.markdown)
+    if args.json:
+        write_json(args.json, {"detector": args.detector, "overrides": args.overrides, "rows": table})
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

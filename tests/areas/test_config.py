@@ -1,0 +1,49 @@
+"""The area detection config: unknown keys and detectors, the persistence scaled to the frame rate."""
+
+from __future__ import annotations
+
+import pytest
+
+from vision_submaps.areas.config import AreaConfig
+from vision_submaps.areas.registry import make_area_detector
+from vision_submaps.core.errors import ConfigError
+
+
+def test_config_rejects_unknown_keys_and_detectors() -> None:
+    with pytest.raises(ConfigError, match="bogus"):
+        AreaConfig.from_dict({"bogus": 1})
+    with pytest.raises(ConfigError):
+        AreaConfig(detector="nope")
+    assert AreaConfig.from_dict({"ncut_max": 0.2, "spectral": {"seed": 3}}).spectral.seed == 3
+
+
+def test_persistence_covers_the_same_time_at_any_frame_rate() -> None:
+    from vision_submaps.camera.rig import StereoRig
+    from vision_submaps.run.pipeline import Pipeline, PipelineConfig
+
+    cfg = AreaConfig()
+    assert (cfg.persist_runs, cfg.crossing_runs, cfg.persist_rate_hz) == (12, 12, 20.0)
+    assert cfg.at_rate(20.0) == cfg
+    assert (cfg.at_rate(10.0).persist_runs, cfg.at_rate(10.0).crossing_runs) == (6, 6)
+    assert cfg.at_rate(30.0).persist_runs == 18 and cfg.at_rate(15.0).persist_runs == 9
+    assert cfg.at_rate(5.0).persist_runs == 6  # never fewer than persist_min_runs ...
+    assert AreaConfig(persist_runs=4, crossing_runs=3).at_rate(40.0).persist_runs == 4  # ... nor than asked
+    assert cfg.at_rate(float("nan")) == cfg and AreaConfig(persist_rate_hz=0.0).at_rate(10.0) == AreaConfig(
+        persist_rate_hz=0.0
+    )
+    with pytest.raises(ConfigError, match="persist_rate_hz"):
+        AreaConfig(persist_rate_hz=-1.0)
+    # The pipeline builds its detector for the sequence's rate; the configuration it records stays as given.
+    rig = StereoRig.rectified(640, 480, focal_px=400.0, baseline_m=0.12)
+    pipe = Pipeline(rig, PipelineConfig(), rate_hz=10.0)
+    assert pipe.detector.config.persist_runs == 6 and pipe.cfg.areas.persist_runs == 12
+    assert Pipeline(rig, PipelineConfig()).detector.config.persist_runs == 12
+
+
+def test_the_config_accepts_exactly_the_registered_detectors() -> None:
+    from vision_submaps.areas.config import DETECTOR_NAMES
+    from vision_submaps.areas.registry import detector_names
+
+    assert set(detector_names()) == DETECTOR_NAMES
+    for name in detector_names():
+        assert make_area_detector(AreaConfig(detector=name)).config.detector == name

@@ -1,0 +1,197 @@
+"""Parameters of new-area detection (:class:`AreaConfig`), read from the ``areas`` section of a run's YAML.
+
+One frozen dataclass, every field with its unit and meaning; the paper's Eq. (8) thresholds are the defaults.
+The tests each field switches on or off are described in :mod:`vision_submaps.areas.detector` and
+:mod:`vision_submaps.areas.persistent`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields, replace
+from typing import Any, Literal, get_args
+
+from vision_submaps.core.errors import ConfigError
+
+from .spectral import SpectralConfig
+
+CrossingEvidence = Literal["boundary", "doorway", "both", "either"]
+CameraLevel = Literal["deepest", "deepest_crossed"]
+CrossingDirection = Literal["motion", "doorway"]
+
+#: The names of the registered detectors (:func:`vision_submaps.areas.registry.make_area_detector`).
+DETECTOR_NAMES = frozenset({"paper", "persistent", "default"})
+
+
+@dataclass(frozen=True)
+class AreaConfig:
+    """Parameters of new-area detection (paper values are the defaults of Eq. (8))."""
+
+    detector: str = "default"  # "paper" (Eq. 8 only) or "persistent"; "default" is "persistent"
+    ncut_max: float = 0.3  # Eq. (8) Ncut_min: largest accepted normalized cut
+    lambda2_max: float = 0.25  # Eq. (8) eigv2_min: largest accepted second generalized eigenvalue
+    partition_every: int = 1  # frames between two partitions of the graph
+    min_graph_nodes: int = 30  # landmarks; smaller graphs are not partitioned
+    min_cluster_size: int = 10  # landmarks; both sides of an accepted split have at least this many
+    keep_counts: bool = True  # after a split, keep n_i and a_ij of the landmarks carried into the new map
+    max_graph_nodes: int = 5000  # landmarks; beyond this the least recently matched nodes are dropped
+    max_track_frames: int = 6000  # frames of camera track kept for the crossing test
+    view_window: int = 3  # frames whose matched landmarks form "the current view"
+    view_min_new: float = 0.85  # least fraction of the current view in the new cluster
+    separation_max_overlap: float = 0.15  # largest fraction of landmarks on the wrong side of the plane
+    cross_margin_m: float = 0.4  # metres the camera must be past the plane (and was before it)
+    crossing_evidence: CrossingEvidence = "both"  # "boundary", "doorway", "both" or "either" (persistent.py)
+    doorway_max_width_m: float = 1.6  # metres; the narrowest free width of a doorway passage
+    doorway_widening: float = 0.25  # the free width must grow by this fraction before and after the doorway
+    doorway_wide_max_width_m: float = 1.8  # metres; a wider doorway (double doors), with the widening below
+    doorway_wide_widening: float = 0.5  # the widening a doorway wider than doorway_max_width_m needs
+    doorway_span_m: float = 1.5  # metres of track before the doorway searched for the wider way
+    doorway_window_m: float = 4.0  # metres of recent travel searched for the doorway
+    doorway_margin_m: float = 0.3  # metres the camera must have walked past the doorway
+    require_left_view_region: bool = (
+        True  # persistent detector: camera beyond where the old area was seen from
+    )
+    motion_window_m: float = (
+        1.0  # metres of recent travel whose direction sets the boundaries' normal (0: separating normal)
+    )
+    extent_gap_m: float = 2.0  # metres; a wider gap along the normal ends the old cluster's bulk
+    extent_quantile: float = (
+        0.95  # quantile of the old cluster's landmarks along the normal = its far boundary
+    )
+    evidence_ncut_max: float = 0.3  # persistent detector: largest Ncut when the geometric evidence holds
+    evidence_lambda2_max: float = 0.25  # persistent detector: largest λ2 when the geometric evidence holds
+    adaptive: bool = False  # persistent detector: also require the adaptive Ncut test (see persistent.py)
+    adaptive_ratio: float = 0.6  # Ncut must be <= this times the median Ncut of recent partitions
+    adaptive_min_history: int = 30  # partitions of the map needed before the adaptive test applies
+    adaptive_window: int = 300  # partitions kept for the running median
+    max_depth: int = 3  # persistent detector: levels of recursive bisection of the current view's cluster
+    motion_alignment_min: float = 0.5  # least cosine between the recent motion and the separating normal
+    entry_gap_fraction: float = 0.5  # where between the old and new clusters' boundaries the entry is dated
+    persist_runs: int = 12  # consecutive partitions that must agree before a split is accepted
+    persist_overlap: float = 0.6  # Jaccard overlap of the new cluster between consecutive partitions
+    crossing_runs: int = 12  # of those, the last partitions in which the camera tests must hold too
+    # persist_runs and crossing_runs are counted at this frame rate (Hz); a sequence at another rate gets as
+    # many as cover the same time, and at least persist_min_runs (at_rate). 0: the counts are used as given.
+    persist_rate_hz: float = 20.0
+    persist_min_runs: int = 6  # fewest partitions a rate-scaled persistence asks for
+    # Which of the cuts passing the graph tests the camera tests are asked of: "deepest" (the deepest only) or
+    # "deepest_crossed" (the deepest whose camera tests hold, else the deepest); see PersistentAreaDetector.
+    camera_level: CameraLevel = "deepest"
+    # Direction along which the camera tests measure the boundaries: "motion" (the last motion_window_m of
+    # travel) or "doorway" (through the doorway found in the recent travel, else the last motion_window_m; a
+    # doorway needs free widths and crossing_evidence other than "boundary").
+    crossing_direction: CrossingDirection = "doorway"
+    crossing_dips: int = (
+        0  # camera-test failures tolerated among the last crossing_runs + crossing_dips partitions
+    )
+    spectral: SpectralConfig = field(default_factory=SpectralConfig)  # solver parameters
+
+    def __post_init__(self) -> None:
+        if self.detector not in DETECTOR_NAMES:
+            raise ConfigError(
+                f"unknown area detector {self.detector!r}; expected one of {sorted(DETECTOR_NAMES)}"
+            )
+        positive_ints = (
+            "partition_every",
+            "min_graph_nodes",
+            "min_cluster_size",
+            "max_graph_nodes",
+            "max_track_frames",
+            "view_window",
+            "persist_runs",
+            "crossing_runs",
+            "persist_min_runs",
+            "max_depth",
+            "adaptive_window",
+        )
+        for name in positive_ints:
+            if int(getattr(self, name)) < 1:
+                raise ConfigError(f"area config: {name} must be >= 1, got {getattr(self, name)}")
+        if not float(self.motion_window_m) >= 0.0:
+            raise ConfigError(f"area config: motion_window_m must be >= 0, got {self.motion_window_m}")
+        if not (math.isfinite(float(self.persist_rate_hz)) and float(self.persist_rate_hz) >= 0.0):
+            raise ConfigError(f"area config: persist_rate_hz must be >= 0, got {self.persist_rate_hz}")
+        if self.crossing_evidence not in get_args(CrossingEvidence):
+            raise ConfigError(
+                f"area config: crossing_evidence must be one of {', '.join(get_args(CrossingEvidence))}, "
+                f"got {self.crossing_evidence!r}"
+            )
+        if self.camera_level not in get_args(CameraLevel):
+            raise ConfigError(
+                f"area config: camera_level must be one of {', '.join(get_args(CameraLevel))}, "
+                f"got {self.camera_level!r}"
+            )
+        if self.crossing_direction not in get_args(CrossingDirection):
+            raise ConfigError(
+                f"area config: crossing_direction must be one of {', '.join(get_args(CrossingDirection))}, "
+                f"got {self.crossing_direction!r}"
+            )
+        if int(self.crossing_dips) < 0:
+            raise ConfigError(f"area config: crossing_dips must be >= 0, got {self.crossing_dips}")
+        for name in (
+            "doorway_widening",
+            "doorway_wide_widening",
+            "doorway_margin_m",
+            "doorway_wide_max_width_m",
+        ):
+            if not float(getattr(self, name)) >= 0.0:
+                raise ConfigError(f"area config: {name} must be >= 0, got {getattr(self, name)}")
+        for name in (
+            "view_min_new",
+            "separation_max_overlap",
+            "persist_overlap",
+            "extent_quantile",
+            "entry_gap_fraction",
+        ):
+            if not 0.0 <= float(getattr(self, name)) <= 1.0:
+                raise ConfigError(f"area config: {name} must be in [0, 1], got {getattr(self, name)}")
+        for name in (
+            "ncut_max",
+            "lambda2_max",
+            "cross_margin_m",
+            "doorway_max_width_m",
+            "doorway_span_m",
+            "doorway_window_m",
+            "adaptive_ratio",
+            "evidence_ncut_max",
+            "evidence_lambda2_max",
+        ):
+            if not float(getattr(self, name)) > 0.0:
+                raise ConfigError(f"area config: {name} must be > 0, got {getattr(self, name)}")
+
+    def at_rate(self, rate_hz: float) -> AreaConfig:
+        """This configuration for a sequence at ``rate_hz``: the persistence counts scaled to cover the same time.
+
+        The persistence (``persist_runs``, ``crossing_runs``) is a time: the cut of a camera sweeping past one
+        wall lasts as long as the sweep, and a door crossing should be decided within about half a metre of
+        walking. The counts are given for ``persist_rate_hz``; at another rate each becomes
+        ``round(count * rate_hz / persist_rate_hz)``, and at least ``persist_min_runs`` (a count below that
+        is kept as it is). 12 partitions at 20 Hz (0.6 s) are 6 at 10 Hz and 18 at 30 Hz; at 5 Hz they stay
+        6 (1.2 s). Unchanged when ``persist_rate_hz`` is 0 or the rate is unknown (NaN). (Measured at 10 and
+        5 Hz: docs/experiments/areas-docstrings.md.)
+        """
+        base = float(self.persist_rate_hz)
+        if base <= 0.0 or not (math.isfinite(rate_hz) and rate_hz > 0.0):
+            return self
+
+        def scaled(n: int) -> int:
+            return n if n <= self.persist_min_runs else max(self.persist_min_runs, round(n * rate_hz / base))
+
+        return replace(self, persist_runs=scaled(self.persist_runs), crossing_runs=scaled(self.crossing_runs))
+
+    @staticmethod
+    def from_dict(values: Mapping[str, Any]) -> AreaConfig:
+        """Build a config from a mapping (e.g. a YAML section); unknown keys raise ConfigError naming them."""
+        known = {f.name for f in fields(AreaConfig)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ConfigError(f"unknown area config key(s): {', '.join(unknown)}")
+        kwargs = dict(values)
+        if isinstance(kwargs.get("spectral"), Mapping):
+            sknown = {f.name for f in fields(SpectralConfig)}
+            sunknown = sorted(set(kwargs["spectral"]) - sknown)
+            if sunknown:
+                raise ConfigError(f"unknown area.spectral config key(s): {', '.join(sunknown)}")
+            kwargs["spectral"] = SpectralConfig(**kwargs["spectral"])
+        return AreaConfig(**kwargs)

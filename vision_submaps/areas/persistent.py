@@ -1,0 +1,335 @@
+"""The persistent area detector: Eq. (8) plus the evidence that the camera has moved into a new area.
+
+The spectral bisection and Eq. (8) stay at the core (:mod:`vision_submaps.areas.detector`); a split must also
+be supported by evidence that a camera has *moved into* the new cluster's region. With perfect data
+association the paper's rule alone splits inside single rooms (a forward-moving camera sees one wall at a
+time, so walls separate as cleanly as doorways) and 0.6-0.9 m before a doorway (the next area's landmarks
+seen through the door form their own cluster). :class:`PersistentAreaDetector` therefore requires, all at
+once:
+
+1. *View dominance*: of the landmarks matched in the last ``view_window`` frames, at least ``view_min_new``
+   belong to the new cluster (the one holding most of the current view) — the old area is out of sight.
+2. *Geometric separation*: the two clusters' landmarks are separated by a plane; two normals are tried
+   (Fisher's discriminant direction, which follows elongated clusters such as a corridor beside a room, and
+   the difference of the clusters' medians) and the one misclassifying fewest landmarks wins (ties:
+   Fisher's); at most ``separation_max_overlap`` of the landmarks may lie on the wrong side
+   (:func:`vision_submaps.areas.evidence.separating_plane`).
+3. *Crossing*: boundaries are measured along the camera's direction of travel over the last
+   ``motion_window_m`` of its path, or, once a doorway has been found in the recent travel (test 4,
+   ``crossing_direction="doorway"``, the default), over ``motion_window_m`` of its path centred on the
+   doorway: the path that crossed it. (A route that turns right after a door walks along the cut it has
+   just crossed; measured along its last metre the camera never leaves the old area's region. ``"motion"``
+   keeps the last metre always. Without free widths, or with ``crossing_evidence="boundary"``, no doorway is
+   looked for and the last metre is used.) The direction must point into the new cluster's side of the
+   separating plane within 60° of its normal (``motion_alignment_min`` 0.5, the cosine): a camera walking
+   along a cut — past one wall of the room it is in, with the cut running beside the path — does not leave
+   the old cluster's region, however far it walks past its end. Two clusters seen from afar are separated by
+   many planes, whose normals can tilt by tens of degrees, but the boundary that matters is the one across
+   the camera's path. The old area's far boundary along that direction is the ``extent_quantile`` quantile
+   of the contiguous bulk of its landmarks' projections (:func:`vision_submaps.areas.evidence.far_boundary`:
+   a wall containing a door bounds the room there whatever cluster the door wall fell into; the quantile
+   ignores a few mis-triangulated points, and the bulk ends at the first gap wider than ``extent_gap_m``
+   (2 m) above the median, so that far landmarks seen through the door from inside the room — assigned to
+   the room's cluster because they were seen together with it — do not push the room's boundary metres
+   down the next corridor). The camera must now lie at least ``cross_margin_m`` beyond that boundary and,
+   since the local map began, have been at least ``cross_margin_m`` inside it: it has left the old area's
+   region. A static camera can never satisfy this. With ``require_left_view_region`` the camera must also be
+   at least ``cross_margin_m`` beyond every camera position (since the map began) of a frame in which most
+   matches were old landmarks: walking across a room does not leave the region its walls were seen from,
+   going through a door does. Old landmarks never seen during the map's track (carried over from a previous
+   map) give no such evidence and block the split.
+   The geometric tests (2 and 3) work on the floor plan when the caller gives the camera's image-down axis
+   (``cam_down_world``, the pipeline does): its running mean estimates the vertical and every position loses
+   its vertical component. Areas are separated horizontally; without this, a cut between landmarks high on
+   the walls and low ones, or a tilted separating plane, could pass for an area boundary.
+4. *Doorway* (``crossing_evidence``, default ``"both"``): where the caller gives the free width of the way at
+   the camera (``free_width_m``, from the dense-stereo occupancy grid of :mod:`vision_submaps.areas.freespace`),
+   the camera must also have walked through a doorway in its last ``doorway_window_m`` (4 m) of travel, and be
+   ``doorway_margin_m`` (0.3 m) past it: a narrow minimum of the free width (at most ``doorway_max_width_m``,
+   1.6 m), with the way wider by 25 % within 1.5 m before it and again between it and the camera
+   (:meth:`PersistentAreaDetector._doorway`). A wider minimum, up to ``doorway_wide_max_width_m`` (1.8 m),
+   counts when the way is wider by 50 % (``doorway_wide_widening``) on both sides: double doors, whose 1.8 m
+   opening reads 1.65 m in the grid (the free margin), join two rooms, and a corridor's narrower stretch does
+   not widen by half. The entry is then dated at the doorway. This is the free-space cue the landmarks
+   cannot give: region landmarks lie on textured surfaces, never on a door frame, and the covisibility graph
+   of a long corridor is a chain whose middle is as valid a cut as a doorway (the camera never sees both
+   ends together) — but the corridor keeps its width. ``"boundary"`` uses the landmark tests alone (what the
+   detector does while no finite width has been given, e.g. on covisibility streams), ``"doorway"`` the
+   doorway instead of the landmark boundary, ``"either"`` whichever holds first. An environment whose areas
+   meet without any narrowing (an open-plan hall) is then one area; set ``crossing_evidence="boundary"``
+   there.
+5. *Adaptive Ncut* (the paper's future work): once ``adaptive_min_history`` partitions of this map are
+   known, the cut's Ncut must also be at most ``adaptive_ratio`` times the median Ncut of the recent
+   partitions of the same map, so that the threshold follows how cohesive the environment's graph is (off by
+   default: the cut between two walls of one room keeps the median low, which blocked true transitions).
+6. *Eq. (8) and persistence*: the cut satisfies the paper's thresholds (``evidence_ncut_max`` and
+   ``evidence_lambda2_max``, by default the paper's 0.3 and 0.25) and 1-5 hold for ``persist_runs``
+   consecutive partitions with the same cut (Jaccard overlap of the new cluster at least
+   ``persist_overlap``): 12 partitions, 0.6 s at 20 Hz with ``partition_every=1`` (at other frame rates the
+   run scales the counts to the same time, :meth:`vision_submaps.areas.config.AreaConfig.at_rate`), is long
+   enough that a cut that only appears while the camera sweeps past one wall of a room does not survive, and
+   short enough that a door crossing is decided within about half a metre of walking. ``crossing_runs``
+   (default: all 12) sets how many of the last partitions the camera tests (3 and 4) must hold in; the graph
+   tests must hold in all ``persist_runs``. Two opt-in relaxations: ``crossing_dips`` tolerates that many
+   camera-test failures among the last ``crossing_runs + crossing_dips`` partitions of the streak (the
+   camera hovering at ``cross_margin_m`` past a tilted boundary resets a strict count), and
+   ``camera_level="deepest_crossed"`` asks the camera tests of the deepest passing cut whose camera tests
+   hold, falling back to the deepest (a deeper cut that wrongly keeps a strip of the new room on the old side
+   otherwise blocks a correct shallower one). Neither is the default.
+
+How these defaults were chosen, measured on the replayed and validation runs, is in
+``docs/experiments/areas-docstrings.md`` and ``docs/area_detection.md``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .config import CrossingEvidence
+from .detector import AreaDetector, Candidate, _empty_ids
+from .evidence import far_boundary, mostly_in, passage, separating_plane
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class _Geometry:
+    """A candidate's landmark clusters as the geometric tests see them (floor plan when the vertical is known).
+
+    Attributes:
+        P_old: (a, 3) old cluster's positions, metres.
+        P_new: (b, 3) new cluster's positions, metres.
+        plane: :func:`separating_plane` of the two, or None (medians coincide, or a cluster too small).
+    """
+
+    P_old: Array
+    P_new: Array
+    plane: tuple[Array, float, float] | None
+
+
+class PersistentAreaDetector(AreaDetector):
+    """Eq. (8) plus view dominance, geometric separation, crossing, doorway, adaptive Ncut and persistence."""
+
+    name = "persistent"
+
+    def _reset_validation(self) -> None:
+        self._streak = 0
+        self._cross_hist: deque[bool] = deque(maxlen=self.config.crossing_runs + self.config.crossing_dips)
+        self._entered = -1
+        self._streak_ids: NDArray[np.int64] = _empty_ids()
+        self._ncut_history: deque[float] = deque(maxlen=self.config.adaptive_window)
+
+    def _max_depth(self) -> int:
+        return self.config.max_depth
+
+    def _entered_frame(self, frame: int) -> int:
+        return self._entered if 0 <= self._entered <= frame else frame
+
+    def _on_no_candidate(self) -> None:
+        self._streak = 0
+        self._cross_hist.clear()
+
+    def _decide(self, candidates: Iterator[Candidate], cam: Array) -> tuple[bool, str, Candidate | None]:
+        """The deepest candidate that passes the graph tests decides; the camera tests are applied to it.
+
+        Level 0 often cuts the old area itself in two (e.g. a room's two halves, one of them together with
+        the corridor the camera walks into) while a deeper bisection of the view's side separates the new
+        area from everything else. When the camera walks past the first half, level 0 would pass the camera
+        tests although the camera is still in the room. The deepest candidate whose cut passes the graph
+        tests (Eq. 8, view dominance, separation) is the most specific to the area the camera is in, so the
+        camera tests are asked of it alone: the split waits until the camera has left the whole room, and
+        the room is closed whole instead of half.
+        """
+        cfg = self.config
+        history = np.asarray(self._ncut_history, dtype=np.float64)
+        passing: list[tuple[Candidate, _Geometry]] = []
+        first_reason, first = "", None
+        for cand in candidates:
+            if first is None:
+                first = cand
+            if cand.level == 0 and math.isfinite(cand.ncut):
+                self._ncut_history.append(float(cand.ncut))
+            geo = self._geometry(cand)
+            reason = self._graph_evidence(cand, history, geo)
+            if reason:
+                first_reason = first_reason or f"L{cand.level}:{reason}"
+                continue
+            passing.append((cand, geo))
+        if not passing:
+            self._streak = 0
+            self._cross_hist.clear()
+            return False, first_reason, first
+        best, best_geo = passing[-1]
+        reason = self._position_evidence(best, cam, best_geo)
+        if reason and cfg.camera_level == "deepest_crossed":
+            for cand, geo in reversed(passing[:-1]):
+                if not self._position_evidence(cand, cam, geo):
+                    best, best_geo, reason = cand, geo, ""
+                    break
+        same = False
+        if self._streak > 0:
+            inter = np.intersect1d(best.new_ids, self._streak_ids, assume_unique=True).size
+            union = np.union1d(best.new_ids, self._streak_ids).size
+            same = union > 0 and inter / union >= cfg.persist_overlap
+        self._streak = self._streak + 1 if same else 1
+        self._streak_ids = np.asarray(best.new_ids)
+        if not same:
+            self._cross_hist.clear()
+        # Partitions of this streak (the last crossing_runs + crossing_dips) in which the camera tests held.
+        self._cross_hist.append(not reason)
+        crossed = sum(self._cross_hist)
+        if reason and self._streak >= cfg.persist_runs:
+            return False, f"L{best.level}:{reason}", best
+        if self._streak < cfg.persist_runs or crossed < cfg.crossing_runs:
+            return False, f"L{best.level}:persisting_{self._streak}_{crossed}", best
+        return True, f"L{best.level}:eq8+evidence", best
+
+    def _geometry(self, cand: Candidate) -> _Geometry:
+        """The candidate's clusters on the floor plan and the plane separating them (computed once)."""
+        P_old, P_new = self._horizontal(cand.points_old), self._horizontal(cand.points_new)
+        enough = min(P_old.shape[0], P_new.shape[0]) >= self.config.min_cluster_size
+        return _Geometry(P_old, P_new, separating_plane(P_old, P_new) if enough else None)
+
+    def _graph_evidence(self, cand: Candidate, history: Array, geo: _Geometry | None = None) -> str:
+        """Tests on the cut itself (Eq. 8, adaptive, view, separation): empty string when all pass."""
+        cfg = self.config
+        if not (cand.ncut <= cfg.evidence_ncut_max and cand.lambda2 <= cfg.evidence_lambda2_max):
+            return "graph_failed"
+        if (
+            cfg.adaptive
+            and history.size >= cfg.adaptive_min_history
+            and cand.ncut > cfg.adaptive_ratio * float(np.median(history))
+        ):
+            return "adaptive_failed"
+        if cand.view_fraction_new < cfg.view_min_new:
+            return "view_not_dominated"
+        geo = geo or self._geometry(cand)
+        if min(geo.P_old.shape[0], geo.P_new.shape[0]) < cfg.min_cluster_size:
+            return "no_geometry"
+        if geo.plane is None or geo.plane[2] > cfg.separation_max_overlap:
+            return "not_separated"
+        return ""
+
+    def _position_evidence(self, cand: Candidate, cam: Array, geo: _Geometry | None = None) -> str:
+        """Tests on where the camera is (motion, crossing, view region, doorway): empty string when all pass."""
+        cfg = self.config
+        geo = geo or self._geometry(cand)
+        if geo.plane is None:
+            return "not_separated"
+        P_old, P_new = geo.P_old, geo.P_new
+        n_sep = geo.plane[0]
+        cam = self._horizontal(cam)
+        track = self._horizontal(np.asarray(self._track_pos, dtype=np.float64))
+        steps = np.linalg.norm(np.diff(track, axis=0), axis=1)
+        travelled = np.concatenate([[0.0], np.cumsum(steps)])  # metres along the track up to each position
+        mode: CrossingEvidence = cfg.crossing_evidence if self._has_widths else "boundary"
+        door = self._doorway(travelled) if mode != "boundary" else None
+        normal = n_sep
+        if cfg.motion_window_m > 0.0:
+            # Boundaries are measured along the camera's recent direction of travel: many planes separate two
+            # clusters seen from afar (the separating normal can tilt by tens of degrees), but the boundary the
+            # camera crosses is the one across its path. With crossing_direction "doorway", the path through a
+            # doorway found in the recent travel is the one that crossed it (a turn right after the door no
+            # longer matters).
+            if door is not None and cfg.crossing_direction == "doorway":
+                move = passage(track, travelled, door, cfg.motion_window_m)
+            else:
+                back = np.cumsum(steps[::-1])
+                k = int(np.searchsorted(back, cfg.motion_window_m))
+                start = track[max(track.shape[0] - 2 - k, 0)]
+                move = cam - start
+            if float(np.linalg.norm(move)) < 1e-6:
+                return "no_motion"
+            normal = move / np.linalg.norm(move)
+            if float(normal @ n_sep) <= max(0.0, cfg.motion_alignment_min):
+                return "not_moving_into_new"
+        if mode in ("boundary", "both") or (mode == "either" and door is None):
+            reason = self._boundary_crossing(cand, cam, track, normal, P_old, P_new)
+            if reason:
+                return reason
+        if door is not None:
+            self._entered = int(self._track_frames[door])  # the doorway dates the entry
+        elif mode in ("doorway", "both"):
+            return "no_doorway"
+        return ""
+
+    def _boundary_crossing(
+        self, cand: Candidate, cam: Array, track: Array, normal: Array, P_old: Array, P_new: Array
+    ) -> str:
+        """The landmark boundary test: the camera left the old cluster's region along ``normal``."""
+        cfg = self.config
+        # The old area's far boundary along the normal: a high quantile of its landmarks' projections (robust
+        # to a few mis-triangulated points). The camera has left the old area when it is past that boundary.
+        boundary = far_boundary(P_old @ normal, cfg.extent_quantile, cfg.extent_gap_m)
+        s_cam = float(cam @ normal) - boundary
+        if s_cam < cfg.cross_margin_m:
+            return "camera_not_past_plane"
+        if cfg.require_left_view_region:
+            # Where the old area was seen from: camera positions of the frames in which most matches were old
+            # landmarks. Walking across a room does not leave that region (its walls were seen from all over
+            # it); going through a door does (the room is not seen from beyond its walls).
+            viewed_old = mostly_in(self._track_ids, np.asarray(cand.closed_ids))
+            if not np.any(viewed_old):
+                return "old_area_not_viewed"  # e.g. landmarks carried from a previous map: no evidence
+            # Camera positions are smooth and outlier-free, so the farthest one bounds the region.
+            reach = float(np.max(track[viewed_old] @ normal))
+            if float(cam @ normal) < reach + cfg.cross_margin_m:
+                return "old_area_in_view_region"
+        s_track = track @ normal - boundary
+        before = np.flatnonzero(s_track <= -cfg.cross_margin_m)
+        if before.size == 0:
+            return "no_crossing"
+        # Dating the entry: the boundary between the areas lies in the gap between the old area's far
+        # boundary and the new cluster's near one (a door between a room's last landmarks and a corridor's
+        # first); the camera entered the new area where its track last passed the point ``entry_gap_fraction``
+        # of the way across that gap (the old boundary itself when the clusters overlap along the motion).
+        near_new = float(np.quantile(P_new @ normal, 1.0 - cfg.extent_quantile)) - boundary
+        gate = max(0.0, cfg.entry_gap_fraction * near_new)
+        inside = np.flatnonzero(s_track < gate)
+        k_in = int(inside[-1]) + 1 if inside.size else 0
+        self._entered = int(self._track_frames[min(k_in, len(self._track_frames) - 1)])
+        return ""
+
+    def _doorway(self, travelled: Array) -> int | None:
+        """Position in the camera track at which the camera walked through a doorway in the recent travel, or
+        None; ``travelled`` is the (n,) metres along the track up to each of its positions.
+
+        A doorway is where the free width of the way (``free_width_m`` of :meth:`update`) has a narrow
+        minimum: in the last ``doorway_window_m`` of travel, the camera at least ``doorway_margin_m`` past
+        it, the narrowest width is at most ``doorway_max_width_m`` and the way is wider by the factor
+        ``1 + doorway_widening`` somewhere within ``doorway_span_m`` before it and somewhere between it and
+        the camera; a narrowest width up to ``doorway_wide_max_width_m`` needs the factor
+        ``1 + doorway_wide_widening`` instead (double doors). A corridor keeps its width (no minimum); the
+        first metre of a track, where the grid holds only the first views' cone, has no wider way before it.
+        """
+        cfg = self.config
+        w = np.asarray(self._track_width, dtype=np.float64)
+        s = travelled
+        if s.size < 3:
+            return None
+        now = s[-1]
+        window = (s >= now - cfg.doorway_window_m) & (s <= now - cfg.doorway_margin_m) & np.isfinite(w)
+        if not np.any(window):
+            return None
+        idx = np.flatnonzero(window)
+        k = int(idx[np.argmin(w[idx])])
+        w_k = float(w[k])
+        if w_k <= cfg.doorway_max_width_m:
+            wider = w_k * (1.0 + cfg.doorway_widening)
+        elif w_k <= cfg.doorway_wide_max_width_m:
+            wider = w_k * (1.0 + cfg.doorway_wide_widening)
+        else:
+            return None
+        before = (s >= s[k] - cfg.doorway_span_m) & (np.arange(s.size) < k)
+        after = np.arange(s.size) > k
+        # Unknown widths (NaN) are no evidence; an infinite width (open space beyond the search) is wider.
+        w_valid = np.where(np.isnan(w), -np.inf, w)
+        if not (np.any(w_valid[before] >= wider) and np.any(w_valid[after] >= wider)):
+            return None
+        return k

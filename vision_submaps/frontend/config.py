@@ -1,0 +1,66 @@
+"""Parameters of the stereo front end (:class:`StereoConfig`), with the detection and description configs nested.
+
+One frozen dataclass read by every step of the front end (matching, refinement, triangulation noise, the
+sparse-scene switch, the parallel modes); it lives apart from :mod:`vision_submaps.frontend.stereo` so that
+the matching steps and the worker process read it without importing the front end that drives them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from vision_submaps.core.errors import ConfigError
+
+from .descriptors import DescriptorConfig
+from .regions import RegionConfig
+
+REFINE_METHODS = ("ncc", "centroid")
+
+
+@dataclass(frozen=True)
+class StereoConfig:
+    """Parameters of the stereo front end (detection and description configs nested)."""
+
+    regions: RegionConfig = field(default_factory=RegionConfig)  # region detection
+    descriptors: DescriptorConfig = field(default_factory=DescriptorConfig)  # region description
+    row_tol_px: float = 2.0  # max |v_left - v_right| of a candidate pair, pixels (rectification residual)
+    min_disparity_px: float = 1.0  # smallest disparity accepted, pixels (farthest point)
+    max_disparity_px: float = 192.0  # largest disparity accepted, pixels (nearest point)
+    max_height_ratio: float = 1.3  # max ratio of the vertical extents sqrt(Σ_yy) of a candidate pair
+    max_area_ratio: float = 2.0  # max ratio of the ellipse areas of a candidate pair
+    max_descriptor_dist: float = 0.75  # max L2 distance between RootSIFT descriptors (unit norm; 0..sqrt 2)
+    ratio: float = (
+        0.85  # Lowe ratio: best distance / second-best distance (among distinct regions) below this
+    )
+    mutual: bool = True  # keep a match only if it is also the right region's best left candidate
+    refine: str = "ncc"  # sub-pixel disparity: "ncc" (row NCC + parabola) or "centroid" (region centroids)
+    ncc_window_scale: float = 1.0  # NCC Gaussian window σ in units of the ellipse axes
+    ncc_search_px: float = 3.0  # NCC searches ±this around the centroid disparity, pixels
+    ncc_grid: int = 15  # NCC window sampled on ncc_grid x ncc_grid cells (≥ 1 px apart) around the centre
+    ncc_max_cell_px: float = 1.0  # largest spacing of the NCC grid cells, pixels (1 = plain pixel grid)
+    min_ncc: float = 0.9  # matches whose best NCC is lower are rejected
+    sigma_u_px: float = 0.2  # std. dev. of the left centre's u, pixels (region centroid noise)
+    sigma_v_px: float = 0.2  # std. dev. of the left centre's v, pixels
+    sigma_d_px: float = 0.2  # std. dev. of the disparity, pixels
+    # Sparse scenes: once a pair's left image keeps fewer than sparse_below regions (0: never), the next pairs
+    # are detected with sparse_regions (finer MSER steps, looser stability), until the left image keeps at least
+    # sparse_exit x sparse_below regions again (StereoFrontend.sparse_scene).
+    sparse_below: int = 100
+    sparse_exit: float = 1.6
+    sparse_regions: RegionConfig = field(
+        default_factory=lambda: RegionConfig(mser_delta=3, mser_max_variation=0.5)
+    )  # region detection in sparse scenes
+    parallel_detect: bool = True  # detect and describe the left and right images at the same time
+    right_in_process: bool = True  # with parallel_detect: the right image in a child process, not a thread
+
+    def __post_init__(self) -> None:
+        if self.refine not in REFINE_METHODS:
+            raise ConfigError(f"StereoConfig.refine must be one of {REFINE_METHODS}, got {self.refine!r}")
+        if not (0.0 < self.min_disparity_px < self.max_disparity_px):
+            raise ConfigError("StereoConfig: need 0 < min_disparity_px < max_disparity_px")
+        if min(self.sigma_u_px, self.sigma_v_px, self.sigma_d_px) <= 0.0:
+            raise ConfigError("StereoConfig: pixel noise std. devs. must be > 0")
+        if not (0.0 < self.ratio <= 1.0) or self.row_tol_px < 0.0:
+            raise ConfigError("StereoConfig: need 0 < ratio <= 1 and row_tol_px >= 0")
+        if self.sparse_below < 0 or self.sparse_exit < 1.0:
+            raise ConfigError("StereoConfig: need sparse_below >= 0 and sparse_exit >= 1")
