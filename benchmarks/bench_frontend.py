@@ -17,7 +17,8 @@ Usage::
   camera, stereo matches, ms) and on Middlebury (matches, % within 2 px).
 
 ``--set FIELD=VALUE`` changes a ``StereoConfig`` field for speed and middlebury, e.g.
-``--set regions.nms_keep=persistence`` or ``--set regions.mser_upsample=2``.
+``--set regions.experimental.nms_keep=persistence`` or ``--set regions.experimental.mser_upsample=2`` (the section's
+experimental settings: ``vision-submaps config --defaults``).
 """
 
 from __future__ import annotations
@@ -261,7 +262,7 @@ def main(argv: list[str] | None = None) -> int:
         action="append",
         default=[],
         metavar="FIELD=VALUE",
-        help="StereoConfig override, e.g. regions.mser_upsample=2 or regions.nms_keep=persistence (repeatable)",
+        help="StereoConfig override, e.g. regions.mser_delta=4 or regions.experimental.nms_keep=persistence (repeatable)",
     )
     args = parser.parse_args(argv)
     if not args.data.is_dir():

@@ -95,7 +95,7 @@ def table() -> None:
     for case in CASES:
         s = make_stream(case, seed=0)
         truth = [t[0] for t in s.transitions]
-        for name in ("paper", "persistent"):
+        for name in ("paper", "default"):
             det = make_area_detector(AreaConfig(detector=name))
             splits = [f for f in range(len(s)) if det.update(**s.frame_inputs(f)).split]
             # A split is true if it is the first split within [-2 m, +3 m] of travel of a not yet matched transition.

@@ -2,7 +2,7 @@
 
     python benchmarks/bench_pipeline.py [--world office_corridor] [--trajectory room_to_corridor] [--frames 300]
     python benchmarks/bench_pipeline.py --sequence PATH      # any supported sequence (e.g. EuRoC)
-    python benchmarks/bench_pipeline.py --set prefetch_right=false   # a PipelineConfig override (repeatable)
+    python benchmarks/bench_pipeline.py --set run.prefetch_right=false   # a PipelineConfig override (repeatable)
 
 Prints the median and mean ms per frame of each stage (front end, map, area detection), the frames/s of
 the whole run (including image reading and rectification) and the load average before and after the run
@@ -27,7 +27,7 @@ from vision_submaps.areas.freespace import FreeSpace
 from vision_submaps.core.config import load_config
 from vision_submaps.core.formats import read_csv, read_tum
 from vision_submaps.datasets.sequence import open_sequence
-from vision_submaps.frontend.rangescan import FreeSpaceConfig, RangeScanner
+from vision_submaps.frontend.rangescan import RangeScanner
 from vision_submaps.run.pipeline import PipelineConfig
 from vision_submaps.run.runner import run_sequence
 
@@ -35,8 +35,9 @@ from vision_submaps.run.runner import run_sequence
 def _time_free_space(seq: Path, poses: np.ndarray) -> tuple[float, float]:
     """Median ms of :meth:`RangeScanner.scan` per scanned pair and of :meth:`FreeSpace.update` per frame."""
     sequence = open_sequence(seq)
-    cfg = FreeSpaceConfig()
-    fs = FreeSpace(cfg)
+    defaults = PipelineConfig()
+    cfg = defaults.frontend.rangescan
+    fs = FreeSpace(defaults.areas.freespace)
     scanner = RangeScanner(sequence.rectified_rig, cfg)
     scan_ms, grid_ms = [], []
     for frame in sequence:

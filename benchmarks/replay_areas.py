@@ -29,10 +29,11 @@ from typing import Any
 
 import numpy as np
 
-from vision_submaps.areas.baselines import BaselineConfig, make_baseline
-from vision_submaps.areas.config import AreaConfig
+from vision_submaps.areas.baselines import make_baseline
+from vision_submaps.areas.config import AreaConfig, BaselineConfig, TopologyConfig
 from vision_submaps.areas.registry import make_area_detector
-from vision_submaps.areas.topology import TopologicalMap, TopologyConfig
+from vision_submaps.areas.topology import TopologicalMap
+from vision_submaps.core.config import apply_overrides, from_dict
 from vision_submaps.evaluation import EvaluationConfig, match_transitions, read_truth
 
 CACHE = Path(os.environ.get("VISION_SUBMAPS_REPLAY", "/tmp/vision_submaps_replay"))
@@ -67,11 +68,11 @@ def build(case: str) -> Path:
     """Run front end + mapper (no area detection) over one case and save the detector's inputs."""
     from vision_submaps.core.geometry import transform_points
     from vision_submaps.datasets.sequence import open_sequence
-    from vision_submaps.run.pipeline import Pipeline, PipelineConfig
+    from vision_submaps.run.pipeline import Pipeline, PipelineConfig, RunConfig
 
     seq_path = _sequence_path(case)
     seq = open_sequence(seq_path)
-    pipe = Pipeline(seq.rectified_rig, PipelineConfig(checkpoint_every=0))
+    pipe = Pipeline(seq.rectified_rig, PipelineConfig(run=RunConfig(checkpoint_every=0)))
     matched, map_ids, map_pts, removed, stamps, poses = [], [], [], [], [], []
     desc: dict[int, np.ndarray] = {}
     t0 = time.perf_counter()
@@ -128,13 +129,15 @@ def widths(case: str) -> Path:
     """Free widths at the camera per frame (:mod:`vision_submaps.areas.freespace`), from the images and cached poses."""
     from vision_submaps.areas.freespace import FreeSpace
     from vision_submaps.datasets.sequence import open_sequence
-    from vision_submaps.frontend.rangescan import FreeSpaceConfig, RangeScanner
+    from vision_submaps.frontend.rangescan import RangeScanner
+    from vision_submaps.run.pipeline import PipelineConfig
 
     z = np.load(_cache_file(case))
     poses = z["T_world_cam"]
     seq = open_sequence(Path(str(z["sequence"])))
-    cfg = FreeSpaceConfig()
-    fs = FreeSpace(cfg)
+    defaults = PipelineConfig()
+    cfg = defaults.frontend.rangescan
+    fs = FreeSpace(defaults.areas.freespace)
     scanner = RangeScanner(seq.rectified_rig, cfg)
     w = np.full(poses.shape[0], np.nan)
     t0 = time.perf_counter()
@@ -277,7 +280,7 @@ def table(detectors: list[str], markdown: bool, overrides: dict[str, Any] | None
             continue
         rep = Replay(path)
         for name in detectors:
-            r = replay(rep, name, AreaConfig.from_dict(overrides or {}))
+            r = replay(rep, name, from_dict(AreaConfig, overrides or {}))
             s = score(rep, r["events"])
             errs = [p["error_m"] for p in s["per"] if p.get("detected_frame") is not None]
             all_err[name].extend(abs(e) for e in errs)
@@ -327,29 +330,22 @@ def main(argv: list[str]) -> None:
         return
     detectors: list[str] = []
     markdown = False
-    overrides: dict[str, Any] = {}
+    settings: list[str] = []
     it = iter(argv[1:])
     for a in it:
         if a == "--detector":
             detectors.append(next(it))
         elif a == "--set":
-            key, value = next(it).split("=", 1)
-            overrides[key] = yaml_value(value)
+            settings.append(
+                next(it)
+            )  # an AreaConfig key, e.g. crossing_evidence=boundary, experimental.crossing_dips=3
         elif a == "--markdown":
             markdown = True
-    table(detectors or ["paper", "default", "fixed_size", "frame_spectral"], markdown, overrides)
-
-
-def yaml_value(text: str) -> Any:
-    """A ``--set`` value: bool, int, float or string."""
-    if text in ("true", "false"):
-        return text == "true"
-    for kind in (int, float):
-        try:
-            return kind(text)
-        except ValueError:
-            pass
-    return text
+    table(
+        detectors or ["paper", "default", "fixed_size", "frame_spectral"],
+        markdown,
+        apply_overrides({}, settings),
+    )
 
 
 if __name__ == "__main__":

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from vision_submaps.areas.baselines import BaselineConfig, make_baseline
-from vision_submaps.areas.config import AreaConfig
+from vision_submaps.areas.baselines import make_baseline
+from vision_submaps.areas.config import AreaConfig, BaselineConfig
 from vision_submaps.synthetic.streams import make_stream
 
 

@@ -6,15 +6,18 @@ import pytest
 
 from vision_submaps.areas.config import AreaConfig
 from vision_submaps.areas.registry import make_area_detector
+from vision_submaps.core.config import from_dict
 from vision_submaps.core.errors import ConfigError
 
 
 def test_config_rejects_unknown_keys_and_detectors() -> None:
     with pytest.raises(ConfigError, match="bogus"):
-        AreaConfig.from_dict({"bogus": 1})
+        from_dict(AreaConfig, {"bogus": 1})
     with pytest.raises(ConfigError):
         AreaConfig(detector="nope")
-    assert AreaConfig.from_dict({"ncut_max": 0.2, "spectral": {"seed": 3}}).spectral.seed == 3
+    assert (
+        from_dict(AreaConfig, {"ncut_max": 0.2, "spectral": {"experimental": {"seed": 3}}}).spectral.seed == 3
+    )
 
 
 def test_persistence_covers_the_same_time_at_any_frame_rate() -> None:

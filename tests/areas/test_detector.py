@@ -10,6 +10,7 @@ import pytest
 from vision_submaps.areas.config import AreaConfig
 from vision_submaps.areas.registry import make_area_detector
 from vision_submaps.areas.topology import TopologicalMap
+from vision_submaps.core.config import from_dict
 from vision_submaps.core.errors import ConfigError
 from vision_submaps.synthetic.streams import Stream, make_stream
 
@@ -183,7 +184,7 @@ def test_camera_level_and_crossing_dips_options_keep_a_static_camera_whole() -> 
     for opts in ({"camera_level": "deepest_crossed"}, {"crossing_dips": 3}):
         assert _first_split("static", **opts)[0] is None
     with pytest.raises(ConfigError):
-        AreaConfig.from_dict({"camera_level": "shallowest"})
+        from_dict(AreaConfig, {"experimental": {"camera_level": "shallowest"}})
 
 
 @pytest.mark.slow

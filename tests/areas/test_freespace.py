@@ -8,8 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from vision_submaps.areas.config import FreeSpaceConfig
 from vision_submaps.areas.freespace import FreeSpace, FreeSpaceMap
-from vision_submaps.frontend.rangescan import FreeSpaceConfig, range_scan
+from vision_submaps.frontend.rangescan import range_scan
 from vision_submaps.synthetic.streams import make_stream
 
 DOWN_STREAM = np.array([0.0, 0.0, -1.0])  # the streams' world z is up
@@ -60,7 +61,7 @@ def test_rendered_doorway_is_the_narrowest_point(tmp_path: Path) -> None:
     seq_dir = Path(cached_sequence("ring", "loop", frames=80, stride=2))
     seq = open_sequence(seq_dir)
     _, T = read_tum(seq_dir / "groundtruth" / "poses.tum")
-    fs = FreeSpace(FreeSpaceConfig(every_frames=1))
+    fs = FreeSpace(FreeSpaceConfig())
     w = np.array(
         [fs.update(range_scan(f.left, f.right, seq.rectified_rig), T[f.index], T[0][:3, 1]) for f in seq]
     )

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from vision_submaps.areas.topology import TopologicalMap, TopologyConfig, ransac_rigid, ratio_matches
+from vision_submaps.areas.config import TopologyConfig
+from vision_submaps.areas.topology import TopologicalMap, ransac_rigid, ratio_matches
 from vision_submaps.core.geometry import se3, so3_exp
 
 

@@ -473,7 +473,8 @@ def test_calibrated_rig_file_drives_rectify_and_run(
     assert float(np.median(dys)) < 0.5, f"rows misaligned: {dys}"
     results = tmp_path / "results"
     res = runner.invoke(
-        app, ["run", str(rect_seq), "--out", str(results), "--max-frames", "3", "--set", "checkpoint_every=0"]
+        app,
+        ["run", str(rect_seq), "--out", str(results), "--max-frames", "3", "--set", "run.checkpoint_every=0"],
     )
     assert res.exit_code == 0, res.output
     assert (results / "frames.csv").is_file()

@@ -53,17 +53,17 @@ def test_unknown_keys_and_bad_values_are_named(tmp_path: Path) -> None:
 
 
 def test_a_partial_nested_section_keeps_the_fields_own_defaults() -> None:
-    """``stereo.sparse_regions`` defaults to a RegionConfig other than ``RegionConfig()``; overriding one of its keys
+    """``frontend.sparse_regions`` defaults to a RegionConfig other than ``RegionConfig()``; overriding one of its keys
     keeps the others (delta 3, max variation 0.5), and the plain ``regions`` section keeps the class defaults."""
     from vision_submaps.core.config import load_config
     from vision_submaps.run.pipeline import PipelineConfig
 
     cfg = load_config(
-        PipelineConfig, None, ["stereo.sparse_regions.min_contrast=5", "stereo.regions.mser_delta=4"]
+        PipelineConfig, None, ["frontend.sparse_regions.min_contrast=5", "frontend.regions.mser_delta=4"]
     )
-    sparse = cfg.stereo.sparse_regions
+    sparse = cfg.frontend.sparse_regions
     assert (sparse.mser_delta, sparse.mser_max_variation, sparse.min_contrast) == (3, 0.5, 5.0)
-    assert (cfg.stereo.regions.mser_delta, cfg.stereo.regions.mser_max_variation) == (4, 0.25)
+    assert (cfg.frontend.regions.mser_delta, cfg.frontend.regions.mser_max_variation) == (4, 0.25)
 
 
 def test_input_errors_survive_pickling() -> None:

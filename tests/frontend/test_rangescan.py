@@ -7,10 +7,11 @@ import math
 import numpy as np
 import pytest
 
+from vision_submaps.areas.config import FreeSpaceConfig
 from vision_submaps.camera.rig import StereoRig
 from vision_submaps.core.errors import ConfigError, InputError
+from vision_submaps.frontend.config import RangeScanConfig
 from vision_submaps.frontend.rangescan import (
-    FreeSpaceConfig,
     RangeScanner,
     dense_heights,
     floor_distance,
@@ -49,7 +50,7 @@ def test_range_scan_rejects_bad_input_and_config() -> None:
     with pytest.raises(InputError, match="one size"):
         range_scan(np.zeros((480, 640), np.uint8), np.zeros((240, 320), np.uint8), rig)
     with pytest.raises(ConfigError, match="block_px"):
-        FreeSpaceConfig(block_px=4)
+        RangeScanConfig(block_px=4)
     with pytest.raises(ConfigError, match="free_margin"):
         FreeSpaceConfig(free_margin=1.0)
 
@@ -63,10 +64,20 @@ def test_front_end_cache_key_follows_the_scan_fields_only() -> None:
 
     base = PipelineConfig()
     key = _stereo_key(base)
-    assert _stereo_key(replace(base, freespace=replace(base.freespace, cell_m=0.1))) == key
-    assert _stereo_key(replace(base, freespace=replace(base.freespace, heading_window_m=1.0))) == key
-    assert _stereo_key(replace(base, freespace=replace(base.freespace, scale=2))) != key
-    assert _stereo_key(replace(base, freespace=replace(base.freespace, every_frames=3))) != key
+    grid = base.areas.freespace
+    assert _stereo_key(replace(base, areas=replace(base.areas, freespace=replace(grid, cell_m=0.1)))) == key
+    assert (
+        _stereo_key(replace(base, areas=replace(base.areas, freespace=replace(grid, heading_window_m=1.0))))
+        == key
+    )
+
+    def scans(**changes: int) -> PipelineConfig:
+        return replace(
+            base, frontend=replace(base.frontend, rangescan=replace(base.frontend.rangescan, **changes))
+        )
+
+    assert _stereo_key(scans(scale=2)) != key
+    assert _stereo_key(scans(every_frames=3)) != key
 
 
 def _rendered_pairs(
@@ -114,7 +125,7 @@ def test_range_scanner_keeps_the_floor_out_of_the_band() -> None:
     # A camera 0.5 m above the floor: the configured band (0.6 m below the camera) holds the floor from 0.8 m
     # on, so the fixed-band scan ends on the floor in most bearings. The scanner finds the floor and keeps the
     # band above it; its scan then follows the walls and furniture, as the rendered depth has them.
-    cfg = FreeSpaceConfig()
+    cfg = RangeScanConfig()
     pairs, cam, poses = _rendered_pairs(0.5, (30, 90, 150))
     rig = StereoRig.rectified(cam.width, cam.height, focal_px=cam.focal_px, baseline_m=cam.baseline_m)
     scanner = RangeScanner(rig, cfg)
@@ -144,7 +155,7 @@ def test_range_scanner_keeps_the_floor_out_of_the_band() -> None:
 
 def test_range_scanner_leaves_the_band_of_a_camera_well_above_the_floor() -> None:
     # At the default 1.2 m the floor is farther down than the band reaches: the scans are the fixed band's.
-    cfg = FreeSpaceConfig()
+    cfg = RangeScanConfig()
     pairs, cam, _ = _rendered_pairs(1.2, (30, 90, 150))
     rig = StereoRig.rectified(cam.width, cam.height, focal_px=cam.focal_px, baseline_m=cam.baseline_m)
     scanner = RangeScanner(rig, cfg)
@@ -156,7 +167,7 @@ def test_range_scanner_leaves_the_band_of_a_camera_well_above_the_floor() -> Non
     flat = np.full((480, 640), 128, np.uint8)
     assert math.isnan(floor_distance(dense_heights(flat, flat, rig, cfg)))
     with pytest.raises(ConfigError, match="surface_band_frac"):
-        FreeSpaceConfig(surface_band_frac=0.0)
+        RangeScanConfig(surface_band_frac=0.0)
 
 
 def _agreement_by_bearing(
@@ -189,7 +200,7 @@ def test_range_scanner_levels_the_scans_of_a_tilted_camera() -> None:
     # the points; its scans then follow the walls on the floor plan as the rendered depth has them.
     from vision_submaps.frontend.rangescan import floor_tilt
 
-    cfg = FreeSpaceConfig()
+    cfg = RangeScanConfig()
     frames = tuple(range(30, 151, 10))  # 13 pairs: the scanner trusts a tilt once 10 scans agree on it
     pairs, cam, poses = _rendered_pairs(1.2, frames, tilt_deg=20.0)
     rig = StereoRig.rectified(cam.width, cam.height, focal_px=cam.focal_px, baseline_m=cam.baseline_m)

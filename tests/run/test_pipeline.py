@@ -12,12 +12,13 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
+from vision_submaps.areas.config import AreaConfig
 from vision_submaps.cli import app
 from vision_submaps.core.errors import ConfigError, OutputError, SequenceError
 from vision_submaps.core.formats import read_csv, read_ply, read_tum
 from vision_submaps.datasets import SequenceWriter, open_sequence
 from vision_submaps.evaluation.evaluate import evaluate_results
-from vision_submaps.run.pipeline import PipelineConfig
+from vision_submaps.run.pipeline import PipelineConfig, RunConfig
 from vision_submaps.run.results import FRAME_COLUMNS
 from vision_submaps.run.runner import run_sequence
 from vision_submaps.synthetic.generate import render_sequence
@@ -35,7 +36,7 @@ def short_sequence(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="module")
 def short_run(short_sequence: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("run") / "results"
-    run_sequence(short_sequence, out, PipelineConfig(checkpoint_every=25))
+    run_sequence(short_sequence, out, PipelineConfig(run=RunConfig(checkpoint_every=25)))
     return out
 
 
@@ -84,10 +85,8 @@ def test_refuses_existing_results_and_bad_config(
         app, ["run", str(short_sequence), "--out", str(tmp_path / "r"), "--set", "areas.nope=1"]
     )
     assert result.exit_code == 1 and "unknown configuration key 'areas.nope'" in result.output
-    with pytest.raises(ConfigError, match="unknown method"):
-        from vision_submaps.run.pipeline import make_detector
-
-        make_detector(PipelineConfig(method="nope"))
+    with pytest.raises(ConfigError, match="unknown area detector 'nope'"):
+        AreaConfig(detector="nope")
 
 
 def test_interrupted_run_resumes_to_the_same_output(
@@ -100,7 +99,9 @@ def test_interrupted_run_resumes_to_the_same_output(
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        run_sequence(short_sequence, out, PipelineConfig(checkpoint_every=25), progress=stop_at_40)
+        run_sequence(
+            short_sequence, out, PipelineConfig(run=RunConfig(checkpoint_every=25)), progress=stop_at_40
+        )
     assert json.loads((out / "run.json").read_text())["state"] == "interrupted"
     assert len(read_csv(out / "frames.csv")) == 40  # nothing already processed is lost
     # The checkpoint is refused for another sequence and for another configuration, and stays usable.
@@ -110,8 +111,8 @@ def test_interrupted_run_resumes_to_the_same_output(
     with pytest.raises(OutputError, match="another sequence"):
         run_sequence(other, out, resume=True)
     with pytest.raises(OutputError, match="keeps the configuration"):
-        run_sequence(short_sequence, out, PipelineConfig(checkpoint_every=7), resume=True)
-    run_sequence(short_sequence, out, PipelineConfig(checkpoint_every=25), resume=True)
+        run_sequence(short_sequence, out, PipelineConfig(run=RunConfig(checkpoint_every=7)), resume=True)
+    run_sequence(short_sequence, out, PipelineConfig(run=RunConfig(checkpoint_every=25)), resume=True)
     a = read_csv(out / "frames.csv")
     b = read_csv(short_run / "frames.csv")
     keys = [c for c in FRAME_COLUMNS if not c.startswith("t_")]  # timings differ, nothing else may
@@ -138,7 +139,9 @@ def test_cli_run_and_evaluate(short_sequence: Path, tmp_path: Path) -> None:
 
 def test_evaluate_leaves_a_run_without_plots_alone(short_sequence: Path, tmp_path: Path) -> None:
     out = tmp_path / "noplots"
-    run_sequence(short_sequence, out, PipelineConfig(checkpoint_every=0), max_frames=6, plots=False)
+    run_sequence(
+        short_sequence, out, PipelineConfig(run=RunConfig(checkpoint_every=0)), max_frames=6, plots=False
+    )
     result = runner.invoke(app, ["evaluate", str(out), "--truth", str(short_sequence)])
     assert result.exit_code == 0, result.output
     assert (out / "evaluation.json").is_file() and not (out / "plots" / "ncut_lambda2.png").exists()
@@ -203,12 +206,20 @@ def test_frontend_cache_gives_the_same_run(short_sequence: Path, short_run: Path
     cache = tmp_path / "cache"
     first = tmp_path / "first"
     run_sequence(
-        short_sequence, first, PipelineConfig(checkpoint_every=0), max_frames=30, frontend_cache=cache
+        short_sequence,
+        first,
+        PipelineConfig(run=RunConfig(checkpoint_every=0)),
+        max_frames=30,
+        frontend_cache=cache,
     )
     assert len(list(cache.glob("*.npz"))) == 30
     second = tmp_path / "second"
     run_sequence(
-        short_sequence, second, PipelineConfig(checkpoint_every=0), max_frames=30, frontend_cache=cache
+        short_sequence,
+        second,
+        PipelineConfig(run=RunConfig(checkpoint_every=0)),
+        max_frames=30,
+        frontend_cache=cache,
     )
     keys = [c for c in FRAME_COLUMNS if c not in ("t_map_ms", "t_areas_ms", "t_total_ms")]
     a, b, c = (read_csv(p / "frames.csv") for p in (first, second, short_run))
@@ -240,7 +251,9 @@ def test_prefetched_right_images_give_the_same_run(
 
     monkeypatch.setattr(StereoFrontend, "prefetch", counted)
     monkeypatch.setattr(StereoFrontend, "_take_prefetched", taken)
-    run_sequence(short_sequence, tmp_path / "with", PipelineConfig(checkpoint_every=0), plots=False)
+    run_sequence(
+        short_sequence, tmp_path / "with", PipelineConfig(run=RunConfig(checkpoint_every=0)), plots=False
+    )
     # Every pair once the worker process has started (~1.5 s on a quiet machine); 29 of the 69 were counted
     # with three other jobs on the two cores, so the bound leaves room for a slow start.
     assert sum(sent) >= 10
@@ -249,7 +262,7 @@ def test_prefetched_right_images_give_the_same_run(
     run_sequence(
         short_sequence,
         tmp_path / "without",
-        PipelineConfig(checkpoint_every=0, prefetch_right=False),
+        PipelineConfig(run=RunConfig(checkpoint_every=0, prefetch_right=False)),
         plots=False,
     )
     assert len(sent) == n_sent  # switched off: not called
@@ -274,7 +287,7 @@ def test_run_records_for_the_viewer(short_sequence: Path, tmp_path: Path) -> Non
 def test_real_static_euroc_no_split_and_no_drift(euroc_micro: Path, tmp_path: Path) -> None:
     """EuRoC V1_01 micro (the platform stands still): no area change, camera drift below 2 cm."""
     out = tmp_path / "euroc"
-    summary = run_sequence(euroc_micro, out, PipelineConfig(checkpoint_every=0), plots=False)
+    summary = run_sequence(euroc_micro, out, PipelineConfig(run=RunConfig(checkpoint_every=0)), plots=False)
     assert summary.n_frames == 95 and summary.n_area_changes == 0
     rig = json.loads((out / "run.json").read_text())["rig"]
     assert rig["rectified_input"] is False and rig["image_size"] == "752x480"  # raw images, rectified here
@@ -289,7 +302,7 @@ def test_loop_recognition_changes_the_map_but_is_not_an_area_change(tmp_path: Pa
 
     seq = cached_sequence("ring", "loop")
     out = tmp_path / "ring"
-    summary = run_sequence(seq, out, PipelineConfig(checkpoint_every=0))
+    summary = run_sequence(seq, out, PipelineConfig(run=RunConfig(checkpoint_every=0)))
     rows = read_csv(out / "frames.csv")
     changed = [int(r["frame"]) for r in rows if r["new_area"] == "1"]
     recognised = [int(r["frame"]) for r in rows if r["event"] == "recognised"]
@@ -334,7 +347,7 @@ def test_a_skipped_frame_is_reported_on_its_own_line_above_the_progress_bar(
 def test_unrectified_pairs_and_empty_runs_are_refused_before_writing(
     short_sequence: Path, tmp_path: Path
 ) -> None:
-    """Pairs whose right image is 8 rows off (declared rectified), nothing to process, an unknown method: one
+    """Pairs whose right image is 8 rows off (declared rectified), nothing to process, an unknown detector: one
     error each, and no results folder."""
     shifted = first_pairs(short_sequence, tmp_path / "shifted", right=lambda i, im: np.roll(im, 8, axis=0))
     out = tmp_path / "res"
@@ -349,8 +362,10 @@ def test_unrectified_pairs_and_empty_runs_are_refused_before_writing(
     assert run_sequence(one_bad, tmp_path / "one_bad_res", plots=False).state == "finished"
     with pytest.raises(SequenceError, match="nothing to process"):
         run_sequence(short_sequence, out, max_frames=0)
-    result = runner.invoke(app, ["run", str(short_sequence), "--out", str(out), "--set", "method=bogus"])
-    assert result.exit_code == 1 and "unknown method 'bogus'" in result.output
+    result = runner.invoke(
+        app, ["run", str(short_sequence), "--out", str(out), "--set", "areas.detector=bogus"]
+    )
+    assert result.exit_code == 1 and "unknown area detector 'bogus'" in result.output
     result = runner.invoke(app, ["run", str(short_sequence), "--out", str(out), "--detector", "foo"])
-    assert result.exit_code == 1 and "frame_spectral" in result.output and "persistent" in result.output
+    assert result.exit_code == 1 and "frame_spectral" in result.output and "paper" in result.output
     assert not out.exists()

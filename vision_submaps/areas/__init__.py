@@ -1,14 +1,14 @@
 """Area detection: covisibility graph, normalized spectral cut, evidence, free space and the topological map."""
 
-from .baselines import BASELINES, BaselineConfig, make_baseline
-from .config import AreaConfig
+from .baselines import BASELINES, make_baseline
+from .config import AreaConfig, BaselineConfig, FreeSpaceConfig, TopologyConfig
 from .covisibility import CovisibilityGraph, SimilarityMatrix
 from .detector import AreaDecision, AreaDetector, PaperAreaDetector
 from .freespace import FreeSpace, FreeSpaceMap
 from .persistent import PersistentAreaDetector
 from .registry import detector_names, make_area_detector
 from .spectral import Bisection, SpectralConfig, bisect, ncut_value
-from .topology import RECOGNISED_EVENT, LocalMap, MapEdge, TopologicalMap, TopologyConfig
+from .topology import RECOGNISED_EVENT, LocalMap, MapEdge, TopologicalMap
 
 __all__ = [
     "BASELINES",
@@ -20,6 +20,7 @@ __all__ = [
     "Bisection",
     "CovisibilityGraph",
     "FreeSpace",
+    "FreeSpaceConfig",
     "FreeSpaceMap",
     "LocalMap",
     "MapEdge",

@@ -21,29 +21,18 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 
-from .config import AreaConfig
+from .config import AreaConfig, BaselineConfig
 from .covisibility import CovisibilityGraph
 from .detector import AreaDecision
 from .spectral import bisect
 
 BASELINES = ("fixed_size", "frame_spectral")
-
-
-@dataclass(frozen=True)
-class BaselineConfig:
-    """Parameters of the baselines (their Ncut/λ2 thresholds are the area config's)."""
-
-    fixed_size_landmarks: int = 150  # fixed_size: landmarks gained by a local map before a new one starts
-    frame_every: int = 2  # frame_spectral: one graph node every this many frames
-    frame_max_nodes: int = 400  # frame_spectral: oldest frame nodes are dropped beyond this
-    frame_min_cluster: int = 10  # frame_spectral: least number of frame nodes on each side of a split
-    view_window: int = 3  # frames whose matched landmarks form "the current view" (carried over)
 
 
 def _empty() -> NDArray[np.int64]:

@@ -8,9 +8,8 @@ The tests each field switches on or off are described in :mod:`vision_submaps.ar
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
-from dataclasses import dataclass, field, fields, replace
-from typing import Any, Literal, get_args
+from dataclasses import dataclass, field, replace
+from typing import ClassVar, Literal, get_args
 
 from vision_submaps.core.errors import ConfigError
 
@@ -21,14 +20,106 @@ CameraLevel = Literal["deepest", "deepest_crossed"]
 CrossingDirection = Literal["motion", "doorway"]
 
 #: The names of the registered detectors (:func:`vision_submaps.areas.registry.make_area_detector`).
-DETECTOR_NAMES = frozenset({"paper", "persistent", "default"})
+#: ``default`` and ``paper`` are spectral detectors; ``fixed_size`` and ``frame_spectral`` are the baselines of
+#: :mod:`vision_submaps.areas.baselines`.
+DETECTOR_NAMES = frozenset({"default", "paper", "fixed_size", "frame_spectral"})
+
+
+@dataclass(frozen=True)
+class FreeSpaceConfig:
+    """The free-space grid of the floor plan (:mod:`vision_submaps.areas.freespace`), from the range scans."""
+
+    cell_m: float = 0.05  # grid cell size, metres
+    free_margin: float = 0.1  # fraction of a ray's range before its hit not marked free (depth error)
+    hit_logodds: float = 0.85  # log-odds added to a ray's end cell
+    miss_logodds: float = 0.4  # log-odds removed from the cells a ray crosses
+    clamp_logodds: float = 4.0  # log-odds are kept in [-clamp, clamp]
+    free_logodds: float = -0.3  # a cell is free below this log-odds
+    max_ray_m: float = 8.0  # scan rays longer than this on the floor plan are left out, metres
+    max_width_m: float = 8.0  # free widths are searched up to this many metres (wider: inf)
+    heading_window_m: float = 0.5  # metres of recent travel whose direction the width is measured across
+
+    #: Settings under this section's ``experimental:`` (:func:`vision_submaps.core.config.experimental_fields`).
+    EXPERIMENTAL_FIELDS: ClassVar[frozenset[str]] = frozenset(
+        {
+            "free_margin",
+            "hit_logodds",
+            "miss_logodds",
+            "clamp_logodds",
+            "free_logodds",
+            "max_ray_m",
+            "max_width_m",
+        }
+    )
+
+    def __post_init__(self) -> None:
+        for name in ("cell_m", "max_ray_m", "max_width_m", "hit_logodds", "miss_logodds"):
+            if not float(getattr(self, name)) > 0.0:
+                raise ConfigError(f"freespace config: {name} must be > 0, got {getattr(self, name)}")
+        if not 0.0 <= float(self.free_margin) < 1.0:
+            raise ConfigError(f"freespace config: free_margin must be in [0, 1), got {self.free_margin}")
+
+
+@dataclass(frozen=True)
+class TopologyConfig:
+    """Recognising and re-entering closed local maps (:mod:`vision_submaps.areas.topology`)."""
+
+    ratio: float = 0.8  # Lowe's ratio test threshold on descriptor distances
+    min_matches: int = 12  # least descriptor matches with a closed map
+    min_inliers: int = 8  # least RANSAC inliers of the rigid fit
+    min_inlier_ratio: float = 0.3  # least fraction of matches that are inliers
+    inlier_threshold_m: float = 0.25  # metres, 3D residual of an inlier after the rigid fit
+    ransac_iterations: int = 200  # RANSAC samples
+    seed: int = 0  # RANSAC sampling seed
+    # A recognition may move the camera by at most max_shift_m + max_shift_per_m x (metres travelled since the
+    # map was last active): more than odometry can have drifted means another place that looks the same
+    # (a repeated poster or wall texture). Needs the camera positions (observe); 0 disables the test.
+    max_shift_m: float = 1.0
+    max_shift_per_m: float = 0.1
+    window_frames: int = 200  # a new local map keeps looking for a closed map it may be, this many frames
+    every_frames: int = 10  # frames between two of those checks
+
+    #: Settings under this section's ``experimental:`` (:func:`vision_submaps.core.config.experimental_fields`).
+    EXPERIMENTAL_FIELDS: ClassVar[frozenset[str]] = frozenset(
+        {"min_inlier_ratio", "ransac_iterations", "seed", "max_shift_per_m", "every_frames"}
+    )
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.ratio <= 1.0:
+            raise ConfigError(f"topology ratio must be in (0, 1], got {self.ratio}")
+        if self.min_matches < 3 or self.min_inliers < 3 or self.ransac_iterations < 1:
+            raise ConfigError("topology min_matches and min_inliers must be >= 3, ransac_iterations >= 1")
+        if not self.inlier_threshold_m > 0.0 or not 0.0 <= self.min_inlier_ratio <= 1.0:
+            raise ConfigError("topology inlier_threshold_m must be > 0 and min_inlier_ratio in [0, 1]")
+        if not (self.max_shift_m >= 0.0 and self.max_shift_per_m >= 0.0):
+            raise ConfigError("topology max_shift_m and max_shift_per_m must be >= 0")
+        if self.window_frames < 0 or self.every_frames < 1:
+            raise ConfigError("revisit window_frames must be >= 0 and every_frames >= 1")
+
+
+@dataclass(frozen=True)
+class BaselineConfig:
+    """Parameters of the baselines (their Ncut/λ2 thresholds are the area config's)."""
+
+    fixed_size_landmarks: int = 150  # fixed_size: landmarks gained by a local map before a new one starts
+    frame_every: int = 2  # frame_spectral: one graph node every this many frames
+    frame_max_nodes: int = 400  # frame_spectral: oldest frame nodes are dropped beyond this
+    frame_min_cluster: int = 10  # frame_spectral: least number of frame nodes on each side of a split
+    view_window: int = 3  # frames whose matched landmarks form "the current view" (carried over)
+
+    #: Settings under this section's ``experimental:`` (:func:`vision_submaps.core.config.experimental_fields`).
+    EXPERIMENTAL_FIELDS: ClassVar[frozenset[str]] = frozenset(
+        {"frame_max_nodes", "frame_min_cluster", "view_window"}
+    )
 
 
 @dataclass(frozen=True)
 class AreaConfig:
     """Parameters of new-area detection (paper values are the defaults of Eq. (8))."""
 
-    detector: str = "default"  # "paper" (Eq. 8 only) or "persistent"; "default" is "persistent"
+    detector: str = (
+        "default"  # "default" (Eq. 8 + evidence), "paper" (Eq. 8 only), "fixed_size", "frame_spectral"
+    )
     ncut_max: float = 0.3  # Eq. (8) Ncut_min: largest accepted normalized cut
     lambda2_max: float = 0.25  # Eq. (8) eigv2_min: largest accepted second generalized eigenvalue
     partition_every: int = 1  # frames between two partitions of the graph
@@ -86,6 +177,45 @@ class AreaConfig:
         0  # camera-test failures tolerated among the last crossing_runs + crossing_dips partitions
     )
     spectral: SpectralConfig = field(default_factory=SpectralConfig)  # solver parameters
+    freespace: FreeSpaceConfig = field(
+        default_factory=FreeSpaceConfig
+    )  # the free-space grid (doorway evidence)
+    revisit: TopologyConfig = field(default_factory=TopologyConfig)  # recognising and re-entering closed maps
+    baselines: BaselineConfig = field(
+        default_factory=BaselineConfig
+    )  # the fixed_size / frame_spectral baselines
+
+    #: Settings under this section's ``experimental:`` (:func:`vision_submaps.core.config.experimental_fields`).
+    EXPERIMENTAL_FIELDS: ClassVar[frozenset[str]] = frozenset(
+        {
+            "keep_counts",
+            "max_graph_nodes",
+            "max_track_frames",
+            "separation_max_overlap",
+            "doorway_wide_max_width_m",
+            "doorway_wide_widening",
+            "doorway_span_m",
+            "require_left_view_region",
+            "motion_window_m",
+            "extent_gap_m",
+            "extent_quantile",
+            "evidence_ncut_max",
+            "evidence_lambda2_max",
+            "adaptive",
+            "adaptive_ratio",
+            "adaptive_min_history",
+            "adaptive_window",
+            "max_depth",
+            "motion_alignment_min",
+            "entry_gap_fraction",
+            "persist_overlap",
+            "crossing_runs",
+            "persist_min_runs",
+            "camera_level",
+            "crossing_direction",
+            "crossing_dips",
+        }
+    )
 
     def __post_init__(self) -> None:
         if self.detector not in DETECTOR_NAMES:
@@ -179,19 +309,3 @@ class AreaConfig:
             return n if n <= self.persist_min_runs else max(self.persist_min_runs, round(n * rate_hz / base))
 
         return replace(self, persist_runs=scaled(self.persist_runs), crossing_runs=scaled(self.crossing_runs))
-
-    @staticmethod
-    def from_dict(values: Mapping[str, Any]) -> AreaConfig:
-        """Build a config from a mapping (e.g. a YAML section); unknown keys raise ConfigError naming them."""
-        known = {f.name for f in fields(AreaConfig)}
-        unknown = sorted(set(values) - known)
-        if unknown:
-            raise ConfigError(f"unknown area config key(s): {', '.join(unknown)}")
-        kwargs = dict(values)
-        if isinstance(kwargs.get("spectral"), Mapping):
-            sknown = {f.name for f in fields(SpectralConfig)}
-            sunknown = sorted(set(kwargs["spectral"]) - sknown)
-            if sunknown:
-                raise ConfigError(f"unknown area.spectral config key(s): {', '.join(sunknown)}")
-            kwargs["spectral"] = SpectralConfig(**kwargs["spectral"])
-        return AreaConfig(**kwargs)

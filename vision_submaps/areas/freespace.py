@@ -4,7 +4,8 @@ Region landmarks lie on textured surfaces and say little about where one can wal
 on it. This stage gives the area detector the free-space cue of a doorway: the free width across the
 camera's path, which narrows to the opening's width where the camera walks through a door and stays at the
 corridor's width along a corridor. Its input is the front end's virtual 2D range scans of the stereo pairs
-(:mod:`vision_submaps.frontend.rangescan`, whose :class:`FreeSpaceConfig` also holds the grid's settings).
+(:mod:`vision_submaps.frontend.rangescan`); its settings are :class:`~vision_submaps.areas.config.FreeSpaceConfig`
+(the ``freespace`` subsection of a run's ``areas`` section).
 
 1. :class:`FreeSpaceMap` (world frame, floor plan). A log-odds occupancy grid of ``cell_m`` cells on the
    plane orthogonal to the vertical given at the first scan. Each scan ray marks the cells it crosses as
@@ -31,7 +32,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vision_submaps.core.geometry import transform_points
-from vision_submaps.frontend.rangescan import FreeSpaceConfig
+
+from .config import FreeSpaceConfig
 
 Array = NDArray[np.float64]
 
@@ -87,7 +89,7 @@ class FreeSpaceMap:
         p = self.to_plan(np.asarray(points_world, dtype=np.float64).reshape(-1, 3))
         v = p - c
         r = np.linalg.norm(v, axis=1)
-        keep = (r > 2.0 * cfg.cell_m) & (r <= cfg.max_range_m)
+        keep = (r > 2.0 * cfg.cell_m) & (r <= cfg.max_ray_m)
         if not np.any(keep):
             return
         v, r = v[keep], r[keep]

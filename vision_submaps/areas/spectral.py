@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 import scipy.linalg
@@ -62,6 +63,20 @@ class SpectralConfig:
     seed: int = 0  # seed of the k-means initialisation (results are deterministic)
     sparse_sigma: float = -1e-3  # shift of the shift-invert Lanczos solver (just below 0)
     sparse_tol: float = 1e-7  # relative accuracy of the sparse eigenpairs
+
+    #: Settings under this section's ``experimental:`` (:func:`vision_submaps.core.config.experimental_fields`).
+    EXPERIMENTAL_FIELDS: ClassVar[frozenset[str]] = frozenset(
+        {
+            "dense_max_nodes",
+            "sparse_method",
+            "min_cluster_size",
+            "kmeans_restarts",
+            "kmeans_max_iter",
+            "seed",
+            "sparse_sigma",
+            "sparse_tol",
+        }
+    )
 
     def __post_init__(self) -> None:
         if self.dense_max_nodes < 2:

@@ -33,7 +33,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from vision_submaps.core.errors import ConfigError, VisionSubmapsError
+from vision_submaps.core.errors import VisionSubmapsError
+
+from .config import TopologyConfig
 
 #: Edge kind (and ``frames.csv`` ``event``) of a young map recognised as a closed map of the same place: the
 #: active map changes (``new_area`` 1) but the area does not.
@@ -42,34 +44,6 @@ RECOGNISED_EVENT = "recognised"
 logger = logging.getLogger(__name__)
 
 Array = NDArray[np.float64]
-
-
-@dataclass(frozen=True)
-class TopologyConfig:
-    """Parameters of revisit recognition."""
-
-    ratio: float = 0.8  # Lowe's ratio test threshold on descriptor distances
-    min_matches: int = 12  # least descriptor matches with a closed map
-    min_inliers: int = 8  # least RANSAC inliers of the rigid fit
-    min_inlier_ratio: float = 0.3  # least fraction of matches that are inliers
-    inlier_threshold_m: float = 0.25  # metres, 3D residual of an inlier after the rigid fit
-    ransac_iterations: int = 200  # RANSAC samples
-    seed: int = 0  # RANSAC sampling seed
-    # A recognition may move the camera by at most max_shift_m + max_shift_per_m x (metres travelled since the
-    # map was last active): more than odometry can have drifted means another place that looks the same
-    # (a repeated poster or wall texture). Needs the camera positions (observe); 0 disables the test.
-    max_shift_m: float = 1.0
-    max_shift_per_m: float = 0.1
-
-    def __post_init__(self) -> None:
-        if not 0.0 < self.ratio <= 1.0:
-            raise ConfigError(f"topology ratio must be in (0, 1], got {self.ratio}")
-        if self.min_matches < 3 or self.min_inliers < 3 or self.ransac_iterations < 1:
-            raise ConfigError("topology min_matches and min_inliers must be >= 3, ransac_iterations >= 1")
-        if not self.inlier_threshold_m > 0.0 or not 0.0 <= self.min_inlier_ratio <= 1.0:
-            raise ConfigError("topology inlier_threshold_m must be > 0 and min_inlier_ratio in [0, 1]")
-        if not (self.max_shift_m >= 0.0 and self.max_shift_per_m >= 0.0):
-            raise ConfigError("topology max_shift_m and max_shift_per_m must be >= 0")
 
 
 @dataclass(frozen=True)
@@ -488,7 +462,6 @@ __all__ = [
     "MapEdge",
     "RevisitMatch",
     "TopologicalMap",
-    "TopologyConfig",
     "TransitionEvent",
     "ransac_rigid",
     "ratio_matches",

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from . import calibrate as _calibrate  # noqa: F401  (registers calibrate, generate-boards)
+from . import config as _config  # noqa: F401  (registers config)
 from . import evaluate as _evaluate  # noqa: F401  (registers evaluate)
 from . import generate as _generate  # noqa: F401  (registers generate)
 from . import landmarks as _landmarks  # noqa: F401  (registers landmarks)

@@ -12,7 +12,6 @@ from rich import box
 from rich.table import Table
 from tqdm import tqdm
 
-from vision_submaps.areas.baselines import BASELINES
 from vision_submaps.areas.registry import detector_names
 from vision_submaps.core.config import load_config
 from vision_submaps.core.errors import ConfigError
@@ -87,7 +86,7 @@ def run(
         [], "--set", help="Override a setting, e.g. --set areas.detector=paper (repeatable)."
     ),
     detector: str = typer.Option(
-        None, "--detector", help="Area detector: default, paper, persistent, fixed_size, frame_spectral."
+        None, "--detector", help="Area detector: default, paper, fixed_size, frame_spectral."
     ),
     max_frames: int = typer.Option(None, "--max-frames", min=1, help="Process at most this many frames."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace the results folder if it exists."),
@@ -104,10 +103,10 @@ def run(
     """Process a stereo sequence: trajectory, landmark map, local maps and area-change frames."""
     overrides = list(set_)
     if detector:
-        choices = (*detector_names(), *BASELINES)
+        choices = detector_names()
         if detector not in choices:
             raise ConfigError(f"unknown --detector {detector!r}; expected one of {', '.join(choices)}")
-        overrides.append(f"method={detector}" if detector in BASELINES else f"areas.detector={detector}")
+        overrides.append(f"areas.detector={detector}")
     # On resume the checkpoint's configuration is used; one given as well must be the same (checked).
     cfg = load_config(PipelineConfig, config, overrides) if (config or overrides or not resume) else None
     _print_summary(

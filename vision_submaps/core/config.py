@@ -6,7 +6,12 @@ type (so ``--set areas.ncut_max=0.25`` works from the command line). Nothing her
 
 from __future__ import annotations
 
+import ast
 import dataclasses
+import inspect
+import io
+import textwrap
+import tokenize
 import types
 import typing
 from pathlib import Path
@@ -74,13 +79,55 @@ def _convert(value: Any, annotation: Any, where: str) -> Any:
     return value
 
 
+#: The subsection of a stage's configuration that holds its experimental settings (see :func:`experimental_fields`).
+EXPERIMENTAL = "experimental"
+
+
+def experimental_fields(cls: type) -> frozenset[str]:
+    """The settings of a configuration class that live under its ``experimental:`` subsection.
+
+    A class lists them in ``EXPERIMENTAL_FIELDS``: switches of alternatives or ablations that no default uses,
+    and numerical internals of a solver, kept configurable for experiments but not part of what a user tunes.
+    In Python they are ordinary fields (``AreaConfig(adaptive=True)``); in YAML, in ``--set`` overrides and in
+    ``run.json`` they are written ``areas.experimental.adaptive``.
+    """
+    return frozenset(getattr(cls, "EXPERIMENTAL_FIELDS", ()))
+
+
+def _lift_experimental(cls: type, data: dict[str, Any], where: str) -> dict[str, Any]:
+    """A section's mapping with its ``experimental`` subsection merged in (and checked)."""
+    names = experimental_fields(cls)
+    prefix = f"{where}." if where else ""
+    direct = sorted(k for k in data if k in names)
+    if direct:
+        raise ConfigError(
+            f"'{prefix}{direct[0]}' is an experimental setting: write it as '{prefix}{EXPERIMENTAL}.{direct[0]}'"
+        )
+    if EXPERIMENTAL not in data or not names:
+        return data
+    extra = data[EXPERIMENTAL]
+    if not isinstance(extra, dict):
+        raise ConfigError(f"{prefix}{EXPERIMENTAL}: expected a mapping, got {extra!r}")
+    unknown = sorted(set(extra) - names)
+    if unknown:
+        raise ConfigError(
+            f"unknown configuration key '{prefix}{EXPERIMENTAL}.{unknown[0]}' (known there: {', '.join(sorted(names))})"
+        )
+    return {**{k: v for k, v in data.items() if k != EXPERIMENTAL}, **extra}
+
+
 def from_dict(cls: type[T], data: dict[str, Any], where: str = "") -> T:
     """Build the dataclass ``cls`` from a mapping; unknown keys raise :class:`ConfigError` naming them."""
     if not dataclasses.is_dataclass(cls):
         raise TypeError(f"{cls} is not a dataclass")
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    data = _lift_experimental(cls, data, where)
     unknown = sorted(set(data) - set(fields))
+    renamed: dict[str, str] = getattr(cls, "RENAMED_KEYS", {})
+    for key in unknown:
+        if key in renamed:
+            raise ConfigError(f"configuration key '{key}' has moved: it is now {renamed[key]}")
     if unknown:
         prefix = f"{where}." if where else ""
         raise ConfigError(
@@ -123,9 +170,12 @@ def _deep_merge(base: dict[str, Any], update: dict[str, Any]) -> dict[str, Any]:
 
 
 def to_dict(obj: Any) -> Any:
-    """A dataclass (nested) as plain JSON/YAML-ready data."""
+    """A dataclass (nested) as plain JSON/YAML-ready data, experimental settings in their subsection."""
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        return {f.name: to_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+        names = experimental_fields(type(obj))
+        out = {f.name: to_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj) if f.name not in names}
+        extra = {f.name: to_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj) if f.name in names}
+        return {**out, EXPERIMENTAL: extra} if extra else out
     if isinstance(obj, (list, tuple)):
         return [to_dict(v) for v in obj]
     if isinstance(obj, Path):
@@ -171,3 +221,102 @@ def load_config(cls: type[T], path: str | Path | None = None, overrides: list[st
         if path is not None:
             raise ConfigError(f"{path}: {exc}") from None
         raise
+
+
+def field_comments(cls: type) -> dict[str, str]:
+    """The comment written beside (or just above) each field of a dataclass in its source, by field name.
+
+    These comments are the settings' documentation (unit and meaning, one line each); ``vision-submaps config
+    --defaults`` prints them next to the values.
+    """
+    try:
+        lines, first = inspect.getsourcelines(cls)
+    except (OSError, TypeError):
+        return {}
+    source = "".join(lines)
+    comments: dict[int, str] = {}  # line (1-based, in the class source) -> comment text
+    alone: set[int] = set()  # lines holding nothing but a comment
+    for tok in tokenize.generate_tokens(io.StringIO(source).readline):
+        if tok.type == tokenize.COMMENT and not tok.string.startswith("#:"):
+            comments[tok.start[0]] = tok.string.lstrip("#").strip()
+            if tok.line.strip().startswith("#"):
+                alone.add(tok.start[0])
+    tree = ast.parse(textwrap.dedent(source))
+    out: dict[str, str] = {}
+    body = tree.body[0].body if tree.body and isinstance(tree.body[0], ast.ClassDef) else []
+    fields_ = [n for n in body if isinstance(n, ast.AnnAssign) and isinstance(n.target, ast.Name)]
+    prev_end = 0
+    for node in fields_:
+        end = node.end_lineno or node.lineno
+        beside = [comments[n] for n in range(node.lineno, end + 1) if n in comments and n not in alone]
+        # A comment on the lines before the field documents it when nothing stands beside it; lines that
+        # continue the previous field's comment (starting in lower case) are not among them.
+        above = [comments[n] for n in range(prev_end + 1, node.lineno) if n in alone]
+        while above and above[0][:1].islower():
+            above.pop(0)
+        follow = end + 1
+        while beside and follow in alone and comments[follow][:1].islower():
+            beside.append(comments[follow])
+            follow += 1
+        text = " ".join(beside or above)
+        if text and "fmt:" not in text:
+            assert isinstance(node.target, ast.Name)
+            out[node.target.id] = text
+        prev_end = end
+    return out
+
+
+def _yaml_scalar(value: Any) -> str:
+    text = yaml.safe_dump(value, default_flow_style=True, width=10_000).strip()
+    return text[: -len("...")].strip() if text.endswith("...") else text
+
+
+def config_yaml(obj: Any, indent: int = 0) -> str:
+    """A configuration (a dataclass instance) as YAML, each setting with the comment of its field.
+
+    Nested dataclasses become sections; each section's experimental settings come last, in its
+    ``experimental:`` subsection. Loading the text back with :func:`load_config` gives ``obj`` again;
+    ``config_yaml(PipelineConfig())`` is what ``vision-submaps config --defaults`` prints.
+    """
+    comments = field_comments(type(obj))
+    names = experimental_fields(type(obj))
+    main = [f.name for f in dataclasses.fields(obj) if f.name not in names]
+    extra = [f.name for f in dataclasses.fields(obj) if f.name in names]
+    out = _yaml_lines(obj, main, comments, indent)
+    if extra:
+        out.append(
+            "  " * indent + f"{EXPERIMENTAL}:  # alternatives and ablations no default uses, solver internals"
+        )
+        out += _yaml_lines(obj, extra, comments, indent + 1)
+    return "\n".join(out)
+
+
+def _yaml_lines(obj: Any, names: list[str], comments: dict[str, str], indent: int) -> list[str]:
+    pad = "  " * indent
+    out: list[str] = []
+    for name in names:
+        value = getattr(obj, name)
+        note = f"  # {comments[name]}" if name in comments else ""
+        if dataclasses.is_dataclass(value) and not isinstance(value, type):
+            out += [f"{pad}{name}:{note}", config_yaml(value, indent + 1)]
+        else:
+            out.append(f"{pad}{name}: {_yaml_scalar(to_dict(value))}{note}")
+    return out
+
+
+def count_settings(obj: Any, experimental: bool | None = None) -> int:
+    """Number of settings (leaf fields) of a configuration, nested sections included.
+
+    Args:
+        obj: the configuration (a dataclass instance).
+        experimental: count only the experimental settings (True), only the others (False), or all (None).
+    """
+    names = experimental_fields(type(obj))
+    total = 0
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        if dataclasses.is_dataclass(value):
+            total += count_settings(value, experimental)
+        elif experimental is None or experimental == (f.name in names):
+            total += 1
+    return total

@@ -39,8 +39,8 @@ log = logging.getLogger(__name__)
 METHODS: dict[str, list[str]] = {
     "default": ["areas.detector=default"],
     "paper": ["areas.detector=paper"],
-    "fixed_size": ["method=fixed_size"],
-    "frame_spectral": ["method=frame_spectral"],
+    "fixed_size": ["areas.detector=fixed_size"],
+    "frame_spectral": ["areas.detector=frame_spectral"],
 }
 
 #: The demo's world and trajectory (the room → corridor case).
@@ -103,8 +103,7 @@ def _stereo_key(cfg: PipelineConfig) -> str:
 
     text = json.dumps(
         {
-            "stereo": to_dict(cfg.stereo),
-            "freespace": {k: getattr(cfg.freespace, k) for k in cfg.freespace.SCAN_FIELDS},
+            "frontend": to_dict(cfg.frontend),
             "version": __version__,
         },
         sort_keys=True,

@@ -62,8 +62,8 @@ def read_run_json(results: Path) -> dict[str, Any]:
 
 
 def detector_name(run: dict[str, Any]) -> str | None:
-    """The area detector of a run from its ``run.json``: the baseline (``config.method``) or, for the spectral
-    method, ``config.areas.detector``; None when ``run.json`` does not say."""
+    """The area detector of a run from its ``run.json`` (``config.areas.detector``; in files written before the
+    baselines became area detectors, a baseline is ``config.method``); None when ``run.json`` does not say."""
     cfg = run.get("config", {})
     method = cfg.get("method")
     if method is not None and method != "spectral":

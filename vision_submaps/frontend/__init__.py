@@ -10,7 +10,7 @@ from importlib import import_module
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from .config import StereoConfig
+    from .config import RangeScanConfig, StereoConfig
     from .descriptors import DescriptorConfig, RegionDescriptor, describe_regions
     from .ellipses import ellipse_axes, ellipse_from_axes, ellipse_iou
     from .matching import StereoMatches, candidate_pairs, match_regions
@@ -21,6 +21,7 @@ if TYPE_CHECKING:
 
 #: Public name -> the submodule that defines it.
 _EXPORTS = {
+    "RangeScanConfig": "config",
     "StereoConfig": "config",
     "DescriptorConfig": "descriptors",
     "RegionDescriptor": "descriptors",
@@ -49,6 +50,7 @@ __all__ = [
     "DescriptorConfig",
     "EllipseRegions",
     "FrontendResult",
+    "RangeScanConfig",
     "RectificationCheck",
     "RegionConfig",
     "RegionDescriptor",

@@ -1,13 +1,15 @@
-"""Parameters of the stereo front end (:class:`StereoConfig`), with the detection and description configs nested.
+"""Parameters of the front end (:class:`StereoConfig`, the ``frontend`` section of a run's YAML).
 
 One frozen dataclass read by every step of the front end (matching, refinement, triangulation noise, the
-sparse-scene switch, the parallel modes); it lives apart from :mod:`vision_submaps.frontend.stereo` so that
-the matching steps and the worker process read it without importing the front end that drives them.
+sparse-scene switch, the parallel modes), with the detection, description and dense range-scan configs nested;
+it lives apart from :mod:`vision_submaps.frontend.stereo` so that the matching steps and the worker process
+read it without importing the front end that drives them.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 from vision_submaps.core.errors import ConfigError
 
@@ -15,6 +17,48 @@ from .descriptors import DescriptorConfig
 from .regions import RegionConfig
 
 REFINE_METHODS = ("ncc", "centroid")
+
+
+@dataclass(frozen=True)
+class RangeScanConfig:
+    """Dense-stereo range scans of the free space (:mod:`vision_submaps.frontend.rangescan`)."""
+
+    enabled: bool = True  # compute scans and free widths (off: the area detector uses landmarks only)
+    scale: int = 4  # image downsampling factor for dense stereo (4: 160x120 for 640x480)
+    min_depth_m: float = 0.4  # nearest depth resolved, metres (sets the disparity search range)
+    block_px: int = 5  # SGBM block size at the reduced scale, pixels (odd)
+    band_below_m: float = 0.6  # scan band: metres below the camera's height
+    band_above_m: float = 0.6  # scan band: metres above the camera's height
+    max_range_m: float = 8.0  # scan points farther away are ignored, metres
+    every_frames: int = 2  # frames between two range scans (the pipeline scans frames 0, every_frames, ...)
+    surface_band_frac: float = 0.55  # the band reaches at most this fraction of the way down to the floor
+    surface_window: int = 50  # scans over which the farthest floor seen is kept
+    tilt_min_deg: float = 5.0  # a camera tilt found from the floor below this is taken as level, degrees
+    tilt_max_deg: float = 30.0  # tilts up and down searched for the floor, degrees
+
+    #: Settings under this section's ``experimental:`` (:func:`vision_submaps.core.config.experimental_fields`).
+    EXPERIMENTAL_FIELDS: ClassVar[frozenset[str]] = frozenset(
+        {"min_depth_m", "block_px", "surface_band_frac", "surface_window", "tilt_min_deg", "tilt_max_deg"}
+    )
+
+    def __post_init__(self) -> None:
+        if int(self.scale) < 1 or int(self.every_frames) < 1:
+            raise ConfigError("rangescan config: scale and every_frames must be >= 1")
+        if int(self.block_px) < 3 or int(self.block_px) % 2 == 0:
+            raise ConfigError(f"rangescan config: block_px must be odd and >= 3, got {self.block_px}")
+        for name in ("min_depth_m", "max_range_m"):
+            if not float(getattr(self, name)) > 0.0:
+                raise ConfigError(f"rangescan config: {name} must be > 0, got {getattr(self, name)}")
+        if not 0.0 <= float(self.tilt_min_deg) <= float(self.tilt_max_deg) <= 60.0:
+            raise ConfigError(
+                "rangescan config: need 0 <= tilt_min_deg <= tilt_max_deg <= 60, got "
+                f"{self.tilt_min_deg} and {self.tilt_max_deg}"
+            )
+        if not 0.0 < float(self.surface_band_frac) <= 1.0 or int(self.surface_window) < 1:
+            raise ConfigError(
+                "rangescan config: surface_band_frac must be in (0, 1] and surface_window >= 1, got "
+                f"{self.surface_band_frac} and {self.surface_window}"
+            )
 
 
 @dataclass(frozen=True)
@@ -50,8 +94,28 @@ class StereoConfig:
     sparse_regions: RegionConfig = field(
         default_factory=lambda: RegionConfig(mser_delta=3, mser_max_variation=0.5)
     )  # region detection in sparse scenes
+    rangescan: RangeScanConfig = field(
+        default_factory=RangeScanConfig
+    )  # dense-stereo scans of the free space
     parallel_detect: bool = True  # detect and describe the left and right images at the same time
     right_in_process: bool = True  # with parallel_detect: the right image in a child process, not a thread
+
+    #: Settings under this section's ``experimental:`` (:func:`vision_submaps.core.config.experimental_fields`).
+    EXPERIMENTAL_FIELDS: ClassVar[frozenset[str]] = frozenset(
+        {
+            "max_height_ratio",
+            "max_area_ratio",
+            "mutual",
+            "refine",
+            "ncc_window_scale",
+            "ncc_search_px",
+            "ncc_grid",
+            "ncc_max_cell_px",
+            "min_ncc",
+            "parallel_detect",
+            "right_in_process",
+        }
+    )
 
     def __post_init__(self) -> None:
         if self.refine not in REFINE_METHODS:

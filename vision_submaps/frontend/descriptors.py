@@ -22,6 +22,7 @@ import math
 import threading
 import time
 from dataclasses import dataclass
+from typing import ClassVar
 
 import cv2
 import numpy as np
@@ -52,6 +53,9 @@ class DescriptorConfig:
     num_threads: int = 1  # torch intra-op threads (process-wide); 0 leaves torch's setting alone. One thread:
     # the front end detects the right image on the other core, and torch threads spin badly under contention
     batch_size: int = 2048  # regions described per batch (bounds memory)
+
+    #: Settings under this section's ``experimental:`` (:func:`vision_submaps.core.config.experimental_fields`).
+    EXPERIMENTAL_FIELDS: ClassVar[frozenset[str]] = frozenset({"num_threads", "batch_size"})
 
     def __post_init__(self) -> None:
         if self.measurement_scale <= 0.0:

@@ -20,8 +20,8 @@ which are obstacles, as a ceiling within 1.1 m of it. A camera tilted by ``tilt_
 the floor, :func:`floor_tilt`, and steady over recent scans) has its heights measured along the floor's normal
 and its scan points levelled onto the horizontal plane through it.
 
-:class:`FreeSpaceConfig` holds the settings of the scans and of the grid (one ``freespace`` section of a run's
-YAML); :attr:`FreeSpaceConfig.SCAN_FIELDS` names those the scans depend on.
+:class:`~vision_submaps.frontend.config.RangeScanConfig` holds the settings of the scans (the ``rangescan``
+subsection of a run's ``frontend`` section).
 """
 
 from __future__ import annotations
@@ -31,71 +31,20 @@ import logging
 import math
 from collections import deque
 from dataclasses import dataclass, replace
-from typing import Any, ClassVar
+from typing import Any
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
 from vision_submaps.camera.rig import StereoRig
-from vision_submaps.core.errors import ConfigError, InputError
+from vision_submaps.core.errors import InputError
+
+from .config import RangeScanConfig
 
 logger = logging.getLogger(__name__)
 
 Array = NDArray[np.float64]
-
-
-@dataclass(frozen=True)
-class FreeSpaceConfig:
-    """Dense-stereo range scans (this module) and the free-space grid (:mod:`vision_submaps.areas.freespace`)."""
-
-    enabled: bool = True  # compute scans and free widths (off: the area detector uses landmarks only)
-    scale: int = 4  # image downsampling factor for dense stereo (4: 160x120 for 640x480)
-    min_depth_m: float = 0.4  # nearest depth resolved, metres (sets the disparity search range)
-    block_px: int = 5  # SGBM block size at the reduced scale, pixels (odd)
-    band_below_m: float = 0.6  # scan band: metres below the camera's height
-    band_above_m: float = 0.6  # scan band: metres above the camera's height
-    max_range_m: float = 8.0  # scan points farther away are ignored, metres
-    every_frames: int = 2  # frames between two range scans (the pipeline scans frames 0, every_frames, ...)
-    cell_m: float = 0.05  # grid cell size, metres
-    free_margin: float = 0.1  # fraction of a ray's range before its hit not marked free (depth error)
-    hit_logodds: float = 0.85  # log-odds added to a ray's end cell
-    miss_logodds: float = 0.4  # log-odds removed from the cells a ray crosses
-    clamp_logodds: float = 4.0  # log-odds are kept in [-clamp, clamp]
-    free_logodds: float = -0.3  # a cell is free below this log-odds
-    max_width_m: float = 8.0  # free widths are searched up to this many metres (wider: inf)
-    heading_window_m: float = 0.5  # metres of recent travel whose direction the width is measured across
-    surface_band_frac: float = 0.55  # the band reaches at most this fraction of the way down to the floor
-    surface_window: int = 50  # scans over which the farthest floor seen is kept
-    tilt_min_deg: float = 5.0  # a camera tilt found from the floor below this is taken as level, degrees
-    tilt_max_deg: float = 30.0  # tilts up and down searched for the floor, degrees
-
-    #: The fields the range scans depend on (the rest set up the grid): a cache of scans is valid across the rest.
-    SCAN_FIELDS: ClassVar[tuple[str, ...]] = (
-        "enabled", "scale", "min_depth_m", "block_px", "band_below_m", "band_above_m", "max_range_m",
-        "every_frames", "surface_band_frac", "surface_window", "tilt_min_deg", "tilt_max_deg",
-    )  # fmt: skip
-
-    def __post_init__(self) -> None:
-        if int(self.scale) < 1 or int(self.every_frames) < 1:
-            raise ConfigError("freespace config: scale and every_frames must be >= 1")
-        if int(self.block_px) < 3 or int(self.block_px) % 2 == 0:
-            raise ConfigError(f"freespace config: block_px must be odd and >= 3, got {self.block_px}")
-        for name in ("min_depth_m", "max_range_m", "cell_m", "max_width_m", "hit_logodds", "miss_logodds"):
-            if not float(getattr(self, name)) > 0.0:
-                raise ConfigError(f"freespace config: {name} must be > 0, got {getattr(self, name)}")
-        if not 0.0 <= float(self.free_margin) < 1.0:
-            raise ConfigError(f"freespace config: free_margin must be in [0, 1), got {self.free_margin}")
-        if not 0.0 <= float(self.tilt_min_deg) <= float(self.tilt_max_deg) <= 60.0:
-            raise ConfigError(
-                "freespace config: need 0 <= tilt_min_deg <= tilt_max_deg <= 60, got "
-                f"{self.tilt_min_deg} and {self.tilt_max_deg}"
-            )
-        if not 0.0 < float(self.surface_band_frac) <= 1.0 or int(self.surface_window) < 1:
-            raise ConfigError(
-                "freespace config: surface_band_frac must be in (0, 1] and surface_window >= 1, got "
-                f"{self.surface_band_frac} and {self.surface_window}"
-            )
 
 
 @dataclass(frozen=True)
@@ -145,14 +94,14 @@ def _image_down_heights(disp: NDArray[np.float32], cy_px: float, baseline_m: flo
 
 
 def dense_heights(
-    left: NDArray[np.uint8], right: NDArray[np.uint8], rig: StereoRig, cfg: FreeSpaceConfig | None = None
+    left: NDArray[np.uint8], right: NDArray[np.uint8], rig: StereoRig, cfg: RangeScanConfig | None = None
 ) -> DenseHeights:
     """Dense disparity (``cv2.StereoSGBM`` at ``1 / cfg.scale`` resolution) and the heights of its points.
 
     Raises:
         InputError: the images are not two grey images of one size.
     """
-    cfg = cfg or FreeSpaceConfig()
+    cfg = cfg or RangeScanConfig()
     if left.shape != right.shape or left.ndim != 2:
         raise InputError(
             "stereo pair", f"range scan needs two grey images of one size, got {left.shape} and {right.shape}"
@@ -277,7 +226,7 @@ def _tilt_and_floor(dense: DenseHeights, max_deg: float) -> tuple[float, float]:
 
 
 def band_scan(
-    dense: DenseHeights, below_m: float, above_m: float, cfg: FreeSpaceConfig | None = None
+    dense: DenseHeights, below_m: float, above_m: float, cfg: RangeScanConfig | None = None
 ) -> Array:
     """The virtual 2D range scan of :func:`range_scan` from a pair's dense points and a height band.
 
@@ -290,7 +239,7 @@ def band_scan(
     Returns:
         (M, 3) float64 points in the left camera frame, as :func:`range_scan`.
     """
-    cfg = cfg or FreeSpaceConfig()
+    cfg = cfg or RangeScanConfig()
     disp, y = dense.disparity_px, dense.height_m
     valid = dense.valid
     if not np.any(valid):
@@ -317,7 +266,7 @@ def band_scan(
 
 
 def range_scan(
-    left: NDArray[np.uint8], right: NDArray[np.uint8], rig: StereoRig, cfg: FreeSpaceConfig | None = None
+    left: NDArray[np.uint8], right: NDArray[np.uint8], rig: StereoRig, cfg: RangeScanConfig | None = None
 ) -> Array:
     """Virtual 2D range scan of a rectified pair: the nearest point of the height band per image column.
 
@@ -335,7 +284,7 @@ def range_scan(
         their y is the band point's height coordinate (image-down axis). Columns without a valid disparity
         in the band are left out; a flat image gives (0, 3).
     """
-    cfg = cfg or FreeSpaceConfig()
+    cfg = cfg or RangeScanConfig()
     return band_scan(dense_heights(left, right, rig, cfg), cfg.band_below_m, cfg.band_above_m, cfg)
 
 
@@ -361,9 +310,9 @@ class RangeScanner:
         cfg: parameters.
     """
 
-    def __init__(self, rig: StereoRig, cfg: FreeSpaceConfig | None = None) -> None:
+    def __init__(self, rig: StereoRig, cfg: RangeScanConfig | None = None) -> None:
         self.rig = rig
-        self.cfg = cfg or FreeSpaceConfig()
+        self.cfg = cfg or RangeScanConfig()
         # Per scan: the floor's distance below the camera's height, metres (NaN: not seen).
         self._floor: deque[float] = deque(maxlen=int(self.cfg.surface_window))
         # Per scan: the tilt that makes the floor level, radians (NaN: no floor).

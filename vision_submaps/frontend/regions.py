@@ -23,6 +23,7 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import cv2
 import numpy as np
@@ -67,6 +68,25 @@ class RegionConfig:
         0.8  # nms_keep "persistence": IoU above which two regions of one polarity are the same nest level
     )
     max_regions: int = 1500  # keep at most this many regions per image (highest contrast first)
+
+    #: Settings under this section's ``experimental:`` (:func:`vision_submaps.core.config.experimental_fields`).
+    EXPERIMENTAL_FIELDS: ClassVar[frozenset[str]] = frozenset(
+        {
+            "detector",
+            "graph_sigma",
+            "graph_k",
+            "mser_min_diversity",
+            "mser_upsample",
+            "ring_scale",
+            "border_px",
+            "nms_iou",
+            "nms_keep",
+            "nest_iou",
+            "min_axis_ratio",
+            "min_fill",
+            "min_minor_px",
+        }
+    )
 
     def __post_init__(self) -> None:
         if self.detector not in DETECTORS:

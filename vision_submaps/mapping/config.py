@@ -7,6 +7,7 @@ the frame-to-frame odometry's :class:`vision_submaps.mapping.odometry.OdometryCo
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 from vision_submaps.core.errors import ConfigError
 
@@ -49,6 +50,24 @@ class MapperConfig:
     blas_threads: int = 1  # BLAS threads while processing a frame (0 leaves the process setting alone)
     # Frame-to-frame odometry settings; its pixel_sigma_px is replaced by ours.
     odometry: OdometryConfig = field(default_factory=OdometryConfig)
+
+    #: Settings under this section's ``experimental:`` (:func:`vision_submaps.core.config.experimental_fields`).
+    EXPERIMENTAL_FIELDS: ClassVar[frozenset[str]] = frozenset(
+        {
+            "image_margin_px",
+            "min_depth_m",
+            "removal_min_visible",
+            "removal_min_found_ratio",
+            "min_update_matches",
+            "max_update_obs",
+            "recover_below_matches",
+            "ransac_check_below",
+            "odometry_gates_only",
+            "cartesian_linearity_index",
+            "recheck_init_cov",
+            "blas_threads",
+        }
+    )
 
     def __post_init__(self) -> None:
         for name in ("gate_probability", "joint_probability"):

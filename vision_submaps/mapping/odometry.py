@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 import pycolmap
@@ -59,6 +60,21 @@ class OdometryConfig:
     max_speed_m_s: float = 4.0  # implied translation speed above this is an implausible jump, m/s
     max_angular_speed_rad_s: float = 4.0  # implied rotation rate above this is an implausible jump, rad/s
     cov_inflation: float = 2.0  # covariance multiplier for the correlation with the EKF update (>= 1)
+
+    #: Settings under this section's ``experimental:`` (:func:`vision_submaps.core.config.experimental_fields`).
+    EXPERIMENTAL_FIELDS: ClassVar[frozenset[str]] = frozenset(
+        {
+            "min_disparity_px",
+            "pixel_sigma_px",
+            "ransac_confidence",
+            "ransac_seed",
+            "min_inlier_ratio",
+            "gn_iterations",
+            "max_speed_m_s",
+            "max_angular_speed_rad_s",
+            "cov_inflation",
+        }
+    )
 
     def __post_init__(self) -> None:
         if self.pixel_sigma_px <= 0 or self.ransac_max_error_px <= 0:

@@ -1,7 +1,7 @@
 """Checkpoints of a run, so that ``run --resume`` continues where an interrupted run stopped.
 
 A checkpoint (``checkpoint.pkl`` in the results folder) holds the pipeline state, the run's series so far
-and what identifies its sequence; it is written every ``checkpoint_every`` frames (atomically: a temporary
+and what identifies its sequence; it is written every ``run.checkpoint_every`` frames (atomically: a temporary
 file replaced) and removed when the run finishes. A resumed run must use the same sequence and keep the
 configuration it was started with.
 """
@@ -86,7 +86,9 @@ class Checkpoints:
     def due(cfg: PipelineConfig, frame_index: int, total: int) -> bool:
         """True when a checkpoint is due after frame ``frame_index`` (never after the last of ``total``)."""
         return bool(
-            cfg.checkpoint_every and (frame_index + 1) % cfg.checkpoint_every == 0 and frame_index + 1 < total
+            cfg.run.checkpoint_every
+            and (frame_index + 1) % cfg.run.checkpoint_every == 0
+            and frame_index + 1 < total
         )
 
     def save(self, pipe: Pipeline, series: RunSeries) -> None:

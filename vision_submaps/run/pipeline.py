@@ -23,24 +23,24 @@ import logging
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any, NamedTuple
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
-from vision_submaps.areas.baselines import BASELINES, BaselineConfig, make_baseline
+from vision_submaps.areas.baselines import BASELINES
 from vision_submaps.areas.config import AreaConfig
 from vision_submaps.areas.detector import AreaDecision
 from vision_submaps.areas.freespace import FreeSpace
 from vision_submaps.areas.registry import make_area_detector
-from vision_submaps.areas.topology import RECOGNISED_EVENT, TopologicalMap, TopologyConfig
+from vision_submaps.areas.topology import RECOGNISED_EVENT, TopologicalMap
 from vision_submaps.camera.rig import StereoRig
 from vision_submaps.camera.stereo_camera import StereoCamera
 from vision_submaps.core.errors import ConfigError, VisionSubmapsError
 from vision_submaps.core.geometry import se3_inverse, transform_points
 from vision_submaps.core.types import StereoLandmarks
 from vision_submaps.frontend.config import StereoConfig
-from vision_submaps.frontend.rangescan import FreeSpaceConfig, RangeScanner
+from vision_submaps.frontend.rangescan import RangeScanner
 from vision_submaps.frontend.stereo import StereoFrontend
 from vision_submaps.mapping import LocalMapper, LocalMapState, MapFrame, MapLandmarks, MapperConfig
 
@@ -51,52 +51,53 @@ IdArray = NDArray[np.int64]
 
 
 @dataclass(frozen=True)
-class PipelineConfig:
-    """All settings of a run, one section per stage (a YAML file with these sections, see docs/results.md)."""
+class RunConfig:
+    """How a run is carried out; the results do not depend on these."""
 
-    stereo: StereoConfig = field(default_factory=StereoConfig)  # front end: regions, descriptors, stereo
-    freespace: FreeSpaceConfig = field(
-        default_factory=FreeSpaceConfig
-    )  # dense-stereo range scans and free widths (doorway evidence)
-    mapping: MapperConfig = field(default_factory=MapperConfig)  # EKF local map and data association
-    areas: AreaConfig = field(default_factory=AreaConfig)  # covisibility graph and new-area detector
-    revisit: TopologyConfig = field(
-        default_factory=TopologyConfig
-    )  # recognising and re-entering closed local maps
-    baselines: BaselineConfig = field(default_factory=BaselineConfig)  # fixed_size / frame_spectral baselines
-    method: str = (
-        "spectral"  # "spectral" (areas.detector decides), or a baseline: "fixed_size", "frame_spectral"
-    )
     checkpoint_every: int = 100  # frames between two checkpoints of the state (for --resume); 0 disables
-    revisit_window_frames: int = (
-        200  # a new local map keeps looking for a closed map it may be, this many frames
-    )
-    revisit_every_frames: int = 10  # frames between two of those checks
     prefetch_right: bool = True  # detect the next right image while the later stages run (same results)
 
     def __post_init__(self) -> None:
-        if self.method != "spectral" and self.method not in BASELINES:
-            raise ConfigError(
-                f"unknown method {self.method!r}; expected 'spectral' or one of {', '.join(BASELINES)}"
-            )
         if self.checkpoint_every < 0:
             raise ConfigError(f"checkpoint_every must be >= 0, got {self.checkpoint_every}")
 
 
+@dataclass(frozen=True)
+class PipelineConfig:
+    """All settings of a run: one section per stage (a YAML file with these sections, see docs/results.md).
+
+    ``vision-submaps config --defaults`` prints them all as commented YAML.
+    """
+
+    frontend: StereoConfig = field(default_factory=StereoConfig)  # regions, descriptors, stereo, range scans
+    mapping: MapperConfig = field(default_factory=MapperConfig)  # EKF local map and data association
+    areas: AreaConfig = field(default_factory=AreaConfig)  # covisibility graph, area detector, revisits
+    run: RunConfig = field(default_factory=RunConfig)  # checkpoints and parallel work
+
+    #: Sections and keys of earlier configuration files, and where their settings are now (named in the error).
+    RENAMED_KEYS: ClassVar[dict[str, str]] = {
+        "stereo": "frontend",
+        "freespace": "frontend.rangescan (the scans) and areas.freespace (the grid)",
+        "revisit": "areas.revisit",
+        "baselines": "areas.baselines",
+        "method": "areas.detector",
+        "checkpoint_every": "run.checkpoint_every",
+        "prefetch_right": "run.prefetch_right",
+        "revisit_window_frames": "areas.revisit.window_frames",
+        "revisit_every_frames": "areas.revisit.every_frames",
+    }
+
+
 def make_detector(cfg: PipelineConfig, rate_hz: float = math.nan) -> Any:
-    """The area detector of a configuration: a spectral detector (``areas``) or a baseline.
+    """The area detector of a configuration (``areas.detector``: a spectral detector or a baseline).
 
     Args:
         cfg: the configuration.
         rate_hz: the sequence's frame rate; the spectral detector's persistence is scaled to it
             (:meth:`AreaConfig.at_rate`; NaN: the counts as configured).
     """
-    if cfg.method in BASELINES:
-        return make_baseline(cfg.method, cfg.areas, cfg.baselines)
-    if cfg.method != "spectral":
-        raise ConfigError(
-            f"unknown method {cfg.method!r}; expected 'spectral' or one of {', '.join(BASELINES)}"
-        )
+    if cfg.areas.detector in BASELINES:
+        return make_area_detector(cfg.areas)
     areas = cfg.areas.at_rate(rate_hz)
     if areas.persist_runs != cfg.areas.persist_runs:
         log.info(
@@ -165,10 +166,10 @@ class Pipeline:
         self._sparse_scene = False  # StereoFrontend.sparse_scene, kept across checkpoints
         self.mapper = LocalMapper(StereoCamera.from_rig(rig), self.cfg.mapping)
         self.detector = make_detector(self.cfg, rate_hz)
-        self.topology = TopologicalMap(self.cfg.revisit)
-        self.freespace = FreeSpace(self.cfg.freespace)
+        self.topology = TopologicalMap(self.cfg.areas.revisit)
+        self.freespace = FreeSpace(self.cfg.areas.freespace)
         # Range scans for the free space, their height band kept off the floor.
-        self.scanner = RangeScanner(rig, self.cfg.freespace)
+        self.scanner = RangeScanner(rig, self.cfg.frontend.rangescan)
         self.closed: dict[int, LocalMapState] = {}
         self.frames_done = 0
         # Where the active map came from, for the revisit checks of its first frames: (first frame, parent map).
@@ -184,7 +185,7 @@ class Pipeline:
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)  # the front end is rebuilt on the next pair
         if "scanner" not in state:  # a checkpoint written before the scanner kept state
-            self.scanner = RangeScanner(self.rig, self.cfg.freespace)
+            self.scanner = RangeScanner(self.rig, self.cfg.frontend.rangescan)
 
     def close(self) -> None:
         """Release the front end's worker thread and process."""
@@ -209,12 +210,12 @@ class Pipeline:
         every ``freespace.every_frames``-th frame; it is None on the others and when ``freespace.enabled`` is off.
         """
         if self.frontend is None:
-            self.frontend = StereoFrontend(self.rig, self.cfg.stereo)
+            self.frontend = StereoFrontend(self.rig, self.cfg.frontend)
             self.frontend.sparse_scene = self._sparse_scene  # a rebuilt front end (resume) keeps its mode
         t0 = time.perf_counter()
         fe = self.frontend.process(left, right)
         self._sparse_scene = self.frontend.sparse_scene
-        fs = self.cfg.freespace
+        fs = self.cfg.frontend.rangescan
         scan = self.scanner.scan(left, right) if fs.enabled and frame_index % fs.every_frames == 0 else None
         return FrontEndOutput(fe.landmarks, len(fe.regions_left), 1e3 * (time.perf_counter() - t0), scan)
 
@@ -248,7 +249,7 @@ class Pipeline:
         # Every frame: the width at the current pose also changes on the frames without a scan.
         width = (
             self.freespace.update(scan, mf.T_world_cam, mf.T_world_cam[:3, 1])
-            if self.cfg.freespace.enabled
+            if self.cfg.frontend.rangescan.enabled
             else None
         )
         decision = self.detector.update(
@@ -379,7 +380,7 @@ class Pipeline:
         At a split the recognition sees only what is visible from the doorway; when an area is re-entered
         through another door, those are other surfaces than the ones its map holds, and the old walls come
         into view a few metres later. So a new map keeps comparing its landmarks with the closed maps (not the
-        one it was split from, which the camera has just left) for ``revisit_window_frames`` frames; if one is
+        one it was split from, which the camera has just left) for ``areas.revisit.window_frames`` frames; if one is
         recognised, the robot continues in it. The active map changes (``new_area`` 1 in ``frames.csv``) but
         the area does not — the split that created the young map was the area change — so the event is
         ``"recognised"``, not ``"reenter"``, and the evaluation does not count it as a transition.
@@ -390,10 +391,10 @@ class Pipeline:
         assert self._young is not None
         first, parent = self._young
         age = frame_index - first
-        if age > self.cfg.revisit_window_frames:
+        if age > self.cfg.areas.revisit.window_frames:
             self._young = None
             return ""
-        if age == 0 or age % self.cfg.revisit_every_frames or len(ids) == 0:
+        if age == 0 or age % self.cfg.areas.revisit.every_frames or len(ids) == 0:
             return ""
         if self.topology.find_revisit(descriptors, pts_world, exclude=(parent,)) is None:
             return ""

@@ -196,7 +196,7 @@ def _process_frames(
         clock.total,
         frontend_cache,
         need_images=viewer is not None,
-        prefetch=pipe.prefetch if cfg.prefetch_right else None,
+        prefetch=pipe.prefetch if cfg.run.prefetch_right else None,
     )
     # The front end runs its own two threads (left and right image); nested thread pools inside OpenCV and
     # the OpenMP and BLAS runtimes would oversubscribe the cores.
@@ -302,7 +302,7 @@ def check_sequence_rectified(
             if seq.skip_unreadable:
                 continue
             raise
-        verdict = check_rectified(frame.left, frame.right, cfg.stereo, min_matches=min_matches, warn=False)
+        verdict = check_rectified(frame.left, frame.right, cfg.frontend, min_matches=min_matches, warn=False)
         if verdict.n_matches < min_matches:
             continue  # inconclusive
         if verdict.rectified:
