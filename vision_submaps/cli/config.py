@@ -17,7 +17,9 @@ from .app import app, console, handle_errors
 @handle_errors
 def config_cmd(
     defaults: bool = typer.Option(False, "--defaults", help="Print the default configuration."),
-    config: Path = typer.Option(None, "--config", help="A configuration file (YAML/JSON) to check and print."),
+    config: Path = typer.Option(
+        None, "--config", help="A configuration file (YAML/JSON) to check and print."
+    ),
     set_: list[str] = typer.Option([], "--set", help="Override a setting, section.key=value (repeatable)."),
 ) -> None:
     """Print a run's configuration as commented YAML (a file that `run --config` reads back).
