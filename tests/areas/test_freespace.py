@@ -72,3 +72,72 @@ def test_rendered_doorway_is_the_narrowest_point(tmp_path: Path) -> None:
     k = int(np.nanargmin(w))
     assert abs(float(centres[k, 0]) - door_x) <= 0.3
     assert abs(float(w[k]) - 1.4) <= 0.25
+
+
+# -- three states: free, occupied, never observed ---------------------------------------------------------------
+
+
+def _scan(cam_xy: np.ndarray, walls: list[tuple[tuple[float, float], tuple[float, float]]], half_fov_deg: float,
+          n_rays: int = 241, max_range_m: float = 8.0) -> np.ndarray:  # fmt: skip
+    """Exact hit points (world, z = 0) of rays from ``cam_xy`` looking along +x against wall segments."""
+    ang = np.radians(np.linspace(-half_fov_deg, half_fov_deg, n_rays))
+    d = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    best = np.full(n_rays, np.inf)
+    for (ax, ay), (bx, by) in walls:
+        e = np.array([bx - ax, by - ay])
+        den = d[:, 0] * e[1] - d[:, 1] * e[0]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            w = np.array([ax, ay]) - cam_xy
+            t = (w[0] * e[1] - w[1] * e[0]) / den
+            u = (w[0] * d[:, 1] - w[1] * d[:, 0]) / den
+        ok = (np.abs(den) > 1e-12) & (t > 0) & (u >= 0) & (u <= 1) & (t <= max_range_m)
+        best = np.where(ok & (t < best), t, best)
+    hit = np.isfinite(best)
+    pts = cam_xy + d[hit] * best[hit, None]
+    return np.column_stack([pts, np.zeros(int(hit.sum()))])
+
+
+def _widths_along_x(walls: list, half_fov_deg: float, xs: np.ndarray, three_state: bool) -> np.ndarray:
+    """Free widths across +x at each x of a straight walk along y = 0 that scans ahead at every step."""
+    m = FreeSpaceMap(DOWN_STREAM, FreeSpaceConfig(three_state=three_state))
+    out = []
+    for x in xs:
+        cam = np.array([x, 0.0])
+        m.integrate(_scan(cam, walls, half_fov_deg), np.array([x, 0.0, 0.0]))
+        out.append(m.free_width(np.array([x, 0.0, 0.0]), np.array([1.0, 0.0, 0.0])))
+    return np.array(out)
+
+
+def test_unobserved_sides_give_no_narrow_way() -> None:
+    # A narrow view (±10°) down a wide room: beside the camera the floor was never seen. Two states read the
+    # edge of the seen cone as a narrow way (a false doorway); three states leave those sides open.
+    room = [((-1.0, -3.0), (8.0, -3.0)), ((-1.0, 3.0), (8.0, 3.0)), ((8.0, -3.0), (8.0, 3.0))]
+    xs = np.arange(0.0, 5.0, 0.25)
+    two = _widths_along_x(room, 10.0, xs, three_state=False)
+    three = _widths_along_x(room, 10.0, xs, three_state=True)
+    assert np.nanmin(two[xs >= 1.0]) < 1.6  # what the doorway test would take for a door
+    assert np.all(np.isinf(three[xs >= 1.0]) | np.isnan(three[xs >= 1.0]))
+
+
+def test_observed_jambs_give_the_door_width() -> None:
+    # A wall at x = 3 with a 0.9 m opening, seen from the approach; in the door's plane the way is the opening.
+    door = [((3.0, -3.0), (3.0, -0.45)), ((3.0, 0.45), (3.0, 3.0)), ((8.0, -3.0), (8.0, 3.0))]
+    xs = np.array([0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0])
+    three = _widths_along_x(door, 38.0, xs, three_state=True)
+    assert abs(three[-1] - 0.9) <= 0.1, three
+
+
+def test_walking_past_a_cabinet_is_no_doorway() -> None:
+    # A 5 x 5 m room with a cabinet 0.5 m to the left of the path: the way there is bounded by the cabinet on
+    # one side only; on the other it is open, or as wide as the room. Nowhere is it as narrow as a door.
+    room = [((-1.0, -2.5), (6.0, -2.5)), ((-1.0, 2.5), (6.0, 2.5)), ((6.0, -2.5), (6.0, 2.5))]
+    cabinet = [
+        ((2.0, 0.5), (3.0, 0.5)),
+        ((2.0, 0.5), (2.0, 1.0)),
+        ((3.0, 0.5), (3.0, 1.0)),
+        ((2.0, 1.0), (3.0, 1.0)),
+    ]
+    xs = np.arange(0.0, 4.5, 0.25)
+    three = _widths_along_x(room + cabinet, 38.0, xs, three_state=True)
+    finite = three[np.isfinite(three)]
+    assert finite.size == 0 or float(finite.min()) > 1.8, three

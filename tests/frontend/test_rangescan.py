@@ -86,7 +86,8 @@ def _rendered_pairs(
     """Rendered pairs of office_corridor/room_to_corridor with the camera ``height_m`` above the floor, tilted
     down by ``tilt_deg``."""
     from vision_submaps.synthetic.camera import camera_poses
-    from vision_submaps.synthetic.render import build_scene, render_stereo_pair
+    from vision_submaps.synthetic.render import render_stereo_pair
+    from vision_submaps.synthetic.scene import build_scene
     from vision_submaps.synthetic.world_file import load_world
 
     world = load_world("office_corridor")

@@ -269,7 +269,8 @@ def test_synthetic_world_disparity_and_repeatability() -> None:
     centres, and ≥ 70 % of the regions of frame t are found again in frame t+1 (projected with GT depth and
     pose)."""
     from vision_submaps.synthetic.camera import CameraConfig, camera_poses
-    from vision_submaps.synthetic.render import build_scene, render_stereo_pair
+    from vision_submaps.synthetic.render import render_stereo_pair
+    from vision_submaps.synthetic.scene import build_scene
     from vision_submaps.synthetic.world_file import load_world
 
     world = load_world("studio")

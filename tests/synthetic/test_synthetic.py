@@ -24,7 +24,8 @@ from vision_submaps.synthetic.generate import (
     render_sequence,
     transitions,
 )
-from vision_submaps.synthetic.render import RenderConfig, build_scene, project_points, render_stereo_pair
+from vision_submaps.synthetic.render import project_points, render_stereo_pair
+from vision_submaps.synthetic.scene import RenderConfig, build_scene
 from vision_submaps.synthetic.world import obstacle_distance, wall_frame
 from vision_submaps.synthetic.world_file import list_worlds, load_world
 

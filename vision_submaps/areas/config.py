@@ -38,6 +38,12 @@ class FreeSpaceConfig:
     max_ray_m: float = 8.0  # scan rays longer than this on the floor plan are left out, metres
     max_width_m: float = 8.0  # free widths are searched up to this many metres (wider: inf)
     heading_window_m: float = 0.5  # metres of recent travel whose direction the width is measured across
+    # Three states: a free run bounds the way only where it ends next to observed occupied cells (a wall or a
+    # jamb within bound_radius_m); a run that ends in unobserved cells leaves that side open (width inf).
+    # Off: any cell not seen free ends the run (two states).
+    three_state: bool = False
+    occupied_logodds: float = 0.3  # a cell is occupied above this log-odds (three_state)
+    bound_radius_m: float = 0.15  # an occupied cell this close to a free run's end bounds it, metres
 
     #: Settings under this section's ``experimental:`` (:func:`vision_submaps.core.config.experimental_fields`).
     EXPERIMENTAL_FIELDS: ClassVar[frozenset[str]] = frozenset(
@@ -49,6 +55,9 @@ class FreeSpaceConfig:
             "free_logodds",
             "max_ray_m",
             "max_width_m",
+            "three_state",
+            "occupied_logodds",
+            "bound_radius_m",
         }
     )
 

@@ -265,6 +265,10 @@ class AreaDetector(ABC):
         self._append_track(frame, cam, matched, width)
         if math.isfinite(width):
             self._has_widths = True
+        elif free_width_m is not None and self.config.freespace.three_state:
+            # Free space is measured (an unbounded way, or not known here): the doorway test applies, and
+            # missing evidence is no doorway, never a fallback to the landmark tests alone.
+            self._has_widths = True
         return width
 
     def _append_track(self, frame: int, cam: Array, matched: NDArray[np.int64], width: float) -> None:

@@ -114,17 +114,25 @@ class FreeSpaceMap:
         """(n, 2) grid indices of floor-plan points (n, 2)."""
         return np.floor((q - self.origin) / self.cfg.cell_m).astype(np.int64)
 
-    def is_free(self, q_plan: Array) -> NDArray[np.bool_]:
-        """Whether floor-plan points (n, 2) lie in free cells (outside the grid: not free)."""
+    def _logodds_at(self, q_plan: Array) -> NDArray[np.float32]:
+        """Log-odds of the cells of floor-plan points (n, 2); 0 (unobserved) outside the grid."""
         q = np.asarray(q_plan, dtype=np.float64).reshape(-1, 2)
-        out = np.zeros(q.shape[0], dtype=bool)
+        out = np.zeros(q.shape[0], dtype=np.float32)
         if not self.logodds.size:
             return out
         ij = self._cells(q)
         h, w = self.logodds.shape
         inside = (ij[:, 0] >= 0) & (ij[:, 1] >= 0) & (ij[:, 0] < h) & (ij[:, 1] < w)
-        out[inside] = self.logodds[ij[inside, 0], ij[inside, 1]] < self.cfg.free_logodds
+        out[inside] = self.logodds[ij[inside, 0], ij[inside, 1]]
         return out
+
+    def is_free(self, q_plan: Array) -> NDArray[np.bool_]:
+        """Whether floor-plan points (n, 2) lie in free cells (outside the grid: not free)."""
+        return self._logodds_at(q_plan) < self.cfg.free_logodds
+
+    def is_occupied(self, q_plan: Array) -> NDArray[np.bool_]:
+        """Whether floor-plan points (n, 2) lie in cells observed occupied (outside the grid: not occupied)."""
+        return self._logodds_at(q_plan) > self.cfg.occupied_logodds
 
     def free_width(self, position_world: Array, direction_world: Array) -> float:
         """Free width through a point across a direction, metres (see the module docstring).
@@ -135,7 +143,8 @@ class FreeSpaceMap:
 
         Returns:
             The length of the free run through the point orthogonal to the direction (inf when it is longer
-            than ``max_width_m``), or NaN when the point's cell is not free or the direction is vertical.
+            than ``max_width_m``, or, with ``three_state``, when a side ends in unobserved cells), or NaN when
+            the point's cell is not free or the direction is vertical.
         """
         cfg = self.cfg
         q = self.to_plan(np.asarray(position_world, dtype=np.float64).reshape(3))
@@ -157,8 +166,19 @@ class FreeSpaceMap:
             if not np.any(stop):
                 return math.inf
             run = int(np.argmax(stop))
+            if cfg.three_state and not self._bounded(q + sign * float(s[run]) * n):
+                return math.inf  # this side ends in space never seen: no evidence of a narrow way
             total += float(s[run]) - 0.5 * step
         return total
+
+    def _bounded(self, end_plan: Array) -> bool:
+        """Whether an observed occupied cell lies within ``bound_radius_m`` of a free run's end (floor plan)."""
+        r, c = self.cfg.bound_radius_m, self.cfg.cell_m
+        offsets = np.arange(-r, r + 0.5 * c, c)
+        du, dv = np.meshgrid(offsets, offsets)
+        near = (du**2 + dv**2) <= r * r + 1e-12
+        pts = np.asarray(end_plan, dtype=np.float64)[None, :] + np.stack([du[near], dv[near]], axis=1)
+        return bool(np.any(self.is_occupied(pts)))
 
 
 class FreeSpace:

@@ -14,7 +14,7 @@ from vision_submaps.core.errors import ConfigError, OutputError
 from vision_submaps.datasets import open_sequence, write_euroc
 from vision_submaps.synthetic.camera import CameraConfig
 from vision_submaps.synthetic.generate import list_cases, render_sequence
-from vision_submaps.synthetic.render import RenderConfig
+from vision_submaps.synthetic.scene import RenderConfig
 from vision_submaps.synthetic.world_file import load_world
 
 from .app import LazyBar, app, console, handle_errors

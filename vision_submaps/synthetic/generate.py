@@ -39,7 +39,8 @@ from numpy.typing import NDArray
 from vision_submaps.core.errors import ConfigError, OutputError, VisionSubmapsError
 
 from .camera import CameraConfig, _gaussian_smooth, camera_path, camera_poses, check_clearance
-from .render import RENDER_VERSION, RenderConfig, Scene, build_scene, render_stereo_pair
+from .render import RENDER_VERSION, render_stereo_pair
+from .scene import RenderConfig, Scene, build_scene
 from .world import Trajectory, World, furniture_box, wall_frame
 from .world_file import list_worlds, load_world
 
@@ -274,9 +275,7 @@ def render_sequence(
         OutputError: ``out_dir`` exists and ``overwrite`` is False, or cannot be written.
         ConfigError: unknown world/trajectory, a path too close to walls, or ``frames`` out of range.
     """
-    from vision_submaps.camera.opencv_yaml import write_rig
-    from vision_submaps.camera.rig import StereoRig
-    from vision_submaps.core.formats import StagedFolder, write_csv, write_tum
+    from vision_submaps.core.formats import StagedFolder
 
     out = Path(out_dir)
     if out.exists() and not overwrite:
@@ -286,6 +285,54 @@ def render_sequence(
     world = load_world(world_name_or_path)
     traj: Trajectory = world.trajectory(trajectory)
     check_clearance(world, traj, cam)
+    kept = _kept_frames(world, traj, cam, seed, stride, frames, depth_every)
+    if (workers is None or workers > 1) and getattr(multiprocessing.current_process(), "_inheriting", False):
+        # This process is a spawned worker re-running its parent's unguarded script (the flag multiprocessing's
+        # own check reads): stop before staging a folder that the parent would then have to clean up.
+        raise VisionSubmapsError(_WORKERS_ENDED)
+    with StagedFolder(out, overwrite) as stage:
+        tmp = stage.path
+        for sub in ("left", "right", "groundtruth/depth"):
+            (tmp / sub).mkdir(parents=True)
+        log.info("rendering %s/%s: %d frames into %s", world.name, traj.name, len(kept.t), out)
+        _render_all(dict(cam=cam, root=tmp), kept.jobs(), world, cfg, workers or _default_workers(), progress)
+        _write_sequence_files(tmp, out, kept, world, traj.name, seed, stride, cam)
+        params = render_params(world, traj.name, frames, seed, stride, cam, cfg)
+        _write_ground_truth(tmp / "groundtruth", kept, world, params)
+    return out
+
+
+@dataclass(frozen=True)
+class _KeptFrames:
+    """The frames a render keeps, with what each needs: timestamps (n,) s, T_world_leftcam (n, 4, 4), exposure
+    gains (n,), image-noise seeds (n,), areas, and the frames whose depth map is stored."""
+
+    t: Array
+    poses: Array
+    gain: Array
+    noise: NDArray[np.int64]
+    areas: list[str]
+    depth_frames: set[int]
+
+    def jobs(self) -> list[FrameJob]:
+        """One :data:`FrameJob` per kept frame."""
+        return [
+            (i, self.poses[i], float(self.gain[i]), i in self.depth_frames, int(self.noise[i]))
+            for i in range(len(self.t))
+        ]
+
+
+def _kept_frames(
+    world: World,
+    traj: Trajectory,
+    cam: CameraConfig,
+    seed: int,
+    stride: int,
+    frames: int | None,
+    depth_every: int,
+) -> _KeptFrames:
+    """The camera walk of ``traj`` at the full frame rate, cut down to every ``stride``-th frame and the first
+    ``frames`` of those."""
     t, poses = camera_poses(traj, cam, seed)
     if stride < 1:
         raise ConfigError(f"stride must be >= 1, got {stride}")
@@ -300,56 +347,65 @@ def render_sequence(
         if not 1 <= frames <= len(keep):
             raise ConfigError(f"frames must be in 1..{len(keep)} for {world.name}/{traj.name}, got {frames}")
         keep = keep[:frames]
-    t, poses, gain, noise = t[keep], poses[keep], gain[keep], seed * 1_000_003 + keep
-    areas = [areas_all[k] for k in keep]
-    n = len(t)
+    n = len(keep)
     depth_frames = set(range(0, n, max(1, depth_every))) | {n - 1}
-
-    if (workers is None or workers > 1) and getattr(multiprocessing.current_process(), "_inheriting", False):
-        # This process is a spawned worker re-running its parent's unguarded script (the flag multiprocessing's
-        # own check reads): stop before staging a folder that the parent would then have to clean up.
-        raise VisionSubmapsError(_WORKERS_ENDED)
-    with StagedFolder(out, overwrite) as stage:
-        tmp = stage.path
-        for sub in ("left", "right", "groundtruth/depth"):
-            (tmp / sub).mkdir(parents=True)
-        log.info("rendering %s/%s: %d frames into %s", world.name, traj.name, n, out)
-        todo = [(i, poses[i], float(gain[i]), i in depth_frames, int(noise[i])) for i in range(n)]
-        _render_all(dict(cam=cam, root=tmp), todo, world, cfg, workers or _default_workers(), progress)
-        rig = StereoRig.rectified(
-            cam.width, cam.height, cam.focal_px, cam.baseline_m, cam.cx, cam.cy, source=str(out / "rig.yaml")
-        )
-        write_rig(tmp / "rig.yaml", rig)
-        names = [f"{i:06d}.png" for i in range(n)]
-        write_csv(
-            tmp / "frames.csv",
-            ("frame", "timestamp_s", "left", "right"),
-            [(i, f"{t[i]:.9f}", f"left/{nm}", f"right/{nm}") for i, nm in enumerate(names)],
-        )
-        meta = {
-            "layout": "vision_submaps",
-            "name": f"{world.name}-{traj.name}",
-            "rig": "rig.yaml",
-            "rectified": True,
-            "n_frames": n,
-            "rate_hz": float(cam.rate_hz) / stride,
-            "source": f"synthetic world {world.name}, trajectory {traj.name}, seed {seed}",
-        }
-        (tmp / "sequence.yaml").write_text(yaml.safe_dump(meta, sort_keys=False))
-        gt = tmp / "groundtruth"
-        write_tum(gt / "poses.tum", t, poses)
-        write_csv(gt / "areas.csv", ("frame", "area"), list(enumerate(areas)))
-        write_csv(gt / "transitions.csv", ("frame", "from_area", "to_area"), transitions(areas))
-        write_csv(gt / "landmarks.csv", ("id", "area", "kind", "x_m", "y_m", "z_m"), landmark_rows(world))
-        if world.source is not None:
-            shutil.copyfile(world.source, gt / "world.yaml")
-        (gt / "render.yaml").write_text(
-            yaml.safe_dump(_params(world, traj.name, frames, seed, stride, cam, cfg), sort_keys=False)
-        )
-    return out
+    areas = [areas_all[k] for k in keep]
+    return _KeptFrames(t[keep], poses[keep], gain[keep], seed * 1_000_003 + keep, areas, depth_frames)
 
 
-def _params(
+def _write_sequence_files(
+    root: Path,
+    out: Path,
+    kept: _KeptFrames,
+    world: World,
+    trajectory: str,
+    seed: int,
+    stride: int,
+    cam: CameraConfig,
+) -> None:
+    """What the pipeline reads besides the images: rig.yaml (naming its final place ``out``), frames.csv and
+    sequence.yaml, written into ``root``."""
+    from vision_submaps.camera.opencv_yaml import write_rig
+    from vision_submaps.camera.rig import StereoRig
+    from vision_submaps.core.formats import write_csv
+
+    rig = StereoRig.rectified(
+        cam.width, cam.height, cam.focal_px, cam.baseline_m, cam.cx, cam.cy, source=str(out / "rig.yaml")
+    )
+    write_rig(root / "rig.yaml", rig)
+    names = [f"{i:06d}.png" for i in range(len(kept.t))]
+    write_csv(
+        root / "frames.csv",
+        ("frame", "timestamp_s", "left", "right"),
+        [(i, f"{kept.t[i]:.9f}", f"left/{nm}", f"right/{nm}") for i, nm in enumerate(names)],
+    )
+    meta = {
+        "layout": "vision_submaps",
+        "name": f"{world.name}-{trajectory}",
+        "rig": "rig.yaml",
+        "rectified": True,
+        "n_frames": len(kept.t),
+        "rate_hz": float(cam.rate_hz) / stride,
+        "source": f"synthetic world {world.name}, trajectory {trajectory}, seed {seed}",
+    }
+    (root / "sequence.yaml").write_text(yaml.safe_dump(meta, sort_keys=False))
+
+
+def _write_ground_truth(gt: Path, kept: _KeptFrames, world: World, params: dict[str, Any]) -> None:
+    """groundtruth/: poses.tum, areas.csv, transitions.csv, landmarks.csv, a copy of the world file and the
+    render parameters ``params`` (render.yaml)."""
+    from vision_submaps.core.formats import write_csv, write_tum
+
+    write_tum(gt / "poses.tum", kept.t, kept.poses)
+    write_csv(gt / "areas.csv", ("frame", "area"), list(enumerate(kept.areas)))
+    write_csv(gt / "transitions.csv", ("frame", "from_area", "to_area"), transitions(kept.areas))
+    write_csv(gt / "landmarks.csv", ("id", "area", "kind", "x_m", "y_m", "z_m"), landmark_rows(world))
+    if world.source is not None:
+        shutil.copyfile(world.source, gt / "world.yaml")
+    (gt / "render.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+
+
+def render_params(
     world: World,
     trajectory: str,
     frames: int | None,
@@ -358,6 +414,7 @@ def _params(
     cam: CameraConfig,
     cfg: RenderConfig,
 ) -> dict[str, Any]:
+    """The render's parameters: written to groundtruth/render.yaml and hashed by :func:`cache_key`."""
     return {
         "world": world.name,
         "trajectory": trajectory,
@@ -388,19 +445,12 @@ def _package_version() -> str:
         return "0.0.0+unknown"
 
 
-def cache_key(
-    world: World,
-    trajectory: str,
-    frames: int | None,
-    seed: int,
-    stride: int,
-    cam: CameraConfig,
-    cfg: RenderConfig,
-) -> str:
-    """12-hex-digit hash of the world file, the render parameters and the package/renderer versions."""
+def cache_key(world: World, params: dict[str, Any]) -> str:
+    """12-hex-digit hash of the world file, the render parameters (:func:`render_params`) and the package and
+    renderer versions."""
     h = hashlib.sha256()
     h.update(world.source.read_bytes() if world.source is not None else world.name.encode())
-    h.update(json.dumps(_params(world, trajectory, frames, seed, stride, cam, cfg), sort_keys=True).encode())
+    h.update(json.dumps(params, sort_keys=True).encode())
     h.update(_package_version().encode())
     return h.hexdigest()[:12]
 
@@ -428,7 +478,8 @@ def cached_sequence(
     cfg = render or RenderConfig()
     w = load_world(world)
     w.trajectory(trajectory)
-    out = cache_root() / f"{w.name}-{trajectory}-{cache_key(w, trajectory, frames, seed, stride, cam, cfg)}"
+    key = cache_key(w, render_params(w, trajectory, frames, seed, stride, cam, cfg))
+    out = cache_root() / f"{w.name}-{trajectory}-{key}"
     if out.is_dir():
         log.debug("using cached sequence %s", out)
         return out

@@ -16,24 +16,35 @@ its own mip level (``cv2.pyrDown`` pyramid, with the level-L texel ``a`` at leve
 avoid aliasing when minified; rectangles are clipped against the near plane before projecting.
 
 The renderer is deterministic: textures come from the world seed, image noise from ``(seed, frame)``.
+:mod:`vision_submaps.synthetic.scene` builds the tiles and texture pyramids this module draws.
 """
 
 from __future__ import annotations
 
 import logging
-import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import Any
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from vision_submaps.core.errors import ConfigError
 from vision_submaps.core.geometry import se3_inverse
 
-from . import textures
 from .camera import CameraConfig
-from .world import SIDES, Decoration, World, furniture_box, wall_frame
+from .scene import RenderConfig, Scene, Texture, build_scene, decoration_art
+
+# RenderConfig, Scene, build_scene and decoration_art live in scene.py; importing them from here still works.
+__all__ = [
+    "RENDER_VERSION",
+    "RenderConfig",
+    "Scene",
+    "build_scene",
+    "decoration_art",
+    "project_points",
+    "render_stereo_pair",
+    "render_view",
+]
 
 log = logging.getLogger(__name__)
 
@@ -41,312 +52,6 @@ Array = NDArray[np.float64]
 
 #: Bumped whenever rendering changes pixels, so cached sequences are re-rendered.
 RENDER_VERSION = 3  # 2, 3: a stride keeps the full-rate frames (exposure adaptation, then image noise)
-
-
-@dataclass(frozen=True)
-class RenderConfig:
-    """Appearance and quality settings of the renderer."""
-
-    colour: bool = False  # render BGR images; False renders 8-bit grey (what the pipeline uses)
-    wall_texels_per_m: float = 200.0  # texture resolution of walls and furniture, texels per metre
-    floor_texels_per_m: float = 100.0  # texture resolution of floors, texels per metre
-    ceiling_texels_per_m: float = 60.0  # texture resolution of ceilings, texels per metre
-    tile_m: float = 1.25  # largest tile side (walls: width); each tile chooses its own mip level, metres
-    near_m: float = 0.05  # near clipping plane, metres
-    noise_sigma_dn: float = 1.2  # std of the additive Gaussian image noise, digital numbers (0-255)
-    vignetting: float = 0.12  # relative brightness loss in the image corners (0 = none)
-    right_gain: float = 0.985  # brightness of the right camera relative to the left one
-    background_dn: int = 110  # value of pixels that see no surface (there should be none in closed worlds)
-    skirting_m: float = 0.08  # height of the dark skirting board along the bottom of walls, metres
-
-    def __post_init__(self) -> None:
-        positive = ("wall_texels_per_m", "floor_texels_per_m", "ceiling_texels_per_m", "tile_m", "near_m")
-        for name in positive:
-            value = float(getattr(self, name))
-            if not (math.isfinite(value) and value > 0.0):
-                raise ConfigError(f"render.{name} must be a positive number, got {getattr(self, name)!r}")
-        checks = (
-            ("noise_sigma_dn", 0.0 <= float(self.noise_sigma_dn) <= 100.0, "in [0, 100] grey levels"),
-            ("vignetting", 0.0 <= float(self.vignetting) < 1.0, "in [0, 1)"),
-            ("right_gain", 0.0 < float(self.right_gain) <= 10.0, "in (0, 10]"),
-            ("background_dn", 0 <= int(self.background_dn) <= 255, "in [0, 255]"),
-            ("skirting_m", 0.0 <= float(self.skirting_m) <= 1.0, "in [0, 1] m"),
-        )
-        for name, ok, what in checks:
-            if not ok:
-                raise ConfigError(f"render.{name} must be {what}, got {getattr(self, name)!r}")
-
-
-@dataclass
-class _Texture:
-    levels: list[NDArray[np.uint8]]  # mip pyramid, level 0 first; (H, W, C) with the last channel alpha
-    texels_per_m: float
-    has_holes: bool
-
-
-@dataclass
-class Scene:
-    """A world turned into renderable tiles and texture pyramids (build once with :func:`build_scene`).
-
-    Attributes:
-        world: the world it was built from.
-        config: the render settings it was built with.
-        corners_w: (N, 4, 3) float64 tile corners in the world frame, metres (order: top-left, top-right,
-            bottom-right, bottom-left in texture space).
-        origin_w, u_w, v_w: (N, 3) float64 texture origin and unit texture axes of each tile's rectangle.
-        normal_w: (N, 3) float64 front-face unit normal; a tile is seen only from the side it points to.
-        tex_index: (N,) int texture of each tile.
-        uv_bounds: (N, 4) float64 tile extent (u0, u1, v0, v1) in texture metres.
-        uxv_w: (N, 3) float64 ``u x v`` of each tile (minus its front normal).
-    """
-
-    world: World
-    config: RenderConfig
-    textures: list[_Texture]
-    corners_w: Array
-    origin_w: Array
-    u_w: Array
-    v_w: Array
-    normal_w: Array
-    tex_index: NDArray[np.int64]
-    uv_bounds: Array
-    uxv_w: Array
-    _grids: dict[tuple[int, int], tuple[NDArray[np.float32], NDArray[np.float32]]] = field(
-        default_factory=dict, repr=False
-    )
-
-
-# -------------------------------------------------------------------------------------------- scene building
-
-
-class _Builder:
-    def __init__(self, cfg: RenderConfig) -> None:
-        self.cfg = cfg
-        self.textures: list[_Texture] = []
-        self.tiles: list[
-            tuple[Array, Array, Array, Array, Array, int, tuple[float, float, float, float]]
-        ] = []
-
-    def add_texture(self, bgra: NDArray[np.uint8], texels_per_m: float) -> int:
-        if self.cfg.colour:
-            img = bgra
-        else:
-            grey = cv2.cvtColor(np.ascontiguousarray(bgra[..., :3]), cv2.COLOR_BGR2GRAY)
-            img = np.dstack([grey, bgra[..., 3]])
-        levels = [np.ascontiguousarray(img)]
-        while min(levels[-1].shape[:2]) >= 16:
-            levels.append(cv2.pyrDown(levels[-1]))
-        self.textures.append(_Texture(levels, texels_per_m, bool(np.any(bgra[..., 3] < 255))))
-        return len(self.textures) - 1
-
-    def add_rect(
-        self,
-        origin: Array,
-        u: Array,
-        normal: Array,
-        size_m: tuple[float, float],
-        tex: int,
-        pad_m: float = 1e-6,
-        inner_pad_m: float = 0.001,
-    ) -> None:
-        """Add a rectangle ``origin + [0, w] u + [0, h] v`` (v = u x normal) cut into tiles.
-
-        Tiles grow by ``pad_m`` at the rectangle's edges and by ``inner_pad_m`` between each other, so that
-        rounding never leaves a pixel uncovered where two surfaces or tiles meet.
-        """
-        u = u / np.linalg.norm(u)
-        normal = normal / np.linalg.norm(normal)
-        v = np.cross(u, normal)
-        w, h = size_m
-        tile = self.cfg.tile_m
-        # Vertical surfaces are seen at a similar distance from top to bottom: one tile row up to 3 m high.
-        tile_v = max(tile, 3.0) if abs(normal[2]) < 0.5 else tile
-        nu, nv = max(1, int(np.ceil(w / tile - 1e-9))), max(1, int(np.ceil(h / tile_v - 1e-9)))
-        for i in range(nu):
-            for j in range(nv):
-                u0 = i * w / nu - (pad_m if i == 0 else inner_pad_m)
-                u1 = (i + 1) * w / nu + (pad_m if i == nu - 1 else inner_pad_m)
-                v0 = j * h / nv - (pad_m if j == 0 else inner_pad_m)
-                v1 = (j + 1) * h / nv + (pad_m if j == nv - 1 else inner_pad_m)
-                corners = np.array(
-                    [origin + a * u + b * v for a, b in ((u0, v0), (u1, v0), (u1, v1), (u0, v1))]
-                )
-                self.tiles.append((corners, origin.copy(), u, v, normal, tex, (u0, u1, v0, v1)))
-
-
-def _rgba(img: NDArray[np.uint8], alpha: NDArray[np.uint8] | None = None) -> NDArray[np.uint8]:
-    a = np.full(img.shape[:2], 255, np.uint8) if alpha is None else alpha
-    return np.dstack([img, a])
-
-
-def _paste(
-    dst: NDArray[np.uint8], src: NDArray[np.uint8], x0: int, y0: int, alpha: NDArray[np.uint8] | None = None
-) -> None:
-    """Alpha-blend ``src`` (h, w, 3) into the BGR channels of ``dst`` (H, W, 3 or 4) at column x0, row y0."""
-    h, w = src.shape[:2]
-    H, W = dst.shape[:2]
-    xa, ya, xb, yb = max(0, x0), max(0, y0), min(W, x0 + w), min(H, y0 + h)
-    if xb <= xa or yb <= ya:
-        return
-    s = src[ya - y0 : yb - y0, xa - x0 : xb - x0].astype(np.float64)
-    region = dst[ya:yb, xa:xb, :3].astype(np.float64)
-    a = 1.0 if alpha is None else alpha[ya - y0 : yb - y0, xa - x0 : xb - x0, None].astype(np.float64) / 255.0
-    dst[ya:yb, xa:xb, :3] = np.clip(a * s + (1 - a) * region, 0, 255).astype(np.uint8)
-
-
-def decoration_art(
-    deco: Decoration, width_px: int, height_px: int
-) -> tuple[NDArray[np.uint8], NDArray[np.uint8] | None]:
-    """Artwork (BGR (h, w, 3), optional alpha (h, w)) of a wall decoration, or a furniture front."""
-    rng = np.random.default_rng(deco.seed)
-    if deco.kind == "picture":
-        return textures.framed_photo(width_px, height_px, deco.image or "astronaut", deco.colour, rng), None
-    if deco.kind == "poster":
-        return textures.poster(width_px, height_px, deco.colour, rng), None
-    if deco.kind == "blob":
-        return textures.blob(width_px, height_px, deco.colour, rng)
-    if deco.kind == "clock":
-        return textures.clock(width_px, height_px, deco.colour, rng)
-    if deco.kind == "window":
-        return textures.window(width_px, height_px, deco.colour, rng), None
-    if deco.kind == "whiteboard":
-        return textures.whiteboard(width_px, height_px, deco.colour, rng), None
-    if deco.kind == "shelf":
-        return textures.bookshelf(width_px, height_px, deco.colour, rng), None
-    if deco.kind in ("cabinet", "desk"):
-        return textures.cabinet(width_px, height_px, deco.colour, rng), None
-    raise ConfigError(f"no artwork for decoration kind {deco.kind!r}")
-
-
-def _wall_texture(world: World, area_i: int, side: str, cfg: RenderConfig) -> NDArray[np.uint8]:
-    area = world.areas[area_i]
-    wf = wall_frame(area, side)
-    s = cfg.wall_texels_per_m
-    W, H = int(round(wf.length_m * s)), int(round(wf.height_m * s))
-    rng = np.random.default_rng([world.seed, area_i, SIDES.index(side), 1])
-    img = textures.surface(area.wall.texture, W, H, area.wall.colour, rng, s)  # BGR; alpha added at the end
-    sk = int(round(cfg.skirting_m * s))
-    dark = tuple(int(0.45 * c) for c in area.wall.colour)
-    img[H - sk :, :, :3] = textures.bgr((dark[0], dark[1], dark[2]))
-    img[H - sk : H - sk + 2, :, :3] = np.clip(
-        img[H - sk : H - sk + 2, :, :3].astype(int) + 40, 0, 255
-    ).astype(np.uint8)
-    casing = (90, 70, 55) if np.mean(area.wall.colour) > 120 else (225, 220, 210)
-    for at, width, height in world.openings(area.name, side):
-        u = wf.u_of(at)
-        x0, x1 = int(round((u - width / 2) * s)), int(round((u + width / 2) * s))
-        y_top = int(round((wf.height_m - height) * s))
-        textures.door_frame(img, x0, x1, y_top, int(round(0.07 * s)), casing)
-    # Light switches beside doors and power sockets along the skirting: small fittings every real wall has.
-    free = np.ones(W, bool)
-    for at, width, _ in world.openings(area.name, side):
-        u = wf.u_of(at)
-        x0, x1 = int(round((u - width / 2 - 0.25) * s)), int(round((u + width / 2 + 0.25) * s))
-        free[max(0, x0) : max(0, x1)] = False
-        xs = int(round((u + width / 2 + 0.18) * s))
-        if xs < W - 0.1 * s:
-            textures.wall_plate(img, xs, int(round((wf.height_m - 1.1) * s)), int(0.085 * s), "switch")
-    for deco in world.decorations:
-        if deco.area == area.name and deco.side == side and deco.is_furniture:
-            u = wf.u_of(deco.at_m)
-            free[
-                max(0, int((u - deco.size_m[0] / 2 - 0.1) * s)) : max(
-                    0, int((u + deco.size_m[0] / 2 + 0.1) * s)
-                )
-            ] = False
-    step = rng.uniform(2.2, 3.2)
-    for u in np.arange(rng.uniform(0.6, 1.6), wf.length_m - 0.4, step):
-        xs = int(round(u * s))
-        if free[min(W - 1, xs)]:
-            textures.wall_plate(img, xs, int(round((wf.height_m - 0.3) * s)), int(0.08 * s), "socket")
-    for deco in world.decorations:
-        if deco.area != area.name or deco.side != side or deco.is_furniture:
-            continue
-        w, h = deco.size_m
-        u = wf.u_of(deco.at_m)
-        pw, ph = max(4, int(round(w * s))), max(4, int(round(h * s)))
-        art, alpha = decoration_art(deco, pw, ph)
-        x0 = int(round((u - w / 2) * s))
-        y0 = int(round((wf.height_m - deco.z_m - h / 2) * s))
-        # A soft shadow below and right of the item makes it stand off the wall a little.
-        shadow = np.zeros((ph, pw, 3), np.uint8)
-        sh_alpha = np.full((ph, pw), 60, np.uint8) if alpha is None else (alpha // 4)
-        _paste(img, shadow, x0 + max(1, pw // 60), y0 + max(2, ph // 40), sh_alpha)
-        _paste(img, art, x0, y0, alpha)
-    alpha = np.full((H, W), 255, np.uint8)
-    for at, width, height in world.openings(area.name, side):
-        u = wf.u_of(at)
-        x0, x1 = int(round((u - width / 2) * s)), int(round((u + width / 2) * s))
-        y_top = int(round((wf.height_m - height) * s))
-        alpha[y_top:, x0:x1] = 0
-    return _rgba(img, alpha)
-
-
-def build_scene(world: World, cfg: RenderConfig | None = None) -> Scene:
-    """Draw every texture of ``world`` and cut its surfaces into tiles.
-
-    Args:
-        world: the loaded world.
-        cfg: render settings (default :class:`RenderConfig`).
-
-    Returns:
-        A :class:`Scene` to pass to :func:`render_view` or :func:`render_stereo_pair`.
-    """
-    cfg = cfg or RenderConfig()
-    b = _Builder(cfg)
-    up = np.array([0.0, 0.0, 1.0])
-    for ai, area in enumerate(world.areas):
-        x0, y0, x1, y1 = area.box_m
-        for side in SIDES:
-            wf = wall_frame(area, side)
-            tex = b.add_texture(_wall_texture(world, ai, side, cfg), cfg.wall_texels_per_m)
-            b.add_rect(wf.origin, wf.u_axis, wf.inward, (wf.length_m, wf.height_m), tex)
-        s = cfg.floor_texels_per_m
-        rng = np.random.default_rng([world.seed, ai, 9])
-        W, H = int(round((x1 - x0) * s)), int(round((y1 - y0) * s))
-        floor = textures.surface(area.floor.texture, W, H, area.floor.colour, rng, s)
-        tex = b.add_texture(_rgba(floor), s)
-        b.add_rect(np.array([x0, y1, 0.0]), np.array([1.0, 0, 0]), up, (x1 - x0, y1 - y0), tex)
-        s = cfg.ceiling_texels_per_m
-        W, H = int(round((x1 - x0) * s)), int(round((y1 - y0) * s))
-        ceil = textures.surface(area.ceiling.texture, W, H, area.ceiling.colour, rng, s)
-        tex = b.add_texture(_rgba(ceil), s)
-        b.add_rect(np.array([x0, y0, area.height_m]), np.array([1.0, 0, 0]), -up, (x1 - x0, y1 - y0), tex)
-    s = cfg.wall_texels_per_m
-    for deco in world.decorations:
-        if not deco.is_furniture:
-            continue
-        corners, hh = furniture_box(world, deco)
-        h = float(hh[0])
-        w, d, _ = deco.size_m
-        fl, fr, br, bl = (np.array([c[0], c[1], h]) for c in corners)
-        ua = (fr - fl) / np.linalg.norm(fr - fl)
-        n_in = (fl - bl) / np.linalg.norm(fl - bl)
-        rng = np.random.default_rng(deco.seed + 1)
-        art, _ = decoration_art(deco, int(round(w * s)), int(round(h * s)))
-        b.add_rect(fl, ua, n_in, (w, h), b.add_texture(_rgba(art), s))
-        side_col = tuple(int(0.85 * c) for c in deco.colour)
-        side_col3 = (side_col[0], side_col[1], side_col[2])
-        for origin, u, n in ((bl, n_in, -ua), (fr, -n_in, ua)):
-            img = textures.plaster(int(round(d * s)), int(round(h * s)), side_col3, rng, s)
-            b.add_rect(origin, u, n, (d, h), b.add_texture(_rgba(img), s))
-        top = textures.plaster(int(round(w * s)), int(round(d * s)), deco.colour, rng, s)
-        # Top face: u along the wall, v (= u x up) points from the front edge towards the wall.
-        b.add_rect(fl, ua, up, (w, d), b.add_texture(_rgba(top), s))
-    tiles = b.tiles
-    return Scene(
-        world=world,
-        config=cfg,
-        textures=b.textures,
-        corners_w=np.array([t[0] for t in tiles]),
-        origin_w=np.array([t[1] for t in tiles]),
-        u_w=np.array([t[2] for t in tiles]),
-        v_w=np.array([t[3] for t in tiles]),
-        normal_w=np.array([t[4] for t in tiles]),
-        tex_index=np.array([t[5] for t in tiles], dtype=np.int64),
-        uv_bounds=np.array([t[6] for t in tiles]),
-        uxv_w=np.cross(np.array([t[2] for t in tiles]), np.array([t[3] for t in tiles])),
-    )
 
 
 # ------------------------------------------------------------------------------------------------- rendering
@@ -402,32 +107,42 @@ def render_view(
         ``(image, depth)``: image (H, W) uint8 grey or (H, W, 3) BGR uint8 (``scene.config.colour``), and depth
         (H, W) float32 along the optical axis in metres (``inf`` where no surface is seen).
     """
+    view = _start_view(scene, T_world_cam, cam)
+    cc = scene.corners_w @ view.R.T + view.t  # (N, 4, 3) tile corners in camera coordinates
+    for i in _tiles_in_view(scene, cc, np.asarray(T_world_cam, np.float64)[:3, 3], cam):
+        _draw_tile(view, scene, i, cc[i])
+    with np.errstate(divide="ignore"):
+        depth = np.where(view.invz > 0, 1.0 / view.invz, np.inf).astype(np.float32)
+    out = view.img[..., 0] if view.nch == 1 else view.img
+    return out, depth
+
+
+@dataclass
+class _View:
+    """What :func:`render_view` draws with: the camera, world-to-camera ``R``, ``t``, and the two buffers."""
+
+    cam: CameraConfig
+    R: Array  # (3, 3) rotation world -> camera
+    t: Array  # (3,) translation world -> camera, metres
+    K: Array  # (3, 3) intrinsics
+    Kinv: NDArray[np.floating[Any]]  # (3, 3) their inverse
+    near: float  # near clipping plane, metres
+    nch: int  # image channels (1 grey, 3 BGR)
+    gx: NDArray[np.float32]  # (H, W) column of every pixel
+    gy: NDArray[np.float32]  # (H, W) row of every pixel
+    img: NDArray[np.uint8]  # (H, W, nch) image being drawn
+    invz: NDArray[np.float32]  # (H, W) inverse depth of what is drawn so far (0: nothing)
+
+
+def _start_view(scene: Scene, T_world_cam: Array, cam: CameraConfig) -> _View:
+    """Camera pose and intrinsics of one view, its pixel grid, and an empty image and inverse-depth buffer."""
     cfg = scene.config
     W, H = cam.width, cam.height
     K = cam.K
-    f = cam.focal_px
     T_cw = se3_inverse(np.asarray(T_world_cam, np.float64))
-    R, t = T_cw[:3, :3], T_cw[:3, 3]
-    centre_w = np.asarray(T_world_cam, np.float64)[:3, 3]
     nch = 3 if cfg.colour else 1
     img = np.full((H, W, nch), cfg.background_dn, np.uint8)
     invz = np.zeros((H, W), np.float32)
-
-    # Vectorised culling: back faces, tiles behind the near plane, tiles entirely outside a frustum side.
-    cc = scene.corners_w @ R.T + t  # (N, 4, 3) camera coordinates
-    front = np.einsum("ij,ij->i", scene.normal_w, centre_w - scene.corners_w[:, 0]) > 1e-9
-    z = cc[..., 2]
-    x, y = cc[..., 0], cc[..., 1]
-    near = cfg.near_m
-    keep = front & np.any(z >= near, axis=1)
-    keep &= ~np.all(f * x + (cam.cx + 0.5) * z < 0, axis=1)
-    keep &= ~np.all(f * x - (W - 0.5 - cam.cx) * z > 0, axis=1)
-    keep &= ~np.all(f * y + (cam.cy + 0.5) * z < 0, axis=1)
-    keep &= ~np.all(f * y - (H - 0.5 - cam.cy) * z > 0, axis=1)
-    idx = np.nonzero(keep)[0]
-    # Front to back, so that fewer pixels are written twice.
-    idx = idx[np.argsort(np.linalg.norm(cc[idx].mean(axis=1), axis=1))]
-
     grid = scene._grids.get((W, H))
     if grid is None:
         gy, gx = np.mgrid[0:H, 0:W].astype(np.float32)
@@ -435,74 +150,124 @@ def render_view(
         scene._grids[(W, H)] = grid
     gx, gy = grid
     Kinv = np.linalg.inv(K)
+    return _View(cam, T_cw[:3, :3], T_cw[:3, 3], K, Kinv, cfg.near_m, nch, gx, gy, img, invz)
 
-    for i in idx:
-        poly = _clip_near(cc[i], near)
-        if len(poly) < 3:
-            continue
-        px = np.stack([f * poly[:, 0] / poly[:, 2] + cam.cx, f * poly[:, 1] / poly[:, 2] + cam.cy], axis=1)
-        x0 = max(0, int(np.floor(px[:, 0].min())) - 1)
-        y0 = max(0, int(np.floor(px[:, 1].min())) - 1)
-        x1 = min(W, int(np.ceil(px[:, 0].max())) + 2)
-        y1 = min(H, int(np.ceil(px[:, 1].max())) + 2)
-        if x1 <= x0 or y1 <= y0:
-            continue
-        bw, bh = x1 - x0, y1 - y0
-        # Inverse depth is affine over the tile, so its largest value is at a vertex: skip tiles entirely
-        # behind what is already drawn (front-to-back order makes this catch most hidden tiles).
-        if float(np.max(1.0 / poly[:, 2])) < float(invz[y0:y1, x0:x1].min()):
-            continue
-        tex = scene.textures[int(scene.tex_index[i])]
-        Oc = R @ scene.origin_w[i] + t
-        Uc = R @ scene.u_w[i]
-        Vc = R @ scene.v_w[i]
-        nc = R @ scene.uxv_w[i]
-        A = np.column_stack([Uc, Vc, Oc])
-        d = float(nc @ Oc)
-        if abs(d) < 1e-12:
-            continue  # the plane passes through the camera centre: seen edge-on
-        # Mip level from the texel footprint at the tile centre: s * r / (f * sqrt(cos)) texels per pixel.
-        pc = cc[i].mean(axis=0)
-        r = float(np.linalg.norm(pc))
-        cosang = max(abs(float(nc @ pc)) / max(r, 1e-9), 0.05)
-        texels_per_px = tex.texels_per_m * r / (f * np.sqrt(cosang))
-        level = int(np.clip(np.floor(np.log2(max(texels_per_px, 1e-9)) + 0.3), 0, len(tex.levels) - 1))
-        src = tex.levels[level]
-        s = tex.texels_per_m
-        k = float(2**level)
-        M = np.array([[k / s, 0.0, 0.5 / s], [0.0, k / s, 0.5 / s], [0.0, 0.0, 1.0]])
-        Hm = K @ A @ M
-        Hm = np.array([[1.0, 0, -x0], [0, 1.0, -y0], [0, 0, 1.0]]) @ Hm
-        warped = cv2.warpPerspective(
-            src, Hm, (bw, bh), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
-        )
-        if warped.ndim == 2:
-            warped = warped[..., None]
-        # Coverage is decided per pixel centre in texture space (not by rasterising the projected polygon), so
-        # surfaces meeting along an edge leave no cracks and never stick out past each other. With
-        # P = A^-1 K^-1, P (x, y, 1) = (u, v, 1) / z for the plane point seen at pixel (x, y): the third
-        # component is the inverse depth, and the bounds test needs no division.
-        # float32 per pixel is ample: texture coordinates need ~0.1 mm, inverse depth ~1e-4 relative.
-        P = (np.linalg.inv(A) @ Kinv).astype(np.float32)
-        bx, by = gx[y0:y1, x0:x1], gy[y0:y1, x0:x1]
-        iz = P[2, 0] * bx + P[2, 1] * by + P[2, 2]
-        un = P[0, 0] * bx + P[0, 1] * by + P[0, 2]
-        vn = P[1, 0] * bx + P[1, 1] * by + P[1, 2]
-        u0, u1, v0, v1 = (np.float32(v) for v in scene.uv_bounds[i])
-        zb = invz[y0:y1, x0:x1]
-        m = iz > zb
-        m &= un >= u0 * iz
-        m &= un <= u1 * iz
-        m &= vn >= v0 * iz
-        m &= vn <= v1 * iz
-        if tex.has_holes:
-            m &= warped[..., -1] >= 128
-        np.copyto(img[y0:y1, x0:x1], warped[..., :nch], where=m[..., None])
-        np.copyto(zb, iz, where=m)
-    with np.errstate(divide="ignore"):
-        depth = np.where(invz > 0, 1.0 / invz, np.inf).astype(np.float32)
-    out = img[..., 0] if nch == 1 else img
-    return out, depth
+
+def _tiles_in_view(scene: Scene, cc: Array, centre_w: Array, cam: CameraConfig) -> NDArray[np.intp]:
+    """Tiles that may be seen, nearest first: vectorised culling of back faces, tiles behind the near plane
+    and tiles entirely outside a frustum side (``cc``: (N, 4, 3) corners in camera coordinates)."""
+    W, H = cam.width, cam.height
+    f = cam.focal_px
+    front = np.einsum("ij,ij->i", scene.normal_w, centre_w - scene.corners_w[:, 0]) > 1e-9
+    z = cc[..., 2]
+    x, y = cc[..., 0], cc[..., 1]
+    keep = front & np.any(z >= scene.config.near_m, axis=1)
+    keep &= ~np.all(f * x + (cam.cx + 0.5) * z < 0, axis=1)
+    keep &= ~np.all(f * x - (W - 0.5 - cam.cx) * z > 0, axis=1)
+    keep &= ~np.all(f * y + (cam.cy + 0.5) * z < 0, axis=1)
+    keep &= ~np.all(f * y - (H - 0.5 - cam.cy) * z > 0, axis=1)
+    idx = np.nonzero(keep)[0]
+    # Front to back, so that fewer pixels are written twice.
+    return idx[np.argsort(np.linalg.norm(cc[idx].mean(axis=1), axis=1))]
+
+
+def _draw_tile(view: _View, scene: Scene, i: int, cc_i: Array) -> None:
+    """Draw tile ``i`` (corners ``cc_i`` (4, 3) in camera coordinates) where it is nearer than what is drawn."""
+    poly = _clip_near(cc_i, view.near)
+    if len(poly) < 3:
+        return
+    box = _pixel_box(view.cam, poly)
+    if box is None:
+        return
+    x0, y0, x1, y1 = box
+    # Inverse depth is affine over the tile, so its largest value is at a vertex: skip tiles entirely
+    # behind what is already drawn (front-to-back order makes this catch most hidden tiles).
+    if float(np.max(1.0 / poly[:, 2])) < float(view.invz[y0:y1, x0:x1].min()):
+        return
+    tex = scene.textures[int(scene.tex_index[i])]
+    R, t = view.R, view.t
+    Oc = R @ scene.origin_w[i] + t
+    Uc = R @ scene.u_w[i]
+    Vc = R @ scene.v_w[i]
+    nc = R @ scene.uxv_w[i]
+    A = np.column_stack([Uc, Vc, Oc])
+    d = float(nc @ Oc)
+    if abs(d) < 1e-12:
+        return  # the plane passes through the camera centre: seen edge-on
+    level = _mip_level(tex, nc, cc_i.mean(axis=0), view.cam.focal_px)
+    warped = _warp_texture(tex, level, view.K @ A, box)
+    m, iz = _coverage(view, A, scene.uv_bounds[i], box)
+    if tex.has_holes:
+        m &= warped[..., -1] >= 128
+    np.copyto(view.img[y0:y1, x0:x1], warped[..., : view.nch], where=m[..., None])
+    np.copyto(view.invz[y0:y1, x0:x1], iz, where=m)
+
+
+def _pixel_box(cam: CameraConfig, poly: Array) -> tuple[int, int, int, int] | None:
+    """Pixel bounds ``(x0, y0, x1, y1)`` (one pixel of margin, clipped to the image) of a polygon (M, 3) in
+    front of the camera, or None when it lies outside the image."""
+    f = cam.focal_px
+    px = np.stack([f * poly[:, 0] / poly[:, 2] + cam.cx, f * poly[:, 1] / poly[:, 2] + cam.cy], axis=1)
+    x0 = max(0, int(np.floor(px[:, 0].min())) - 1)
+    y0 = max(0, int(np.floor(px[:, 1].min())) - 1)
+    x1 = min(cam.width, int(np.ceil(px[:, 0].max())) + 2)
+    y1 = min(cam.height, int(np.ceil(px[:, 1].max())) + 2)
+    if x1 <= x0 or y1 <= y0:
+        return None
+    return x0, y0, x1, y1
+
+
+def _mip_level(tex: Texture, nc: Array, pc: Array, f: float) -> int:
+    """Mip level from the texel footprint at the tile centre ``pc`` (camera coordinates, plane normal ``nc``):
+    s * r / (f * sqrt(cos)) texels per pixel."""
+    r = float(np.linalg.norm(pc))
+    cosang = max(abs(float(nc @ pc)) / max(r, 1e-9), 0.05)
+    texels_per_px = tex.texels_per_m * r / (f * np.sqrt(cosang))
+    return int(np.clip(np.floor(np.log2(max(texels_per_px, 1e-9)) + 0.3), 0, len(tex.levels) - 1))
+
+
+def _warp_texture(tex: Texture, level: int, KA: Array, box: tuple[int, int, int, int]) -> NDArray[np.uint8]:
+    """Mip level ``level`` of ``tex`` warped into the pixel box (``KA``: ``K`` times the plane's texture axes and
+    origin in camera coordinates); (h, w, C) with the last channel alpha."""
+    x0, y0, x1, y1 = box
+    src = tex.levels[level]
+    s = tex.texels_per_m
+    k = float(2**level)
+    M = np.array([[k / s, 0.0, 0.5 / s], [0.0, k / s, 0.5 / s], [0.0, 0.0, 1.0]])
+    Hm = KA @ M
+    Hm = np.array([[1.0, 0, -x0], [0, 1.0, -y0], [0, 0, 1.0]]) @ Hm
+    warped = cv2.warpPerspective(
+        src, Hm, (x1 - x0, y1 - y0), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+    )
+    if warped.ndim == 2:
+        warped = warped[..., None]
+    return warped
+
+
+def _coverage(
+    view: _View, A: Array, uv_bounds: Array, box: tuple[int, int, int, int]
+) -> tuple[NDArray[np.bool_], NDArray[np.float32]]:
+    """Pixels of the box where the tile is seen in front of what is drawn, and the tile's inverse depth there.
+
+    Coverage is decided per pixel centre in texture space (not by rasterising the projected polygon), so
+    surfaces meeting along an edge leave no cracks and never stick out past each other. With
+    P = A^-1 K^-1, P (x, y, 1) = (u, v, 1) / z for the plane point seen at pixel (x, y): the third
+    component is the inverse depth, and the bounds test needs no division.
+    """
+    x0, y0, x1, y1 = box
+    # float32 per pixel is ample: texture coordinates need ~0.1 mm, inverse depth ~1e-4 relative.
+    P = (np.linalg.inv(A) @ view.Kinv).astype(np.float32)
+    bx, by = view.gx[y0:y1, x0:x1], view.gy[y0:y1, x0:x1]
+    iz = P[2, 0] * bx + P[2, 1] * by + P[2, 2]
+    un = P[0, 0] * bx + P[0, 1] * by + P[0, 2]
+    vn = P[1, 0] * bx + P[1, 1] * by + P[1, 2]
+    u0, u1, v0, v1 = (np.float32(v) for v in uv_bounds)
+    m = iz > view.invz[y0:y1, x0:x1]
+    m &= un >= u0 * iz
+    m &= un <= u1 * iz
+    m &= vn >= v0 * iz
+    m &= vn <= v1 * iz
+    return m, iz
 
 
 def _vignette(scene: Scene, W: int, H: int) -> NDArray[np.float32]:

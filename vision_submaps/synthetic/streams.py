@@ -10,7 +10,8 @@ touching boxes share. Landmarks lie on the inner faces of every box's walls (a f
 faces), at heights 0.3-2.2 m, a few centimetres inside the box. A landmark is visible from a camera when it
 faces the camera, lies within the field of view (77° x 55°, camera looking horizontally along its heading)
 and the range (0.3-8 m), and the floor-plan segment from the camera to it crosses no wall except through a
-door gap; each visible landmark is then missed with probability ``miss_rate``.
+door gap; each visible landmark is then missed with probability ``miss_rate``. The floor plans and the
+camera walks of the cases are in :mod:`vision_submaps.synthetic.stream_worlds`.
 
 Everything is deterministic given the seed. Landmark ids are random, non-contiguous int64 values. Every
 landmark also carries a synthetic descriptor (a random non-negative unit vector of 128 values, like
@@ -28,6 +29,18 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vision_submaps.core.errors import ConfigError
+from vision_submaps.synthetic.stream_worlds import (
+    CASES,
+    LONG_LAP,
+    LONG_SPEED_MPS,
+    Area,
+    Door,
+    FloorPlan,
+    hall_plan,
+    office_plan,
+)
+
+__all__ = ["Area", "Door", "FloorPlan", "Stream", "cases", "hall_plan", "make_stream", "office_plan"]
 
 logger = logging.getLogger(__name__)
 
@@ -40,45 +53,6 @@ MIN_RANGE_M = 0.3  # minimum landmark distance, metres
 CAMERA_HEIGHT_M = 1.3  # camera centre above the floor, metres
 FPS = 20.0  # frames per second
 DESCRIPTOR_DIM = 128  # descriptor length (RootSIFT)
-
-
-@dataclass(frozen=True)
-class Area:
-    """An axis-aligned box of the floor plan (metres)."""
-
-    name: str
-    x_min: float
-    y_min: float
-    x_max: float
-    y_max: float
-
-    def contains(self, xy: Array, margin: float = 0.0) -> NDArray[np.bool_]:
-        """Whether floor-plan points (n, 2) lie strictly inside the box shrunk by ``margin``."""
-        xy = np.atleast_2d(xy)
-        return (
-            (xy[:, 0] > self.x_min + margin)
-            & (xy[:, 0] < self.x_max - margin)
-            & (xy[:, 1] > self.y_min + margin)
-            & (xy[:, 1] < self.y_max - margin)
-        )
-
-
-@dataclass(frozen=True)
-class Door:
-    """A gap of ``width_m`` centred at ``(x, y)`` in the wall line shared by two areas."""
-
-    x: float
-    y: float
-    width_m: float
-    vertical: bool  # True: the wall is the line x = const (the gap spans y); False: y = const
-
-
-@dataclass(frozen=True)
-class FloorPlan:
-    """Areas and doors of a synthetic world."""
-
-    areas: tuple[Area, ...]
-    doors: tuple[Door, ...]
 
 
 @dataclass(frozen=True)
@@ -308,117 +282,9 @@ def _walk(
     return pos, np.unwrap(yaw), s
 
 
-# ------------------------------------------------------------------------------------------------ worlds
-
-
-def office_plan() -> FloorPlan:
-    """Room A (6 x 5 m), a 12 m corridor east of it, room B (5 x 5 m) north of the corridor; 1 m doors."""
-    return FloorPlan(
-        areas=(
-            Area("room_a", 0.0, 0.0, 6.0, 5.0),
-            Area("corridor", 6.0, 1.5, 18.0, 3.5),
-            Area("room_b", 12.0, 3.5, 17.0, 8.5),
-        ),
-        doors=(Door(6.0, 2.5, 1.0, vertical=True), Door(14.5, 3.5, 1.0, vertical=False)),
-    )
-
-
-def hall_plan() -> FloorPlan:
-    """A single 8 x 6 m room."""
-    return FloorPlan(areas=(Area("hall", 0.0, 0.0, 8.0, 6.0),), doors=())
-
-
-_CASES: dict[str, dict[str, Any]] = {
-    "room_corridor": {
-        "plan": office_plan,
-        "waypoints": [
-            (1.2, 1.2),
-            (4.5, 1.2),
-            (4.5, 4.0),
-            (1.5, 4.0),
-            (1.5, 2.5),
-            (5.0, 2.5),
-            (7.0, 2.5),
-            (15.0, 2.5),
-        ],
-        "speed": 0.7,
-    },
-    "room_corridor_room": {
-        "plan": office_plan,
-        "waypoints": [
-            (1.0, 1.0),
-            (4.8, 1.0),
-            (4.8, 4.2),
-            (2.0, 4.2),
-            (2.0, 2.5),
-            (5.0, 2.5),
-            (7.0, 2.5),
-            (14.5, 2.5),
-            (14.5, 4.5),
-            (14.5, 7.5),
-            (13.0, 7.5),
-            (13.0, 5.0),
-        ],
-        "speed": 0.8,
-    },
-    "room_corridor_room_alt": {
-        "plan": office_plan,
-        "waypoints": [
-            (3.0, 4.3),
-            (1.0, 4.3),
-            (1.0, 0.8),
-            (3.5, 0.8),
-            (3.5, 3.3),
-            (5.2, 2.6),
-            (7.0, 2.4),
-            (11.0, 2.0),
-            (14.3, 2.2),
-            (14.6, 4.5),
-            (16.0, 6.0),
-            (16.0, 8.0),
-        ],
-        "speed": 0.55,
-    },
-    "loop": {
-        "plan": office_plan,
-        "waypoints": [
-            (1.0, 1.2),
-            (4.5, 1.2),
-            (4.5, 4.0),
-            (2.0, 4.0),
-            (2.0, 2.5),
-            (5.0, 2.5),
-            (7.0, 2.5),
-            (16.5, 2.5),
-            (16.5, 2.0),
-            (10.0, 2.0),
-            (7.0, 2.5),
-            (5.0, 2.5),
-            (2.0, 2.5),
-            (1.2, 1.2),
-        ],
-        "speed": 0.75,
-    },
-    "single_room": {
-        "plan": hall_plan,
-        "waypoints": [
-            (1.0, 1.0),
-            (7.0, 1.0),
-            (7.0, 5.0),
-            (1.0, 5.0),
-            (1.0, 2.0),
-            (6.0, 3.0),
-            (2.0, 4.5),
-            (4.0, 1.2),
-        ],
-        "speed": 0.8,
-    },
-}
-
-
 def cases() -> tuple[str, ...]:
     """Names accepted by :func:`make_stream`."""
-    return (*_CASES, "static", "long")
+    return (*CASES, "static", "long")
 
 
 def make_stream(
@@ -444,101 +310,17 @@ def make_stream(
     """
     if not 0.0 <= miss_rate < 1.0:
         raise ConfigError(f"miss_rate must be in [0, 1), got {miss_rate}")
+    # One generator for everything, drawn in this order: jitter, landmarks, ids, descriptors, misses.
     rng = np.random.default_rng(seed)
-    if case == "static":
-        plan = hall_plan()
-        n = 400
-        pos2 = np.array([2.0, 3.0]) + rng.normal(0.0, 0.003, (n, 2))
-        yaw = np.full(n, 0.2) + rng.normal(0.0, 0.002, n)
-        travelled = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pos2, axis=0), axis=1))])
-    elif case == "long":
-        plan = office_plan()
-        base = [
-            (1.0, 1.2),
-            (4.5, 1.2),
-            (4.5, 4.0),
-            (2.0, 4.0),
-            (2.0, 2.5),
-            (5.0, 2.5),
-            (7.0, 2.5),
-            (14.5, 2.5),
-            (14.5, 4.5),
-            (14.5, 7.5),
-            (13.0, 7.5),
-            (13.0, 5.0),
-            (14.5, 4.5),
-            (14.5, 2.5),
-            (17.0, 2.0),
-            (10.0, 2.0),
-            (7.0, 2.5),
-            (5.0, 2.5),
-            (2.0, 2.5),
-        ]
-        speed = speed_mps or 0.75
-        loop_len = float(np.sum(np.linalg.norm(np.diff(np.asarray(base), axis=0), axis=1)))
-        reps = int(math.ceil(n_frames * speed / FPS / loop_len)) + 1
-        pos2, yaw, travelled = _walk(base * reps, speed, FPS, 0.6, 0.0)
-        pos2, yaw, travelled = pos2[:n_frames], yaw[:n_frames], travelled[:n_frames]
-    elif case in _CASES:
-        spec = _CASES[case]
-        plan = spec["plan"]()
-        speed = speed_mps or float(spec["speed"])
-        if not 0.5 <= speed <= 1.0:
-            raise ConfigError(f"speed_mps must be within 0.5-1 m/s, got {speed}")
-        pos2, yaw, travelled = _walk(spec["waypoints"], speed, FPS, 0.6, 0.5)
-    else:
-        raise ConfigError(f"unknown stream case {case!r}; expected one of {', '.join(cases())}")
-
+    plan, pos2, yaw, travelled = _camera_walk(case, speed_mps, n_frames, rng)
     points, area, normals = _sample_landmarks(plan, density_per_m, rng)
-    L = points.shape[0]
-    ids = np.sort(rng.choice(np.int64(1) << 40, size=L, replace=False).astype(np.int64))
-    ids = rng.permutation(ids)
-    desc = np.abs(rng.normal(size=(L, DESCRIPTOR_DIM)))
-    desc = (desc / np.linalg.norm(desc, axis=1, keepdims=True)).astype(np.float32)
-
-    segs = _wall_segments(plan)
-    seg_a = np.array([s[1] for s in segs])
-    seg_b = np.array([s[2] for s in segs])
-    F = pos2.shape[0]
-    cam = np.column_stack([pos2, np.full(F, CAMERA_HEIGHT_M)])
-    half_h = math.radians(HFOV_DEG / 2.0)
-    half_v = math.radians(VFOV_DEG / 2.0)
-    visible: list[NDArray[np.int64]] = []
-    for f in range(F):
-        d = points - cam[f]
-        dxy = d[:, :2]
-        horiz = np.linalg.norm(dxy, axis=1)
-        dist = np.linalg.norm(d, axis=1)
-        heading = np.array([math.cos(yaw[f]), math.sin(yaw[f])])
-        fwd = dxy @ heading
-        ang = np.abs(np.arctan2(dxy[:, 0] * heading[1] - dxy[:, 1] * heading[0], fwd))
-        elev = np.abs(np.arctan2(d[:, 2], np.maximum(fwd, 1e-9)))
-        facing = np.sum(normals * (-dxy), axis=1) > 0.0
-        cand = np.flatnonzero(
-            (dist <= RANGE_M)
-            & (dist >= MIN_RANGE_M)
-            & (fwd > 0)
-            & (ang <= half_h)
-            & (elev <= half_v)
-            & facing
-            & (horiz > 1e-6)
-        )
-        blocked = _segments_block(pos2[f], points[cand, :2], seg_a, seg_b)
-        cand = cand[~blocked]
-        cand = cand[rng.random(cand.size) >= miss_rate]
-        visible.append(ids[cand])
-
-    frame_area = np.zeros(F, dtype=np.int64)
-    current = -1
-    transitions: list[tuple[int, int, int]] = []
-    for f in range(F):
-        inside = [k for k, a in enumerate(plan.areas) if a.contains(pos2[f])[0]]
-        if inside and inside[0] != current:
-            if current >= 0:
-                transitions.append((f, current, inside[0]))
-            current = inside[0]
-        frame_area[f] = max(current, 0)
-    logger.debug("stream %s: %d frames, %d landmarks, %d transitions", case, F, L, len(transitions))
+    ids, desc = _landmark_ids_and_descriptors(points.shape[0], rng)
+    cam = np.column_stack([pos2, np.full(pos2.shape[0], CAMERA_HEIGHT_M)])
+    visible = _matched_ids(plan, points, normals, ids, cam, yaw, miss_rate, rng)
+    frame_area, transitions = _frame_areas(plan, pos2)
+    logger.debug(
+        "stream %s: %d frames, %d landmarks, %d transitions", case, len(cam), len(ids), len(transitions)
+    )
     return Stream(
         name=case,
         plan=plan,
@@ -555,3 +337,103 @@ def make_stream(
         travelled_m=travelled - travelled[0],
         seed=seed,
     )
+
+
+def _camera_walk(
+    case: str, speed_mps: float | None, n_frames: int, rng: np.random.Generator
+) -> tuple[FloorPlan, Array, Array, Array]:
+    """The case's floor plan and camera walk: positions (F, 2), headings (F,), travelled distance (F,)."""
+    if case == "static":
+        n = 400
+        pos2 = np.array([2.0, 3.0]) + rng.normal(0.0, 0.003, (n, 2))
+        yaw = np.full(n, 0.2) + rng.normal(0.0, 0.002, n)
+        travelled = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pos2, axis=0), axis=1))])
+        return hall_plan(), pos2, yaw, travelled
+    if case == "long":
+        speed = speed_mps or LONG_SPEED_MPS
+        loop_len = float(np.sum(np.linalg.norm(np.diff(np.asarray(LONG_LAP), axis=0), axis=1)))
+        reps = int(math.ceil(n_frames * speed / FPS / loop_len)) + 1
+        pos2, yaw, travelled = _walk(LONG_LAP * reps, speed, FPS, 0.6, 0.0)
+        return office_plan(), pos2[:n_frames], yaw[:n_frames], travelled[:n_frames]
+    if case in CASES:
+        spec = CASES[case]
+        plan = spec["plan"]()
+        speed = speed_mps or float(spec["speed"])
+        if not 0.5 <= speed <= 1.0:
+            raise ConfigError(f"speed_mps must be within 0.5-1 m/s, got {speed}")
+        return (plan, *_walk(spec["waypoints"], speed, FPS, 0.6, 0.5))
+    raise ConfigError(f"unknown stream case {case!r}; expected one of {', '.join(cases())}")
+
+
+def _landmark_ids_and_descriptors(
+    n: int, rng: np.random.Generator
+) -> tuple[NDArray[np.int64], NDArray[np.float32]]:
+    """Random distinct int64 ids (n,) in random order, and unit non-negative descriptors (n, 128)."""
+    ids = np.sort(rng.choice(np.int64(1) << 40, size=n, replace=False).astype(np.int64))
+    ids = rng.permutation(ids)
+    desc = np.abs(rng.normal(size=(n, DESCRIPTOR_DIM)))
+    return ids, (desc / np.linalg.norm(desc, axis=1, keepdims=True)).astype(np.float32)
+
+
+def _matched_ids(
+    plan: FloorPlan,
+    points: Array,
+    normals: Array,
+    ids: NDArray[np.int64],
+    cam: Array,
+    yaw: Array,
+    miss_rate: float,
+    rng: np.random.Generator,
+) -> list[NDArray[np.int64]]:
+    """Per frame, the ids of the landmarks the camera sees (wall-occluded ones out) less the random misses."""
+    segs = _wall_segments(plan)
+    seg_a = np.array([s[1] for s in segs])
+    seg_b = np.array([s[2] for s in segs])
+    visible: list[NDArray[np.int64]] = []
+    for f in range(cam.shape[0]):
+        cand = _in_view(points, normals, cam[f], float(yaw[f]))
+        blocked = _segments_block(cam[f, :2], points[cand, :2], seg_a, seg_b)
+        cand = cand[~blocked]
+        cand = cand[rng.random(cand.size) >= miss_rate]
+        visible.append(ids[cand])
+    return visible
+
+
+def _in_view(points: Array, normals: Array, cam: Array, yaw: float) -> NDArray[np.intp]:
+    """Indices of the landmarks facing a camera at ``cam`` (3,) with heading ``yaw``, in its field of view and
+    range (walls not considered)."""
+    half_h = math.radians(HFOV_DEG / 2.0)
+    half_v = math.radians(VFOV_DEG / 2.0)
+    d = points - cam
+    dxy = d[:, :2]
+    horiz = np.linalg.norm(dxy, axis=1)
+    dist = np.linalg.norm(d, axis=1)
+    heading = np.array([math.cos(yaw), math.sin(yaw)])
+    fwd = dxy @ heading
+    ang = np.abs(np.arctan2(dxy[:, 0] * heading[1] - dxy[:, 1] * heading[0], fwd))
+    elev = np.abs(np.arctan2(d[:, 2], np.maximum(fwd, 1e-9)))
+    facing = np.sum(normals * (-dxy), axis=1) > 0.0
+    return np.flatnonzero(
+        (dist <= RANGE_M)
+        & (dist >= MIN_RANGE_M)
+        & (fwd > 0)
+        & (ang <= half_h)
+        & (elev <= half_v)
+        & facing
+        & (horiz > 1e-6)
+    )
+
+
+def _frame_areas(plan: FloorPlan, pos2: Array) -> tuple[NDArray[np.int64], list[tuple[int, int, int]]]:
+    """Area of each frame's camera (the previous one while in a door gap) and the (frame, from, to) transitions."""
+    frame_area = np.zeros(pos2.shape[0], dtype=np.int64)
+    current = -1
+    transitions: list[tuple[int, int, int]] = []
+    for f in range(pos2.shape[0]):
+        inside = [k for k, a in enumerate(plan.areas) if a.contains(pos2[f])[0]]
+        if inside and inside[0] != current:
+            if current >= 0:
+                transitions.append((f, current, inside[0]))
+            current = inside[0]
+        frame_area[f] = max(current, 0)
+    return frame_area, transitions
