@@ -16,6 +16,7 @@ import numpy as np
 from vision_submaps.areas.config import AreaConfig
 from vision_submaps.areas.covisibility import CovisibilityGraph
 from vision_submaps.areas.evidence import mostly_in
+from vision_submaps.areas.inputs import AreaInput
 from vision_submaps.areas.registry import make_area_detector
 from vision_submaps.areas.spectral import SpectralConfig, bisect
 from vision_submaps.synthetic.streams import make_stream
@@ -61,7 +62,7 @@ def timing() -> None:
     nodes = np.zeros(len(s), dtype=int)
     for f in range(len(s)):
         t0 = time.perf_counter()
-        d = det.update(**s.frame_inputs(f))
+        d = det.update(AreaInput(**s.frame_inputs(f)))
         per_frame[f] = time.perf_counter() - t0
         nodes[f] = d.n_nodes
     print(
@@ -97,7 +98,7 @@ def table() -> None:
         truth = [t[0] for t in s.transitions]
         for name in ("paper", "default"):
             det = make_area_detector(AreaConfig(detector=name))
-            splits = [f for f in range(len(s)) if det.update(**s.frame_inputs(f)).split]
+            splits = [f for f in range(len(s)) if det.update(AreaInput(**s.frame_inputs(f))).split]
             # A split is true if it is the first split within [-2 m, +3 m] of travel of a not yet matched transition.
             errors, false, used = [], 0, set()
             for f in splits:

@@ -31,6 +31,7 @@ import numpy as np
 
 from vision_submaps.areas.baselines import make_baseline
 from vision_submaps.areas.config import AreaConfig, BaselineConfig, TopologyConfig
+from vision_submaps.areas.inputs import AreaInput
 from vision_submaps.areas.registry import make_area_detector
 from vision_submaps.areas.topology import TopologicalMap
 from vision_submaps.core.config import apply_overrides, from_dict
@@ -210,14 +211,16 @@ def replay(rep: Replay, detector: str, area_cfg: AreaConfig | None = None) -> di
         topo.observe(f, matched)
         t0 = time.perf_counter()
         d = det.update(
-            f,
-            matched,
-            ids,
-            pts,
-            rep.poses[f][:3, 3],
-            removed,
-            cam_down_world=rep.poses[f][:3, 1],  # as the pipeline passes them
-            free_width_m=float(rep.width[f]),
+            AreaInput(
+                f,
+                matched,
+                ids,
+                pts,
+                rep.poses[f][:3, 3],
+                removed,
+                cam_down_world=rep.poses[f][:3, 1],  # as the pipeline passes them
+                free_width_m=float(rep.width[f]),
+            )
         )
         t_total += time.perf_counter() - t0
         if not d.split:

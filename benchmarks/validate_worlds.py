@@ -106,6 +106,22 @@ def project_cases() -> list[Case]:
     ]
 
 
+def validation_cases(names: list[str]) -> list[Case]:
+    """Worlds of ``sequences/worlds/validation`` (each along its first trajectory), rendered into the world cache."""
+    from vision_submaps.synthetic.generate import cached_sequence
+    from vision_submaps.synthetic.world_file import load_world
+
+    cases = []
+    for name in names:
+        path = REPO / "sequences" / "worlds" / "validation" / f"{name}.yaml"
+        if not path.is_file():
+            raise SystemExit(f"no validation world {path}")
+        trajectory = load_world(path).trajectories[0].name
+        print(f"{name}/{trajectory}: rendering (cached) ...", flush=True)
+        cases.append(Case(f"{name}/{trajectory}", "validation", Path(cached_sequence(path, trajectory))))
+    return cases
+
+
 def config_id(cfg: PipelineConfig) -> str:
     """A short hash of a configuration: runs of one configuration share a folder name."""
     text = json.dumps(to_dict(cfg), sort_keys=True, default=str)
@@ -220,6 +236,11 @@ def print_table(rows: list[dict[str, Any]], markdown: bool) -> None:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--cases", default="all", help="comma list of V1..V6, 'worldgen', 'project' or 'all'")
+    ap.add_argument(
+        "--validation",
+        default="",
+        help="comma list of worlds of sequences/worlds/validation to add (e.g. chain,direct)",
+    )
     ap.add_argument("--worlds", type=Path, default=None, help="cache folder of worldgen's renders")
     ap.add_argument("--jobs", type=int, default=2, help="processes for rendering worldgen's scenarios")
     ap.add_argument("--detector", default="default", help="area detector (areas.detector)")
@@ -242,6 +263,7 @@ def main(argv: list[str] | None = None) -> int:
         )
     cases = project_cases() if "project" in keys else []
     cases += [worldgen_case(k, worlds, args.jobs) for k in SCENARIOS if k in keys]
+    cases += validation_cases([v.strip() for v in args.validation.split(",") if v.strip()])
 
     cfg = from_dict(PipelineConfig, apply_overrides({}, [f"areas.detector={args.detector}", *args.overrides]))
     rows = []
@@ -254,7 +276,7 @@ def main(argv: list[str] | None = None) -> int:
             flush=True,
         )
     table = list(rows)
-    for renderer in ("project", "worldgen"):
+    for renderer in ("project", "validation", "worldgen"):
         part = [r for r in rows if r["renderer"] == renderer]
         if part and len(part) < len(rows):
             table.append(pooled(part, f"**{renderer}**" if args.markdown else f"[{renderer}]"))

@@ -6,6 +6,7 @@ import numpy as np
 
 from vision_submaps.areas.baselines import make_baseline
 from vision_submaps.areas.config import AreaConfig, BaselineConfig
+from vision_submaps.areas.inputs import AreaInput
 from vision_submaps.synthetic.streams import make_stream
 
 
@@ -18,7 +19,7 @@ def test_fixed_size_splits_every_n_landmarks() -> None:
     for f in range(100):
         now = ids[10 * f : 10 * f + 10]  # ten new landmarks a frame
         live = np.union1d(live, now)
-        d = det.update(f, now, live, pts[: live.size], np.zeros(3))
+        d = det.update(AreaInput(f, now, live, pts[: live.size], np.zeros(3)))
         if d.split:
             splits.append(f)
             view = ids[max(0, 10 * f - 20) : 10 * f + 10]  # the last three frames' landmarks are carried over
@@ -32,4 +33,4 @@ def test_fixed_size_splits_every_n_landmarks() -> None:
 def test_frame_spectral_never_splits_a_static_camera() -> None:
     s = make_stream("static", seed=0)
     det = make_baseline("frame_spectral", AreaConfig(), BaselineConfig())
-    assert not any(det.update(**s.frame_inputs(f)).split for f in range(len(s)))
+    assert not any(det.update(AreaInput(**s.frame_inputs(f))).split for f in range(len(s)))

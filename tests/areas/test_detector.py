@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from vision_submaps.areas.config import AreaConfig
+from vision_submaps.areas.inputs import AreaInput
 from vision_submaps.areas.registry import make_area_detector
 from vision_submaps.areas.topology import TopologicalMap
 from vision_submaps.core.config import from_dict
@@ -18,7 +19,7 @@ from vision_submaps.synthetic.streams import Stream, make_stream
 def _run(case: str, detector: str) -> tuple[list[int], Stream]:
     s = make_stream(case, seed=0)
     det = make_area_detector(AreaConfig(detector=detector))
-    splits = [f for f in range(len(s)) if det.update(**s.frame_inputs(f)).split]
+    splits = [f for f in range(len(s)) if det.update(AreaInput(**s.frame_inputs(f))).split]
     return splits, s
 
 
@@ -57,7 +58,7 @@ def test_loop_re_enters_the_first_local_map() -> None:
     for f in range(len(s)):
         inp = s.frame_inputs(f)
         topo.observe(f, inp["matched_ids"])
-        d = det.update(**inp)
+        d = det.update(AreaInput(**inp))
         if not d.split:
             continue
         closed = d.closed_map_ids
@@ -103,13 +104,32 @@ def _doorway_run(s: Stream, stop: int | None = None) -> list[int]:
     for f in range(len(s) if stop is None else min(stop, len(s))):
         T = s.T_world_cam(f)
         w = fs.update(s.range_scan(f) if f % 2 == 0 else None, T, T[:3, 1])  # integrated every 2nd frame
-        d = det.update(**s.frame_inputs(f), cam_down_world=T[:3, 1], free_width_m=w)
+        d = det.update(AreaInput(**s.frame_inputs(f), cam_down_world=T[:3, 1], free_width_m=w))
         if d.split:
             entries.append(d.entered_frame)
     return entries
 
 
 @pytest.mark.slow
+def test_measured_but_unknown_free_space_is_no_doorway() -> None:
+    """Free space that is measured but unknown at every frame (unusable dense stereo: widths NaN) gives the
+    doorway test no evidence: no split, where the landmark tests alone (no widths given at all) split."""
+    import math
+
+    s = make_stream("room_corridor", seed=0, density_per_m=3.0)
+    stop = s.transitions[0][0] + 80
+    splits = {}
+    for label, width in (("unknown", math.nan), ("not given", None)):
+        det = make_area_detector(AreaConfig())
+        splits[label] = sum(
+            det.update(
+                AreaInput(**s.frame_inputs(f), cam_down_world=s.T_world_cam(f)[:3, 1], free_width_m=width)
+            ).split
+            for f in range(stop)
+        )
+    assert splits == {"unknown": 0, "not given": 1}
+
+
 def test_doorway_evidence_dates_both_entries() -> None:
     s = make_stream("room_corridor_room", seed=0)
     entries = _doorway_run(s)
@@ -128,11 +148,14 @@ def test_candidates_with_isolated_nodes() -> None:
     # The doorway test keeps this straight walk along a way of constant width (no doorway) from splitting,
     # so node 80 stays in the graph.
     det = make_area_detector(AreaConfig(min_graph_nodes=20))
-    det.update(0, ids[80:], ids, pts, np.zeros(3), free_width_m=2.0)  # node 80: seen alone, zero degree
+    # Node 80: seen alone, zero degree.
+    det.update(AreaInput(0, ids[80:], ids, pts, np.zeros(3), free_width_m=2.0))
     for f in range(1, 60):
         c = min(75, f)
         d = det.update(
-            f, ids[max(0, c - 10) : c + 5], ids, pts, np.array([0.1 * f, 0.0, 1.0]), free_width_m=2.0
+            AreaInput(
+                f, ids[max(0, c - 10) : c + 5], ids, pts, np.array([0.1 * f, 0.0, 1.0]), free_width_m=2.0
+            )
         )
         assert d.n_nodes >= 1
     assert int(np.sum(det.graph.similarity().last_seen == 0)) == 1
@@ -149,7 +172,7 @@ def test_decision_fields_and_restart() -> None:
     s = make_stream("room_corridor", seed=1)
     det = make_area_detector(AreaConfig(detector="paper"))
     for f in range(len(s)):
-        d = det.update(**s.frame_inputs(f))
+        d = det.update(AreaInput(**s.frame_inputs(f)))
         if d.split:
             assert d.new_map_ids.size >= 10 and d.closed_map_ids.size >= 10
             assert np.intersect1d(d.new_map_ids, d.closed_map_ids).size == 0
@@ -163,7 +186,7 @@ def test_decision_fields_and_restart() -> None:
 def test_split_dates_the_entry_before_the_decision() -> None:
     s = make_stream("room_corridor", seed=0)
     det = make_area_detector(AreaConfig())
-    decisions = [d for d in (det.update(**s.frame_inputs(f)) for f in range(len(s))) if d.split]
+    decisions = [d for d in (det.update(AreaInput(**s.frame_inputs(f))) for f in range(len(s))) if d.split]
     assert decisions, "no split on the room -> corridor stream"
     d = decisions[0]
     # The decision waits for the evidence to persist; the entry is dated at the crossing, earlier.
@@ -175,7 +198,7 @@ def _first_split(case: str, **cfg: Any) -> tuple[int | None, Stream]:
     s = make_stream(case, seed=0)
     det = make_area_detector(AreaConfig(**cfg))
     for f in range(len(s)):
-        if det.update(**s.frame_inputs(f)).split:
+        if det.update(AreaInput(**s.frame_inputs(f))).split:
             return f, s
     return None, s
 

@@ -33,8 +33,8 @@ def test_free_width_at_the_door_and_along_the_corridor() -> None:
     corridor = w[(d > 1.0) & (d < 5.0)]
     assert np.all(np.abs(corridor - 2.0) <= 0.3), corridor
     # In the room no point of the walk is as narrow as the door (past the first 2 m, where the grid holds
-    # only the cone of the first views).
-    room = w[(d < -1.0) & (s.travelled_m > 2.0) & np.isfinite(w)]
+    # only the cone of the first views); where a side was never observed the way is open (inf).
+    room = w[(d < -1.0) & (s.travelled_m > 2.0) & ~np.isnan(w)]
     assert room.size > 100 and float(room.min()) > 1.5 * door.width_m
 
 
@@ -97,7 +97,7 @@ def _scan(cam_xy: np.ndarray, walls: list[tuple[tuple[float, float], tuple[float
     return np.column_stack([pts, np.zeros(int(hit.sum()))])
 
 
-def _widths_along_x(walls: list, half_fov_deg: float, xs: np.ndarray, three_state: bool) -> np.ndarray:
+def _widths_along_x(walls: list, half_fov_deg: float, xs: np.ndarray, three_state: bool = True) -> np.ndarray:
     """Free widths across +x at each x of a straight walk along y = 0 that scans ahead at every step."""
     m = FreeSpaceMap(DOWN_STREAM, FreeSpaceConfig(three_state=three_state))
     out = []

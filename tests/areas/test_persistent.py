@@ -8,6 +8,7 @@ import numpy as np
 
 from vision_submaps.areas.config import AreaConfig
 from vision_submaps.areas.detector import Candidate
+from vision_submaps.areas.inputs import AreaInput
 from vision_submaps.areas.persistent import PersistentAreaDetector
 
 
@@ -40,7 +41,9 @@ def test_geometric_tests_work_on_the_floor_plan_when_the_vertical_is_known() -> 
     # Without a vertical the high and low landmarks are cleanly separated by a horizontal plane ...
     assert det._graph_evidence(cand, np.zeros(0)) == ""
     ids = np.arange(40)
-    det.update(0, ids, ids, np.vstack([high, low]), np.zeros(3), cam_down_world=np.array([0.0, 1.0, 0.0]))
+    det.update(
+        AreaInput(0, ids, ids, np.vstack([high, low]), np.zeros(3), cam_down_world=np.array([0.0, 1.0, 0.0]))
+    )
     # ... which is no area boundary: on the floor plan the two groups overlap.
     assert det._graph_evidence(cand, np.zeros(0)) == "not_separated"
 
@@ -61,7 +64,14 @@ def test_a_cluster_beside_the_path_is_not_left_by_walking_past_it() -> None:
         for f in range(31):
             cam = np.array([-1.5 + 0.15 * f, 0.0, 0.0])
             det.update(
-                f, ids[:30] if f < 15 else ids[30:], ids, pts, cam, cam_down_world=np.array([0.0, 1.0, 0.0])
+                AreaInput(
+                    f,
+                    ids[:30] if f < 15 else ids[30:],
+                    ids,
+                    pts,
+                    cam,
+                    cam_down_world=np.array([0.0, 1.0, 0.0]),
+                )
             )
         reason = det._position_evidence(cand, cam)
         # The cut runs along the path (separating normal across it): walking past the wall is not leaving.
@@ -92,8 +102,10 @@ def test_a_turn_right_after_the_door_still_crosses_through_the_doorway() -> None
         for f, cam in enumerate(path):
             width = 1.0 if abs(cam[0]) < 0.15 and cam[2] == 0.0 else 2.5  # the doorway's narrow free width
             det.update(
-                f, ids[:40] if cam[0] < -0.2 else ids[40:], ids, pts, cam,
-                cam_down_world=np.array([0.0, 1.0, 0.0]), free_width_m=width,
+                AreaInput(
+                    f, ids[:40] if cam[0] < -0.2 else ids[40:], ids, pts, cam,
+                    cam_down_world=np.array([0.0, 1.0, 0.0]), free_width_m=width,
+                )
             )  # fmt: skip
         reasons[direction] = det._position_evidence(cand, path[-1])
         if direction == "doorway":

@@ -19,7 +19,9 @@ def test_defaults_print_as_commented_yaml_that_reads_back(tmp_path: Path) -> Non
     text = result.output
     cfg = PipelineConfig()
     n_main, n_exp = count_settings(cfg, experimental=False), count_settings(cfg, experimental=True)
-    assert text.startswith(f"# vision_submaps run configuration: {n_main} settings, and {n_exp} experimental ones")
+    assert text.startswith(
+        f"# vision_submaps run configuration: {n_main} settings, and {n_exp} experimental ones"
+    )
     top = [line.split(":")[0] for line in text.splitlines() if line and not line.startswith((" ", "#"))]
     assert top == ["frontend", "mapping", "areas", "run"]  # the YAML sections are the stages
     assert "  ncut_max: 0.3  # Eq. (8) Ncut_min: largest accepted normalized cut" in text

@@ -5,6 +5,7 @@ from .config import AreaConfig, BaselineConfig, FreeSpaceConfig, TopologyConfig
 from .covisibility import CovisibilityGraph, SimilarityMatrix
 from .detector import AreaDecision, AreaDetector, PaperAreaDetector
 from .freespace import FreeSpace, FreeSpaceMap
+from .inputs import AreaInput
 from .persistent import PersistentAreaDetector
 from .registry import detector_names, make_area_detector
 from .spectral import Bisection, SpectralConfig, bisect, ncut_value
@@ -16,6 +17,7 @@ __all__ = [
     "AreaConfig",
     "AreaDecision",
     "AreaDetector",
+    "AreaInput",
     "BaselineConfig",
     "Bisection",
     "CovisibilityGraph",

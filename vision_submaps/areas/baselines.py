@@ -13,7 +13,8 @@
     current frame) from older ones, and the new side has at least ``frame_min_cluster`` frames; the
     landmarks seen in the new side's frames form the new local map.
 
-Both take the same per-frame inputs as :class:`vision_submaps.areas.detector.AreaDetector` and return
+Both take the same per-frame :class:`vision_submaps.areas.inputs.AreaInput` as
+:class:`vision_submaps.areas.detector.AreaDetector` and return
 :class:`vision_submaps.areas.detector.AreaDecision` records.
 """
 
@@ -30,6 +31,7 @@ from numpy.typing import ArrayLike, NDArray
 from .config import AreaConfig, BaselineConfig
 from .covisibility import CovisibilityGraph
 from .detector import AreaDecision
+from .inputs import AreaInput
 from .spectral import bisect
 
 BASELINES = ("fixed_size", "frame_spectral")
@@ -80,19 +82,10 @@ class FixedSizeDetector(_BaselineDetector):
         super().restart(frame, landmark_ids, keep_counts)
         self._seen = set(np.asarray(landmark_ids, dtype=np.int64).tolist())
 
-    def update(
-        self,
-        frame: int,
-        matched_ids: ArrayLike,
-        map_ids: ArrayLike,
-        map_points_world: ArrayLike,
-        cam_position_world: ArrayLike,
-        removed_ids: ArrayLike | None = None,
-        cam_down_world: ArrayLike | None = None,
-        free_width_m: float | None = None,
-    ) -> AreaDecision:
-        matched = self._observe(frame, matched_ids, removed_ids)
-        ids = np.asarray(map_ids, dtype=np.int64)
+    def update(self, inp: AreaInput) -> AreaDecision:
+        frame = inp.frame
+        matched = self._observe(frame, inp.matched_ids, inp.removed_ids)
+        ids = np.asarray(inp.map_ids, dtype=np.int64)
         self._recent.append(matched)
         gained = sum(1 for i in ids.tolist() if i not in self._seen)
         self._seen.update(ids.tolist())
@@ -143,20 +136,11 @@ class FrameSpectralDetector(_BaselineDetector):
         np.fill_diagonal(W, 0.0)
         return sp.csr_matrix(W)
 
-    def update(
-        self,
-        frame: int,
-        matched_ids: ArrayLike,
-        map_ids: ArrayLike,
-        map_points_world: ArrayLike,
-        cam_position_world: ArrayLike,
-        removed_ids: ArrayLike | None = None,
-        cam_down_world: ArrayLike | None = None,
-        free_width_m: float | None = None,
-    ) -> AreaDecision:
+    def update(self, inp: AreaInput) -> AreaDecision:
         cfg, b = self.config, self.baseline
-        matched = self._observe(frame, matched_ids, removed_ids)
-        ids = np.asarray(map_ids, dtype=np.int64)
+        frame = inp.frame
+        matched = self._observe(frame, inp.matched_ids, inp.removed_ids)
+        ids = np.asarray(inp.map_ids, dtype=np.int64)
         self._count += 1
         if self._count % b.frame_every == 0 and len(matched):
             self._frames.append((frame, matched))

@@ -39,9 +39,10 @@ class FreeSpaceConfig:
     max_width_m: float = 8.0  # free widths are searched up to this many metres (wider: inf)
     heading_window_m: float = 0.5  # metres of recent travel whose direction the width is measured across
     # Three states: a free run bounds the way only where it ends next to observed occupied cells (a wall or a
-    # jamb within bound_radius_m); a run that ends in unobserved cells leaves that side open (width inf).
-    # Off: any cell not seen free ends the run (two states).
-    three_state: bool = False
+    # jamb within bound_radius_m); a run that ends in unobserved cells leaves that side open (width inf), and
+    # where free space is measured but unknown the doorway test has no evidence (no split). Off: any cell not
+    # seen free ends the run, and the detector uses the landmark tests alone until a finite width is seen.
+    three_state: bool = True
     occupied_logodds: float = 0.3  # a cell is occupied above this log-odds (three_state)
     bound_radius_m: float = 0.15  # an occupied cell this close to a free run's end bounds it, metres
 

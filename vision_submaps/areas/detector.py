@@ -38,7 +38,8 @@ descriptors of the current view); when the caller re-enters a closed map it call
 with that map's landmarks: the graph keeps the counts of those still in it, adds the others as nodes without
 observations, and the camera track and validation state start afresh.
 
-Inputs are plain arrays (no other stage is imported); outputs are :class:`AreaDecision` records.
+Inputs are :class:`vision_submaps.areas.inputs.AreaInput` records of plain arrays (no other stage is imported);
+outputs are :class:`AreaDecision` records.
 """
 
 from __future__ import annotations
@@ -58,6 +59,7 @@ from vision_submaps.core.errors import VisionSubmapsError
 
 from .config import AreaConfig
 from .covisibility import CovisibilityGraph, SimilarityMatrix
+from .inputs import AreaInput
 from .spectral import Bisection, bisect, ncut_value
 
 logger = logging.getLogger(__name__)
@@ -175,43 +177,19 @@ class AreaDetector(ABC):
         self._reset_validation()
         logger.debug("frame %d: covisibility graph restarted on %d landmarks", frame, len(self.graph))
 
-    def update(
-        self,
-        frame: int,
-        matched_ids: ArrayLike,
-        map_ids: ArrayLike,
-        map_points_world: ArrayLike,
-        cam_position_world: ArrayLike,
-        removed_ids: ArrayLike | None = None,
-        cam_down_world: ArrayLike | None = None,
-        free_width_m: float | None = None,
-    ) -> AreaDecision:
+    def update(self, inp: AreaInput) -> AreaDecision:
         """Add one frame and decide whether the robot entered a new area.
 
         Args:
-            frame: frame index (increasing).
-            matched_ids: (m,) int64 ids of the landmarks matched in this frame.
-            map_ids: (M,) int64 ids of the active map's landmarks (a superset is fine; graph nodes missing from
-                it are dropped from the graph at the next partition).
-            map_points_world: (M, 3) float64 their positions in the world frame, metres.
-            cam_position_world: (3,) camera centre in the world frame, metres.
-            removed_ids: optional (r,) int64 landmarks removed from the map since the previous frame.
-            cam_down_world: optional (3,) the camera's image-down axis (y of the OpenCV camera frame) in the
-                world frame. Its running mean estimates the vertical, and the geometric tests then work in
-                the horizontal plane (areas are separated on the floor plan; a cut between landmarks high on
-                the walls and low ones is no boundary). Without it the tests use the full 3D positions.
-            free_width_m: optional free width of the way at the camera, across its direction of travel,
-                metres (:class:`vision_submaps.areas.freespace.FreeSpace`; NaN: unknown). It gives the doorway
-                test its evidence; while no finite width has been given, the detector uses the landmark
-                boundary test alone.
+            inp: the frame's :class:`~vision_submaps.areas.inputs.AreaInput` (ids, landmark positions, camera
+                centre; optional removed landmarks, camera down axis and free width of the way).
 
         Returns:
             The frame's :class:`AreaDecision`.
         """
-        matched, ids_m, pts_m, cam = self._checked_inputs(
-            frame, matched_ids, map_ids, map_points_world, cam_position_world
-        )
-        width = self._record(frame, matched, cam, removed_ids, cam_down_world, free_width_m)
+        frame = inp.frame
+        matched, ids_m, pts_m, cam = self._checked_inputs(inp)
+        width = self._record(frame, matched, cam, inp.removed_ids, inp.cam_down_world, inp.free_width_m)
         n_nodes = len(self.graph)
         self._frames_since_partition += 1
         if self._frames_since_partition < self.config.partition_every:
@@ -223,18 +201,13 @@ class AreaDetector(ABC):
 
     # ------------------------------------------------------------------------------------- internals
     @staticmethod
-    def _checked_inputs(
-        frame: int,
-        matched_ids: ArrayLike,
-        map_ids: ArrayLike,
-        map_points_world: ArrayLike,
-        cam_position_world: ArrayLike,
-    ) -> tuple[NDArray[np.int64], NDArray[np.int64], Array, Array]:
+    def _checked_inputs(inp: AreaInput) -> tuple[NDArray[np.int64], NDArray[np.int64], Array, Array]:
         """:meth:`update`'s arrays as ``(matched (unique), map ids, map points, camera centre)``, checked."""
-        matched = np.unique(np.asarray(matched_ids, dtype=np.int64).reshape(-1))
-        ids_m = np.asarray(map_ids, dtype=np.int64).reshape(-1)
-        pts_m = np.asarray(map_points_world, dtype=np.float64)
-        cam = np.asarray(cam_position_world, dtype=np.float64).reshape(-1)
+        frame = inp.frame
+        matched = np.unique(np.asarray(inp.matched_ids, dtype=np.int64).reshape(-1))
+        ids_m = np.asarray(inp.map_ids, dtype=np.int64).reshape(-1)
+        pts_m = np.asarray(inp.map_points_world, dtype=np.float64)
+        cam = np.asarray(inp.cam_position_world, dtype=np.float64).reshape(-1)
         if pts_m.shape != (ids_m.shape[0], 3):
             raise VisionSubmapsError(
                 f"frame {frame}: map_points_world must be ({ids_m.shape[0]}, 3), got {pts_m.shape}"

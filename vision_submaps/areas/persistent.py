@@ -300,7 +300,7 @@ class PersistentAreaDetector(AreaDetector):
         """Position in the camera track at which the camera walked through a doorway in the recent travel, or
         None; ``travelled`` is the (n,) metres along the track up to each of its positions.
 
-        A doorway is where the free width of the way (``free_width_m`` of :meth:`update`) has a narrow
+        A doorway is where the free width of the way (``free_width_m`` of the :class:`~vision_submaps.areas.inputs.AreaInput`) has a narrow
         minimum: in the last ``doorway_window_m`` of travel, the camera at least ``doorway_margin_m`` past
         it, the narrowest width is at most ``doorway_max_width_m`` and the way is wider by the factor
         ``1 + doorway_widening`` somewhere within ``doorway_span_m`` before it and somewhere between it and

@@ -32,6 +32,7 @@ from vision_submaps.areas.baselines import BASELINES
 from vision_submaps.areas.config import AreaConfig
 from vision_submaps.areas.detector import AreaDecision
 from vision_submaps.areas.freespace import FreeSpace
+from vision_submaps.areas.inputs import AreaInput
 from vision_submaps.areas.registry import make_area_detector
 from vision_submaps.areas.topology import RECOGNISED_EVENT, TopologicalMap
 from vision_submaps.camera.rig import StereoRig
@@ -253,14 +254,16 @@ class Pipeline:
             else None
         )
         decision = self.detector.update(
-            frame_index,
-            mf.matched_ids,
-            lm.ids,
-            pts_world,
-            mf.T_world_cam[:3, 3],
-            mf.removed_ids,
-            cam_down_world=mf.T_world_cam[:3, 1],
-            free_width_m=width,
+            AreaInput(
+                frame_index,
+                mf.matched_ids,
+                lm.ids,
+                pts_world,
+                mf.T_world_cam[:3, 3],
+                mf.removed_ids,
+                cam_down_world=mf.T_world_cam[:3, 1],
+                free_width_m=width,
+            )
         )
         event = self._change_map(frame_index, decision, lm, pts_world, mf)
         t3 = time.perf_counter()

@@ -113,7 +113,7 @@ class Stream:
         return T
 
     def frame_inputs(self, frame: int) -> dict[str, Any]:
-        """Keyword arguments of one frame for ``AreaDetector.update`` (positions of every landmark)."""
+        """Keyword arguments of one frame's ``vision_submaps.areas.inputs.AreaInput`` (positions of every landmark)."""
         return {
             "frame": frame,
             "matched_ids": self.visible[frame],
