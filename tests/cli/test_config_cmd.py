@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
@@ -56,7 +57,7 @@ def test_a_changed_configuration_prints_and_reads_back(tmp_path: Path) -> None:
     ],
 )  # fmt: skip
 def test_old_and_misplaced_keys_are_named(override: str, message: str) -> None:
-    with pytest.raises(ConfigError, match=message.replace(".", r"\.").replace("(", r"\(")):
+    with pytest.raises(ConfigError, match=re.escape(message)):
         load_config(PipelineConfig, None, [override])
     result = CliRunner().invoke(app, ["config", "--set", override])
     assert result.exit_code == 1 and message in result.output

@@ -13,6 +13,7 @@ import dataclasses
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -436,16 +437,9 @@ def test_euroc_v101_micro_static_drift(euroc_micro: Path) -> None:
     Runs the real front end (about a minute on two cores) on the rectified pairs, then the map stage.
     """
     from vision_submaps.datasets.sequence import open_sequence
-    from vision_submaps.frontend.stereo import StereoFrontend
 
     seq = open_sequence(euroc_micro)
-    rig = seq.rectified_rig
-    mapper = LocalMapper(StereoCamera.from_rig(rig))
-    outputs = []
-    with StereoFrontend(rig) as frontend:
-        for frame in seq:
-            landmarks = frontend.process(frame.left, frame.right).landmarks
-            outputs.append(mapper.process(frame.index, frame.timestamp_s, landmarks))
+    outputs = _front_end_and_map(seq)
     assert len(outputs) == len(seq) >= 90
     drift_m = max(float(np.linalg.norm(o.T_map_cam[:3, 3])) for o in outputs)
     rot_deg = max(np.rad2deg(np.linalg.norm(so3_log(o.T_map_cam[:3, :3]))) for o in outputs)
@@ -459,18 +453,11 @@ def test_euroc_v101_micro_static_drift(euroc_micro: Path) -> None:
 def test_rendered_room_to_corridor_end_to_end() -> None:
     """Rendered office → corridor sequence (100 frames at 10 Hz, 7 m) through the real front end: ATE ≤ 1 %."""
     from vision_submaps.datasets.sequence import open_sequence
-    from vision_submaps.frontend.stereo import StereoFrontend
     from vision_submaps.synthetic.generate import cached_sequence
 
     seq = open_sequence(cached_sequence("office_corridor", "room_to_corridor", frames=100, stride=2))
     assert seq.groundtruth is not None
-    rig = seq.rectified_rig
-    mapper = LocalMapper(StereoCamera.from_rig(rig))
-    outputs = []
-    with StereoFrontend(rig) as frontend:
-        for frame in seq:
-            landmarks = frontend.process(frame.left, frame.right).landmarks
-            outputs.append(mapper.process(frame.index, frame.timestamp_s, landmarks))
+    outputs = _front_end_and_map(seq)
     T_gt = seq.groundtruth.T_world_cam
     assert len(T_gt) == len(outputs)
     T0_inv = se3_inverse(T_gt[0])
@@ -533,3 +520,17 @@ def test_landmarks_are_created_by_parallax_whatever_the_resolution() -> None:
         depths = np.sort(mapper.landmark_positions()[:, 2])
         assert len(depths) == int(np.sum(z_m <= 8.0)), cam
         assert depths.max() <= 8.0 + 1e-6
+
+
+def _front_end_and_map(seq: Any) -> list[Any]:
+    """The real front end and the map stage over every pair of a sequence: the mapper's output per frame."""
+    from vision_submaps.frontend.stereo import StereoFrontend
+
+    rig = seq.rectified_rig
+    mapper = LocalMapper(StereoCamera.from_rig(rig))
+    outputs = []
+    with StereoFrontend(rig) as frontend:
+        for frame in seq:
+            landmarks = frontend.process(frame.left, frame.right).landmarks
+            outputs.append(mapper.process(frame.index, frame.timestamp_s, landmarks))
+    return outputs

@@ -236,11 +236,9 @@ class AreaDetector(ABC):
         self._recent.append(matched)
         width = math.nan if free_width_m is None else float(free_width_m)
         self._append_track(frame, cam, matched, width)
-        if math.isfinite(width):
-            self._has_widths = True
-        elif free_width_m is not None and self.config.freespace.three_state:
-            # Free space is measured (an unbounded way, or not known here): the doorway test applies, and
-            # missing evidence is no doorway, never a fallback to the landmark tests alone.
+        # With three states, free space that is measured (even unbounded, or not known here) makes the doorway
+        # test apply: missing evidence is no doorway, never a fallback to the landmark tests alone.
+        if math.isfinite(width) or (free_width_m is not None and self.config.freespace.three_state):
             self._has_widths = True
         return width
 

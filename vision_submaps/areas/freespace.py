@@ -57,6 +57,11 @@ class FreeSpaceMap:
         self.basis = np.stack([e1, np.cross(d, e1)])  # (2, 3) world -> floor plan
         self.origin = np.zeros(2)  # floor-plan coordinates of cell (0, 0)'s corner
         self.logodds: NDArray[np.float32] = np.zeros((0, 0), dtype=np.float32)
+        # Offsets of the cell centres within bound_radius_m of a point (the three-state bound test), metres.
+        r, c = self.cfg.bound_radius_m, self.cfg.cell_m
+        du, dv = np.meshgrid(*2 * [np.arange(-r, r + 0.5 * c, c)])
+        near = (du**2 + dv**2) <= r * r + 1e-12
+        self._disc = np.stack([du[near], dv[near]], axis=1)
 
     def to_plan(self, P: Array) -> Array:
         """World points (..., 3) -> floor-plan coordinates (..., 2), metres."""
@@ -173,12 +178,7 @@ class FreeSpaceMap:
 
     def _bounded(self, end_plan: Array) -> bool:
         """Whether an observed occupied cell lies within ``bound_radius_m`` of a free run's end (floor plan)."""
-        r, c = self.cfg.bound_radius_m, self.cfg.cell_m
-        offsets = np.arange(-r, r + 0.5 * c, c)
-        du, dv = np.meshgrid(offsets, offsets)
-        near = (du**2 + dv**2) <= r * r + 1e-12
-        pts = np.asarray(end_plan, dtype=np.float64)[None, :] + np.stack([du[near], dv[near]], axis=1)
-        return bool(np.any(self.is_occupied(pts)))
+        return bool(np.any(self.is_occupied(np.asarray(end_plan, dtype=np.float64)[None, :] + self._disc)))
 
 
 class FreeSpace:

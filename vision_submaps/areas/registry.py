@@ -7,9 +7,7 @@ importing the detectors: the two spectral detectors (``default``, ``paper``) and
 
 from __future__ import annotations
 
-from typing import Any
-
-from .baselines import BASELINES, make_baseline
+from .baselines import BASELINES, FixedSizeDetector, FrameSpectralDetector, make_baseline
 from .config import AreaConfig
 from .detector import AreaDetector, PaperAreaDetector
 from .persistent import PersistentAreaDetector
@@ -25,7 +23,9 @@ def detector_names() -> tuple[str, ...]:
     return (*sorted(_REGISTRY), *BASELINES)
 
 
-def make_area_detector(config: AreaConfig | None = None) -> Any:
+def make_area_detector(
+    config: AreaConfig | None = None,
+) -> AreaDetector | FixedSizeDetector | FrameSpectralDetector:
     """The detector named by ``config.detector`` (``default``, ``paper``, ``fixed_size``, ``frame_spectral``).
 
     Every one has the same ``update`` / ``restart`` interface (:class:`~vision_submaps.areas.detector.AreaDetector`).

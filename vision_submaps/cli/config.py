@@ -30,7 +30,7 @@ def config_cmd(
     """
     if not (defaults or config or set_):
         raise ConfigError("config: give --defaults, or --config FILE and/or --set section.key=value")
-    cfg = PipelineConfig() if defaults and not (config or set_) else load_config(PipelineConfig, config, set_)
+    cfg = load_config(PipelineConfig, config, set_)
     n_main, n_exp = count_settings(cfg, experimental=False), count_settings(cfg, experimental=True)
     header = (
         f"# vision_submaps run configuration: {n_main} settings, and {n_exp} experimental ones\n"

@@ -230,7 +230,7 @@ def field_comments(cls: type) -> dict[str, str]:
     --defaults`` prints them next to the values.
     """
     try:
-        lines, first = inspect.getsourcelines(cls)
+        lines, _ = inspect.getsourcelines(cls)
     except (OSError, TypeError):
         return {}
     source = "".join(lines)
@@ -244,9 +244,11 @@ def field_comments(cls: type) -> dict[str, str]:
     tree = ast.parse(textwrap.dedent(source))
     out: dict[str, str] = {}
     body = tree.body[0].body if tree.body and isinstance(tree.body[0], ast.ClassDef) else []
-    fields_ = [n for n in body if isinstance(n, ast.AnnAssign) and isinstance(n.target, ast.Name)]
+    fields_ = [
+        (n, n.target.id) for n in body if isinstance(n, ast.AnnAssign) and isinstance(n.target, ast.Name)
+    ]
     prev_end = 0
-    for node in fields_:
+    for node, name in fields_:
         end = node.end_lineno or node.lineno
         beside = [comments[n] for n in range(node.lineno, end + 1) if n in comments and n not in alone]
         # A comment on the lines before the field documents it when nothing stands beside it; lines that
@@ -260,8 +262,7 @@ def field_comments(cls: type) -> dict[str, str]:
             follow += 1
         text = " ".join(beside or above)
         if text and "fmt:" not in text:
-            assert isinstance(node.target, ast.Name)
-            out[node.target.id] = text
+            out[name] = text
         prev_end = end
     return out
 

@@ -97,10 +97,8 @@ def make_detector(cfg: PipelineConfig, rate_hz: float = math.nan) -> Any:
         rate_hz: the sequence's frame rate; the spectral detector's persistence is scaled to it
             (:meth:`AreaConfig.at_rate`; NaN: the counts as configured).
     """
-    if cfg.areas.detector in BASELINES:
-        return make_area_detector(cfg.areas)
-    areas = cfg.areas.at_rate(rate_hz)
-    if areas.persist_runs != cfg.areas.persist_runs:
+    areas = cfg.areas.at_rate(rate_hz)  # the baselines keep no persistence: unchanged for them
+    if areas.persist_runs != cfg.areas.persist_runs and cfg.areas.detector not in BASELINES:
         log.info(
             "area detector: the cut must persist %d partitions (%d at %.0f Hz) at this sequence's %.1f Hz",
             areas.persist_runs, cfg.areas.persist_runs, cfg.areas.persist_rate_hz, rate_hz,

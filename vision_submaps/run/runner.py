@@ -39,8 +39,6 @@ log = logging.getLogger(__name__)
 
 ProgressFn = Callable[[int, int, float], None]  # (frames done, total, frames per second)
 
-_Series = RunSeries  # the name checkpoints written before the recorder module held it unpickle by
-
 
 @dataclass(frozen=True)
 class RunSummary:
