@@ -37,6 +37,9 @@ from vision_submaps.areas.topology import TopologicalMap
 from vision_submaps.core.config import apply_overrides, from_dict
 from vision_submaps.evaluation import EvaluationConfig, match_transitions, read_truth
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from validate_worlds import SCENARIOS, default_worlds_dir, worldgen_case  # noqa: E402
+
 CACHE = Path(os.environ.get("VISION_SUBMAPS_REPLAY", "/tmp/vision_submaps_replay"))
 #: The real static sequence (shared data folder, as the tests find it: $VISION_SUBMAPS_DATA or ../shared/data).
 EUROC = (
@@ -47,14 +50,21 @@ EUROC = (
 
 
 def _case_names() -> list[str]:
+    """The project's cases, EuRoC V1_01 micro and worldgen's V1–V6 (``validate_worlds.py`` renders those)."""
     from vision_submaps.synthetic.generate import list_cases
 
-    return [f"{c.world}/{c.trajectory}" for c in list_cases()] + ["euroc"]
+    return [f"{c.world}/{c.trajectory}" for c in list_cases()] + ["euroc", *SCENARIOS]
+
+
+def _renderer(case: str) -> str:
+    return "worldgen" if case in SCENARIOS else "real" if case == "euroc" else "project"
 
 
 def _sequence_path(case: str) -> Path:
     if case == "euroc":
         return EUROC
+    if case in SCENARIOS:
+        return worldgen_case(case, default_worlds_dir(), jobs=2).path
     from vision_submaps.synthetic.generate import cached_sequence
 
     world, traj = case.split("/")
@@ -66,7 +76,9 @@ def _cache_file(case: str) -> Path:
 
 
 def build(case: str) -> Path:
-    """Run front end + mapper (no area detection) over one case and save the detector's inputs."""
+    """Run front end + mapper (no area detection) over one case and save the detector's inputs (and the free
+    widths along the mapper's poses, as the pipeline computes them)."""
+    from vision_submaps.areas.freespace import FreeSpace
     from vision_submaps.core.geometry import transform_points
     from vision_submaps.datasets.sequence import open_sequence
     from vision_submaps.run.pipeline import Pipeline, PipelineConfig, RunConfig
@@ -75,12 +87,15 @@ def build(case: str) -> Path:
     seq = open_sequence(seq_path)
     pipe = Pipeline(seq.rectified_rig, PipelineConfig(run=RunConfig(checkpoint_every=0)))
     matched, map_ids, map_pts, removed, stamps, poses = [], [], [], [], [], []
+    free: list[float] = []
+    fs = FreeSpace(pipe.cfg.areas.freespace)
     desc: dict[int, np.ndarray] = {}
     t0 = time.perf_counter()
     try:
         for fr in seq:
-            landmarks = pipe.front_end(fr.left, fr.right, fr.index)[0]
-            mf = pipe.mapper.process(fr.index, fr.timestamp_s, landmarks)
+            fe = pipe.front_end(fr.left, fr.right, fr.index)
+            mf = pipe.mapper.process(fr.index, fr.timestamp_s, fe.landmarks)
+            free.append(fs.update(fe.scan, mf.T_world_cam, mf.T_world_cam[:3, 1]))
             lm = pipe.mapper.landmarks()
             pts = (
                 transform_points(pipe.mapper.T_world_map, lm.position_map_m)
@@ -122,6 +137,7 @@ def build(case: str) -> Path:
         desc_ids=did,
         desc=np.array([desc[i] for i in did.tolist()], dtype=np.float32).reshape(len(did), -1),
     )
+    np.save(CACHE / (case.replace("/", "-") + "-widths.npy"), np.array(free, dtype=np.float64))
     print(f"{case}: {len(poses)} frames in {time.perf_counter() - t0:.0f} s -> {out}", flush=True)
     return out
 
@@ -325,7 +341,6 @@ def main(argv: list[str]) -> None:
     if argv[0] == "build":
         for case in argv[1:] or _case_names():
             build(case)
-            widths(case)
         return
     if argv[0] == "widths":
         for case in argv[1:] or _case_names():
@@ -341,7 +356,7 @@ def main(argv: list[str]) -> None:
         elif a == "--set":
             settings.append(
                 next(it)
-            )  # an AreaConfig key, e.g. crossing_evidence=boundary, experimental.crossing_dips=3
+            )  # an AreaConfig key, e.g. crossing_evidence=boundary, experimental.max_depth=2
         elif a == "--markdown":
             markdown = True
     table(

@@ -40,6 +40,7 @@ import numpy as np
 from vision_submaps.core.config import apply_overrides, from_dict, to_dict
 from vision_submaps.core.formats import write_json
 from vision_submaps.evaluation import EvaluationConfig, evaluate_results, read_truth, travel_along_truth
+from vision_submaps.evaluation.experiments import frontend_key
 from vision_submaps.run.pipeline import PipelineConfig
 from vision_submaps.run.runner import run_sequence
 
@@ -135,7 +136,10 @@ def run_case(case: Case, cfg: PipelineConfig, label: str, out_root: Path, reuse:
     finished = run_json.is_file() and json.loads(run_json.read_text()).get("state") == "finished"
     started = time.perf_counter()
     if not (reuse and finished):
-        run_sequence(case.path, out, cfg, overwrite=True)
+        # The front end depends only on the frames and its own settings: computed once per case and shared by
+        # every configuration of the area detector (as ``vision-submaps compare`` does).
+        cache = out_root / case.key.replace("/", "-") / f"frontend-{frontend_key(cfg)}"
+        run_sequence(case.path, out, cfg, overwrite=True, frontend_cache=cache)
     seconds = time.perf_counter() - started
     reports = {
         tol: evaluate_results(out, case.path, EvaluationConfig(tolerance_m=tol)) for tol in TOLERANCES_M

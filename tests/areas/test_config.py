@@ -25,12 +25,12 @@ def test_persistence_covers_the_same_time_at_any_frame_rate() -> None:
     from vision_submaps.run.pipeline import Pipeline, PipelineConfig
 
     cfg = AreaConfig()
-    assert (cfg.persist_runs, cfg.crossing_runs, cfg.persist_rate_hz) == (12, 12, 20.0)
+    assert (cfg.persist_runs, cfg.persist_rate_hz) == (12, 20.0)
     assert cfg.at_rate(20.0) == cfg
-    assert (cfg.at_rate(10.0).persist_runs, cfg.at_rate(10.0).crossing_runs) == (6, 6)
+    assert cfg.at_rate(10.0).persist_runs == 6
     assert cfg.at_rate(30.0).persist_runs == 18 and cfg.at_rate(15.0).persist_runs == 9
     assert cfg.at_rate(5.0).persist_runs == 6  # never fewer than persist_min_runs ...
-    assert AreaConfig(persist_runs=4, crossing_runs=3).at_rate(40.0).persist_runs == 4  # ... nor than asked
+    assert AreaConfig(persist_runs=4).at_rate(40.0).persist_runs == 4  # ... nor than asked
     assert cfg.at_rate(float("nan")) == cfg and AreaConfig(persist_rate_hz=0.0).at_rate(10.0) == AreaConfig(
         persist_rate_hz=0.0
     )

@@ -203,22 +203,9 @@ def _first_split(case: str, **cfg: Any) -> tuple[int | None, Stream]:
     return None, s
 
 
-def test_camera_level_and_crossing_dips_options_keep_a_static_camera_whole() -> None:
-    for opts in ({"camera_level": "deepest_crossed"}, {"crossing_dips": 3}):
-        assert _first_split("static", **opts)[0] is None
-    with pytest.raises(ConfigError):
-        from_dict(AreaConfig, {"experimental": {"camera_level": "shallowest"}})
-
-
-@pytest.mark.slow
-def test_camera_level_and_crossing_dips_options_at_the_doorway_and_in_one_room() -> None:
-    """Tolerating camera-test dips can only accept a cut earlier (every run of 12 passes still counts); both
-    options split within 1 m of the doorway and never in the single room."""
-    base, s = _first_split("room_corridor")
-    t = s.transitions[0][0]
-    for opts in ({"camera_level": "deepest_crossed"}, {"crossing_dips": 3}):
-        first, _ = _first_split("room_corridor", **opts)
-        assert first is not None and abs(s.travelled_m[first] - s.travelled_m[t]) <= 1.0
-        assert _first_split("single_room", **opts)[0] is None
-    dips, _ = _first_split("room_corridor", crossing_dips=3)
-    assert base is not None and dips is not None and dips <= base
+def test_removed_settings_are_named_with_the_reason() -> None:
+    for key in ("camera_level", "crossing_dips", "adaptive"):
+        with pytest.raises(ConfigError, match=f"'experimental.{key}' was removed"):
+            from_dict(AreaConfig, {"experimental": {key: 1}})
+    with pytest.raises(ConfigError, match="'crossing_runs' was removed: the camera tests must hold in all"):
+        from_dict(AreaConfig, {"crossing_runs": 3})

@@ -39,13 +39,13 @@ def test_geometric_tests_work_on_the_floor_plan_when_the_vertical_is_known() -> 
     cand = _candidate(high, low, frame=0)
     det = PersistentAreaDetector(AreaConfig(min_cluster_size=10))
     # Without a vertical the high and low landmarks are cleanly separated by a horizontal plane ...
-    assert det._graph_evidence(cand, np.zeros(0)) == ""
+    assert det._graph_evidence(cand) == ""
     ids = np.arange(40)
     det.update(
         AreaInput(0, ids, ids, np.vstack([high, low]), np.zeros(3), cam_down_world=np.array([0.0, 1.0, 0.0]))
     )
     # ... which is no area boundary: on the floor plan the two groups overlap.
-    assert det._graph_evidence(cand, np.zeros(0)) == "not_separated"
+    assert det._graph_evidence(cand) == "not_separated"
 
 
 def test_a_cluster_beside_the_path_is_not_left_by_walking_past_it() -> None:
@@ -81,7 +81,6 @@ def test_a_cluster_beside_the_path_is_not_left_by_walking_past_it() -> None:
 def test_a_turn_right_after_the_door_still_crosses_through_the_doorway() -> None:
     """The camera walks 3 m along +x through a 1 m doorway at x = 0, then turns to +z: measured along its last
     metre of travel it walks beside the cut; measured along its path through the doorway it has left the room."""
-    from dataclasses import replace as dc_replace
 
     rng = np.random.default_rng(12)
     # Floor plan x, z (camera frame of the first pose, y down): the room behind the door, the next one beyond.
@@ -95,16 +94,19 @@ def test_a_turn_right_after_the_door_still_crosses_through_the_doorway() -> None
     pts, ids = np.vstack([room, beyond]), np.arange(80)
     path = [np.array([-3.0 + 0.1 * f, 0.0, 0.0]) for f in range(39)]  # to x = 0.8 m
     path += [np.array([0.8, 0.0, 0.1 * k]) for k in range(1, 15)]  # then 1.4 m along +z
-    cfg = AreaConfig(min_cluster_size=10, persist_runs=10_000, crossing_runs=10_000)  # never splits by itself
+    cfg = AreaConfig(min_cluster_size=10, persist_runs=10_000)  # never splits by itself
     reasons = {}
+    # With no free widths the boundaries are measured along the last metre of travel; with the doorway's
+    # narrow free width, along the path through the doorway.
     for direction in ("motion", "doorway"):
-        det = PersistentAreaDetector(dc_replace(cfg, crossing_direction=direction))
+        det = PersistentAreaDetector(cfg)
         for f, cam in enumerate(path):
             width = 1.0 if abs(cam[0]) < 0.15 and cam[2] == 0.0 else 2.5  # the doorway's narrow free width
             det.update(
                 AreaInput(
                     f, ids[:40] if cam[0] < -0.2 else ids[40:], ids, pts, cam,
-                    cam_down_world=np.array([0.0, 1.0, 0.0]), free_width_m=width,
+                    cam_down_world=np.array([0.0, 1.0, 0.0]),
+                    free_width_m=width if direction == "doorway" else None,
                 )
             )  # fmt: skip
         reasons[direction] = det._position_evidence(cand, path[-1])
@@ -136,3 +138,34 @@ def test_doorway_width_limits_single_and_double_doors() -> None:
     assert door(1.95, 4.0) is None  # wider than a double door: a gap between furniture
     assert door(1.95, 4.0, doorway_wide_max_width_m=2.0) == 29
     assert door(1.65, 3.5, doorway_wide_max_width_m=0.0) is None  # the wide tier switched off
+
+
+def test_a_doorway_crossing_needs_the_cut_on_either_side_of_the_door() -> None:
+    """``crossing_evidence="doorway"``: the camera walks along +x through a narrow passage at x = 0. When the
+    room behind it and the area beyond are the cut's two sides, the doorway is the crossing; when both sides
+    lie beyond the passage (two walls of the room ahead, a gap between furniture passed for a door), it is not."""
+    from dataclasses import replace as dc_replace
+
+    rng = np.random.default_rng(13)
+
+    def cluster(x0: float, x1: float, z0: float, z1: float) -> np.ndarray:
+        return np.column_stack([rng.uniform(x0, x1, 40), rng.uniform(-1.0, 0.5, 40), rng.uniform(z0, z1, 40)])
+
+    behind, beyond = cluster(-4.0, -0.3, -2.0, 2.0), cluster(0.4, 4.0, -2.0, 2.0)
+    near_wall, far_wall = cluster(0.5, 1.5, -2.0, 2.0), cluster(2.5, 4.0, -2.0, 2.0)
+    path = [np.array([-3.0 + 0.1 * f, 0.0, 0.0]) for f in range(45)]  # to x = 1.4 m
+    cfg = AreaConfig(min_cluster_size=10, persist_runs=10_000, crossing_evidence="doorway")
+    reasons = {}
+    for name, (old, new) in {"door": (behind, beyond), "same_side": (near_wall, far_wall)}.items():
+        pts, ids = np.vstack([old, new]), np.arange(80)
+        det = PersistentAreaDetector(dc_replace(cfg))
+        for f, cam in enumerate(path):
+            width = 0.9 if abs(cam[0]) < 0.15 else 3.0
+            det.update(
+                AreaInput(
+                    f, ids[:40] if cam[0] < 0.0 else ids[40:], ids, pts, cam,
+                    cam_down_world=np.array([0.0, 1.0, 0.0]), free_width_m=width,
+                )
+            )  # fmt: skip
+        reasons[name] = det._position_evidence(_candidate(old, new, frame=44), path[-1])
+    assert reasons == {"door": "", "same_side": "cut_not_at_doorway"}

@@ -39,12 +39,12 @@ def test_at_most_half_of_the_settings_are_outside_experimental() -> None:
 
 
 def test_a_changed_configuration_prints_and_reads_back(tmp_path: Path) -> None:
-    cfg = load_config(PipelineConfig, None, ["areas.ncut_max=0.25", "areas.experimental.crossing_dips=2"])
-    assert (cfg.areas.ncut_max, cfg.areas.crossing_dips) == (0.25, 2)
+    cfg = load_config(PipelineConfig, None, ["areas.ncut_max=0.25", "areas.experimental.max_depth=2"])
+    assert (cfg.areas.ncut_max, cfg.areas.max_depth) == (0.25, 2)
     path = tmp_path / "c.yaml"
     path.write_text(config_yaml(cfg))
     assert load_config(PipelineConfig, path) == cfg
-    assert to_dict(cfg)["areas"]["experimental"]["crossing_dips"] == 2
+    assert to_dict(cfg)["areas"]["experimental"]["max_depth"] == 2
 
 
 @pytest.mark.parametrize(
@@ -52,7 +52,8 @@ def test_a_changed_configuration_prints_and_reads_back(tmp_path: Path) -> None:
     [
         ("stereo.ratio=0.8", "configuration key 'stereo' has moved: it is now frontend"),
         ("method=fixed_size", "it is now areas.detector"),
-        ("areas.crossing_dips=2", "'areas.crossing_dips' is an experimental setting: write it as 'areas.experimental.crossing_dips'"),
+        ("areas.max_depth=2", "'areas.max_depth' is an experimental setting: write it as 'areas.experimental.max_depth'"),
+        ("areas.experimental.crossing_dips=2", "'areas.experimental.crossing_dips' was removed"),
         ("areas.experimental.ncut_max=0.2", "unknown configuration key 'areas.experimental.ncut_max'"),
     ],
 )  # fmt: skip

@@ -59,15 +59,15 @@ def test_front_end_cache_key_follows_the_scan_fields_only() -> None:
     """Cached front-end output (landmarks and scans) stays valid when only grid settings change."""
     from dataclasses import replace
 
-    from vision_submaps.evaluation.experiments import _stereo_key
+    from vision_submaps.evaluation.experiments import frontend_key
     from vision_submaps.run.pipeline import PipelineConfig
 
     base = PipelineConfig()
-    key = _stereo_key(base)
+    key = frontend_key(base)
     grid = base.areas.freespace
-    assert _stereo_key(replace(base, areas=replace(base.areas, freespace=replace(grid, cell_m=0.1)))) == key
+    assert frontend_key(replace(base, areas=replace(base.areas, freespace=replace(grid, cell_m=0.1)))) == key
     assert (
-        _stereo_key(replace(base, areas=replace(base.areas, freespace=replace(grid, heading_window_m=1.0))))
+        frontend_key(replace(base, areas=replace(base.areas, freespace=replace(grid, heading_window_m=1.0))))
         == key
     )
 
@@ -76,8 +76,8 @@ def test_front_end_cache_key_follows_the_scan_fields_only() -> None:
             base, frontend=replace(base.frontend, rangescan=replace(base.frontend.rangescan, **changes))
         )
 
-    assert _stereo_key(scans(scale=2)) != key
-    assert _stereo_key(scans(every_frames=3)) != key
+    assert frontend_key(scans(scale=2)) != key
+    assert frontend_key(scans(every_frames=3)) != key
 
 
 def _rendered_pairs(

@@ -16,8 +16,6 @@ from vision_submaps.core.errors import ConfigError
 from .spectral import SpectralConfig
 
 CrossingEvidence = Literal["boundary", "doorway", "both", "either"]
-CameraLevel = Literal["deepest", "deepest_crossed"]
-CrossingDirection = Literal["motion", "doorway"]
 
 #: The names of the registered detectors (:func:`vision_submaps.areas.registry.make_area_detector`).
 #: ``default`` and ``paper`` are spectral detectors; ``fixed_size`` and ``frame_spectral`` are the baselines of
@@ -127,6 +125,20 @@ class BaselineConfig:
 class AreaConfig:
     """Parameters of new-area detection (paper values are the defaults of Eq. (8))."""
 
+    #: Settings that existed once and were removed: reading one is an error that says why.
+    REMOVED_KEYS: ClassVar[dict[str, str]] = {
+        "evidence_ncut_max": "the default detector uses ncut_max",
+        "evidence_lambda2_max": "the default detector uses lambda2_max",
+        "adaptive": "the adaptive Ncut test was never the default",
+        "adaptive_ratio": "the adaptive Ncut test was never the default",
+        "adaptive_min_history": "the adaptive Ncut test was never the default",
+        "adaptive_window": "the adaptive Ncut test was never the default",
+        "crossing_runs": "the camera tests must hold in all persist_runs partitions",
+        "crossing_dips": "the camera tests must hold in all persist_runs partitions",
+        "camera_level": "the camera tests are asked of the deepest cut that passes the graph tests",
+        "crossing_direction": "boundaries are measured through the doorway when one is found, else along the motion",
+    }
+
     detector: str = (
         "default"  # "default" (Eq. 8 + evidence), "paper" (Eq. 8 only), "fixed_size", "frame_spectral"
     )
@@ -160,32 +172,15 @@ class AreaConfig:
     extent_quantile: float = (
         0.95  # quantile of the old cluster's landmarks along the normal = its far boundary
     )
-    evidence_ncut_max: float = 0.3  # persistent detector: largest Ncut when the geometric evidence holds
-    evidence_lambda2_max: float = 0.25  # persistent detector: largest λ2 when the geometric evidence holds
-    adaptive: bool = False  # persistent detector: also require the adaptive Ncut test (see persistent.py)
-    adaptive_ratio: float = 0.6  # Ncut must be <= this times the median Ncut of recent partitions
-    adaptive_min_history: int = 30  # partitions of the map needed before the adaptive test applies
-    adaptive_window: int = 300  # partitions kept for the running median
     max_depth: int = 3  # persistent detector: levels of recursive bisection of the current view's cluster
     motion_alignment_min: float = 0.5  # least cosine between the recent motion and the separating normal
     entry_gap_fraction: float = 0.5  # where between the old and new clusters' boundaries the entry is dated
     persist_runs: int = 12  # consecutive partitions that must agree before a split is accepted
     persist_overlap: float = 0.6  # Jaccard overlap of the new cluster between consecutive partitions
-    crossing_runs: int = 12  # of those, the last partitions in which the camera tests must hold too
-    # persist_runs and crossing_runs are counted at this frame rate (Hz); a sequence at another rate gets as
-    # many as cover the same time, and at least persist_min_runs (at_rate). 0: the counts are used as given.
+    # persist_runs is counted at this frame rate (Hz); a sequence at another rate gets as many as cover the same
+    # time, and at least persist_min_runs (at_rate). 0: the count is used as given.
     persist_rate_hz: float = 20.0
     persist_min_runs: int = 6  # fewest partitions a rate-scaled persistence asks for
-    # Which of the cuts passing the graph tests the camera tests are asked of: "deepest" (the deepest only) or
-    # "deepest_crossed" (the deepest whose camera tests hold, else the deepest); see PersistentAreaDetector.
-    camera_level: CameraLevel = "deepest"
-    # Direction along which the camera tests measure the boundaries: "motion" (the last motion_window_m of
-    # travel) or "doorway" (through the doorway found in the recent travel, else the last motion_window_m; a
-    # doorway needs free widths and crossing_evidence other than "boundary").
-    crossing_direction: CrossingDirection = "doorway"
-    crossing_dips: int = (
-        0  # camera-test failures tolerated among the last crossing_runs + crossing_dips partitions
-    )
     spectral: SpectralConfig = field(default_factory=SpectralConfig)  # solver parameters
     freespace: FreeSpaceConfig = field(
         default_factory=FreeSpaceConfig
@@ -209,21 +204,11 @@ class AreaConfig:
             "motion_window_m",
             "extent_gap_m",
             "extent_quantile",
-            "evidence_ncut_max",
-            "evidence_lambda2_max",
-            "adaptive",
-            "adaptive_ratio",
-            "adaptive_min_history",
-            "adaptive_window",
             "max_depth",
             "motion_alignment_min",
             "entry_gap_fraction",
             "persist_overlap",
-            "crossing_runs",
             "persist_min_runs",
-            "camera_level",
-            "crossing_direction",
-            "crossing_dips",
         }
     )
 
@@ -240,10 +225,8 @@ class AreaConfig:
             "max_track_frames",
             "view_window",
             "persist_runs",
-            "crossing_runs",
             "persist_min_runs",
             "max_depth",
-            "adaptive_window",
         )
         for name in positive_ints:
             if int(getattr(self, name)) < 1:
@@ -257,18 +240,6 @@ class AreaConfig:
                 f"area config: crossing_evidence must be one of {', '.join(get_args(CrossingEvidence))}, "
                 f"got {self.crossing_evidence!r}"
             )
-        if self.camera_level not in get_args(CameraLevel):
-            raise ConfigError(
-                f"area config: camera_level must be one of {', '.join(get_args(CameraLevel))}, "
-                f"got {self.camera_level!r}"
-            )
-        if self.crossing_direction not in get_args(CrossingDirection):
-            raise ConfigError(
-                f"area config: crossing_direction must be one of {', '.join(get_args(CrossingDirection))}, "
-                f"got {self.crossing_direction!r}"
-            )
-        if int(self.crossing_dips) < 0:
-            raise ConfigError(f"area config: crossing_dips must be >= 0, got {self.crossing_dips}")
         for name in (
             "doorway_widening",
             "doorway_wide_widening",
@@ -293,9 +264,6 @@ class AreaConfig:
             "doorway_max_width_m",
             "doorway_span_m",
             "doorway_window_m",
-            "adaptive_ratio",
-            "evidence_ncut_max",
-            "evidence_lambda2_max",
         ):
             if not float(getattr(self, name)) > 0.0:
                 raise ConfigError(f"area config: {name} must be > 0, got {getattr(self, name)}")
@@ -303,7 +271,7 @@ class AreaConfig:
     def at_rate(self, rate_hz: float) -> AreaConfig:
         """This configuration for a sequence at ``rate_hz``: the persistence counts scaled to cover the same time.
 
-        The persistence (``persist_runs``, ``crossing_runs``) is a time: the cut of a camera sweeping past one
+        The persistence (``persist_runs``) is a time: the cut of a camera sweeping past one
         wall lasts as long as the sweep, and a door crossing should be decided within about half a metre of
         walking. The counts are given for ``persist_rate_hz``; at another rate each becomes
         ``round(count * rate_hz / persist_rate_hz)``, and at least ``persist_min_runs`` (a count below that
@@ -318,4 +286,4 @@ class AreaConfig:
         def scaled(n: int) -> int:
             return n if n <= self.persist_min_runs else max(self.persist_min_runs, round(n * rate_hz / base))
 
-        return replace(self, persist_runs=scaled(self.persist_runs), crossing_runs=scaled(self.crossing_runs))
+        return replace(self, persist_runs=scaled(self.persist_runs))

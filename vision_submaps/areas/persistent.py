@@ -15,12 +15,11 @@ once:
    Fisher's); at most ``separation_max_overlap`` of the landmarks may lie on the wrong side
    (:func:`vision_submaps.areas.evidence.separating_plane`).
 3. *Crossing*: boundaries are measured along the camera's direction of travel over the last
-   ``motion_window_m`` of its path, or, once a doorway has been found in the recent travel (test 4,
-   ``crossing_direction="doorway"``, the default), over ``motion_window_m`` of its path centred on the
-   doorway: the path that crossed it. (A route that turns right after a door walks along the cut it has
-   just crossed; measured along its last metre the camera never leaves the old area's region. ``"motion"``
-   keeps the last metre always. Without free widths, or with ``crossing_evidence="boundary"``, no doorway is
-   looked for and the last metre is used.) The direction must point into the new cluster's side of the
+   ``motion_window_m`` of its path, or, once a doorway has been found in the recent travel (test 4), over
+   ``motion_window_m`` of its path centred on the doorway: the path that crossed it. (A route that turns right
+   after a door walks along the cut it has just crossed; measured along its last metre the camera never leaves
+   the old area's region. Without free widths, or with ``crossing_evidence="boundary"``, no doorway is looked
+   for and the last metre is used.) The direction must point into the new cluster's side of the
    separating plane within 60° of its normal (``motion_alignment_min`` 0.5, the cosine): a camera walking
    along a cut — past one wall of the room it is in, with the cut running beside the path — does not leave
    the old cluster's region, however far it walks past its end. Two clusters seen from afar are separated by
@@ -58,24 +57,14 @@ once:
    doorway instead of the landmark boundary, ``"either"`` whichever holds first. An environment whose areas
    meet without any narrowing (an open-plan hall) is then one area; set ``crossing_evidence="boundary"``
    there.
-5. *Adaptive Ncut* (the paper's future work): once ``adaptive_min_history`` partitions of this map are
-   known, the cut's Ncut must also be at most ``adaptive_ratio`` times the median Ncut of the recent
-   partitions of the same map, so that the threshold follows how cohesive the environment's graph is (off by
-   default: the cut between two walls of one room keeps the median low, which blocked true transitions).
-6. *Eq. (8) and persistence*: the cut satisfies the paper's thresholds (``evidence_ncut_max`` and
-   ``evidence_lambda2_max``, by default the paper's 0.3 and 0.25) and 1-5 hold for ``persist_runs``
-   consecutive partitions with the same cut (Jaccard overlap of the new cluster at least
-   ``persist_overlap``): 12 partitions, 0.6 s at 20 Hz with ``partition_every=1`` (at other frame rates the
-   run scales the counts to the same time, :meth:`vision_submaps.areas.config.AreaConfig.at_rate`), is long
-   enough that a cut that only appears while the camera sweeps past one wall of a room does not survive, and
-   short enough that a door crossing is decided within about half a metre of walking. ``crossing_runs``
-   (default: all 12) sets how many of the last partitions the camera tests (3 and 4) must hold in; the graph
-   tests must hold in all ``persist_runs``. Two opt-in relaxations: ``crossing_dips`` tolerates that many
-   camera-test failures among the last ``crossing_runs + crossing_dips`` partitions of the streak (the
-   camera hovering at ``cross_margin_m`` past a tilted boundary resets a strict count), and
-   ``camera_level="deepest_crossed"`` asks the camera tests of the deepest passing cut whose camera tests
-   hold, falling back to the deepest (a deeper cut that wrongly keeps a strip of the new room on the old side
-   otherwise blocks a correct shallower one). Neither is the default.
+5. *Eq. (8) and persistence*: the cut satisfies the paper's thresholds (``ncut_max`` and ``lambda2_max``,
+   0.3 and 0.25), and 1-4 hold for ``persist_runs`` consecutive partitions with the same cut (Jaccard overlap
+   of the new cluster at least ``persist_overlap``): 12 partitions, 0.6 s at 20 Hz with ``partition_every=1``
+   (at other frame rates the run scales the count to the same time,
+   :meth:`vision_submaps.areas.config.AreaConfig.at_rate`), is long enough that a cut that only appears while
+   the camera sweeps past one wall of a room does not survive, and short enough that a door crossing is
+   decided within about half a metre of walking. The camera tests (3 and 4) are asked of the deepest cut that
+   passes the graph tests (:meth:`PersistentAreaDetector._decide`).
 
 How these defaults were chosen, measured on the replayed and validation runs, is in
 ``docs/experiments/areas-docstrings.md`` and ``docs/area_detection.md``.
@@ -83,7 +72,6 @@ How these defaults were chosen, measured on the replayed and validation runs, is
 
 from __future__ import annotations
 
-import math
 from collections import deque
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -114,16 +102,15 @@ class _Geometry:
 
 
 class PersistentAreaDetector(AreaDetector):
-    """Eq. (8) plus view dominance, geometric separation, crossing, doorway, adaptive Ncut and persistence."""
+    """Eq. (8) plus view dominance, geometric separation, crossing, doorway and persistence."""
 
     name = "persistent"
 
     def _reset_validation(self) -> None:
         self._streak = 0
-        self._cross_hist: deque[bool] = deque(maxlen=self.config.crossing_runs + self.config.crossing_dips)
+        self._cross_hist: deque[bool] = deque(maxlen=self.config.persist_runs)
         self._entered = -1
         self._streak_ids: NDArray[np.int64] = _empty_ids()
-        self._ncut_history: deque[float] = deque(maxlen=self.config.adaptive_window)
 
     def _max_depth(self) -> int:
         return self.config.max_depth
@@ -147,16 +134,13 @@ class PersistentAreaDetector(AreaDetector):
         the room is closed whole instead of half.
         """
         cfg = self.config
-        history = np.asarray(self._ncut_history, dtype=np.float64)
         passing: list[tuple[Candidate, _Geometry]] = []
         first_reason, first = "", None
         for cand in candidates:
             if first is None:
                 first = cand
-            if cand.level == 0 and math.isfinite(cand.ncut):
-                self._ncut_history.append(float(cand.ncut))
             geo = self._geometry(cand)
-            reason = self._graph_evidence(cand, history, geo)
+            reason = self._graph_evidence(cand, geo)
             if reason:
                 first_reason = first_reason or f"L{cand.level}:{reason}"
                 continue
@@ -167,11 +151,6 @@ class PersistentAreaDetector(AreaDetector):
             return False, first_reason, first
         best, best_geo = passing[-1]
         reason = self._position_evidence(best, cam, best_geo)
-        if reason and cfg.camera_level == "deepest_crossed":
-            for cand, geo in reversed(passing[:-1]):
-                if not self._position_evidence(cand, cam, geo):
-                    best, best_geo, reason = cand, geo, ""
-                    break
         same = False
         if self._streak > 0:
             inter = np.intersect1d(best.new_ids, self._streak_ids, assume_unique=True).size
@@ -181,12 +160,12 @@ class PersistentAreaDetector(AreaDetector):
         self._streak_ids = np.asarray(best.new_ids)
         if not same:
             self._cross_hist.clear()
-        # Partitions of this streak (the last crossing_runs + crossing_dips) in which the camera tests held.
+        # Partitions of this streak (the last persist_runs) in which the camera tests held.
         self._cross_hist.append(not reason)
         crossed = sum(self._cross_hist)
         if reason and self._streak >= cfg.persist_runs:
             return False, f"L{best.level}:{reason}", best
-        if self._streak < cfg.persist_runs or crossed < cfg.crossing_runs:
+        if self._streak < cfg.persist_runs or crossed < cfg.persist_runs:
             return False, f"L{best.level}:persisting_{self._streak}_{crossed}", best
         return True, f"L{best.level}:eq8+evidence", best
 
@@ -196,17 +175,11 @@ class PersistentAreaDetector(AreaDetector):
         enough = min(P_old.shape[0], P_new.shape[0]) >= self.config.min_cluster_size
         return _Geometry(P_old, P_new, separating_plane(P_old, P_new) if enough else None)
 
-    def _graph_evidence(self, cand: Candidate, history: Array, geo: _Geometry | None = None) -> str:
-        """Tests on the cut itself (Eq. 8, adaptive, view, separation): empty string when all pass."""
+    def _graph_evidence(self, cand: Candidate, geo: _Geometry | None = None) -> str:
+        """Tests on the cut itself (Eq. 8, view, separation): empty string when all pass."""
         cfg = self.config
-        if not (cand.ncut <= cfg.evidence_ncut_max and cand.lambda2 <= cfg.evidence_lambda2_max):
+        if not (cand.ncut <= cfg.ncut_max and cand.lambda2 <= cfg.lambda2_max):
             return "graph_failed"
-        if (
-            cfg.adaptive
-            and history.size >= cfg.adaptive_min_history
-            and cand.ncut > cfg.adaptive_ratio * float(np.median(history))
-        ):
-            return "adaptive_failed"
         if cand.view_fraction_new < cfg.view_min_new:
             return "view_not_dominated"
         geo = geo or self._geometry(cand)
@@ -234,10 +207,9 @@ class PersistentAreaDetector(AreaDetector):
         if cfg.motion_window_m > 0.0:
             # Boundaries are measured along the camera's recent direction of travel: many planes separate two
             # clusters seen from afar (the separating normal can tilt by tens of degrees), but the boundary the
-            # camera crosses is the one across its path. With crossing_direction "doorway", the path through a
-            # doorway found in the recent travel is the one that crossed it (a turn right after the door no
-            # longer matters).
-            if door is not None and cfg.crossing_direction == "doorway":
+            # camera crosses is the one across its path. The path through a doorway found in the recent travel is
+            # the one that crossed it (a turn right after the door no longer matters).
+            if door is not None:
                 move = passage(track, travelled, door, cfg.motion_window_m)
             else:
                 back = np.cumsum(steps[::-1])
@@ -254,10 +226,24 @@ class PersistentAreaDetector(AreaDetector):
             if reason:
                 return reason
         if door is not None:
+            if mode == "doorway" and not self._cut_at_doorway(track[door], normal, P_old, P_new):
+                return "cut_not_at_doorway"
             self._entered = int(self._track_frames[door])  # the doorway dates the entry
         elif mode in ("doorway", "both"):
             return "no_doorway"
         return ""
+
+    @staticmethod
+    def _cut_at_doorway(door: Array, normal: Array, P_old: Array, P_new: Array) -> bool:
+        """Whether the doorway at ``door`` (floor plan) separates the cut: the old cluster's median lies before
+        the line through the doorway across the passage direction ``normal``, the new cluster's beyond it.
+
+        A door joins two areas, each on its own side of the wall it is in; a cut whose two sides lie on the same
+        side of the door (two walls of the room the camera walks into, with a gap between furniture passed for a
+        door) is not the door's. Medians: a few landmarks of the next room seen through the door from inside the
+        old one, and assigned to it, do not move the old side across the door.
+        """
+        return bool(np.median((P_old - door) @ normal) < 0.0 < np.median((P_new - door) @ normal))
 
     def _boundary_crossing(
         self, cand: Candidate, cam: Array, track: Array, normal: Array, P_old: Array, P_new: Array

@@ -88,8 +88,8 @@ def experimental_fields(cls: type) -> frozenset[str]:
 
     A class lists them in ``EXPERIMENTAL_FIELDS``: switches of alternatives or ablations that no default uses,
     and numerical internals of a solver, kept configurable for experiments but not part of what a user tunes.
-    In Python they are ordinary fields (``AreaConfig(adaptive=True)``); in YAML, in ``--set`` overrides and in
-    ``run.json`` they are written ``areas.experimental.adaptive``.
+    In Python they are ordinary fields (``AreaConfig(max_depth=2)``); in YAML, in ``--set`` overrides and in
+    ``run.json`` they are written ``areas.experimental.max_depth``.
     """
     return frozenset(getattr(cls, "EXPERIMENTAL_FIELDS", ()))
 
@@ -109,11 +109,20 @@ def _lift_experimental(cls: type, data: dict[str, Any], where: str) -> dict[str,
     if not isinstance(extra, dict):
         raise ConfigError(f"{prefix}{EXPERIMENTAL}: expected a mapping, got {extra!r}")
     unknown = sorted(set(extra) - names)
+    _raise_removed(cls, unknown, f"{prefix}{EXPERIMENTAL}.")
     if unknown:
         raise ConfigError(
             f"unknown configuration key '{prefix}{EXPERIMENTAL}.{unknown[0]}' (known there: {', '.join(sorted(names))})"
         )
     return {**{k: v for k, v in data.items() if k != EXPERIMENTAL}, **extra}
+
+
+def _raise_removed(cls: type, keys: list[str], prefix: str) -> None:
+    """A :class:`ConfigError` for the first of ``keys`` that the class lists in ``REMOVED_KEYS`` (with why)."""
+    removed: dict[str, str] = getattr(cls, "REMOVED_KEYS", {})
+    for key in keys:
+        if key in removed:
+            raise ConfigError(f"configuration key '{prefix}{key}' was removed: {removed[key]}")
 
 
 def from_dict(cls: type[T], data: dict[str, Any], where: str = "") -> T:
@@ -128,6 +137,7 @@ def from_dict(cls: type[T], data: dict[str, Any], where: str = "") -> T:
     for key in unknown:
         if key in renamed:
             raise ConfigError(f"configuration key '{key}' has moved: it is now {renamed[key]}")
+    _raise_removed(cls, unknown, f"{where}." if where else "")
     if unknown:
         prefix = f"{where}." if where else ""
         raise ConfigError(

@@ -84,7 +84,7 @@ def run_case(
     cfg = method_config(method, extra)
     # The front end depends only on the frames and the stereo settings: computed once per case and stereo
     # configuration, then shared by every method.
-    cache = case_dir / f"frontend-{_stereo_key(cfg)}"
+    cache = case_dir / f"frontend-{frontend_key(cfg)}"
     out = case_dir / method
     run_sequence(
         seq, out, cfg, overwrite=True, progress=progress, max_frames=max_frames, frontend_cache=cache
@@ -94,7 +94,9 @@ def run_case(
     return CaseRun(method, world, trajectory, out, report)
 
 
-def _stereo_key(cfg: PipelineConfig) -> str:
+def frontend_key(cfg: PipelineConfig) -> str:
+    """A short hash of what the front end's output depends on (its settings and the package version): runs
+    whose keys are equal may share one front-end cache (``run_sequence(..., frontend_cache=...)``)."""
     import hashlib
     import json
 
