@@ -1,10 +1,11 @@
-"""Area detection on worlds of two renderers in one table: the project's own cases and worldgen's V1–V6.
+"""Area detection on worlds of two renderers in one table: the project's own cases, its validation worlds and
+worldgen's V1–V6.
 
 ``../shared/worldgen`` is a second renderer, not written by this project, with six validation scenarios
 (V1–V6: two rooms joined directly, a corridor with a room on each side, one cluttered hall, three rooms in a
 row, a 16 m corridor, out and back through one door). This script renders them once (cached in
 ``--worlds``, with ``--jobs`` processes), renders the project's own cases (the world cache of
-``vision-submaps compare``), runs the pipeline on each, scores every run with ``evaluate`` against the
+``vision-submaps compare``) and its validation worlds (``VALIDATION_WORLDS``, along their first trajectory), runs the pipeline on each, scores every run with ``evaluate`` against the
 sequence's truth (worldgen's ``areas.csv``) and prints one table: per case the true transitions, those found,
 the false splits, the |error| of the dated entry and of the decision (metres of travel), and F1 at 0.5 m and
 1.0 m, with pooled totals per renderer and over all cases.
@@ -13,7 +14,7 @@ Use it to validate a change of the area detector, not to tune it: a rule that fi
 another is not a fix.
 
 Usage:
-    python benchmarks/validate_worlds.py                        # every case, the default detector
+    python benchmarks/validate_worlds.py                        # every case (18), the default detector
     python benchmarks/validate_worlds.py --cases V1,V4 --jobs 2
     python benchmarks/validate_worlds.py --detector paper --set areas.ncut_max=0.25 --markdown
 
@@ -55,6 +56,9 @@ SCENARIOS = {
     "V5": "V5_long_corridor",
     "V6": "V6_out_and_back",
 }
+#: The validation worlds of ``sequences/worlds/validation`` in the table of ``--cases all`` (one per kind of
+#: joint: two rooms joined directly, a wide opening, a chain of rooms, double doors, a hall with alcoves, a U).
+VALIDATION_WORLDS = ("direct", "wide_opening", "chain", "double_doors", "big_hall_alcoves", "ushape")
 TOLERANCES_M = (0.5, 1.0)
 
 
@@ -239,11 +243,15 @@ def print_table(rows: list[dict[str, Any]], markdown: bool) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--cases", default="all", help="comma list of V1..V6, 'worldgen', 'project' or 'all'")
+    ap.add_argument(
+        "--cases",
+        default="all",
+        help="comma list of V1..V6, 'worldgen', 'project', 'validation' (the VALIDATION_WORLDS) or 'all'",
+    )
     ap.add_argument(
         "--validation",
         default="",
-        help="comma list of worlds of sequences/worlds/validation to add (e.g. chain,direct)",
+        help="comma list of further worlds of sequences/worlds/validation to add (e.g. lshape,revisit)",
     )
     ap.add_argument("--worlds", type=Path, default=None, help="cache folder of worldgen's renders")
     ap.add_argument("--jobs", type=int, default=2, help="processes for rendering worldgen's scenarios")
@@ -259,15 +267,18 @@ def main(argv: list[str] | None = None) -> int:
     wanted = [c.strip() for c in args.cases.split(",") if c.strip()]
     keys: list[str] = []
     for w in wanted:
-        keys += {"all": ["project", *SCENARIOS], "worldgen": list(SCENARIOS)}.get(w, [w])
-    unknown = [k for k in keys if k != "project" and k not in SCENARIOS]
+        keys += {"all": ["project", "validation", *SCENARIOS], "worldgen": list(SCENARIOS)}.get(w, [w])
+    unknown = [k for k in keys if k not in ("project", "validation") and k not in SCENARIOS]
     if unknown:
         ap.error(
-            f"unknown case(s) {', '.join(unknown)}; expected {', '.join(SCENARIOS)}, worldgen, project, all"
+            f"unknown case(s) {', '.join(unknown)}; expected {', '.join(SCENARIOS)}, worldgen, project, "
+            "validation, all"
         )
     cases = project_cases() if "project" in keys else []
     cases += [worldgen_case(k, worlds, args.jobs) for k in SCENARIOS if k in keys]
-    cases += validation_cases([v.strip() for v in args.validation.split(",") if v.strip()])
+    names = list(VALIDATION_WORLDS) if "validation" in keys else []
+    names += [v.strip() for v in args.validation.split(",") if v.strip() and v.strip() not in names]
+    cases += validation_cases(names)
 
     cfg = from_dict(PipelineConfig, apply_overrides({}, [f"areas.detector={args.detector}", *args.overrides]))
     rows = []

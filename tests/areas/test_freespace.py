@@ -97,14 +97,18 @@ def _scan(cam_xy: np.ndarray, walls: list[tuple[tuple[float, float], tuple[float
     return np.column_stack([pts, np.zeros(int(hit.sum()))])
 
 
-def _widths_along_x(walls: list, half_fov_deg: float, xs: np.ndarray, three_state: bool = True) -> np.ndarray:
-    """Free widths across +x at each x of a straight walk along y = 0 that scans ahead at every step."""
+def _widths_along_x(
+    walls: list, half_fov_deg: float, xs: np.ndarray, three_state: bool = True, measure: str = "chord"
+) -> np.ndarray:
+    """Widths (``measure``: free_width or gap_width) across +x at each x of a straight walk along y = 0 that
+    scans ahead at every step."""
     m = FreeSpaceMap(DOWN_STREAM, FreeSpaceConfig(three_state=three_state))
+    width = m.gap_width if measure == "gap" else m.free_width
     out = []
     for x in xs:
         cam = np.array([x, 0.0])
         m.integrate(_scan(cam, walls, half_fov_deg), np.array([x, 0.0, 0.0]))
-        out.append(m.free_width(np.array([x, 0.0, 0.0]), np.array([1.0, 0.0, 0.0])))
+        out.append(width(np.array([x, 0.0, 0.0]), np.array([1.0, 0.0, 0.0])))
     return np.array(out)
 
 
@@ -141,3 +145,36 @@ def test_walking_past_a_cabinet_is_no_doorway() -> None:
     three = _widths_along_x(room + cabinet, 38.0, xs, three_state=True)
     finite = three[np.isfinite(three)]
     assert finite.size == 0 or float(finite.min()) > 1.8, three
+
+
+# -- the gap between observed obstacles (a critical line of the Voronoi diagram) -----------------------------
+
+
+def test_gap_width_unobserved_sides_give_no_narrow_way() -> None:
+    room = [((-1.0, -3.0), (8.0, -3.0)), ((-1.0, 3.0), (8.0, 3.0)), ((8.0, -3.0), (8.0, 3.0))]
+    xs = np.arange(0.0, 5.0, 0.25)
+    gap = _widths_along_x(room, 10.0, xs, measure="gap")
+    finite = gap[np.isfinite(gap)]
+    assert finite.size == 0 or float(finite.min()) > 1.8, gap
+
+
+def test_gap_width_between_observed_jambs_is_the_door_width() -> None:
+    door = [((3.0, -3.0), (3.0, -0.45)), ((3.0, 0.45), (3.0, 3.0)), ((8.0, -3.0), (8.0, 3.0))]
+    xs = np.array([0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0])
+    gap = _widths_along_x(door, 38.0, xs, measure="gap")
+    assert abs(gap[-1] - 0.9) <= 0.1, gap
+    assert np.all(gap[:3] > 1.8), gap  # a metre and more before the wall the way is not narrow
+
+
+def test_gap_width_past_a_cabinet_is_no_doorway() -> None:
+    room = [((-1.0, -2.5), (6.0, -2.5)), ((-1.0, 2.5), (6.0, 2.5)), ((6.0, -2.5), (6.0, 2.5))]
+    cabinet = [
+        ((2.0, 0.5), (3.0, 0.5)),
+        ((2.0, 0.5), (2.0, 1.0)),
+        ((3.0, 0.5), (3.0, 1.0)),
+        ((2.0, 1.0), (3.0, 1.0)),
+    ]
+    xs = np.arange(0.0, 4.5, 0.25)
+    gap = _widths_along_x(room + cabinet, 38.0, xs, measure="gap")
+    finite = gap[np.isfinite(gap)]
+    assert finite.size == 0 or float(finite.min()) > 1.8, gap

@@ -16,6 +16,7 @@ from vision_submaps.core.errors import ConfigError
 from .spectral import SpectralConfig
 
 CrossingEvidence = Literal["boundary", "doorway", "both", "either"]
+WidthMeasure = Literal["chord", "gap"]
 
 #: The names of the registered detectors (:func:`vision_submaps.areas.registry.make_area_detector`).
 #: ``default`` and ``paper`` are spectral detectors; ``fixed_size`` and ``frame_spectral`` are the baselines of
@@ -43,6 +44,10 @@ class FreeSpaceConfig:
     three_state: bool = True
     occupied_logodds: float = 0.3  # a cell is occupied above this log-odds (three_state)
     bound_radius_m: float = 0.15  # an occupied cell this close to a free run's end bounds it, metres
+    # The width reported at the camera: "chord" (the free run across the direction of travel, free_width) or
+    # "gap" (the narrowest gap between observed obstacles through the camera, gap_width: a critical line of the
+    # Voronoi diagram of the grid's obstacles).
+    width: WidthMeasure = "chord"
 
     #: Settings under this section's ``experimental:`` (:func:`vision_submaps.core.config.experimental_fields`).
     EXPERIMENTAL_FIELDS: ClassVar[frozenset[str]] = frozenset(
@@ -57,6 +62,7 @@ class FreeSpaceConfig:
             "three_state",
             "occupied_logodds",
             "bound_radius_m",
+            "width",
         }
     )
 
@@ -66,6 +72,10 @@ class FreeSpaceConfig:
                 raise ConfigError(f"freespace config: {name} must be > 0, got {getattr(self, name)}")
         if not 0.0 <= float(self.free_margin) < 1.0:
             raise ConfigError(f"freespace config: free_margin must be in [0, 1), got {self.free_margin}")
+        if self.width not in get_args(WidthMeasure):
+            raise ConfigError(
+                f"freespace config: width must be one of {', '.join(get_args(WidthMeasure))}, got {self.width!r}"
+            )
 
 
 @dataclass(frozen=True)

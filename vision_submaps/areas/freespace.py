@@ -176,6 +176,54 @@ class FreeSpaceMap:
             total += float(s[run]) - 0.5 * step
         return total
 
+    def gap_width(self, position_world: Array, direction_world: Array) -> float:
+        """Width of the narrowest gap between observed obstacles through a point, metres: the critical line
+        of the generalised Voronoi diagram when the point lies on it (Thrun 1998).
+
+        The nearest observed occupied cell within ``0.5 * max_width_m`` is one side of the gap; the nearest
+        occupied cell within 45 degrees of the opposite direction is the other; the width is the distance
+        between the two cells' facing edges. Unlike :meth:`free_width` the gap's direction is set by the
+        obstacles, not by the direction of travel, and unobserved cells never bound it.
+
+        Args:
+            position_world: (3,) the point, world frame, metres.
+            direction_world: (3,) the direction of travel; a gap whose line is within 45 degrees of it (a
+                wall ahead, another behind) is no passage across the way.
+
+        Returns:
+            The width; inf when no observed obstacle bounds one side (or the gap lies along the way); NaN when
+            the point's cell is not free or the direction is vertical.
+        """
+        cfg = self.cfg
+        q = self.to_plan(np.asarray(position_world, dtype=np.float64).reshape(3))
+        t = self.to_plan(np.asarray(direction_world, dtype=np.float64).reshape(3))
+        if float(np.linalg.norm(t)) < 1e-9 or not bool(self.is_free(q)[0]) or not self.logodds.size:
+            return math.nan
+        t = t / np.linalg.norm(t)
+        r, c = 0.5 * cfg.max_width_m, cfg.cell_m
+        lo = np.maximum(np.floor((q - r - self.origin) / c).astype(int), 0)
+        hi = np.minimum(np.ceil((q + r - self.origin) / c).astype(int), np.array(self.logodds.shape))
+        occ = np.argwhere(self.logodds[lo[0] : hi[0], lo[1] : hi[1]] > cfg.occupied_logodds)
+        if not occ.size:
+            return math.inf
+        d = self.origin + (occ + lo + 0.5) * c - q
+        dist = np.linalg.norm(d, axis=1)
+        near = dist <= r
+        d, dist = d[near], dist[near]
+        if not dist.size:
+            return math.inf
+        first = int(np.argmin(dist))
+        u = d[first] / dist[first]
+        opposite = (d @ u) <= -math.sqrt(0.5) * dist
+        if not np.any(opposite):
+            return math.inf
+        second = int(np.flatnonzero(opposite)[np.argmin(dist[opposite])])
+        chord = d[second] - d[first]
+        length = float(np.linalg.norm(chord))
+        if abs(float(chord @ t)) > math.sqrt(0.5) * length:
+            return math.inf
+        return max(length - c, 0.0)
+
     def _bounded(self, end_plan: Array) -> bool:
         """Whether an observed occupied cell lies within ``bound_radius_m`` of a free run's end (floor plan)."""
         return bool(np.any(self.is_occupied(np.asarray(end_plan, dtype=np.float64)[None, :] + self._disc)))
@@ -220,4 +268,6 @@ class FreeSpace:
         s0, start = self._track[0]
         if s - s0 < self.cfg.heading_window_m:
             return math.nan
+        if self.cfg.width == "gap":
+            return self.map.gap_width(cam, cam - start)
         return self.map.free_width(cam, cam - start)
