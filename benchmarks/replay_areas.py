@@ -378,7 +378,8 @@ def replay(
 
 
 def score(rep: Replay, events: list[tuple[int, str]]) -> dict[str, Any]:
-    truth = read_truth(rep.sequence) if (rep.sequence / "groundtruth").is_dir() else None
+    has_truth = (rep.sequence / "groundtruth").is_dir() or (rep.sequence / "areas.csv").is_file()
+    truth = read_truth(rep.sequence) if has_truth else None
     det = np.array([f for f, _ in events], dtype=np.int64)
     if truth is None:
         return {"true": [], "per": [], "false": det.tolist(), "f1": 1.0 if det.size == 0 else 0.0}
@@ -420,9 +421,11 @@ def _replay_case(job: tuple[str, list[tuple[str, dict[str, Any]]]]) -> list[dict
     return rows
 
 
-def _cases_built() -> list[str]:
+def _cases_built(only: list[str] | None = None) -> list[str]:
     cases = []
     for case in _case_names():
+        if only and case not in only and _renderer(case) not in only:
+            continue
         if _cache_file(case).is_file():
             cases.append(case)
         else:
@@ -438,8 +441,12 @@ def _replay_all(
     if processes <= 1:
         per_case = [_replay_case(j) for j in jobs]
     else:
-        with multiprocessing.get_context("spawn").Pool(processes) as pool:
+        pool = multiprocessing.get_context("spawn").Pool(processes)
+        try:
             per_case = pool.map(_replay_case, jobs, chunksize=1)
+        finally:
+            pool.close()
+            pool.join()
     return [per_case[c][v] for v in range(len(variants)) for c in range(len(cases))]
 
 
@@ -504,9 +511,11 @@ def _variant(text: str) -> tuple[str, dict[str, Any]]:
     return name, apply_overrides({}, [kv for kv in sets.split(",") if kv])
 
 
-def ablate(variants: list[str], markdown: bool, processes: int, detector: str) -> None:
+def ablate(
+    variants: list[str], markdown: bool, processes: int, detector: str, only: list[str] | None = None
+) -> None:
     """One line per variant: per renderer found/true and false splits, and F1 over all cases."""
-    cases = _cases_built()
+    cases = _cases_built(only)
     named = [_variant(v) for v in variants]
     rows = _replay_all(cases, [(detector, o) for _, o in named], processes)
     per = len(cases)
@@ -559,6 +568,9 @@ def main(argv: list[str]) -> None:
     a.add_argument("--detector", default="default")
     a.add_argument("--markdown", action="store_true")
     a.add_argument("--jobs", type=int, default=2)
+    a.add_argument(
+        "--cases", default="", help="comma list of cases or renderers (project, validation, worldgen)"
+    )
     args = ap.parse_args(argv)
     if args.command == "build":
         for case in args.cases or _case_names():
@@ -571,7 +583,9 @@ def main(argv: list[str]) -> None:
             args.jobs,
         )
     else:
-        ablate(args.variants, args.markdown, args.jobs, args.detector)
+        ablate(
+            args.variants, args.markdown, args.jobs, args.detector, [c for c in args.cases.split(",") if c]
+        )
 
 
 if __name__ == "__main__":

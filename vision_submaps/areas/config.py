@@ -164,7 +164,9 @@ class AreaConfig:
     view_min_new: float = 0.85  # least fraction of the current view in the new cluster
     separation_max_overlap: float = 0.15  # largest fraction of landmarks on the wrong side of the plane
     cross_margin_m: float = 0.4  # metres the camera must be past the plane (and was before it)
-    crossing_evidence: CrossingEvidence = "both"  # "boundary", "doorway", "both" or "either" (persistent.py)
+    crossing_evidence: CrossingEvidence = (
+        "doorway"  # "boundary", "doorway", "both" or "either" (persistent.py)
+    )
     doorway_max_width_m: float = 1.6  # metres; the narrowest free width of a doorway passage
     doorway_widening: float = 0.25  # the free width must grow by this fraction before and after the doorway
     doorway_wide_max_width_m: float = 1.8  # metres; a wider doorway (double doors), with the widening below

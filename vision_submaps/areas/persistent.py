@@ -151,11 +151,7 @@ class PersistentAreaDetector(AreaDetector):
             return False, first_reason, first
         best, best_geo = passing[-1]
         reason = self._position_evidence(best, cam, best_geo)
-        same = False
-        if self._streak > 0:
-            inter = np.intersect1d(best.new_ids, self._streak_ids, assume_unique=True).size
-            union = np.union1d(best.new_ids, self._streak_ids).size
-            same = union > 0 and inter / union >= cfg.persist_overlap
+        same = self._streak > 0 and self._same_cut(best)
         self._streak = self._streak + 1 if same else 1
         self._streak_ids = np.asarray(best.new_ids)
         if not same:
@@ -168,6 +164,12 @@ class PersistentAreaDetector(AreaDetector):
         if self._streak < cfg.persist_runs or crossed < cfg.persist_runs:
             return False, f"L{best.level}:persisting_{self._streak}_{crossed}", best
         return True, f"L{best.level}:eq8+evidence", best
+
+    def _same_cut(self, cand: Candidate) -> bool:
+        """Whether ``cand``'s new cluster is the streak's (Jaccard overlap at least ``persist_overlap``)."""
+        inter = np.intersect1d(cand.new_ids, self._streak_ids, assume_unique=True).size
+        union = np.union1d(cand.new_ids, self._streak_ids).size
+        return union > 0 and inter / union >= self.config.persist_overlap
 
     def _geometry(self, cand: Candidate) -> _Geometry:
         """The candidate's clusters on the floor plan and the plane separating them (computed once)."""
@@ -226,7 +228,9 @@ class PersistentAreaDetector(AreaDetector):
             if reason:
                 return reason
         if door is not None:
-            if mode == "doorway" and not self._cut_at_doorway(track[door], normal, P_old, P_new):
+            if mode == "doorway" and not self._cut_at_doorway(
+                track[door], normal, P_old, P_new, cfg.cross_margin_m
+            ):
                 return "cut_not_at_doorway"
             self._entered = int(self._track_frames[door])  # the doorway dates the entry
         elif mode in ("doorway", "both"):
@@ -234,16 +238,22 @@ class PersistentAreaDetector(AreaDetector):
         return ""
 
     @staticmethod
-    def _cut_at_doorway(door: Array, normal: Array, P_old: Array, P_new: Array) -> bool:
-        """Whether the doorway at ``door`` (floor plan) separates the cut: the old cluster's median lies before
-        the line through the doorway across the passage direction ``normal``, the new cluster's beyond it.
+    @staticmethod
+    def _cut_at_doorway(door: Array, normal: Array, P_old: Array, P_new: Array, margin: float) -> bool:
+        """Whether the doorway at ``door`` (floor plan) separates the cut: along the passage direction
+        ``normal``, the old cluster's median lies at most ``margin`` beyond the doorway and the new cluster's
+        median beyond it.
 
-        A door joins two areas, each on its own side of the wall it is in; a cut whose two sides lie on the same
-        side of the door (two walls of the room the camera walks into, with a gap between furniture passed for a
-        door) is not the door's. Medians: a few landmarks of the next room seen through the door from inside the
-        old one, and assigned to it, do not move the old side across the door.
+        A door joins two areas, each on its own side of the wall it is in; a cut whose two sides both lie
+        beyond the door (two walls of the room the camera walks into, with a gap between furniture passed for
+        a door) is not the door's. The old side is often mostly the wall that holds the door, seen on the
+        approach: its landmarks lie on the doorway's line, within the wall's thickness and the few grid cells
+        to which the narrowest point is known, so its median may lie up to ``margin`` (``cross_margin_m``,
+        what the detector takes as being at a plane) beyond the doorway. Medians: a few landmarks of the next
+        room seen through the door from inside the old one, and assigned to it, do not move the old side
+        across the door.
         """
-        return bool(np.median((P_old - door) @ normal) < 0.0 < np.median((P_new - door) @ normal))
+        return bool(np.median((P_old - door) @ normal) < margin and np.median((P_new - door) @ normal) > 0.0)
 
     def _boundary_crossing(
         self, cand: Candidate, cam: Array, track: Array, normal: Array, P_old: Array, P_new: Array
