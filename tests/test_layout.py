@@ -26,6 +26,7 @@ ALLOWED: dict[str, set[str]] = {
     "calibration": {"core", "camera"},
     "synthetic": {"core", "camera", "calibration"},
     "evaluation": {"core", "camera", "datasets", "areas", "run", "synthetic"},
+    "batch": {"core", "camera", "datasets", "areas", "run", "synthetic", "evaluation"},
     "cli": {
         "core",
         "camera",
@@ -37,6 +38,7 @@ ALLOWED: dict[str, set[str]] = {
         "calibration",
         "synthetic",
         "evaluation",
+        "batch",
     },  # fmt: skip
 }
 MAX_MODULE_LINES = 600

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from . import batch as _batch  # noqa: F401  (registers batch)
 from . import calibrate as _calibrate  # noqa: F401  (registers calibrate, generate-boards)
 from . import config as _config  # noqa: F401  (registers config)
 from . import evaluate as _evaluate  # noqa: F401  (registers evaluate)

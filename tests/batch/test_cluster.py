@@ -1,0 +1,237 @@
+"""Batches on a real dask LocalCluster (2 single-threaded worker processes): the outputs of ``run`` and
+``evaluate``, a killed worker, an unreadable sequence, ``--resume``."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+pytest.importorskip("distributed", reason="dask.distributed is not installed (pip install -e '.[dev]')")
+
+from vision_submaps.batch.batch import BatchResult, run_batch  # noqa: E402
+from vision_submaps.batch.engine import Engine  # noqa: E402
+from vision_submaps.batch.plan import Task, load_plan  # noqa: E402
+from vision_submaps.batch.summary import TOTAL  # noqa: E402
+from vision_submaps.batch.tasks import TaskResult, task_folder  # noqa: E402
+from vision_submaps.cli import app  # noqa: E402
+from vision_submaps.core.formats import read_csv  # noqa: E402
+from vision_submaps.evaluation import EvaluationConfig, evaluate_results  # noqa: E402
+from vision_submaps.run.results import FRAME_COLUMNS  # noqa: E402
+
+runner = CliRunner()
+SMALL_CAMERA = {"width": 320, "height": 240, "focal_px": 200.0}
+#: Two short rendered sequences (6 and 10 frames at 320x240; the camera changes area in each).
+SEQUENCES = [
+    {"world": "ring", "trajectory": "loop", "frames": 6, "stride": 40, "camera": SMALL_CAMERA},
+    {"world": "two_rooms", "trajectory": "through", "frames": 10, "stride": 20, "camera": SMALL_CAMERA},
+]
+#: What may differ between two runs of the same task: the timings.
+TIMING_KEYS = {"fps", "wall_time_s"}
+
+
+def _write_plan(folder: Path, sequences: list[Any], detectors: list[str]) -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / "plan.yaml"
+    path.write_text(yaml.safe_dump({"sequences": sequences, "detectors": detectors}))
+    return path
+
+
+@pytest.fixture(scope="module")
+def engine() -> Iterator[Engine[Task, TaskResult]]:
+    with Engine(workers=2, dashboard=False) as e:
+        assert e.kind == "dask" and len(e.client.scheduler_info()["workers"]) == 2
+        yield e
+
+
+@pytest.fixture(scope="module")
+def plan_2x2(tmp_path_factory: pytest.TempPathFactory) -> list[Task]:
+    plan = _write_plan(tmp_path_factory.mktemp("plan"), SEQUENCES, ["default", "paper"])
+    tasks = load_plan(plan).tasks()
+    assert len(tasks) == 4
+    return tasks
+
+
+@pytest.fixture(scope="module")
+def batch_2x2(
+    plan_2x2: list[Task], engine: Engine[Task, TaskResult], tmp_path_factory: pytest.TempPathFactory
+) -> tuple[Path, BatchResult]:
+    out = tmp_path_factory.mktemp("batch")
+    return out, run_batch(plan_2x2, out, engine)
+
+
+def _same_outputs(a: Path, b: Path) -> None:
+    """Every file of two task folders byte-identical, but the timings (frames.csv ``t_*`` columns, run.json
+    ``fps`` and ``wall_time_s``) and the results folder ``evaluation.json`` names."""
+    files_a = sorted(p.relative_to(a) for p in a.rglob("*") if p.is_file())
+    files_b = sorted(p.relative_to(b) for p in b.rglob("*") if p.is_file())
+    assert files_a == files_b
+    assert {"frames.csv", "run.json", "evaluation.json", "trajectory.tum"} <= {str(f) for f in files_a}
+    for rel in files_a:
+        if rel.name == "frames.csv":
+            keys = [c for c in FRAME_COLUMNS if not c.startswith("t_")]
+            rows_a, rows_b = read_csv(a / rel), read_csv(b / rel)
+            assert [[r[k] for k in keys] for r in rows_a] == [[r[k] for k in keys] for r in rows_b]
+        elif rel.name in ("run.json", "evaluation.json"):
+            drop = TIMING_KEYS | ({"results"} if rel.name == "evaluation.json" else set())
+            ja, jb = json.loads((a / rel).read_text()), json.loads((b / rel).read_text())
+            assert {k: v for k, v in ja.items() if k not in drop} == {
+                k: v for k, v in jb.items() if k not in drop
+            }, rel
+        else:
+            assert (a / rel).read_bytes() == (b / rel).read_bytes(), rel
+
+
+def test_outputs_are_those_of_run_and_evaluate(
+    batch_2x2: tuple[Path, BatchResult], plan_2x2: list[Task], tmp_path: Path
+) -> None:
+    out, result = batch_2x2
+    assert [r.state for r in result.results] == ["finished"] * 4
+    for task in plan_2x2:
+        ref = tmp_path / task.sequence / task.config_id
+        sets = [a for o in task.overrides for a in ("--set", o)]
+        done = runner.invoke(app, ["run", task.source, "--out", str(ref), *sets])
+        assert done.exit_code == 0, done.output
+        assert task.truth is not None
+        done = runner.invoke(app, ["evaluate", str(ref), "--truth", task.truth])
+        assert done.exit_code == 0, done.output
+        _same_outputs(task_folder(out, task), ref)
+    assert not list(out.rglob(".*partial*"))
+
+
+def test_summary_matches_evaluate_on_each_folder(
+    batch_2x2: tuple[Path, BatchResult], plan_2x2: list[Task]
+) -> None:
+    out, result = batch_2x2
+    table = read_csv(out / "summary.csv")
+    assert len(table) == 6  # 2 configurations × (2 sequences + totals)
+    for task in plan_2x2:
+        folder = task_folder(out, task)
+        assert task.truth is not None
+        rep = {
+            tol: evaluate_results(folder, task.truth, EvaluationConfig(tolerance_m=tol)) for tol in (0.5, 1.0)
+        }
+        (row,) = [r for r in table if r["sequence"] == task.sequence and r["config"] == task.config_id]
+        tr = rep[1.0]["transitions"]
+        assert int(row["transitions"]) == tr["n_true"] > 0
+        assert int(row["detected"]) == tr["n_detected"]
+        assert int(row["false"]) == len(tr["false_splits"])
+        assert int(row["found"]) == tr["n_true"] - len(tr["missed"])
+        assert row["f1@1.0"] == f"{tr['f1']:.2f}" and row["f1@0.5"] == f"{rep[0.5]['transitions']['f1']:.2f}"
+        median = tr["median_abs_error_m"]
+        assert row["median_abs_error_m"] == ("" if median is None else f"{median:.2f}")
+        assert row["ate_percent"] == f"{rep[1.0]['trajectory']['ate_percent_of_travel']:.2f}"
+        run = json.loads((folder / "run.json").read_text())
+        assert row["fps"] == f"{run['fps']:.1f}" and row["state"] == "finished" and row["error"] == ""
+    totals = [r for r in table if r["sequence"] == TOTAL]
+    assert [r["state"] for r in totals] == ["2 done", "2 done"]
+    for t in totals:
+        mine = [r for r in table if r["config"] == t["config"] and r["sequence"] != TOTAL]
+        assert int(t["transitions"]) == sum(int(r["transitions"]) for r in mine)
+        assert int(t["false"]) == sum(int(r["false"]) for r in mine)
+    assert float(totals[0]["f1@1.0"]) >= float(totals[1]["f1@1.0"])  # sorted by F1
+    batch = json.loads((out / "batch.json").read_text())
+    assert [t["state"] for t in batch["tasks"]] == ["finished"] * 4 and "dask" in batch["engine"]
+
+
+def test_a_killed_worker_s_task_is_run_again(
+    batch_2x2: tuple[Path, BatchResult], engine: Engine[Task, TaskResult], tmp_path: Path
+) -> None:
+    plan = _write_plan(tmp_path / "plan", SEQUENCES[:1], ["default", "paper"])
+    tasks = load_plan(plan).tasks()
+    client = engine.client
+    killed: list[int] = []
+
+    def kill_a_busy_worker() -> None:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            busy = [w for w, keys in client.processing().items() if keys]
+            if busy:
+                time.sleep(1.5)  # well into the run
+                pid = client.run(os.getpid, workers=[busy[0]])[busy[0]]
+                os.kill(pid, signal.SIGKILL)
+                killed.append(pid)
+                return
+            time.sleep(0.1)
+
+    killer = threading.Thread(target=kill_a_busy_worker)
+    killer.start()
+    result = run_batch(tasks, tmp_path / "out", engine)
+    killer.join()
+    assert killed, "no worker was busy"
+    assert [r.state for r in result.results] == ["finished", "finished"]
+    for task in tasks:  # the same outputs as the batch that ran undisturbed
+        _same_outputs(task_folder(tmp_path / "out", task), task_folder(batch_2x2[0], task))
+    assert not list((tmp_path / "out").rglob(".*partial*"))
+    deadline = time.monotonic() + 60  # the nanny restarts the killed worker
+    while len(client.scheduler_info()["workers"]) < 2 and time.monotonic() < deadline:
+        time.sleep(0.2)
+
+
+def test_an_unreadable_sequence_fails_alone(
+    batch_2x2: tuple[Path, BatchResult], engine: Engine[Task, TaskResult], tmp_path: Path
+) -> None:
+    broken = tmp_path / "broken"
+    (broken / "mav0" / "cam0").mkdir(parents=True)
+    (broken / "mav0" / "cam0" / "data.csv").write_text("not, a, camera index\n")
+    plan = _write_plan(tmp_path / "plan", [str(broken), SEQUENCES[0]], ["default"])
+    tasks = load_plan(plan).tasks()
+    out = tmp_path / "out"
+    result = run_batch(tasks, out, engine)
+    assert [r.state for r in result.results] == ["failed", "finished"]
+    error = result.results[0].error
+    assert "broken" in error and error.split(":")[0].endswith("Error")
+    assert not task_folder(out, tasks[0]).exists()
+    _same_outputs(task_folder(out, tasks[1]), task_folder(batch_2x2[0], tasks[1]))
+    (failed,) = [r for r in read_csv(out / "summary.csv") if r["sequence"] == "broken"]
+    assert failed["state"] == "failed" and failed["error"] == error and failed["f1@1.0"] == ""
+    (total,) = [r for r in read_csv(out / "summary.csv") if r["sequence"] == TOTAL]
+    assert total["state"] == "1 done, 1 failed"
+    details = json.loads((out / "batch.json").read_text())["tasks"][0]
+    assert details["error"] == error and "Traceback" in details["details"]
+
+
+def test_resume_runs_only_what_is_not_finished(
+    batch_2x2: tuple[Path, BatchResult],
+    plan_2x2: list[Task],
+    engine: Engine[Task, TaskResult],
+    tmp_path: Path,
+) -> None:
+    out = tmp_path / "out"
+    shutil.copytree(batch_2x2[0], out)
+    run_json = {t.key: (task_folder(out, t) / "run.json").read_bytes() for t in plan_2x2}
+    (task_folder(out, plan_2x2[2]) / "run.json").write_text(json.dumps({"state": "running"}))  # cut short
+    result = run_batch(plan_2x2, out, engine, resume=True)
+    assert [r.state for r in result.results] == ["resumed", "resumed", "finished", "resumed"]
+    for i in (0, 1, 3):  # not run again
+        assert (task_folder(out, plan_2x2[i]) / "run.json").read_bytes() == run_json[plan_2x2[i].key]
+    for t in plan_2x2:
+        _same_outputs(task_folder(out, t), task_folder(batch_2x2[0], t))
+
+    def scores(path: Path) -> list[dict[str, str]]:
+        return [{k: v for k, v in r.items() if k not in ("fps", "state")} for r in read_csv(path)]
+
+    assert scores(out / "summary.csv") == scores(batch_2x2[0] / "summary.csv")
+
+
+def test_cli_batch(plan_2x2: list[Task], tmp_path: Path) -> None:
+    plan = _write_plan(tmp_path / "plan", SEQUENCES[:1], ["paper"])
+    out = tmp_path / "out"
+    done = runner.invoke(app, ["batch", str(plan), "--out", str(out), "--workers", "1"])
+    assert done.exit_code == 0, done.output
+    assert "1 task(s): 1 sequence(s) × 1 configuration(s)" in done.output and "ring-loop" in done.output
+    (row, total) = read_csv(out / "summary.csv")
+    assert row["sequence"] == "ring-loop" and row["state"] == "finished" and total["sequence"] == TOTAL
+    bad = _write_plan(tmp_path / "bad", ["nowhere"], ["default"])
+    done = runner.invoke(app, ["batch", str(bad), "--out", str(out)])
+    assert done.exit_code == 1 and "nowhere does not exist" in done.output
