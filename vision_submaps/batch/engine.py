@@ -8,8 +8,10 @@
   worker dies (killed, out of memory) is given to another worker once (the scheduler's
   ``allowed-failures`` is 1 on a cluster the engine starts; an existing scheduler keeps its own setting);
   a second death fails it;
-* without it: a ``concurrent.futures`` pool of ``workers`` processes (the same results; said once in the
-  log); a killed process fails the tasks it held;
+* without it: ``workers`` local processes (``concurrent.futures`` pools of one process each, so that a
+  process that dies names the one task it was running; the same results; the fallback is logged once, when
+  the engine starts). A task whose process dies is run once more in a new one (:data:`POOL_RETRIES`); a
+  second death fails it;
 * ``workers=1`` and no scheduler: this process, one item after the other (no cluster to start).
 
 The function must be importable by the workers (a module-level function of the package) and must not raise
@@ -20,8 +22,10 @@ raised) is handed to ``on_error``, which makes the item's result from it.
 from __future__ import annotations
 
 import logging
+from collections import deque
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from contextlib import ExitStack
 from multiprocessing import get_context
 from typing import Any, Generic, TypeVar
@@ -34,6 +38,9 @@ T = TypeVar("T")
 R = TypeVar("R")
 
 DASHBOARD_ADDRESS = ":8787"
+#: How many times the local pool runs a task again after a process died while running it (as dask's
+#: ``allowed-failures`` of the local cluster).
+POOL_RETRIES = 1
 
 
 def dask_available() -> bool:
@@ -58,6 +65,10 @@ class Engine(Generic[T, R]):
         kind: ``dask``, ``processes`` or ``serial``.
         dashboard_link: the cluster's dashboard, when there is one.
         note: one line saying what the tasks run on.
+
+    Raises:
+        ConfigError: ``workers`` < 1, ``scheduler`` without ``dask.distributed``, or (on entering) no
+            scheduler at that address.
     """
 
     def __init__(self, workers: int = 2, scheduler: str | None = None, dashboard: bool = True) -> None:
@@ -74,31 +85,42 @@ class Engine(Generic[T, R]):
         self.dashboard_link: str | None = None
         self.note = ""
         self.client: Any = None
-        self._pool: ProcessPoolExecutor | None = None
+        self._pools: list[ProcessPoolExecutor | None] = []
         self._stack = ExitStack()
 
     def __enter__(self) -> Engine[T, R]:
         if self.kind == "dask":
-            self._start_dask()
+            try:
+                self._start_dask()
+            except BaseException:
+                self._stack.close()  # a cluster started before the client failed
+                raise
         elif self.kind == "processes":
-            self._pool = self._stack.enter_context(
-                ProcessPoolExecutor(max_workers=self.workers, mp_context=get_context("spawn"))
+            self._pools = [None] * self.workers  # started on first use
+            self.note = f"a local pool of {self.workers} processes"
+            log.warning(
+                "dask.distributed is not installed (pip install 'vision-submaps[batch]'): the tasks run on %s",
+                self.note,
             )
-            self.note = (
-                f"dask.distributed is not installed (pip install 'vision-submaps[batch]'): "
-                f"a local pool of {self.workers} processes"
-            )
-            log.warning(self.note)
         else:
             self.note = "this process, one task after the other"
         return self
+
+    @staticmethod
+    def _new_process() -> ProcessPoolExecutor:
+        # spawn, not fork: a forked child would inherit the locks of the parent's threads.
+        return ProcessPoolExecutor(max_workers=1, mp_context=get_context("spawn"))
 
     def _start_dask(self) -> None:
         import dask
         from distributed import Client, LocalCluster
 
         if self.scheduler is not None:
-            self.client = self._stack.enter_context(Client(self.scheduler))
+            try:
+                client = Client(self.scheduler)
+            except (OSError, ValueError) as exc:  # no scheduler there, or not an address
+                raise ConfigError(f"--scheduler {self.scheduler}: cannot connect ({exc})") from None
+            self.client = self._stack.enter_context(client)
             n = len(self.client.scheduler_info().get("workers", {}))
             self.note = f"the dask scheduler at {self.scheduler} ({n} worker(s) now)"
         else:
@@ -119,7 +141,10 @@ class Engine(Generic[T, R]):
 
     def __exit__(self, *exc: object) -> None:
         self._stack.close()
-        self.client = self._pool = None
+        for pool in self._pools:
+            if pool is not None:
+                pool.shutdown(cancel_futures=True)
+        self.client, self._pools = None, []
 
     def map(
         self,
@@ -141,46 +166,108 @@ class Engine(Generic[T, R]):
         Returns:
             The results in the order of ``items``.
         """
-        results: dict[int, R] = {}
-        for i, result in self._results(fn, items, args, on_error):
-            results[i] = result
-            if on_result is not None:
-                on_result(i, result)
-        return [results[i] for i in range(len(items))]
 
-    def _results(
-        self,
-        fn: Callable[..., R],
-        items: Sequence[T],
-        args: tuple[Any, ...],
-        on_error: Callable[[T, BaseException], R] | None,
-    ) -> Iterator[tuple[int, R]]:
         def failed(i: int, exc: BaseException) -> tuple[int, R]:
             if on_error is None:
                 raise exc
             return i, on_error(items[i], exc)
 
         if self.kind == "serial":
-            for i, item in enumerate(items):
-                try:
-                    yield i, fn(item, *args)
-                except Exception as exc:  # noqa: BLE001 - handed to on_error
-                    yield failed(i, exc)
-            return
-        if self.kind == "dask":
-            from distributed import as_completed as dask_completed
-
-            futures = [self.client.submit(fn, item, *args, pure=False) for item in items]
-            index = {f.key: i for i, f in enumerate(futures)}
-            completed: Any = dask_completed(futures)
+            results = self._serial_results(fn, items, args, failed)
+        elif self.kind == "dask":
+            results = self._dask_results(fn, items, args, failed)
         else:
-            assert self._pool is not None
-            futures = [self._pool.submit(fn, item, *args) for item in items]
-            index = {id(f): i for i, f in enumerate(futures)}
-            completed = as_completed(futures)
-        for future in completed:
-            i = index[future.key if self.kind == "dask" else id(future)]
+            results = self._pool_results(fn, items, args, failed)
+        out: dict[int, R] = {}
+        for i, result in results:
+            out[i] = result
+            if on_result is not None:
+                on_result(i, result)
+        return [out[i] for i in range(len(items))]
+
+    @staticmethod
+    def _serial_results(
+        fn: Callable[..., R],
+        items: Sequence[T],
+        args: tuple[Any, ...],
+        failed: Callable[[int, BaseException], tuple[int, R]],
+    ) -> Iterator[tuple[int, R]]:
+        for i, item in enumerate(items):
             try:
-                yield i, future.result()
+                result = fn(item, *args)
             except Exception as exc:  # noqa: BLE001 - handed to on_error
                 yield failed(i, exc)
+            else:
+                yield i, result
+
+    def _dask_results(
+        self,
+        fn: Callable[..., R],
+        items: Sequence[T],
+        args: tuple[Any, ...],
+        failed: Callable[[int, BaseException], tuple[int, R]],
+    ) -> Iterator[tuple[int, R]]:
+        from distributed import as_completed
+
+        futures = [self.client.submit(fn, item, *args, pure=False) for item in items]
+        index = {f.key: i for i, f in enumerate(futures)}
+        for future in as_completed(futures):
+            i = index[future.key]
+            try:
+                result = future.result()
+            except Exception as exc:  # noqa: BLE001 - handed to on_error
+                yield failed(i, exc)
+            else:
+                yield i, result
+
+    def _pool_results(
+        self,
+        fn: Callable[..., R],
+        items: Sequence[T],
+        args: tuple[Any, ...],
+        failed: Callable[[int, BaseException], tuple[int, R]],
+    ) -> Iterator[tuple[int, R]]:
+        """The local processes' results, one task at a time in each; a dead process is replaced."""
+        queue = deque(range(len(items)))
+        runs = [0] * len(items)  # how many times each task was started
+        running: dict[Future[R], tuple[int, int]] = {}  # -> (task, process)
+        while queue or running:
+            busy = {slot for _, slot in running.values()}
+            for slot in (s for s in range(self.workers) if s not in busy):
+                if not queue:
+                    break
+                running[self._submit(slot, fn, items[queue[0]], args)] = (queue[0], slot)
+                runs[queue.popleft()] += 1
+            done, _ = wait(running, return_when=FIRST_COMPLETED)
+            for future in done:
+                i, slot = running.pop(future)
+                try:
+                    result = future.result()
+                except BrokenProcessPool as exc:
+                    self._discard(slot)
+                    if runs[i] > POOL_RETRIES:
+                        yield failed(i, exc)
+                    else:
+                        log.warning("a worker process died while running a task: running it again")
+                        queue.appendleft(i)
+                except Exception as exc:  # noqa: BLE001 - handed to on_error
+                    yield failed(i, exc)
+                else:
+                    yield i, result
+
+    def _submit(self, slot: int, fn: Callable[..., R], item: T, args: tuple[Any, ...]) -> Future[R]:
+        """``fn(item, *args)`` in process ``slot`` (started, or started again when it died idle)."""
+        for _ in range(2):
+            pool = self._pools[slot] or self._new_process()
+            self._pools[slot] = pool
+            try:
+                return pool.submit(fn, item, *args)
+            except BrokenProcessPool:
+                self._discard(slot)
+        raise BrokenProcessPool("cannot start a worker process")
+
+    def _discard(self, slot: int) -> None:
+        pool = self._pools[slot]
+        if pool is not None:
+            pool.shutdown(wait=False, cancel_futures=True)
+        self._pools[slot] = None
