@@ -8,9 +8,9 @@ import pytest
 import yaml
 
 from vision_submaps.batch.plan import config_id, load_plan
-from vision_submaps.batch.sources import SCENARIOS, is_url, local_copy, scenario_folder
+from vision_submaps.batch.sources import SCENARIOS, is_url, local_copy, scenario_folder, worldgen_sequence
 from vision_submaps.core.config import apply_overrides, from_dict
-from vision_submaps.core.errors import ConfigError, InputError
+from vision_submaps.core.errors import ConfigError, InputError, SequenceError
 from vision_submaps.run.pipeline import PipelineConfig
 
 REPO = Path(__file__).resolve().parents[2]
@@ -145,6 +145,12 @@ def test_a_sequence_from_a_url_is_copied_once(tmp_path: Path, monkeypatch: pytes
     (src / "mav0" / "cam0").mkdir(parents=True)
     (src / "mav0" / "cam0" / "data.csv").write_text("#timestamp,filename\n1,1.png\n")
     (src / "areas.csv").write_text("frame,area\n")
+    truth = local_copy(f"file://{src}/areas.csv")  # a file keeps being a file
+    assert (
+        truth.is_file()
+        and truth.read_text() == "frame,area\n"
+        and truth.parent == tmp_path / "cache" / "fetched"
+    )
     copy = local_copy(f"file://{src}")
     assert copy.parent == tmp_path / "cache" / "fetched" and copy.name.startswith("seq-")
     assert (copy / "mav0" / "cam0" / "data.csv").read_text() == "#timestamp,filename\n1,1.png\n"
@@ -155,3 +161,17 @@ def test_a_sequence_from_a_url_is_copied_once(tmp_path: Path, monkeypatch: pytes
     plan = _plan(tmp_path, {"sequences": [f"file://{tmp_path}/remote/missing"]})
     with pytest.raises(InputError, match="does not exist"):
         load_plan(plan)
+    with pytest.raises(SequenceError, match="no such file or folder"):
+        local_copy(f"file://{tmp_path}/remote/missing")
+
+
+def test_a_failed_worldgen_render_names_the_scenario(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    fake = tmp_path / "worldgen"
+    fake.mkdir()
+    (fake / "render_world.py").write_text("import sys\nsys.exit(3)\n")
+    monkeypatch.setenv("VISION_SUBMAPS_WORLDGEN", str(fake))
+    with pytest.raises(InputError, match=r"V4_three_rooms: worldgen's render of V4 failed \(exit code 3"):
+        worldgen_sequence("V4", tmp_path / "worlds")
+    monkeypatch.setenv("VISION_SUBMAPS_WORLDGEN", str(tmp_path / "nowhere"))
+    with pytest.raises(InputError, match="worldgen not found"):
+        worldgen_sequence("V4", tmp_path / "worlds")

@@ -313,7 +313,8 @@ def resolve_source(
     else:
         from vision_submaps.synthetic.generate import cached_sequence
 
-        assert src.trajectory is not None
+        if src.trajectory is None:
+            raise InputError(src.location, "a generated world needs a trajectory")
         location = str(cached_sequence(src.location, src.trajectory, **src.render))
     truth = None if src.truth == NO_TRUTH else (src.truth or location)
     return location, truth

@@ -83,7 +83,8 @@ def worldgen_sequence(
         announce: told one line before a render starts (default: logged).
 
     Raises:
-        InputError: an unknown key, or worldgen is not found (``$VISION_SUBMAPS_WORLDGEN``).
+        InputError: an unknown key, worldgen is not found (``$VISION_SUBMAPS_WORLDGEN``), or its render
+            failed.
     """
     if key not in SCENARIOS:
         raise InputError(key, f"unknown worldgen scenario; expected one of {', '.join(SCENARIOS)}")
@@ -96,10 +97,13 @@ def worldgen_sequence(
         raise InputError(worldgen_dir(), "worldgen not found (set VISION_SUBMAPS_WORLDGEN)")
     folder = worlds / SCENARIOS[key]
     (announce or log.warning)(f"rendering {key} into {folder} ({jobs} processes) ...")
-    subprocess.run(
-        [sys.executable, str(script), "--scenario", key, "--out", str(folder), "--jobs", str(jobs)],
-        check=True,
+    done = subprocess.run(
+        [sys.executable, str(script), "--scenario", key, "--out", str(folder), "--jobs", str(jobs)]
     )
+    if done.returncode != 0 or not is_complete_render(folder):
+        raise InputError(
+            folder, f"worldgen's render of {key} failed (exit code {done.returncode}; its messages are above)"
+        )
     return folder
 
 
@@ -126,33 +130,44 @@ def fetch_root() -> Path:
     return (Path(env) if env else Path.home() / ".cache" / "vision_submaps") / "fetched"
 
 
-def local_copy(sequence: str) -> Path:
-    """A local folder with the sequence: the path itself, or (for a URL) a copy in :func:`fetch_root`, made
-    on first use (atomically: a copy that was cut short is never used).
+def local_copy(source: str) -> Path:
+    """A local path of a sequence folder or truth file: the path itself, or (for a URL) a copy
+    ``fetch_root()/<name>-<hash>``, made on first use and atomically (a copy that was cut short is never
+    used).
 
     Raises:
-        SequenceError: the URL names nothing.
+        SequenceError: the URL names nothing, or it cannot be copied.
     """
-    if not is_url(sequence):
-        return Path(sequence)
-    fs, root = _filesystem(sequence)
-    digest = hashlib.sha256(sequence.encode()).hexdigest()[:12]
-    out = fetch_root() / f"{Path(root.rstrip('/')).name}-{digest}"
-    if out.is_dir():
-        return out
-    if not fs.exists(root):
-        raise SequenceError(sequence, "no such file or folder")
+    if not is_url(source):
+        return Path(source)
+    fs, root = _filesystem(source)
+    root = root.rstrip("/")
+    out = fetch_root() / f"{Path(root).name}-{hashlib.sha256(source.encode()).hexdigest()[:12]}"
+    if not out.exists():
+        if not fs.exists(root):
+            raise SequenceError(source, "no such file or folder")
+        _fetch(fs, root, out)
+    return out
+
+
+def _fetch(fs: Any, root: str, out: Path) -> None:
+    """Copy the folder or file ``root`` of ``fs`` to ``out`` through a hidden partial copy beside it."""
     partial = out.parent / f".{out.name}.partial-{uuid.uuid4().hex[:8]}"
     partial.parent.mkdir(parents=True, exist_ok=True)
     try:
-        fs.get(root.rstrip("/") + "/", str(partial), recursive=True)
+        if fs.isdir(root):
+            fs.get(root + "/", str(partial), recursive=True)
+        else:
+            fs.get(root, str(partial))
         partial.rename(out)
-    except OSError:
-        if not out.is_dir():  # not another worker that finished the same copy first
-            raise
+    except OSError as exc:
+        if not out.exists():  # not another worker that finished the same copy first
+            raise SequenceError(root, f"cannot copy it to {out} ({exc})") from exc
     finally:
-        shutil.rmtree(partial, ignore_errors=True)
-    return out
+        if partial.is_dir():
+            shutil.rmtree(partial, ignore_errors=True)
+        else:
+            partial.unlink(missing_ok=True)
 
 
 def _filesystem(url: str) -> tuple[Any, str]:
