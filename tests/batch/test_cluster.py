@@ -9,87 +9,22 @@ import shutil
 import signal
 import threading
 import time
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-import pytest
-import yaml
 from typer.testing import CliRunner
 
-pytest.importorskip("distributed", reason="dask.distributed is not installed (pip install -e '.[dev]')")
-
-from vision_submaps.batch.batch import BatchResult, run_batch  # noqa: E402
-from vision_submaps.batch.engine import Engine  # noqa: E402
-from vision_submaps.batch.plan import Task, load_plan  # noqa: E402
-from vision_submaps.batch.summary import TOTAL  # noqa: E402
-from vision_submaps.batch.tasks import TaskResult, task_folder  # noqa: E402
-from vision_submaps.cli import app  # noqa: E402
-from vision_submaps.core.formats import read_csv  # noqa: E402
-from vision_submaps.evaluation import EvaluationConfig, evaluate_results  # noqa: E402
-from vision_submaps.run.results import FRAME_COLUMNS  # noqa: E402
+from tests.batch.plans import SEQUENCES, same_outputs, write_plan
+from vision_submaps.batch.batch import BatchResult, run_batch
+from vision_submaps.batch.engine import Engine
+from vision_submaps.batch.plan import Task, load_plan
+from vision_submaps.batch.summary import TOTAL
+from vision_submaps.batch.tasks import task_folder
+from vision_submaps.cli import app
+from vision_submaps.core.formats import read_csv
+from vision_submaps.evaluation import EvaluationConfig, evaluate_results
 
 runner = CliRunner()
-SMALL_CAMERA = {"width": 320, "height": 240, "focal_px": 200.0}
-#: Two short rendered sequences (6 and 10 frames at 320x240; the camera changes area in each).
-SEQUENCES = [
-    {"world": "ring", "trajectory": "loop", "frames": 6, "stride": 40, "camera": SMALL_CAMERA},
-    {"world": "two_rooms", "trajectory": "through", "frames": 10, "stride": 20, "camera": SMALL_CAMERA},
-]
-#: What may differ between two runs of the same task: the timings.
-TIMING_KEYS = {"fps", "wall_time_s"}
-
-
-def _write_plan(folder: Path, sequences: list[Any], detectors: list[str]) -> Path:
-    folder.mkdir(parents=True, exist_ok=True)
-    path = folder / "plan.yaml"
-    path.write_text(yaml.safe_dump({"sequences": sequences, "detectors": detectors}))
-    return path
-
-
-@pytest.fixture(scope="module")
-def engine() -> Iterator[Engine[Task, TaskResult]]:
-    with Engine(workers=2, dashboard=False) as e:
-        assert e.kind == "dask" and len(e.client.scheduler_info()["workers"]) == 2
-        yield e
-
-
-@pytest.fixture(scope="module")
-def plan_2x2(tmp_path_factory: pytest.TempPathFactory) -> list[Task]:
-    plan = _write_plan(tmp_path_factory.mktemp("plan"), SEQUENCES, ["default", "paper"])
-    tasks = load_plan(plan).tasks()
-    assert len(tasks) == 4
-    return tasks
-
-
-@pytest.fixture(scope="module")
-def batch_2x2(
-    plan_2x2: list[Task], engine: Engine[Task, TaskResult], tmp_path_factory: pytest.TempPathFactory
-) -> tuple[Path, BatchResult]:
-    out = tmp_path_factory.mktemp("batch")
-    return out, run_batch(plan_2x2, out, engine)
-
-
-def _same_outputs(a: Path, b: Path) -> None:
-    """Every file of two task folders byte-identical, but the timings (frames.csv ``t_*`` columns, run.json
-    ``fps`` and ``wall_time_s``) and the results folder ``evaluation.json`` names."""
-    files_a = sorted(p.relative_to(a) for p in a.rglob("*") if p.is_file())
-    files_b = sorted(p.relative_to(b) for p in b.rglob("*") if p.is_file())
-    assert files_a == files_b
-    assert {"frames.csv", "run.json", "evaluation.json", "trajectory.tum"} <= {str(f) for f in files_a}
-    for rel in files_a:
-        if rel.name == "frames.csv":
-            keys = [c for c in FRAME_COLUMNS if not c.startswith("t_")]
-            rows_a, rows_b = read_csv(a / rel), read_csv(b / rel)
-            assert [[r[k] for k in keys] for r in rows_a] == [[r[k] for k in keys] for r in rows_b]
-        elif rel.name in ("run.json", "evaluation.json"):
-            drop = TIMING_KEYS | ({"results"} if rel.name == "evaluation.json" else set())
-            ja, jb = json.loads((a / rel).read_text()), json.loads((b / rel).read_text())
-            assert {k: v for k, v in ja.items() if k not in drop} == {
-                k: v for k, v in jb.items() if k not in drop
-            }, rel
-        else:
-            assert (a / rel).read_bytes() == (b / rel).read_bytes(), rel
 
 
 def test_outputs_are_those_of_run_and_evaluate(
@@ -105,7 +40,7 @@ def test_outputs_are_those_of_run_and_evaluate(
         assert task.truth is not None
         done = runner.invoke(app, ["evaluate", str(ref), "--truth", task.truth])
         assert done.exit_code == 0, done.output
-        _same_outputs(task_folder(out, task), ref)
+        same_outputs(task_folder(out, task), ref)
     assert not list(out.rglob(".*partial*"))
 
 
@@ -145,46 +80,49 @@ def test_summary_matches_evaluate_on_each_folder(
 
 
 def test_a_killed_worker_s_task_is_run_again(
-    batch_2x2: tuple[Path, BatchResult], engine: Engine[Task, TaskResult], tmp_path: Path
+    batch_2x2: tuple[Path, BatchResult], engine: Engine[Task, Any], tmp_path: Path
 ) -> None:
-    plan = _write_plan(tmp_path / "plan", SEQUENCES[:1], ["default", "paper"])
+    plan = write_plan(tmp_path / "plan", SEQUENCES[:1], ["default", "paper"])
     tasks = load_plan(plan).tasks()
+    out = tmp_path / "out"
     client = engine.client
-    killed: list[int] = []
+    killed: list[str] = []  # the partial folders that were being written when the worker was killed
 
-    def kill_a_busy_worker() -> None:
-        deadline = time.monotonic() + 60
+    def kill_a_worker_mid_run() -> None:
+        """Kill one worker once every worker with a task is in the middle of its run (each run is written
+        to a partial folder until it finished). Killing a second worker would kill the first one's task
+        again, on the worker it was moved to: that task would rightly fail."""
+        deadline = time.monotonic() + 120
         while time.monotonic() < deadline:
+            partial = list(out.glob("*/.*.partial-*"))
             busy = [w for w, keys in client.processing().items() if keys]
-            if busy:
-                time.sleep(1.5)  # well into the run
-                pid = client.run(os.getpid, workers=[busy[0]])[busy[0]]
-                os.kill(pid, signal.SIGKILL)
-                killed.append(pid)
+            if partial and len(partial) == len(busy):
+                os.kill(client.run(os.getpid, workers=busy[:1])[busy[0]], signal.SIGKILL)
+                killed.extend(p.name for p in partial)
                 return
-            time.sleep(0.1)
+            time.sleep(0.02)
 
-    killer = threading.Thread(target=kill_a_busy_worker)
+    killer = threading.Thread(target=kill_a_worker_mid_run)
     killer.start()
-    result = run_batch(tasks, tmp_path / "out", engine)
+    result = run_batch(tasks, out, engine)
     killer.join()
-    assert killed, "no worker was busy"
+    assert killed, "no run was seen in progress"
     assert [r.state for r in result.results] == ["finished", "finished"]
     for task in tasks:  # the same outputs as the batch that ran undisturbed
-        _same_outputs(task_folder(tmp_path / "out", task), task_folder(batch_2x2[0], task))
-    assert not list((tmp_path / "out").rglob(".*partial*"))
-    deadline = time.monotonic() + 60  # the nanny restarts the killed worker
+        same_outputs(task_folder(out, task), task_folder(batch_2x2[0], task))
+    assert not list(out.rglob(".*partial*"))  # the killed runs' partial folders removed
+    deadline = time.monotonic() + 60  # the nannies restart the killed workers
     while len(client.scheduler_info()["workers"]) < 2 and time.monotonic() < deadline:
         time.sleep(0.2)
 
 
 def test_an_unreadable_sequence_fails_alone(
-    batch_2x2: tuple[Path, BatchResult], engine: Engine[Task, TaskResult], tmp_path: Path
+    batch_2x2: tuple[Path, BatchResult], engine: Engine[Task, Any], tmp_path: Path
 ) -> None:
     broken = tmp_path / "broken"
     (broken / "mav0" / "cam0").mkdir(parents=True)
     (broken / "mav0" / "cam0" / "data.csv").write_text("not, a, camera index\n")
-    plan = _write_plan(tmp_path / "plan", [str(broken), SEQUENCES[0]], ["default"])
+    plan = write_plan(tmp_path / "plan", [str(broken), SEQUENCES[0]], ["default"])
     tasks = load_plan(plan).tasks()
     out = tmp_path / "out"
     result = run_batch(tasks, out, engine)
@@ -192,7 +130,7 @@ def test_an_unreadable_sequence_fails_alone(
     error = result.results[0].error
     assert "broken" in error and error.split(":")[0].endswith("Error")
     assert not task_folder(out, tasks[0]).exists()
-    _same_outputs(task_folder(out, tasks[1]), task_folder(batch_2x2[0], tasks[1]))
+    same_outputs(task_folder(out, tasks[1]), task_folder(batch_2x2[0], tasks[1]))
     (failed,) = [r for r in read_csv(out / "summary.csv") if r["sequence"] == "broken"]
     assert failed["state"] == "failed" and failed["error"] == error and failed["f1@1.0"] == ""
     (total,) = [r for r in read_csv(out / "summary.csv") if r["sequence"] == TOTAL]
@@ -204,7 +142,7 @@ def test_an_unreadable_sequence_fails_alone(
 def test_resume_runs_only_what_is_not_finished(
     batch_2x2: tuple[Path, BatchResult],
     plan_2x2: list[Task],
-    engine: Engine[Task, TaskResult],
+    engine: Engine[Task, Any],
     tmp_path: Path,
 ) -> None:
     out = tmp_path / "out"
@@ -216,7 +154,7 @@ def test_resume_runs_only_what_is_not_finished(
     for i in (0, 1, 3):  # not run again
         assert (task_folder(out, plan_2x2[i]) / "run.json").read_bytes() == run_json[plan_2x2[i].key]
     for t in plan_2x2:
-        _same_outputs(task_folder(out, t), task_folder(batch_2x2[0], t))
+        same_outputs(task_folder(out, t), task_folder(batch_2x2[0], t))
 
     def scores(path: Path) -> list[dict[str, str]]:
         return [{k: v for k, v in r.items() if k not in ("fps", "state")} for r in read_csv(path)]
@@ -225,13 +163,13 @@ def test_resume_runs_only_what_is_not_finished(
 
 
 def test_cli_batch(plan_2x2: list[Task], tmp_path: Path) -> None:
-    plan = _write_plan(tmp_path / "plan", SEQUENCES[:1], ["paper"])
+    plan = write_plan(tmp_path / "plan", SEQUENCES[:1], ["paper"])
     out = tmp_path / "out"
     done = runner.invoke(app, ["batch", str(plan), "--out", str(out), "--workers", "1"])
     assert done.exit_code == 0, done.output
     assert "1 task(s): 1 sequence(s) × 1 configuration(s)" in done.output and "ring-loop" in done.output
     (row, total) = read_csv(out / "summary.csv")
     assert row["sequence"] == "ring-loop" and row["state"] == "finished" and total["sequence"] == TOTAL
-    bad = _write_plan(tmp_path / "bad", ["nowhere"], ["default"])
+    bad = write_plan(tmp_path / "bad", ["nowhere"], ["default"])
     done = runner.invoke(app, ["batch", str(bad), "--out", str(out)])
     assert done.exit_code == 1 and "nowhere does not exist" in done.output
