@@ -159,9 +159,17 @@ def compare_cmd(
         help="Method to include (repeatable; default: default, paper, fixed_size, frame_spectral).",
     ),
     set_: list[str] = typer.Option([], "--set", help="Override a setting for every method (repeatable)."),
+    workers: int = typer.Option(
+        2, "--workers", min=1, help="Worker processes of the local cluster (1: one run after the other here)."
+    ),
+    scheduler: str = typer.Option(
+        None, "--scheduler", help="Address of a running dask scheduler (tcp://HOST:8786) instead."
+    ),
 ) -> None:
     """Compare the area detectors and the baselines on the synthetic worlds (one table)."""
-    from vision_submaps.evaluation.experiments import METHODS, CaseRun, compare
+    from vision_submaps.batch.compare import Job, compare
+    from vision_submaps.batch.engine import Engine
+    from vision_submaps.evaluation.experiments import METHODS, CaseRun
     from vision_submaps.synthetic.generate import list_cases
 
     cases = (
@@ -178,7 +186,9 @@ def compare_cmd(
             f"{r.world}/{r.trajectory} {r.method}: F1 {rep['f1']:.2f}, false splits {len(rep['false_splits'])}"
         )
 
-    _, summary = compare([(str(a), str(b)) for a, b in cases], methods, out, set_, on_run)
+    engine: Engine[Job, CaseRun] = Engine(workers, scheduler, dashboard=False)
+    with engine:
+        _, summary = compare([(str(a), str(b)) for a, b in cases], methods, out, engine, set_, on_run)
     console.print(
         _summary_table(summary, f"area-change detection on {len(cases)} synthetic cases (tolerance 1.0 m)")
     )

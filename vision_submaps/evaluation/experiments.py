@@ -1,7 +1,8 @@
 """Experiments over the synthetic worlds: the one-command demo and the method comparison.
 
-``compare`` runs every method on every case (world/trajectory), evaluates each run against the world's
-ground truth and aggregates per method:
+``compare`` (run on the batch engine by :func:`vision_submaps.batch.compare.compare`) runs every method on
+every case (world/trajectory) with :func:`run_case`, evaluates each run against the world's ground truth
+and aggregates per method (:func:`summarise`):
 
 * **F1** of all true transitions of all cases pooled (matched / detected / true summed over cases),
 * mean |error| in metres travelled and in frames over matched transitions,
@@ -49,13 +50,14 @@ DEMO_CASE = ("office_corridor", "room_to_corridor")
 
 @dataclass(frozen=True)
 class CaseRun:
-    """One method on one case: where its results are and its evaluation."""
+    """One method on one case: the rendered sequence, where its results are and its evaluation."""
 
     method: str
     world: str
     trajectory: str
     results: Path
     report: dict[str, Any]
+    sequence: Path
 
 
 def method_config(method: str, extra: Iterable[str] = ()) -> PipelineConfig:
@@ -75,11 +77,17 @@ def run_case(
     extra: Iterable[str] = (),
     progress: Callable[[int, int, float], None] | None = None,
     max_frames: int | None = None,
+    render: dict[str, Any] | None = None,
 ) -> CaseRun:
-    """Render (cached) a case, run one method on it and evaluate it against the world's truth."""
+    """Render (cached) a case, run one method on it and evaluate it against the world's truth.
+
+    The results go to ``out_root/<world>-<trajectory>/<method>/``; ``render`` holds options of
+    :func:`~vision_submaps.synthetic.generate.cached_sequence` (``frames``, ``stride``, ``camera``; default:
+    the whole case as shipped).
+    """
     from vision_submaps.synthetic.generate import cached_sequence
 
-    seq = cached_sequence(world, trajectory)
+    seq = cached_sequence(world, trajectory, **(render or {}))
     case_dir = out_root / f"{world}-{trajectory}"
     cfg = method_config(method, extra)
     # The front end depends only on the frames and the stereo settings: computed once per case and stereo
@@ -91,7 +99,7 @@ def run_case(
     )
     report = evaluate_results(out, seq, EvaluationConfig())
     write_json(out / "evaluation.json", report)
-    return CaseRun(method, world, trajectory, out, report)
+    return CaseRun(method, world, trajectory, out, report, Path(seq))
 
 
 def frontend_key(cfg: PipelineConfig) -> str:
@@ -145,9 +153,7 @@ def loop_reentered(local_map: NDArray[np.int64], frame_areas: NDArray[np.str_]) 
 
 
 def _loop_ok(run: CaseRun) -> bool | None:
-    from vision_submaps.synthetic.generate import cached_sequence
-
-    truth = read_truth(cached_sequence(run.world, run.trajectory))
+    truth = read_truth(run.sequence)
     if truth.frame_areas is None:
         return None
     return loop_reentered(read_results(run.results)["local_map"], truth.frame_areas)
@@ -216,32 +222,3 @@ def _door_consistency(reports: list[dict[str, Any]]) -> dict[str, float | None]:
         rep2["transitions"] = {**rep["transitions"], "per_transition": per}
         relabelled.append(rep2)
     return {k: v["spread_m"] for k, v in split_consistency(relabelled).items()}
-
-
-def compare(
-    cases: list[tuple[str, str]],
-    methods: list[str],
-    out_root: Path,
-    extra: Iterable[str] = (),
-    on_run: Callable[[CaseRun], None] | None = None,
-) -> tuple[list[CaseRun], dict[str, dict[str, Any]]]:
-    """Run and evaluate every method on every case; returns the runs and the per-method summary."""
-    runs = []
-    for world, traj in cases:
-        for method in methods:
-            run = run_case(world, traj, method, out_root, extra)
-            runs.append(run)
-            if on_run is not None:
-                on_run(run)
-    summary = summarise(runs)
-    write_json(
-        out_root / "compare.json",
-        {
-            "summary": summary,
-            "runs": [
-                {"method": r.method, "case": f"{r.world}/{r.trajectory}", "results": str(r.results)}
-                for r in runs
-            ],
-        },
-    )
-    return runs, summary
