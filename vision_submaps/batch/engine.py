@@ -124,7 +124,14 @@ class Engine(Generic[T, R]):
             n = len(self.client.scheduler_info().get("workers", {}))
             self.note = f"the dask scheduler at {self.scheduler} ({n} worker(s) now)"
         else:
-            self._stack.enter_context(dask.config.set({"distributed.scheduler.allowed-failures": 1}))
+            settings = {
+                "distributed.scheduler.allowed-failures": 1,
+                # dask gives its worker processes MALLOC_TRIM_THRESHOLD_=65536, which turns off glibc's
+                # adaptive thresholds: every image-sized array is then mapped and unmapped afresh, and a
+                # run is 25-50 % slower than in a plain process. None: the variable is not set.
+                "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+            }
+            self._stack.enter_context(dask.config.set(settings))
             cluster = self._stack.enter_context(
                 LocalCluster(
                     n_workers=self.workers,
