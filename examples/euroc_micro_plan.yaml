@@ -10,3 +10,6 @@ sequences:
 detectors: [default, paper]
 grid:
   areas.ncut_max: [0.25, 0.3]
+# Each worker process is one core: the front end works on both images in that process instead of the right
+# one in a child process of its own (a second core it does not have). The results are the same.
+set: [frontend.experimental.parallel_detect=false]

@@ -39,3 +39,6 @@ sequences:
   - worldgen: V5
   - worldgen: V6
 detectors: [default, paper]
+# Each worker process is one core: the front end works on both images in that process instead of the right
+# one in a child process of its own (a second core it does not have). The results are the same.
+set: [frontend.experimental.parallel_detect=false]

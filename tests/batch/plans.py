@@ -17,9 +17,9 @@ SEQUENCES: list[Any] = [
     {"world": "ring", "trajectory": "loop", "frames": 6, "stride": 40, "camera": SMALL_CAMERA},
     {"world": "two_rooms", "trajectory": "through", "frames": 10, "stride": 20, "camera": SMALL_CAMERA},
 ]
-#: The right image on the front end's second thread instead of a child process: a run of a few frames
-#: then starts no second interpreter (≈ 2 s a run); the results are the same.
-FAST = ["frontend.experimental.right_in_process=false"]
+#: Both images in the run's own process, as the example plans run them: a run of a few frames then starts
+#: no second interpreter for the right image (≈ 2 s a run); the results are the same.
+FAST = ["frontend.experimental.parallel_detect=false"]
 #: What may differ between two runs of the same task: the timings.
 TIMING_KEYS = {"fps", "wall_time_s"}
 
