@@ -168,6 +168,8 @@ def test_cli_batch(plan_2x2: list[Task], tmp_path: Path) -> None:
     done = runner.invoke(app, ["batch", str(plan), "--out", str(out), "--workers", "1"])
     assert done.exit_code == 0, done.output
     assert "1 task(s): 1 sequence(s) × 1 configuration(s)" in done.output and "ring-loop" in done.output
+    header = next(line for line in done.output.splitlines() if line.lstrip().startswith("sequence"))
+    assert header.split()[-3:] == ["|err|m", "ATE%", "fps"]  # not cropped at 80 columns
     (row, total) = read_csv(out / "summary.csv")
     assert row["sequence"] == "ring-loop" and row["state"] == "finished" and total["sequence"] == TOTAL
     bad = write_plan(tmp_path / "bad", ["nowhere"], ["default"])

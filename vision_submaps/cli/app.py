@@ -25,7 +25,7 @@ app = typer.Typer(
 console = Console(stderr=False)
 err_console = Console(stderr=True)
 
-_state = {"debug": False}
+_state = {"debug": False, "verbose": False}
 _LOG_FORMAT = "%(levelname)s %(name)s: %(message)s"
 
 
@@ -83,11 +83,22 @@ def _root(
     verbose: bool = typer.Option(False, "--verbose", "-v", help="Show info-level log messages."),
 ) -> None:
     """Stereo region landmarks, EKF-SLAM and spectral new-area detection for hybrid metric-topological maps."""
-    _state["debug"] = debug
+    _state["debug"], _state["verbose"] = debug, verbose
     level = logging.DEBUG if debug else (logging.INFO if verbose else logging.WARNING)
     handler = BarSafeLogHandler()
     handler.setFormatter(logging.Formatter(_LOG_FORMAT))
     logging.basicConfig(level=level, handlers=[handler], force=True)
+
+
+def quiet_dask_logs() -> None:
+    """dask.distributed's log lines (the cluster starting and stopping, workers joining) from errors on only,
+    from info on with ``--verbose`` or ``--debug``: the progress bar and the table say what happens.
+
+    Importing distributed sets its loggers' level (and, when the CLI's handler is already there, lets them
+    through to it), so this is called after the engine has imported it.
+    """
+    verbose = _state["debug"] or _state["verbose"]
+    logging.getLogger("distributed").setLevel(logging.INFO if verbose else logging.ERROR)
 
 
 def handle_errors(func: F) -> F:

@@ -7,6 +7,8 @@ from typing import Any
 
 import typer
 from rich import box
+from rich.console import Console
+from rich.measure import Measurement
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
@@ -15,7 +17,7 @@ from vision_submaps.batch.plan import Task, load_plan
 from vision_submaps.batch.summary import COLUMNS, TOTAL, cell
 from vision_submaps.batch.tasks import TaskResult
 
-from .app import app, console, err_console, handle_errors
+from .app import app, console, err_console, handle_errors, quiet_dask_logs
 
 
 def batch_table(rows: list[dict[str, Any]], title: str) -> Table:
@@ -41,6 +43,16 @@ def batch_table(rows: list[dict[str, Any]], title: str) -> Table:
     return table
 
 
+def print_uncropped(table: Table) -> None:
+    """Print a table whole: where the output is no terminal (a log file, a pipe) at the table's own width
+    rather than at 80 columns, which would crop its right-hand columns."""
+    if console.is_terminal:
+        console.print(table)
+        return
+    width = max(console.width, Measurement.get(console, console.options.update_width(1000), table).maximum)
+    Console(file=console.file, width=width).print(table)  # a console's own width caps what it prints
+
+
 @app.command("batch")
 @handle_errors
 def batch(
@@ -61,6 +73,7 @@ def batch(
     tasks = loaded.tasks(announce=lambda line: console.print(line, highlight=False), jobs=workers)
     n_seq, n_cfg = len(loaded.sequences), len(loaded.configs)
     engine: Engine[Task, TaskResult] = Engine(workers, scheduler)  # one worker: in this process
+    quiet_dask_logs()
     with engine:
         console.print(
             f"{len(tasks)} task(s): {n_seq} sequence(s) × {n_cfg} configuration(s) on {engine.note}"
@@ -83,7 +96,7 @@ def batch(
                 progress.update(bar, advance=1, description=note)
 
             result = run_batch(tasks, out, engine, resume=resume, on_result=on_result)
-    console.print(batch_table(result.rows, f"{plan.name}: {len(tasks)} task(s), tolerances 0.5 and 1.0 m"))
+    print_uncropped(batch_table(result.rows, f"{plan.name}: {len(tasks)} task(s), tolerances 0.5 and 1.0 m"))
     for r in result.failed:
         err_console.print(f"[bold red]failed:[/] {r.sequence}/{r.config_id}: {r.error}", highlight=False)
     console.print(f"written {out / 'summary.csv'} and {out / 'batch.json'}")

@@ -19,7 +19,7 @@ from vision_submaps.run.pipeline import PipelineConfig
 from vision_submaps.run.plots import plot_with_truth
 from vision_submaps.run.runner import RunSummary, run_sequence
 
-from .app import LazyBar, app, console, handle_errors
+from .app import LazyBar, app, console, handle_errors, quiet_dask_logs
 from .evaluate import print_evaluation
 
 
@@ -187,6 +187,7 @@ def compare_cmd(
         )
 
     engine: Engine[Job, CaseRun] = Engine(workers, scheduler, dashboard=False)
+    quiet_dask_logs()
     with engine:
         _, summary = compare([(str(a), str(b)) for a, b in cases], methods, out, engine, set_, on_run)
     console.print(
