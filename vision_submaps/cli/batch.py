@@ -58,7 +58,12 @@ def print_uncropped(table: Table) -> None:
 def batch(
     plan: Path = typer.Argument(..., help="Plan file (YAML): sequences, detectors, --set grid or list."),
     out: Path = typer.Option(..., "--out", help="Output folder: DIR/<sequence>/<config-id>/ per task."),
-    workers: int = typer.Option(2, "--workers", min=1, help="Worker processes of the local cluster."),
+    workers: int = typer.Option(
+        2,
+        "--workers",
+        min=1,
+        help="Worker processes of the local cluster (1: the tasks one after the other here).",
+    ),
     scheduler: str = typer.Option(
         None, "--scheduler", help="Address of a running dask scheduler (tcp://HOST:8786) instead."
     ),
