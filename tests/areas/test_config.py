@@ -50,3 +50,15 @@ def test_the_config_accepts_exactly_the_registered_detectors() -> None:
     assert set(detector_names()) == DETECTOR_NAMES
     for name in detector_names():
         assert make_area_detector(AreaConfig(detector=name)).config.detector == name
+
+
+def test_the_doorway_settings_moved_into_their_section() -> None:
+    assert from_dict(AreaConfig, {"doorway": {"max_width_m": 1.4}}).doorway.max_width_m == 1.4
+    with pytest.raises(
+        ConfigError, match="'doorway_max_width_m' has moved: it is now areas.doorway.max_width_m"
+    ):
+        from_dict(AreaConfig, {"doorway_max_width_m": 1.4})
+    with pytest.raises(
+        ConfigError, match="'experimental.doorway_span_m' has moved: it is now areas.doorway.span_m"
+    ):
+        from_dict(AreaConfig, {"experimental": {"doorway_span_m": 1.0}})

@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from vision_submaps.areas.config import AreaConfig
+from vision_submaps.areas import AreaConfig, DoorwayConfig
 from vision_submaps.areas.detector import Candidate
 from vision_submaps.areas.inputs import AreaInput
 from vision_submaps.areas.persistent import PersistentAreaDetector
@@ -121,7 +121,7 @@ def test_doorway_width_limits_single_and_double_doors() -> None:
     travelled = np.round(np.arange(61) * 0.1, 6)
 
     def door(narrowest: float, around: float, **cfg: float) -> int | None:
-        det = PersistentAreaDetector(AreaConfig(**cfg))  # type: ignore[arg-type]
+        det = PersistentAreaDetector(AreaConfig(doorway=DoorwayConfig(**cfg)))
         widths = np.full(61, around)
         widths[29:32] = narrowest  # a 0.2 m deep passage at 2.9-3.1 m
         widths[:5] = np.nan  # no width at the start (unknown is no evidence)
@@ -136,8 +136,8 @@ def test_doorway_width_limits_single_and_double_doors() -> None:
     assert door(1.75, 2.65) == 29
     assert door(2.0, 2.5) is None  # a corridor's narrower stretch
     assert door(1.95, 4.0) is None  # wider than a double door: a gap between furniture
-    assert door(1.95, 4.0, doorway_wide_max_width_m=2.0) == 29
-    assert door(1.65, 3.5, doorway_wide_max_width_m=0.0) is None  # the wide tier switched off
+    assert door(1.95, 4.0, wide_max_width_m=2.0) == 29
+    assert door(1.65, 3.5, wide_max_width_m=0.0) is None  # the wide tier switched off
 
 
 def test_a_doorway_crossing_needs_the_cut_on_either_side_of_the_door() -> None:

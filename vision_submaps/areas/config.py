@@ -132,6 +132,31 @@ class BaselineConfig:
 
 
 @dataclass(frozen=True)
+class DoorwayConfig:
+    """The doorway test on the free widths along the camera track
+    (:meth:`vision_submaps.areas.persistent.PersistentAreaDetector._doorway`)."""
+
+    max_width_m: float = 1.6  # metres; the narrowest free width of a doorway passage
+    widening: float = 0.25  # the free width must grow by this fraction before and after the doorway
+    wide_max_width_m: float = 1.8  # metres; a wider doorway (double doors), with the widening below
+    wide_widening: float = 0.5  # the widening a doorway wider than max_width_m needs
+    span_m: float = 1.5  # metres of track before the doorway searched for the wider way
+    window_m: float = 4.0  # metres of recent travel searched for the doorway
+    margin_m: float = 0.3  # metres the camera must have walked past the doorway
+
+    #: Settings under this section's ``experimental:`` (:func:`vision_submaps.core.config.experimental_fields`).
+    EXPERIMENTAL_FIELDS: ClassVar[frozenset[str]] = frozenset({"wide_max_width_m", "wide_widening", "span_m"})
+
+    def __post_init__(self) -> None:
+        for name in ("widening", "wide_widening", "margin_m", "wide_max_width_m"):
+            if not float(getattr(self, name)) >= 0.0:
+                raise ConfigError(f"doorway config: {name} must be >= 0, got {getattr(self, name)}")
+        for name in ("max_width_m", "span_m", "window_m"):
+            if not float(getattr(self, name)) > 0.0:
+                raise ConfigError(f"doorway config: {name} must be > 0, got {getattr(self, name)}")
+
+
+@dataclass(frozen=True)
 class AreaConfig:
     """Parameters of new-area detection (paper values are the defaults of Eq. (8))."""
 
@@ -147,6 +172,20 @@ class AreaConfig:
         "crossing_dips": "the camera tests must hold in all persist_runs partitions",
         "camera_level": "the camera tests are asked of the deepest cut that passes the graph tests",
         "crossing_direction": "boundaries are measured through the doorway when one is found, else along the motion",
+    }
+
+    #: Settings that moved into a subsection: reading one at its old place is an error that names the new one.
+    RENAMED_KEYS: ClassVar[dict[str, str]] = {
+        f"doorway_{k}": f"areas.doorway.{k}"
+        for k in (
+            "max_width_m",
+            "widening",
+            "wide_max_width_m",
+            "wide_widening",
+            "span_m",
+            "window_m",
+            "margin_m",
+        )
     }
 
     detector: str = (
@@ -165,13 +204,7 @@ class AreaConfig:
     separation_max_overlap: float = 0.15  # largest fraction of landmarks on the wrong side of the plane
     cross_margin_m: float = 0.4  # metres the camera must be past the plane (and was before it)
     crossing_evidence: CrossingEvidence = "both"  # "boundary", "doorway", "both" or "either" (persistent.py)
-    doorway_max_width_m: float = 1.6  # metres; the narrowest free width of a doorway passage
-    doorway_widening: float = 0.25  # the free width must grow by this fraction before and after the doorway
-    doorway_wide_max_width_m: float = 1.8  # metres; a wider doorway (double doors), with the widening below
-    doorway_wide_widening: float = 0.5  # the widening a doorway wider than doorway_max_width_m needs
-    doorway_span_m: float = 1.5  # metres of track before the doorway searched for the wider way
-    doorway_window_m: float = 4.0  # metres of recent travel searched for the doorway
-    doorway_margin_m: float = 0.3  # metres the camera must have walked past the doorway
+    doorway: DoorwayConfig = field(default_factory=DoorwayConfig)  # the doorway test on the free widths
     require_left_view_region: bool = (
         True  # persistent detector: camera beyond where the old area was seen from
     )
@@ -207,9 +240,6 @@ class AreaConfig:
             "max_graph_nodes",
             "max_track_frames",
             "separation_max_overlap",
-            "doorway_wide_max_width_m",
-            "doorway_wide_widening",
-            "doorway_span_m",
             "require_left_view_region",
             "motion_window_m",
             "extent_gap_m",
@@ -251,14 +281,6 @@ class AreaConfig:
                 f"got {self.crossing_evidence!r}"
             )
         for name in (
-            "doorway_widening",
-            "doorway_wide_widening",
-            "doorway_margin_m",
-            "doorway_wide_max_width_m",
-        ):
-            if not float(getattr(self, name)) >= 0.0:
-                raise ConfigError(f"area config: {name} must be >= 0, got {getattr(self, name)}")
-        for name in (
             "view_min_new",
             "separation_max_overlap",
             "persist_overlap",
@@ -271,9 +293,6 @@ class AreaConfig:
             "ncut_max",
             "lambda2_max",
             "cross_margin_m",
-            "doorway_max_width_m",
-            "doorway_span_m",
-            "doorway_window_m",
         ):
             if not float(getattr(self, name)) > 0.0:
                 raise ConfigError(f"area config: {name} must be > 0, got {getattr(self, name)}")

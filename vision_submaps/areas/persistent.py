@@ -43,11 +43,11 @@ once:
    the walls and low ones, or a tilted separating plane, could pass for an area boundary.
 4. *Doorway* (``crossing_evidence``, default ``"both"``): where the caller gives the free width of the way at
    the camera (``free_width_m``, from the dense-stereo occupancy grid of :mod:`vision_submaps.areas.freespace`),
-   the camera must also have walked through a doorway in its last ``doorway_window_m`` (4 m) of travel, and be
-   ``doorway_margin_m`` (0.3 m) past it: a narrow minimum of the free width (at most ``doorway_max_width_m``,
+   the camera must also have walked through a doorway in its last ``doorway.window_m`` (4 m) of travel, and be
+   ``doorway.margin_m`` (0.3 m) past it: a narrow minimum of the free width (at most ``doorway.max_width_m``,
    1.6 m), with the way wider by 25 % within 1.5 m before it and again between it and the camera
-   (:meth:`PersistentAreaDetector._doorway`). A wider minimum, up to ``doorway_wide_max_width_m`` (1.8 m),
-   counts when the way is wider by 50 % (``doorway_wide_widening``) on both sides: double doors, whose 1.8 m
+   (:meth:`PersistentAreaDetector._doorway`). A wider minimum, up to ``doorway.wide_max_width_m`` (1.8 m),
+   counts when the way is wider by 50 % (``doorway.wide_widening``) on both sides: double doors, whose 1.8 m
    opening reads 1.65 m in the grid (the free margin), join two rooms, and a corridor's narrower stretch does
    not widen by half. The entry is then dated at the doorway. This is the free-space cue the landmarks
    cannot give: region landmarks lie on textured surfaces, never on a door frame, and the covisibility graph
@@ -287,32 +287,32 @@ class PersistentAreaDetector(AreaDetector):
         None; ``travelled`` is the (n,) metres along the track up to each of its positions.
 
         A doorway is where the free width of the way (``free_width_m`` of the :class:`~vision_submaps.areas.inputs.AreaInput`) has a narrow
-        minimum: in the last ``doorway_window_m`` of travel, the camera at least ``doorway_margin_m`` past
-        it, the narrowest width is at most ``doorway_max_width_m`` and the way is wider by the factor
-        ``1 + doorway_widening`` somewhere within ``doorway_span_m`` before it and somewhere between it and
-        the camera; a narrowest width up to ``doorway_wide_max_width_m`` needs the factor
-        ``1 + doorway_wide_widening`` instead (double doors). A corridor keeps its width (no minimum); the
+        minimum: in the last ``doorway.window_m`` of travel, the camera at least ``doorway.margin_m`` past
+        it, the narrowest width is at most ``doorway.max_width_m`` and the way is wider by the factor
+        ``1 + doorway.widening`` somewhere within ``doorway.span_m`` before it and somewhere between it and
+        the camera; a narrowest width up to ``doorway.wide_max_width_m`` needs the factor
+        ``1 + doorway.wide_widening`` instead (double doors). A corridor keeps its width (no minimum); the
         first metre of a track, where the grid holds only the first views' cone, has no wider way before it.
         """
-        cfg = self.config
+        door_cfg = self.config.doorway
         w = np.asarray(self._track_width, dtype=np.float64)
         s = travelled
         if s.size < 3:
             return None
         now = s[-1]
-        window = (s >= now - cfg.doorway_window_m) & (s <= now - cfg.doorway_margin_m) & np.isfinite(w)
+        window = (s >= now - door_cfg.window_m) & (s <= now - door_cfg.margin_m) & np.isfinite(w)
         if not np.any(window):
             return None
         idx = np.flatnonzero(window)
         k = int(idx[np.argmin(w[idx])])
         w_k = float(w[k])
-        if w_k <= cfg.doorway_max_width_m:
-            wider = w_k * (1.0 + cfg.doorway_widening)
-        elif w_k <= cfg.doorway_wide_max_width_m:
-            wider = w_k * (1.0 + cfg.doorway_wide_widening)
+        if w_k <= door_cfg.max_width_m:
+            wider = w_k * (1.0 + door_cfg.widening)
+        elif w_k <= door_cfg.wide_max_width_m:
+            wider = w_k * (1.0 + door_cfg.wide_widening)
         else:
             return None
-        before = (s >= s[k] - cfg.doorway_span_m) & (np.arange(s.size) < k)
+        before = (s >= s[k] - door_cfg.span_m) & (np.arange(s.size) < k)
         after = np.arange(s.size) > k
         # Unknown widths (NaN) are no evidence; an infinite width (open space beyond the search) is wider.
         w_valid = np.where(np.isnan(w), -np.inf, w)
