@@ -25,17 +25,15 @@ def test_persistence_covers_the_same_time_at_any_frame_rate() -> None:
     from vision_submaps.run.pipeline import Pipeline, PipelineConfig
 
     cfg = AreaConfig()
-    assert (cfg.persist_runs, cfg.persist_rate_hz) == (12, 20.0)
+    assert cfg.persist_runs == 12
     assert cfg.at_rate(20.0) == cfg
     assert cfg.at_rate(10.0).persist_runs == 6
     assert cfg.at_rate(30.0).persist_runs == 18 and cfg.at_rate(15.0).persist_runs == 9
-    assert cfg.at_rate(5.0).persist_runs == 6  # never fewer than persist_min_runs ...
+    assert cfg.at_rate(5.0).persist_runs == 6  # never fewer than PERSIST_MIN_RUNS ...
     assert AreaConfig(persist_runs=4).at_rate(40.0).persist_runs == 4  # ... nor than asked
-    assert cfg.at_rate(float("nan")) == cfg and AreaConfig(persist_rate_hz=0.0).at_rate(10.0) == AreaConfig(
-        persist_rate_hz=0.0
-    )
-    with pytest.raises(ConfigError, match="persist_rate_hz"):
-        AreaConfig(persist_rate_hz=-1.0)
+    assert cfg.at_rate(float("nan")) == cfg
+    with pytest.raises(ConfigError, match="'persist_rate_hz' was removed: persist_runs is counted at 20 Hz"):
+        from_dict(AreaConfig, {"persist_rate_hz": 10.0})
     # The pipeline builds its detector for the sequence's rate; the configuration it records stays as given.
     rig = StereoRig.rectified(640, 480, focal_px=400.0, baseline_m=0.12)
     pipe = Pipeline(rig, PipelineConfig(), rate_hz=10.0)

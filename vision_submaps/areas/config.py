@@ -18,6 +18,12 @@ from .spectral import SpectralConfig
 CrossingEvidence = Literal["boundary", "doorway", "both", "either"]
 WidthMeasure = Literal["chord", "gap"]
 
+#: The frame rate ``AreaConfig.persist_runs`` is counted at (Hz); :meth:`AreaConfig.at_rate` scales it to others.
+PERSIST_RATE_HZ = 20.0
+#: The fewest partitions a rate-scaled persistence asks for: at 5 Hz, six partitions (1.2 s) still tell a cut
+#: that lasts from one that appears while the camera sweeps past a wall (docs/experiments/areas-docstrings.md).
+PERSIST_MIN_RUNS = 6
+
 #: The names of the registered detectors (:func:`vision_submaps.areas.registry.make_area_detector`).
 #: ``default`` and ``paper`` are spectral detectors; ``fixed_size`` and ``frame_spectral`` are the baselines of
 #: :mod:`vision_submaps.areas.baselines`.
@@ -172,6 +178,8 @@ class AreaConfig:
         "crossing_dips": "the camera tests must hold in all persist_runs partitions",
         "camera_level": "the camera tests are asked of the deepest cut that passes the graph tests",
         "crossing_direction": "boundaries are measured through the doorway when one is found, else along the motion",
+        "persist_rate_hz": "persist_runs is counted at 20 Hz (PERSIST_RATE_HZ) and scaled to the sequence's rate",
+        "persist_min_runs": "a rate-scaled persistence asks for at least 6 partitions (PERSIST_MIN_RUNS)",
     }
 
     #: Settings that moved into a subsection: reading one at its old place is an error that names the new one.
@@ -218,12 +226,10 @@ class AreaConfig:
     max_depth: int = 3  # persistent detector: levels of recursive bisection of the current view's cluster
     motion_alignment_min: float = 0.5  # least cosine between the recent motion and the separating normal
     entry_gap_fraction: float = 0.5  # where between the old and new clusters' boundaries the entry is dated
-    persist_runs: int = 12  # consecutive partitions that must agree before a split is accepted
+    persist_runs: int = (
+        12  # consecutive partitions (at 20 Hz; at_rate scales them) that must agree before a split
+    )
     persist_overlap: float = 0.6  # Jaccard overlap of the new cluster between consecutive partitions
-    # persist_runs is counted at this frame rate (Hz); a sequence at another rate gets as many as cover the same
-    # time, and at least persist_min_runs (at_rate). 0: the count is used as given.
-    persist_rate_hz: float = 20.0
-    persist_min_runs: int = 6  # fewest partitions a rate-scaled persistence asks for
     spectral: SpectralConfig = field(default_factory=SpectralConfig)  # solver parameters
     freespace: FreeSpaceConfig = field(
         default_factory=FreeSpaceConfig
@@ -248,7 +254,6 @@ class AreaConfig:
             "motion_alignment_min",
             "entry_gap_fraction",
             "persist_overlap",
-            "persist_min_runs",
         }
     )
 
@@ -265,7 +270,6 @@ class AreaConfig:
             "max_track_frames",
             "view_window",
             "persist_runs",
-            "persist_min_runs",
             "max_depth",
         )
         for name in positive_ints:
@@ -273,8 +277,6 @@ class AreaConfig:
                 raise ConfigError(f"area config: {name} must be >= 1, got {getattr(self, name)}")
         if not float(self.motion_window_m) >= 0.0:
             raise ConfigError(f"area config: motion_window_m must be >= 0, got {self.motion_window_m}")
-        if not (math.isfinite(float(self.persist_rate_hz)) and float(self.persist_rate_hz) >= 0.0):
-            raise ConfigError(f"area config: persist_rate_hz must be >= 0, got {self.persist_rate_hz}")
         if self.crossing_evidence not in get_args(CrossingEvidence):
             raise ConfigError(
                 f"area config: crossing_evidence must be one of {', '.join(get_args(CrossingEvidence))}, "
@@ -298,21 +300,18 @@ class AreaConfig:
                 raise ConfigError(f"area config: {name} must be > 0, got {getattr(self, name)}")
 
     def at_rate(self, rate_hz: float) -> AreaConfig:
-        """This configuration for a sequence at ``rate_hz``: the persistence counts scaled to cover the same time.
+        """This configuration for a sequence at ``rate_hz``: the persistence count scaled to cover the same time.
 
-        The persistence (``persist_runs``) is a time: the cut of a camera sweeping past one
-        wall lasts as long as the sweep, and a door crossing should be decided within about half a metre of
-        walking. The counts are given for ``persist_rate_hz``; at another rate each becomes
-        ``round(count * rate_hz / persist_rate_hz)``, and at least ``persist_min_runs`` (a count below that
-        is kept as it is). 12 partitions at 20 Hz (0.6 s) are 6 at 10 Hz and 18 at 30 Hz; at 5 Hz they stay
-        6 (1.2 s). Unchanged when ``persist_rate_hz`` is 0 or the rate is unknown (NaN). (Measured at 10 and
-        5 Hz: docs/experiments/areas-docstrings.md.)
+        The persistence (``persist_runs``) is a time: the cut of a camera sweeping past one wall lasts as long
+        as the sweep, and a door crossing should be decided within about half a metre of walking. The count is
+        given for :data:`PERSIST_RATE_HZ` (20 Hz, EuRoC's rate); at another rate it becomes
+        ``round(count * rate_hz / 20)``, and at least :data:`PERSIST_MIN_RUNS` (a count below that is kept as it
+        is). 12 partitions at 20 Hz (0.6 s) are 6 at 10 Hz and 18 at 30 Hz; at 5 Hz they stay 6 (1.2 s).
+        Unchanged when the rate is unknown (NaN). (Measured at 10 and 5 Hz: docs/experiments/areas-docstrings.md.)
         """
-        base = float(self.persist_rate_hz)
-        if base <= 0.0 or not (math.isfinite(rate_hz) and rate_hz > 0.0):
+        if not (math.isfinite(rate_hz) and rate_hz > 0.0):
             return self
-
-        def scaled(n: int) -> int:
-            return n if n <= self.persist_min_runs else max(self.persist_min_runs, round(n * rate_hz / base))
-
-        return replace(self, persist_runs=scaled(self.persist_runs))
+        n = self.persist_runs
+        if n > PERSIST_MIN_RUNS:
+            n = max(PERSIST_MIN_RUNS, round(n * rate_hz / PERSIST_RATE_HZ))
+        return replace(self, persist_runs=n)

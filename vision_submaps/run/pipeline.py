@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vision_submaps.areas.baselines import BASELINES
-from vision_submaps.areas.config import AreaConfig
+from vision_submaps.areas.config import PERSIST_RATE_HZ, AreaConfig
 from vision_submaps.areas.detector import AreaDecision
 from vision_submaps.areas.freespace import FreeSpace
 from vision_submaps.areas.inputs import AreaInput
@@ -101,7 +101,7 @@ def make_detector(cfg: PipelineConfig, rate_hz: float = math.nan) -> Any:
     if areas.persist_runs != cfg.areas.persist_runs and cfg.areas.detector not in BASELINES:
         log.info(
             "area detector: the cut must persist %d partitions (%d at %.0f Hz) at this sequence's %.1f Hz",
-            areas.persist_runs, cfg.areas.persist_runs, cfg.areas.persist_rate_hz, rate_hz,
+            areas.persist_runs, cfg.areas.persist_runs, PERSIST_RATE_HZ, rate_hz,
         )  # fmt: skip
     return make_area_detector(areas)
 
