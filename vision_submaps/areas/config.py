@@ -18,6 +18,12 @@ from .spectral import SpectralConfig
 CrossingEvidence = Literal["boundary", "doorway", "both", "either"]
 WidthMeasure = Literal["chord", "gap"]
 
+#: The frame rate ``AreaConfig.persist_runs`` is counted at (Hz); :meth:`AreaConfig.at_rate` scales it to others.
+PERSIST_RATE_HZ = 20.0
+#: The fewest partitions a rate-scaled persistence asks for: at 5 Hz, six partitions (1.2 s) still tell a cut
+#: that lasts from one that appears while the camera sweeps past a wall (docs/experiments/areas-docstrings.md).
+PERSIST_MIN_RUNS = 6
+
 #: The names of the registered detectors (:func:`vision_submaps.areas.registry.make_area_detector`).
 #: ``default`` and ``paper`` are spectral detectors; ``fixed_size`` and ``frame_spectral`` are the baselines of
 #: :mod:`vision_submaps.areas.baselines`.
@@ -132,6 +138,31 @@ class BaselineConfig:
 
 
 @dataclass(frozen=True)
+class DoorwayConfig:
+    """The doorway test on the free widths along the camera track
+    (:meth:`vision_submaps.areas.persistent.PersistentAreaDetector._doorway`)."""
+
+    max_width_m: float = 1.6  # metres; the narrowest free width of a doorway passage
+    widening: float = 0.25  # the free width must grow by this fraction before and after the doorway
+    wide_max_width_m: float = 1.8  # metres; a wider doorway (double doors), with the widening below
+    wide_widening: float = 0.5  # the widening a doorway wider than max_width_m needs
+    span_m: float = 1.5  # metres of track before the doorway searched for the wider way
+    window_m: float = 4.0  # metres of recent travel searched for the doorway
+    margin_m: float = 0.3  # metres the camera must have walked past the doorway
+
+    #: Settings under this section's ``experimental:`` (:func:`vision_submaps.core.config.experimental_fields`).
+    EXPERIMENTAL_FIELDS: ClassVar[frozenset[str]] = frozenset({"wide_max_width_m", "wide_widening", "span_m"})
+
+    def __post_init__(self) -> None:
+        for name in ("widening", "wide_widening", "margin_m", "wide_max_width_m"):
+            if not float(getattr(self, name)) >= 0.0:
+                raise ConfigError(f"doorway config: {name} must be >= 0, got {getattr(self, name)}")
+        for name in ("max_width_m", "span_m", "window_m"):
+            if not float(getattr(self, name)) > 0.0:
+                raise ConfigError(f"doorway config: {name} must be > 0, got {getattr(self, name)}")
+
+
+@dataclass(frozen=True)
 class AreaConfig:
     """Parameters of new-area detection (paper values are the defaults of Eq. (8))."""
 
@@ -147,6 +178,22 @@ class AreaConfig:
         "crossing_dips": "the camera tests must hold in all persist_runs partitions",
         "camera_level": "the camera tests are asked of the deepest cut that passes the graph tests",
         "crossing_direction": "boundaries are measured through the doorway when one is found, else along the motion",
+        "persist_rate_hz": "persist_runs is counted at 20 Hz (PERSIST_RATE_HZ) and scaled to the sequence's rate",
+        "persist_min_runs": "a rate-scaled persistence asks for at least 6 partitions (PERSIST_MIN_RUNS)",
+    }
+
+    #: Settings that moved into a subsection: reading one at its old place is an error that names the new one.
+    RENAMED_KEYS: ClassVar[dict[str, str]] = {
+        f"doorway_{k}": f"areas.doorway.{k}"
+        for k in (
+            "max_width_m",
+            "widening",
+            "wide_max_width_m",
+            "wide_widening",
+            "span_m",
+            "window_m",
+            "margin_m",
+        )
     }
 
     detector: str = (
@@ -167,13 +214,7 @@ class AreaConfig:
     crossing_evidence: CrossingEvidence = (
         "doorway"  # "boundary", "doorway", "both" or "either" (persistent.py)
     )
-    doorway_max_width_m: float = 1.6  # metres; the narrowest free width of a doorway passage
-    doorway_widening: float = 0.25  # the free width must grow by this fraction before and after the doorway
-    doorway_wide_max_width_m: float = 1.8  # metres; a wider doorway (double doors), with the widening below
-    doorway_wide_widening: float = 0.5  # the widening a doorway wider than doorway_max_width_m needs
-    doorway_span_m: float = 1.5  # metres of track before the doorway searched for the wider way
-    doorway_window_m: float = 4.0  # metres of recent travel searched for the doorway
-    doorway_margin_m: float = 0.3  # metres the camera must have walked past the doorway
+    doorway: DoorwayConfig = field(default_factory=DoorwayConfig)  # the doorway test on the free widths
     require_left_view_region: bool = (
         True  # persistent detector: camera beyond where the old area was seen from
     )
@@ -187,12 +228,10 @@ class AreaConfig:
     max_depth: int = 3  # persistent detector: levels of recursive bisection of the current view's cluster
     motion_alignment_min: float = 0.5  # least cosine between the recent motion and the separating normal
     entry_gap_fraction: float = 0.5  # where between the old and new clusters' boundaries the entry is dated
-    persist_runs: int = 12  # consecutive partitions that must agree before a split is accepted
+    persist_runs: int = (
+        12  # consecutive partitions (at 20 Hz; at_rate scales them) that must agree before a split
+    )
     persist_overlap: float = 0.6  # Jaccard overlap of the new cluster between consecutive partitions
-    # persist_runs is counted at this frame rate (Hz); a sequence at another rate gets as many as cover the same
-    # time, and at least persist_min_runs (at_rate). 0: the count is used as given.
-    persist_rate_hz: float = 20.0
-    persist_min_runs: int = 6  # fewest partitions a rate-scaled persistence asks for
     spectral: SpectralConfig = field(default_factory=SpectralConfig)  # solver parameters
     freespace: FreeSpaceConfig = field(
         default_factory=FreeSpaceConfig
@@ -209,9 +248,6 @@ class AreaConfig:
             "max_graph_nodes",
             "max_track_frames",
             "separation_max_overlap",
-            "doorway_wide_max_width_m",
-            "doorway_wide_widening",
-            "doorway_span_m",
             "require_left_view_region",
             "motion_window_m",
             "extent_gap_m",
@@ -220,7 +256,6 @@ class AreaConfig:
             "motion_alignment_min",
             "entry_gap_fraction",
             "persist_overlap",
-            "persist_min_runs",
         }
     )
 
@@ -237,7 +272,6 @@ class AreaConfig:
             "max_track_frames",
             "view_window",
             "persist_runs",
-            "persist_min_runs",
             "max_depth",
         )
         for name in positive_ints:
@@ -245,21 +279,11 @@ class AreaConfig:
                 raise ConfigError(f"area config: {name} must be >= 1, got {getattr(self, name)}")
         if not float(self.motion_window_m) >= 0.0:
             raise ConfigError(f"area config: motion_window_m must be >= 0, got {self.motion_window_m}")
-        if not (math.isfinite(float(self.persist_rate_hz)) and float(self.persist_rate_hz) >= 0.0):
-            raise ConfigError(f"area config: persist_rate_hz must be >= 0, got {self.persist_rate_hz}")
         if self.crossing_evidence not in get_args(CrossingEvidence):
             raise ConfigError(
                 f"area config: crossing_evidence must be one of {', '.join(get_args(CrossingEvidence))}, "
                 f"got {self.crossing_evidence!r}"
             )
-        for name in (
-            "doorway_widening",
-            "doorway_wide_widening",
-            "doorway_margin_m",
-            "doorway_wide_max_width_m",
-        ):
-            if not float(getattr(self, name)) >= 0.0:
-                raise ConfigError(f"area config: {name} must be >= 0, got {getattr(self, name)}")
         for name in (
             "view_min_new",
             "separation_max_overlap",
@@ -273,29 +297,23 @@ class AreaConfig:
             "ncut_max",
             "lambda2_max",
             "cross_margin_m",
-            "doorway_max_width_m",
-            "doorway_span_m",
-            "doorway_window_m",
         ):
             if not float(getattr(self, name)) > 0.0:
                 raise ConfigError(f"area config: {name} must be > 0, got {getattr(self, name)}")
 
     def at_rate(self, rate_hz: float) -> AreaConfig:
-        """This configuration for a sequence at ``rate_hz``: the persistence counts scaled to cover the same time.
+        """This configuration for a sequence at ``rate_hz``: the persistence count scaled to cover the same time.
 
-        The persistence (``persist_runs``) is a time: the cut of a camera sweeping past one
-        wall lasts as long as the sweep, and a door crossing should be decided within about half a metre of
-        walking. The counts are given for ``persist_rate_hz``; at another rate each becomes
-        ``round(count * rate_hz / persist_rate_hz)``, and at least ``persist_min_runs`` (a count below that
-        is kept as it is). 12 partitions at 20 Hz (0.6 s) are 6 at 10 Hz and 18 at 30 Hz; at 5 Hz they stay
-        6 (1.2 s). Unchanged when ``persist_rate_hz`` is 0 or the rate is unknown (NaN). (Measured at 10 and
-        5 Hz: docs/experiments/areas-docstrings.md.)
+        The persistence (``persist_runs``) is a time: the cut of a camera sweeping past one wall lasts as long
+        as the sweep, and a door crossing should be decided within about half a metre of walking. The count is
+        given for :data:`PERSIST_RATE_HZ` (20 Hz, EuRoC's rate); at another rate it becomes
+        ``round(count * rate_hz / 20)``, and at least :data:`PERSIST_MIN_RUNS` (a count below that is kept as it
+        is). 12 partitions at 20 Hz (0.6 s) are 6 at 10 Hz and 18 at 30 Hz; at 5 Hz they stay 6 (1.2 s).
+        Unchanged when the rate is unknown (NaN). (Measured at 10 and 5 Hz: docs/experiments/areas-docstrings.md.)
         """
-        base = float(self.persist_rate_hz)
-        if base <= 0.0 or not (math.isfinite(rate_hz) and rate_hz > 0.0):
+        if not (math.isfinite(rate_hz) and rate_hz > 0.0):
             return self
-
-        def scaled(n: int) -> int:
-            return n if n <= self.persist_min_runs else max(self.persist_min_runs, round(n * rate_hz / base))
-
-        return replace(self, persist_runs=scaled(self.persist_runs))
+        n = self.persist_runs
+        if n > PERSIST_MIN_RUNS:
+            n = max(PERSIST_MIN_RUNS, round(n * rate_hz / PERSIST_RATE_HZ))
+        return replace(self, persist_runs=n)
