@@ -39,13 +39,15 @@ def test_geometric_tests_work_on_the_floor_plan_when_the_vertical_is_known() -> 
     cand = _candidate(high, low, frame=0)
     det = PersistentAreaDetector(AreaConfig(min_cluster_size=10))
     # Without a vertical the high and low landmarks are cleanly separated by a horizontal plane ...
-    assert det._graph_evidence(cand) == ""
+    plane = det._geometry(cand).plane
+    assert plane is not None and plane[2] == 0.0 and abs(float(plane[0][1])) > 0.99
     ids = np.arange(40)
     det.update(
         AreaInput(0, ids, ids, np.vstack([high, low]), np.zeros(3), cam_down_world=np.array([0.0, 1.0, 0.0]))
     )
-    # ... which is no area boundary: on the floor plan the two groups overlap.
-    assert det._graph_evidence(cand) == "not_separated"
+    # ... which is no area boundary: on the floor plan the two groups overlap, and the plane is vertical.
+    plane = det._geometry(cand).plane
+    assert plane is not None and plane[2] > 0.2 and abs(float(plane[0][1])) < 1e-9
 
 
 def test_a_cluster_beside_the_path_is_not_left_by_walking_past_it() -> None:

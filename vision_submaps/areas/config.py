@@ -180,6 +180,8 @@ class AreaConfig:
         "crossing_direction": "boundaries are measured through the doorway when one is found, else along the motion",
         "persist_rate_hz": "persist_runs is counted at 20 Hz (PERSIST_RATE_HZ) and scaled to the sequence's rate",
         "persist_min_runs": "a rate-scaled persistence asks for at least 6 partitions (PERSIST_MIN_RUNS)",
+        "view_min_new": "view dominance changed no split on either renderer (replay ablation, docs/area_detection.md)",
+        "separation_max_overlap": "a threshold on the separation changed no split on either renderer (replay ablation)",
     }
 
     #: Settings that moved into a subsection: reading one at its old place is an error that names the new one.
@@ -208,8 +210,6 @@ class AreaConfig:
     max_graph_nodes: int = 5000  # landmarks; beyond this the least recently matched nodes are dropped
     max_track_frames: int = 6000  # frames of camera track kept for the crossing test
     view_window: int = 3  # frames whose matched landmarks form "the current view"
-    view_min_new: float = 0.85  # least fraction of the current view in the new cluster
-    separation_max_overlap: float = 0.15  # largest fraction of landmarks on the wrong side of the plane
     cross_margin_m: float = 0.4  # metres the camera must be past the plane (and was before it)
     crossing_evidence: CrossingEvidence = (
         "doorway"  # "boundary", "doorway", "both" or "either" (persistent.py)
@@ -247,7 +247,6 @@ class AreaConfig:
             "keep_counts",
             "max_graph_nodes",
             "max_track_frames",
-            "separation_max_overlap",
             "require_left_view_region",
             "motion_window_m",
             "extent_gap_m",
@@ -285,8 +284,6 @@ class AreaConfig:
                 f"got {self.crossing_evidence!r}"
             )
         for name in (
-            "view_min_new",
-            "separation_max_overlap",
             "persist_overlap",
             "extent_quantile",
             "entry_gap_fraction",

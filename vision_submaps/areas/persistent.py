@@ -7,64 +7,58 @@ time, so walls separate as cleanly as doorways) and 0.6-0.9 m before a doorway (
 seen through the door form their own cluster). :class:`PersistentAreaDetector` therefore requires, all at
 once:
 
-1. *View dominance*: of the landmarks matched in the last ``view_window`` frames, at least ``view_min_new``
-   belong to the new cluster (the one holding most of the current view) — the old area is out of sight.
-2. *Geometric separation*: the two clusters' landmarks are separated by a plane; two normals are tried
+1. *Geometric separation*: the two clusters' landmarks lie on two sides of a plane; two normals are tried
    (Fisher's discriminant direction, which follows elongated clusters such as a corridor beside a room, and
    the difference of the clusters' medians) and the one misclassifying fewest landmarks wins (ties:
-   Fisher's); at most ``separation_max_overlap`` of the landmarks may lie on the wrong side
-   (:func:`vision_submaps.areas.evidence.separating_plane`).
-3. *Crossing*: boundaries are measured along the camera's direction of travel over the last
-   ``motion_window_m`` of its path, or, once a doorway has been found in the recent travel (test 4), over
-   ``motion_window_m`` of its path centred on the doorway: the path that crossed it. (A route that turns right
-   after a door walks along the cut it has just crossed; measured along its last metre the camera never leaves
-   the old area's region. Without free widths, or with ``crossing_evidence="boundary"``, no doorway is looked
-   for and the last metre is used.) The direction must point into the new cluster's side of the
-   separating plane within 60° of its normal (``motion_alignment_min`` 0.5, the cosine): a camera walking
-   along a cut — past one wall of the room it is in, with the cut running beside the path — does not leave
-   the old cluster's region, however far it walks past its end. Two clusters seen from afar are separated by
-   many planes, whose normals can tilt by tens of degrees, but the boundary that matters is the one across
-   the camera's path. The old area's far boundary along that direction is the ``extent_quantile`` quantile
-   of the contiguous bulk of its landmarks' projections (:func:`vision_submaps.areas.evidence.far_boundary`:
-   a wall containing a door bounds the room there whatever cluster the door wall fell into; the quantile
-   ignores a few mis-triangulated points, and the bulk ends at the first gap wider than ``extent_gap_m``
-   (2 m) above the median, so that far landmarks seen through the door from inside the room — assigned to
-   the room's cluster because they were seen together with it — do not push the room's boundary metres
-   down the next corridor). The camera must now lie at least ``cross_margin_m`` beyond that boundary and,
-   since the local map began, have been at least ``cross_margin_m`` inside it: it has left the old area's
-   region. A static camera can never satisfy this. With ``require_left_view_region`` the camera must also be
-   at least ``cross_margin_m`` beyond every camera position (since the map began) of a frame in which most
-   matches were old landmarks: walking across a room does not leave the region its walls were seen from,
-   going through a door does. Old landmarks never seen during the map's track (carried over from a previous
-   map) give no such evidence and block the split.
-   The geometric tests (2 and 3) work on the floor plan when the caller gives the camera's image-down axis
-   (``cam_down_world``, the pipeline does): its running mean estimates the vertical and every position loses
-   its vertical component. Areas are separated horizontally; without this, a cut between landmarks high on
-   the walls and low ones, or a tilted separating plane, could pass for an area boundary.
-4. *Doorway* (``crossing_evidence``, default ``"both"``): where the caller gives the free width of the way at
-   the camera (``free_width_m``, from the dense-stereo occupancy grid of :mod:`vision_submaps.areas.freespace`),
-   the camera must also have walked through a doorway in its last ``doorway.window_m`` (4 m) of travel, and be
-   ``doorway.margin_m`` (0.3 m) past it: a narrow minimum of the free width (at most ``doorway.max_width_m``,
-   1.6 m), with the way wider by 25 % within 1.5 m before it and again between it and the camera
-   (:meth:`PersistentAreaDetector._doorway`). A wider minimum, up to ``doorway.wide_max_width_m`` (1.8 m),
-   counts when the way is wider by 50 % (``doorway.wide_widening``) on both sides: double doors, whose 1.8 m
-   opening reads 1.65 m in the grid (the free margin), join two rooms, and a corridor's narrower stretch does
-   not widen by half. The entry is then dated at the doorway. This is the free-space cue the landmarks
-   cannot give: region landmarks lie on textured surfaces, never on a door frame, and the covisibility graph
-   of a long corridor is a chain whose middle is as valid a cut as a doorway (the camera never sees both
-   ends together) — but the corridor keeps its width. ``"boundary"`` uses the landmark tests alone (what the
-   detector does while no finite width has been given, e.g. on covisibility streams), ``"doorway"`` the
-   doorway instead of the landmark boundary, ``"either"`` whichever holds first. An environment whose areas
-   meet without any narrowing (an open-plan hall) is then one area; set ``crossing_evidence="boundary"``
-   there.
+   Fisher's) (:func:`vision_submaps.areas.evidence.separating_plane`). Its normal says which way the new
+   cluster lies. (A threshold on the landmarks on the wrong side, 15 %, and a view dominance test, 85 % of
+   the last ``view_window`` frames' matches in the new cluster, changed no split on either renderer in the
+   replay ablation of docs/area_detection.md, with the doorway or with the boundary tests, and were removed.)
+2. *Moving into the new side*: the camera's direction of travel — over ``motion_window_m`` of its path
+   centred on the doorway of test 3 when one was found (the path that crossed it: a route that turns right
+   after a door walks along the cut it has just crossed), else over its last ``motion_window_m`` — points into
+   the new cluster's side within 60° of the separating normal (``motion_alignment_min`` 0.5, the cosine): a
+   camera walking along a cut, past one wall of the room it is in, does not leave the old cluster's region.
+   Two clusters seen from afar are separated by many planes, whose normals can tilt by tens of degrees, but
+   the boundary that matters is the one across the camera's path, so that direction is the normal of tests 3
+   and 4.
+3. *Doorway, at the cut* (``crossing_evidence="doorway"``, the default, where the caller gives the free width
+   of the way at the camera, ``free_width_m`` from :mod:`vision_submaps.areas.freespace`): the camera walked
+   through a doorway in its last ``doorway.window_m`` (4 m) of travel and is ``doorway.margin_m`` (0.3 m) past
+   it: a narrow minimum of the free width (at most ``doorway.max_width_m``, 1.6 m), with the way wider by 25 %
+   within 1.5 m before it and again between it and the camera (:meth:`PersistentAreaDetector._doorway`; up to
+   ``doorway.wide_max_width_m``, 1.8 m, with the way 50 % wider: double doors, whose opening reads 0.15 m
+   narrower in the grid). And the cut lies at that doorway (:meth:`PersistentAreaDetector._cut_at_doorway`):
+   along the passage, the old cluster's median at most ``cross_margin_m`` beyond the doorway, the new
+   cluster's beyond it. A door joins two areas on either side of the wall it is in; a narrowing inside one
+   room has both sides of the cut beyond it. The entry is dated at the doorway. This is the cue the landmarks
+   cannot give: none lies on a door frame, and the covisibility graph of a long corridor is a chain whose
+   middle is as valid a cut as a doorway, but the corridor keeps its width. Where widths are measured but
+   unknown (NaN) there is no evidence and no split. An environment whose areas meet without any narrowing (an
+   open-plan hall) is one area; ``crossing_evidence="boundary"`` splits it on the landmarks.
+4. *Landmark boundary* (without free widths — covisibility streams, an API caller that gives none — and with
+   ``crossing_evidence`` ``"boundary"``, ``"both"`` or ``"either"``): the old area's far boundary along the
+   direction of test 2 is the ``extent_quantile`` quantile of the contiguous bulk of its landmarks'
+   projections (:func:`vision_submaps.areas.evidence.far_boundary`; the bulk ends at the first gap wider than
+   ``extent_gap_m``, so far landmarks seen through a door do not push the room's boundary down the next
+   corridor). The camera must now lie ``cross_margin_m`` beyond it and have been ``cross_margin_m`` inside it
+   since the map began (a static camera never splits), and, with ``require_left_view_region``, be
+   ``cross_margin_m`` beyond every position of a frame that matched mostly old landmarks (walking across a
+   room does not leave the region its walls were seen from; going through a door does). The entry is dated
+   ``entry_gap_fraction`` of the way across the gap between the old cluster's far and the new cluster's near
+   boundary. ``"both"`` asks this and test 3, ``"either"`` whichever holds first.
 5. *Eq. (8) and persistence*: the cut satisfies the paper's thresholds (``ncut_max`` and ``lambda2_max``,
    0.3 and 0.25), and 1-4 hold for ``persist_runs`` consecutive partitions with the same cut (Jaccard overlap
    of the new cluster at least ``persist_overlap``): 12 partitions, 0.6 s at 20 Hz with ``partition_every=1``
    (at other frame rates the run scales the count to the same time,
    :meth:`vision_submaps.areas.config.AreaConfig.at_rate`), is long enough that a cut that only appears while
    the camera sweeps past one wall of a room does not survive, and short enough that a door crossing is
-   decided within about half a metre of walking. The camera tests (3 and 4) are asked of the deepest cut that
+   decided within about half a metre of walking. The camera tests (2-4) are asked of the deepest cut that
    passes the graph tests (:meth:`PersistentAreaDetector._decide`).
+
+The geometric tests work on the floor plan when the caller gives the camera's image-down axis
+(``cam_down_world``, the pipeline does): its running mean estimates the vertical and every position loses its
+vertical component.
 
 How these defaults were chosen, measured on the replayed and validation runs, is in
 ``docs/experiments/areas-docstrings.md`` and ``docs/area_detection.md``.
@@ -102,7 +96,7 @@ class _Geometry:
 
 
 class PersistentAreaDetector(AreaDetector):
-    """Eq. (8) plus view dominance, geometric separation, crossing, doorway and persistence."""
+    """Eq. (8) plus geometric separation, the direction of travel, the doorway at the cut and persistence."""
 
     name = "persistent"
 
@@ -178,16 +172,14 @@ class PersistentAreaDetector(AreaDetector):
         return _Geometry(P_old, P_new, separating_plane(P_old, P_new) if enough else None)
 
     def _graph_evidence(self, cand: Candidate, geo: _Geometry | None = None) -> str:
-        """Tests on the cut itself (Eq. 8, view, separation): empty string when all pass."""
+        """Tests on the cut itself (Eq. 8, separation): empty string when all pass."""
         cfg = self.config
         if not (cand.ncut <= cfg.ncut_max and cand.lambda2 <= cfg.lambda2_max):
             return "graph_failed"
-        if cand.view_fraction_new < cfg.view_min_new:
-            return "view_not_dominated"
         geo = geo or self._geometry(cand)
         if min(geo.P_old.shape[0], geo.P_new.shape[0]) < cfg.min_cluster_size:
             return "no_geometry"
-        if geo.plane is None or geo.plane[2] > cfg.separation_max_overlap:
+        if geo.plane is None:
             return "not_separated"
         return ""
 
