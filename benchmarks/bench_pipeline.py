@@ -7,6 +7,15 @@
 Prints the median and mean ms per frame of each stage (front end, map, area detection), the frames/s of
 the whole run (including image reading and rectification) and the load average before and after the run
 (wall times on a shared machine are only comparable at the same load; the CPU time per frame is steadier).
+``--profile`` runs the pipeline instead in one thread (the right image detected in line, no read-ahead) under
+:mod:`cProfile` and prints the CPU ms per frame of each sub-step (region detection of both images,
+descriptors, stereo matching, range scan, odometry, EKF, covisibility graph, eigen-solve, evidence, free-space
+grid, image reading, the rest): each function's own time goes to the sub-step of its module, and time in
+library code (OpenCV, NumPy, SciPy) to the sub-step of the project function that called it. In one thread
+the work is the serial CPU work per frame, without the overlap of the default run. Reading and rectifying the
+next pair still runs in the reader's thread, which the profiler does not see ("image reading" is what the main
+thread waits for).
+
 The free-space stage is timed on its own afterwards over the run's first 60 frames and poses: the range scan
 (part of the front end's time, on every ``every_frames``-th frame) and the grid update (part of the area
 detection's time, every frame).
@@ -15,7 +24,9 @@ detection's time, every frame).
 from __future__ import annotations
 
 import argparse
+import cProfile
 import os
+import pstats
 import resource
 import tempfile
 import time
@@ -60,6 +71,89 @@ def _children_cpu_s() -> float:
     return ru.ru_utime + ru.ru_stime
 
 
+#: Sub-steps of a frame by module (the first prefix that matches a function's file), in the order printed.
+SUBSTEPS = (
+    ("region detection", ("vision_submaps/frontend/regions.py", "vision_submaps/frontend/worker.py")),
+    ("descriptors", ("vision_submaps/frontend/descriptors.py",)),
+    ("range scan", ("vision_submaps/frontend/rangescan.py",)),
+    ("stereo matching", ("vision_submaps/frontend/",)),
+    ("odometry", ("vision_submaps/mapping/odometry.py",)),
+    ("EKF", ("vision_submaps/mapping/",)),
+    ("covisibility graph", ("vision_submaps/areas/covisibility.py",)),
+    ("eigen-solve", ("vision_submaps/areas/spectral.py",)),
+    ("free-space grid", ("vision_submaps/areas/freespace.py",)),
+    ("evidence", ("vision_submaps/areas/",)),
+    ("image reading", ("vision_submaps/datasets/", "vision_submaps/camera/")),
+    ("run loop, outputs", ("vision_submaps/",)),
+)
+
+
+def _substep(filename: str) -> str | None:
+    path = filename.replace("\\", "/")
+    for name, prefixes in SUBSTEPS:
+        if any(p in path for p in prefixes):
+            return name
+    return None
+
+
+def _profile_table(stats: pstats.Stats, n_frames: int) -> list[tuple[str, float]]:
+    """CPU ms per frame of each sub-step: own time by module, library time charged to the calling project
+    function's sub-step (split over its callers in proportion to the time each call took)."""
+    raw = stats.stats  # type: ignore[attr-defined]
+    memo: dict[tuple[str, int, str], dict[str, float]] = {}
+
+    def owners(func: tuple[str, int, str], depth: int = 0) -> dict[str, float]:
+        """The fractions of ``func``'s time that belong to each sub-step."""
+        step = _substep(func[0])
+        if step is not None:
+            return {step: 1.0}
+        if func in memo:
+            return memo[func]
+        callers = raw[func][4] if func in raw else {}
+        total = sum(v[3] for v in callers.values())
+        out: dict[str, float] = {}
+        if depth < 40 and total > 0.0:
+            memo[func] = {}  # a recursive cycle counts as unowned
+            for caller, v in callers.items():
+                for k, f in owners(caller, depth + 1).items():
+                    out[k] = out.get(k, 0.0) + f * v[3] / total
+        memo[func] = out or {"other (threads, interpreter)": 1.0}
+        return memo[func]
+
+    ms: dict[str, float] = {}
+    for func, (_, _, tt, _, _) in raw.items():
+        for k, f in owners(func).items():
+            ms[k] = ms.get(k, 0.0) + 1e3 * tt * f / n_frames
+    order = [name for name, _ in SUBSTEPS] + ["other (threads, interpreter)"]
+    return [(k, ms.get(k, 0.0)) for k in order if k in ms]
+
+
+def profile(seq: Path, cfg: PipelineConfig, frames: int) -> None:
+    """``--profile``: the CPU ms per frame of every sub-step of a single-threaded run."""
+    from dataclasses import replace
+
+    cfg = replace(cfg, run=replace(cfg.run, prefetch_right=False, checkpoint_every=0))
+    load0 = os.getloadavg()[0]
+    prof = cProfile.Profile()
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        prof.enable()
+        summary = run_sequence(seq, Path(tmp) / "run", cfg, max_frames=frames, plots=False)
+        prof.disable()
+        wall = time.perf_counter() - t0
+    n = summary.n_frames
+    table = _profile_table(pstats.Stats(prof), n)
+    total = sum(v for _, v in table)
+    print(f"{seq}: {n} frames in one thread, {1e3 * wall / n:.0f} ms/frame wall under the profiler")
+    print(f"{'sub-step':<30}{'CPU ms/frame':>14}{'share':>8}")
+    for name, v in table:
+        print(f"{name:<30}{v:>14.1f}{100 * v / total:>7.0f}%")
+    print(f"{'total':<30}{total:>14.1f}")
+    print(
+        f"load average (1 min) before / after: {load0:.1f} / {os.getloadavg()[0]:.1f} ({os.cpu_count()} cores)"
+    )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--world", default="office_corridor")
@@ -69,14 +163,22 @@ def main() -> None:
     ap.add_argument(
         "--set", action="append", default=[], metavar="FIELD=VALUE", help="PipelineConfig override"
     )
+    ap.add_argument("--profile", action="store_true", help="CPU ms per sub-step of a single-threaded run")
     args = ap.parse_args()
-    cfg = load_config(PipelineConfig, None, args.set)
+    cfg = load_config(
+        PipelineConfig,
+        None,
+        ["frontend.experimental.parallel_detect=false", *args.set] if args.profile else args.set,
+    )
     if args.sequence is None:
         from vision_submaps.synthetic.generate import cached_sequence
 
         seq = cached_sequence(args.world, args.trajectory)
     else:
         seq = args.sequence
+    if args.profile:
+        profile(Path(seq), cfg, args.frames)
+        return
     load0 = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
         t0, c0, k0 = time.perf_counter(), time.process_time(), _children_cpu_s()
