@@ -25,11 +25,8 @@ Runs go to ``--out`` (default ``validation_results/``), one folder per case and 
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import math
-import os
-import subprocess
 import sys
 import time
 from dataclasses import dataclass
@@ -38,7 +35,9 @@ from typing import Any
 
 import numpy as np
 
-from vision_submaps.core.config import apply_overrides, from_dict, to_dict
+from vision_submaps.batch.plan import config_id
+from vision_submaps.batch.sources import SCENARIOS, default_worlds_dir, worldgen_sequence
+from vision_submaps.core.config import apply_overrides, from_dict
 from vision_submaps.core.formats import write_json
 from vision_submaps.evaluation import EvaluationConfig, evaluate_results, read_truth, travel_along_truth
 from vision_submaps.evaluation.experiments import frontend_key
@@ -46,16 +45,6 @@ from vision_submaps.run.pipeline import PipelineConfig
 from vision_submaps.run.runner import run_sequence
 
 REPO = Path(__file__).resolve().parents[1]
-WORLDGEN = Path(os.environ.get("VISION_SUBMAPS_WORLDGEN", REPO.parent / "shared" / "worldgen"))
-#: worldgen's scenario keys and the folder names its ``--all`` writes.
-SCENARIOS = {
-    "V1": "V1_two_rooms_direct",
-    "V2": "V2_corridor_tee",
-    "V3": "V3_cluttered_hall",
-    "V4": "V4_three_rooms",
-    "V5": "V5_long_corridor",
-    "V6": "V6_out_and_back",
-}
 #: The validation worlds of ``sequences/worlds/validation`` in the table of ``--cases all`` (one per kind of
 #: joint: two rooms joined directly, a wide opening, a chain of rooms, double doors, a hall with alcoves, a U).
 VALIDATION_WORLDS = ("direct", "wide_opening", "chain", "double_doors", "big_hall_alcoves", "ushape")
@@ -71,34 +60,11 @@ class Case:
     path: Path
 
 
-def default_worlds_dir() -> Path:
-    """Where worldgen's renders are cached: ``$VISION_SUBMAPS_VALIDATION_WORLDS`` or the user cache."""
-    env = os.environ.get("VISION_SUBMAPS_VALIDATION_WORLDS")
-    return Path(env) if env else Path.home() / ".cache" / "vision_submaps" / "worldgen"
-
-
 def worldgen_case(key: str, worlds: Path, jobs: int) -> Case:
     """A worldgen scenario, rendered into ``worlds`` unless a complete render is there already."""
-    folder = _scenario_folder(key, worlds)
-    if not (folder / "areas.csv").is_file() or not (folder / "mav0" / "cam1" / "data.csv").is_file():
-        script = WORLDGEN / "render_world.py"
-        if not script.is_file():
-            raise SystemExit(f"worldgen not found at {WORLDGEN} (set VISION_SUBMAPS_WORLDGEN)")
-        folder = worlds / SCENARIOS[key]
-        print(f"rendering {key} into {folder} ({jobs} processes) ...", flush=True)
-        subprocess.run(
-            [sys.executable, str(script), "--scenario", key, "--out", str(folder), "--jobs", str(jobs)],
-            check=True,
-        )
-    return Case(key, "worldgen", folder)
-
-
-def _scenario_folder(key: str, worlds: Path) -> Path:
-    named = worlds / SCENARIOS[key]
-    if named.exists():
-        return named
-    plain = worlds / key
-    return plain if plain.exists() else named
+    return Case(
+        key, "worldgen", worldgen_sequence(key, worlds, jobs, announce=lambda line: print(line, flush=True))
+    )
 
 
 def project_cases() -> list[Case]:
@@ -125,12 +91,6 @@ def validation_cases(names: list[str]) -> list[Case]:
         print(f"{name}/{trajectory}: rendering (cached) ...", flush=True)
         cases.append(Case(f"{name}/{trajectory}", "validation", Path(cached_sequence(path, trajectory))))
     return cases
-
-
-def config_id(cfg: PipelineConfig) -> str:
-    """A short hash of a configuration: runs of one configuration share a folder name."""
-    text = json.dumps(to_dict(cfg), sort_keys=True, default=str)
-    return hashlib.sha256(text.encode()).hexdigest()[:8]
 
 
 def run_case(case: Case, cfg: PipelineConfig, label: str, out_root: Path, reuse: bool) -> dict[str, Any]:

@@ -77,6 +77,21 @@ def test_rendered_doorway_is_the_narrowest_point(tmp_path: Path) -> None:
 # -- three states: free, occupied, never observed ---------------------------------------------------------------
 
 
+#: Wall segments (floor plan, metres) of the three-state cases: a 6 m wide room seen down its length; a wall
+#: at x = 3 with a 0.9 m opening; a 5 x 5 m room with a cabinet 0.5 m to the left of the path.
+WIDE_ROOM = [((-1.0, -3.0), (8.0, -3.0)), ((-1.0, 3.0), (8.0, 3.0)), ((8.0, -3.0), (8.0, 3.0))]
+DOOR_WALL = [((3.0, -3.0), (3.0, -0.45)), ((3.0, 0.45), (3.0, 3.0)), ((8.0, -3.0), (8.0, 3.0))]
+CABINET_ROOM = [
+    ((-1.0, -2.5), (6.0, -2.5)),
+    ((-1.0, 2.5), (6.0, 2.5)),
+    ((6.0, -2.5), (6.0, 2.5)),
+    ((2.0, 0.5), (3.0, 0.5)),
+    ((2.0, 0.5), (2.0, 1.0)),
+    ((3.0, 0.5), (3.0, 1.0)),
+    ((2.0, 1.0), (3.0, 1.0)),
+]
+
+
 def _scan(cam_xy: np.ndarray, walls: list[tuple[tuple[float, float], tuple[float, float]]], half_fov_deg: float,
           n_rays: int = 241, max_range_m: float = 8.0) -> np.ndarray:  # fmt: skip
     """Exact hit points (world, z = 0) of rays from ``cam_xy`` looking along +x against wall segments."""
@@ -115,34 +130,25 @@ def _widths_along_x(
 def test_unobserved_sides_give_no_narrow_way() -> None:
     # A narrow view (±10°) down a wide room: beside the camera the floor was never seen. Two states read the
     # edge of the seen cone as a narrow way (a false doorway); three states leave those sides open.
-    room = [((-1.0, -3.0), (8.0, -3.0)), ((-1.0, 3.0), (8.0, 3.0)), ((8.0, -3.0), (8.0, 3.0))]
     xs = np.arange(0.0, 5.0, 0.25)
-    two = _widths_along_x(room, 10.0, xs, three_state=False)
-    three = _widths_along_x(room, 10.0, xs, three_state=True)
+    two = _widths_along_x(WIDE_ROOM, 10.0, xs, three_state=False)
+    three = _widths_along_x(WIDE_ROOM, 10.0, xs, three_state=True)
     assert np.nanmin(two[xs >= 1.0]) < 1.6  # what the doorway test would take for a door
     assert np.all(np.isinf(three[xs >= 1.0]) | np.isnan(three[xs >= 1.0]))
 
 
 def test_observed_jambs_give_the_door_width() -> None:
     # A wall at x = 3 with a 0.9 m opening, seen from the approach; in the door's plane the way is the opening.
-    door = [((3.0, -3.0), (3.0, -0.45)), ((3.0, 0.45), (3.0, 3.0)), ((8.0, -3.0), (8.0, 3.0))]
     xs = np.array([0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0])
-    three = _widths_along_x(door, 38.0, xs, three_state=True)
+    three = _widths_along_x(DOOR_WALL, 38.0, xs, three_state=True)
     assert abs(three[-1] - 0.9) <= 0.1, three
 
 
 def test_walking_past_a_cabinet_is_no_doorway() -> None:
     # A 5 x 5 m room with a cabinet 0.5 m to the left of the path: the way there is bounded by the cabinet on
     # one side only; on the other it is open, or as wide as the room. Nowhere is it as narrow as a door.
-    room = [((-1.0, -2.5), (6.0, -2.5)), ((-1.0, 2.5), (6.0, 2.5)), ((6.0, -2.5), (6.0, 2.5))]
-    cabinet = [
-        ((2.0, 0.5), (3.0, 0.5)),
-        ((2.0, 0.5), (2.0, 1.0)),
-        ((3.0, 0.5), (3.0, 1.0)),
-        ((2.0, 1.0), (3.0, 1.0)),
-    ]
     xs = np.arange(0.0, 4.5, 0.25)
-    three = _widths_along_x(room + cabinet, 38.0, xs, three_state=True)
+    three = _widths_along_x(CABINET_ROOM, 38.0, xs, three_state=True)
     finite = three[np.isfinite(three)]
     assert finite.size == 0 or float(finite.min()) > 1.8, three
 
@@ -151,30 +157,21 @@ def test_walking_past_a_cabinet_is_no_doorway() -> None:
 
 
 def test_gap_width_unobserved_sides_give_no_narrow_way() -> None:
-    room = [((-1.0, -3.0), (8.0, -3.0)), ((-1.0, 3.0), (8.0, 3.0)), ((8.0, -3.0), (8.0, 3.0))]
     xs = np.arange(0.0, 5.0, 0.25)
-    gap = _widths_along_x(room, 10.0, xs, measure="gap")
+    gap = _widths_along_x(WIDE_ROOM, 10.0, xs, measure="gap")
     finite = gap[np.isfinite(gap)]
     assert finite.size == 0 or float(finite.min()) > 1.8, gap
 
 
 def test_gap_width_between_observed_jambs_is_the_door_width() -> None:
-    door = [((3.0, -3.0), (3.0, -0.45)), ((3.0, 0.45), (3.0, 3.0)), ((8.0, -3.0), (8.0, 3.0))]
     xs = np.array([0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0])
-    gap = _widths_along_x(door, 38.0, xs, measure="gap")
+    gap = _widths_along_x(DOOR_WALL, 38.0, xs, measure="gap")
     assert abs(gap[-1] - 0.9) <= 0.1, gap
     assert np.all(gap[:3] > 1.8), gap  # a metre and more before the wall the way is not narrow
 
 
 def test_gap_width_past_a_cabinet_is_no_doorway() -> None:
-    room = [((-1.0, -2.5), (6.0, -2.5)), ((-1.0, 2.5), (6.0, 2.5)), ((6.0, -2.5), (6.0, 2.5))]
-    cabinet = [
-        ((2.0, 0.5), (3.0, 0.5)),
-        ((2.0, 0.5), (2.0, 1.0)),
-        ((3.0, 0.5), (3.0, 1.0)),
-        ((2.0, 1.0), (3.0, 1.0)),
-    ]
     xs = np.arange(0.0, 4.5, 0.25)
-    gap = _widths_along_x(room + cabinet, 38.0, xs, measure="gap")
+    gap = _widths_along_x(CABINET_ROOM, 38.0, xs, measure="gap")
     finite = gap[np.isfinite(gap)]
     assert finite.size == 0 or float(finite.min()) > 1.8, gap

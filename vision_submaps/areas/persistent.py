@@ -123,7 +123,7 @@ class PersistentAreaDetector(AreaDetector):
         the corridor the camera walks into) while a deeper bisection of the view's side separates the new
         area from everything else. When the camera walks past the first half, level 0 would pass the camera
         tests although the camera is still in the room. The deepest candidate whose cut passes the graph
-        tests (Eq. 8, view dominance, separation) is the most specific to the area the camera is in, so the
+        tests (Eq. 8, separation) is the most specific to the area the camera is in, so the
         camera tests are asked of it alone: the split waits until the camera has left the whole room, and
         the room is closed whole instead of half.
         """

@@ -27,6 +27,7 @@ from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from contextlib import ExitStack
+from functools import partial
 from multiprocessing import get_context
 from typing import Any, Generic, TypeVar
 
@@ -50,6 +51,16 @@ def dask_available() -> bool:
     except ImportError:
         return False
     return True
+
+
+def _outcome(
+    i: int, call: Callable[[], R], failed: Callable[[int, BaseException], tuple[int, R]]
+) -> tuple[int, R]:
+    """``(i, call())``, or what ``failed`` makes of the error when the call raises."""
+    try:
+        return i, call()
+    except Exception as exc:  # noqa: BLE001 - handed to on_error
+        return failed(i, exc)
 
 
 class Engine(Generic[T, R]):
@@ -200,12 +211,7 @@ class Engine(Generic[T, R]):
         failed: Callable[[int, BaseException], tuple[int, R]],
     ) -> Iterator[tuple[int, R]]:
         for i, item in enumerate(items):
-            try:
-                result = fn(item, *args)
-            except Exception as exc:  # noqa: BLE001 - handed to on_error
-                yield failed(i, exc)
-            else:
-                yield i, result
+            yield _outcome(i, partial(fn, item, *args), failed)
 
     def _dask_results(
         self,
@@ -219,13 +225,7 @@ class Engine(Generic[T, R]):
         futures = [self.client.submit(fn, item, *args, pure=False) for item in items]
         index = {f.key: i for i, f in enumerate(futures)}
         for future in as_completed(futures):
-            i = index[future.key]
-            try:
-                result = future.result()
-            except Exception as exc:  # noqa: BLE001 - handed to on_error
-                yield failed(i, exc)
-            else:
-                yield i, result
+            yield _outcome(index[future.key], future.result, failed)
 
     def _pool_results(
         self,

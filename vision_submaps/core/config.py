@@ -109,8 +109,7 @@ def _lift_experimental(cls: type, data: dict[str, Any], where: str) -> dict[str,
     if not isinstance(extra, dict):
         raise ConfigError(f"{prefix}{EXPERIMENTAL}: expected a mapping, got {extra!r}")
     unknown = sorted(set(extra) - names)
-    _raise_moved(cls, unknown, f"{prefix}{EXPERIMENTAL}.")
-    _raise_removed(cls, unknown, f"{prefix}{EXPERIMENTAL}.")
+    _raise_retired(cls, unknown, f"{prefix}{EXPERIMENTAL}.")
     if unknown:
         raise ConfigError(
             f"unknown configuration key '{prefix}{EXPERIMENTAL}.{unknown[0]}' (known there: {', '.join(sorted(names))})"
@@ -118,18 +117,14 @@ def _lift_experimental(cls: type, data: dict[str, Any], where: str) -> dict[str,
     return {**{k: v for k, v in data.items() if k != EXPERIMENTAL}, **extra}
 
 
-def _raise_moved(cls: type, keys: list[str], prefix: str) -> None:
-    """A :class:`ConfigError` for the first of ``keys`` that the class lists in ``RENAMED_KEYS`` (with where to)."""
+def _raise_retired(cls: type, keys: list[str], prefix: str) -> None:
+    """A :class:`ConfigError` for the first of ``keys`` that the class lists in ``RENAMED_KEYS`` (naming where
+    the setting is now) or in ``REMOVED_KEYS`` (saying why it went)."""
     renamed: dict[str, str] = getattr(cls, "RENAMED_KEYS", {})
+    removed: dict[str, str] = getattr(cls, "REMOVED_KEYS", {})
     for key in keys:
         if key in renamed:
             raise ConfigError(f"configuration key '{prefix}{key}' has moved: it is now {renamed[key]}")
-
-
-def _raise_removed(cls: type, keys: list[str], prefix: str) -> None:
-    """A :class:`ConfigError` for the first of ``keys`` that the class lists in ``REMOVED_KEYS`` (with why)."""
-    removed: dict[str, str] = getattr(cls, "REMOVED_KEYS", {})
-    for key in keys:
         if key in removed:
             raise ConfigError(f"configuration key '{prefix}{key}' was removed: {removed[key]}")
 
@@ -142,10 +137,9 @@ def from_dict(cls: type[T], data: dict[str, Any], where: str = "") -> T:
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
     data = _lift_experimental(cls, data, where)
     unknown = sorted(set(data) - set(fields))
-    _raise_moved(cls, unknown, f"{where}." if where else "")
-    _raise_removed(cls, unknown, f"{where}." if where else "")
+    prefix = f"{where}." if where else ""
+    _raise_retired(cls, unknown, prefix)
     if unknown:
-        prefix = f"{where}." if where else ""
         raise ConfigError(
             f"unknown configuration key '{prefix}{unknown[0]}' (known in {where or 'the top level'}: {', '.join(sorted(fields))})"
         )
