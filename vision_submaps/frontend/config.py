@@ -14,6 +14,7 @@ from typing import ClassVar
 from vision_submaps.core.errors import ConfigError
 
 from .descriptors import DescriptorConfig
+from .photometric import ContrastConfig
 from .regions import RegionConfig
 
 REFINE_METHODS = ("ncc", "centroid")
@@ -65,6 +66,7 @@ class RangeScanConfig:
 class StereoConfig:
     """Parameters of the stereo front end (detection and description configs nested)."""
 
+    contrast: ContrastConfig = field(default_factory=ContrastConfig)  # low-contrast images stretched first
     regions: RegionConfig = field(default_factory=RegionConfig)  # region detection
     descriptors: DescriptorConfig = field(default_factory=DescriptorConfig)  # region description
     row_tol_px: float = 2.0  # max |v_left - v_right| of a candidate pair, pixels (rectification residual)

@@ -31,6 +31,7 @@ from .config import StereoConfig
 from .descriptors import DESCRIPTOR_DIM, RegionDescriptor
 from .ellipses import ellipse_axes
 from .matching import StereoMatches, candidate_pairs, match_regions, ncc_refine
+from .photometric import normalise_contrast
 from .rectification import check_pair
 from .regions import EllipseRegions, RegionConfig, as_grey_u8, detect_regions
 from .triangulation import triangulate, triangulation_covariance
@@ -60,7 +61,8 @@ class FrontendResult:
             described_left, described_right: numbers of regions described (those with a stereo candidate).
             sparse_scene: 1 when the pair used the sparse-scene settings. right_prefetched: 1 when the right
             image was detected ahead of the call (:meth:`StereoFrontend.prefetch`; detect_wall then covers only
-            the rest of its detection).
+            the rest of its detection). contrast: wall time of the contrast normalisation of both images;
+            gain_left, gain_right: the stretch each got (1 = as read, :mod:`~vision_submaps.frontend.photometric`).
             Steps, CPU time of the thread that ran them: left_mser, left_moments, left_filters, left_suppress
             (detection, :func:`~vision_submaps.frontend.regions.detect_regions`), left_patches, left_sift
             (description), and the same for right_*; wall time: match_descriptors, match_ncc.
@@ -151,7 +153,7 @@ class StereoFrontend:
         worker = self._worker if self._worker is not None and self._worker.ready else None
         if worker is None or self._prefetched is not None:
             return False
-        grey = as_grey_u8(right, "right image")
+        grey, _ = normalise_contrast(as_grey_u8(right, "right image"), self.cfg.contrast)
         if np.shares_memory(grey, right):
             grey = grey.copy()  # the caller may reuse its buffer for the next image before process
         rcfg = self.cfg.sparse_regions if self.sparse_scene else self.cfg.regions
@@ -196,9 +198,12 @@ class StereoFrontend:
             InputError: the images are not images or differ in size.
         """
         cfg = self.cfg
-        gl, gr = check_pair(left, right)
         t0 = time.perf_counter()
         c0 = time.process_time()
+        gl, gr = check_pair(left, right)
+        # 0. Low-contrast images stretched to the contrast the detector's thresholds are set for.
+        (gl, gain_l), (gr, gain_r) = (normalise_contrast(g, cfg.contrast) for g in (gl, gr))
+        t_contrast = 1e3 * (time.perf_counter() - t0)
         # 1. Regions of both images; the right image on the other core (OpenCV releases the GIL).
         steps: dict[str, float] = {}
         worker = self._worker if self._worker is not None and self._worker.ready else None
@@ -251,6 +256,9 @@ class StereoFrontend:
             "described_left": float(use_l.size),
             "described_right": float(use_r.size),
             "sparse_scene": float(sparse),
+            "contrast": t_contrast,
+            "gain_left": gain_l,
+            "gain_right": gain_r,
             "right_prefetched": float(prefetched),
             **steps,
         }
