@@ -69,9 +69,16 @@ def main(argv: list[str] | None = None) -> int:
         rows.append(("as recorded", base))
         for seed in (int(s) for s in args.seeds.split(",") if s):
             copy = low_contrast_copy(source, Path(tmp) / f"low{seed}", args.factor, args.sigma, seed)
-            rows.append((f"1/{args.factor:g} contrast + σ {args.sigma:g}, draw {seed}", measure(copy, Path(tmp) / f"run{seed}", cfg)))
+            rows.append(
+                (
+                    f"1/{args.factor:g} contrast + σ {args.sigma:g}, draw {seed}",
+                    measure(copy, Path(tmp) / f"run{seed}", cfg),
+                )
+            )
     print(f"overrides: {' '.join(args.set) or '(defaults)'}")
-    print("| frames | stereo landmarks (median) | % | matched (median) | % | drift (mm) | splits | VO ok | front end (ms, median) |")
+    print(
+        "| frames | stereo landmarks (median) | % | matched (median) | % | drift (mm) | splits | VO ok | front end (ms, median) |"
+    )
     print("|---|---|---|---|---|---|---|---|---|")
     for name, r in rows:
         print(

@@ -14,6 +14,7 @@ from vision_submaps.camera.stereo_camera import StereoCamera
 from vision_submaps.core.errors import CalibrationError, ConfigError, InputError, VisionSubmapsError
 from vision_submaps.frontend.config import StereoConfig
 from vision_submaps.frontend.ellipses import ellipse_iou
+from vision_submaps.frontend.photometric import ContrastConfig
 from vision_submaps.frontend.rectification import check_rectified
 from vision_submaps.frontend.regions import detect_regions
 from vision_submaps.frontend.stereo import StereoFrontend, match_and_triangulate
@@ -451,7 +452,7 @@ def test_sparse_scenes_switch_to_finer_detection_with_hysteresis() -> None:
         np.uint8
     )
     rich_l, rich_r, _ = rendered_pair(seed=7)
-    cfg = StereoConfig()
+    cfg = StereoConfig(contrast=ContrastConfig(enabled=False))  # else the faint pair is stretched back
     n_default = len(detect_regions(sparse_l, cfg.regions))
     n_sparse = len(detect_regions(sparse_l, cfg.sparse_regions))
     assert 20 <= n_default < cfg.sparse_below and n_sparse >= 1.5 * n_default

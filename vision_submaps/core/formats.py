@@ -340,7 +340,12 @@ def read_json(path: str | Path) -> Any:
 
 
 def write_landmarks_npz(
-    path: str | Path, landmarks: Any, n_regions: int, t_frontend_ms: float, scan_m: Any = None
+    path: str | Path,
+    landmarks: Any,
+    n_regions: int,
+    t_frontend_ms: float,
+    scan_m: Any = None,
+    keypoints: Any = None,
 ) -> Path:
     """Store one frame's front-end output as a compressed ``.npz``.
 
@@ -350,26 +355,36 @@ def write_landmarks_npz(
         n_regions: number of left-image regions.
         t_frontend_ms: front-end time, milliseconds.
         scan_m: optional (M, 3) range scan of :meth:`vision_submaps.areas.freespace.RangeScanner.scan`.
+        keypoints: optional :class:`~vision_submaps.core.types.StereoKeypoints` (stored as ``keypoint_*``).
     """
     path = Path(path)
     tmp = _atomic_path(path).with_suffix(".npz")
     arrays = {name: getattr(landmarks, name) for name in landmarks.__dataclass_fields__}
     if scan_m is not None:
         arrays["range_scan_m"] = np.asarray(scan_m, dtype=np.float64).reshape(-1, 3)
+    if keypoints is not None:
+        arrays["keypoint_z_px"] = keypoints.z_px
+        arrays["keypoint_descriptor"] = keypoints.descriptor
     np.savez_compressed(tmp, n_regions=np.int64(n_regions), t_frontend_ms=np.float64(t_frontend_ms), **arrays)
     tmp.replace(path)
     return path
 
 
-def read_landmarks_npz(path: str | Path) -> tuple[Any, int, float, Any]:
-    """Read what :func:`write_landmarks_npz` wrote: (landmarks, n_regions, t_frontend_ms, scan_m or None)."""
-    from .types import StereoLandmarks
+def read_landmarks_npz(path: str | Path) -> tuple[Any, int, float, Any, Any]:
+    """Read what :func:`write_landmarks_npz` wrote: (landmarks, n_regions, t_frontend_ms, scan_m or None,
+    keypoints or None)."""
+    from .types import StereoKeypoints, StereoLandmarks
 
     path = Path(path)
     try:
         with np.load(path) as data:
             fields = {name: data[name] for name in StereoLandmarks.__dataclass_fields__}
             scan = data["range_scan_m"] if "range_scan_m" in data.files else None
-            return StereoLandmarks(**fields), int(data["n_regions"]), float(data["t_frontend_ms"]), scan
+            kp = (
+                StereoKeypoints(data["keypoint_z_px"], data["keypoint_descriptor"])
+                if "keypoint_z_px" in data.files
+                else None
+            )
+            return StereoLandmarks(**fields), int(data["n_regions"]), float(data["t_frontend_ms"]), scan, kp
     except (OSError, KeyError, ValueError) as exc:
         raise InputError(path, f"not a landmark cache file ({exc})") from None

@@ -70,3 +70,25 @@ class StereoLandmarks:
         return StereoLandmarks(
             **{name: getattr(self, name)[index] for name in self.__dataclass_fields__}  # type: ignore[arg-type]
         )
+
+
+@dataclass(frozen=True)
+class StereoKeypoints:
+    """Corner keypoints of one rectified stereo pair, matched left-right along the rows (the odometry's extra
+    evidence where region landmarks are few; never map landmarks). N keypoints; every array's first axis is N.
+
+    Attributes:
+        z_px: (N, 3) float64, ``(u_left, v, u_right)`` pixels (``v`` from the left image).
+        descriptor: (N, 32) uint8, ORB binary descriptor of the left keypoint.
+    """
+
+    z_px: NDArray[np.float64]
+    descriptor: NDArray[np.uint8]
+
+    def __len__(self) -> int:
+        return int(self.z_px.shape[0])
+
+    @staticmethod
+    def empty() -> StereoKeypoints:
+        """A pair without keypoints."""
+        return StereoKeypoints(np.zeros((0, 3)), np.zeros((0, 32), dtype=np.uint8))

@@ -18,7 +18,9 @@ from vision_submaps.core.errors import InputError, OutputError
 from vision_submaps.core.formats import StagedFolder
 
 
-def reduce_contrast(image: np.ndarray, factor: float, noise_sigma: float, rng: np.random.Generator) -> np.ndarray:
+def reduce_contrast(
+    image: np.ndarray, factor: float, noise_sigma: float, rng: np.random.Generator
+) -> np.ndarray:
     """``128 + (image - 128) / factor`` plus N(0, noise_sigma²) noise, as uint8."""
     out = 128.0 + (image.astype(np.float64) - 128.0) / factor
     if noise_sigma > 0.0:

@@ -14,6 +14,7 @@ from typing import ClassVar
 from vision_submaps.core.errors import ConfigError
 
 from .descriptors import DescriptorConfig
+from .keypoints import KeypointConfig
 from .photometric import ContrastConfig
 from .regions import RegionConfig
 
@@ -96,6 +97,9 @@ class StereoConfig:
     sparse_regions: RegionConfig = field(
         default_factory=lambda: RegionConfig(mser_delta=3, mser_max_variation=0.5)
     )  # region detection in sparse scenes
+    keypoints: KeypointConfig = field(
+        default_factory=KeypointConfig
+    )  # corners for the odometry, sparse scenes
     rangescan: RangeScanConfig = field(
         default_factory=RangeScanConfig
     )  # dense-stereo scans of the free space

@@ -48,7 +48,9 @@ class ContrastConfig:
     """Contrast normalisation before detection (:mod:`vision_submaps.frontend.photometric`)."""
 
     enabled: bool = True  # stretch low-contrast images before detection (off: images as read)
-    spread: float = 200.0  # grey levels between the 1st and 99th percentiles below which an image is stretched
+    spread: float = (
+        200.0  # grey levels between the 1st and 99th percentiles below which an image is stretched
+    )
     max_gain: float = 8.0  # the largest stretch (a nearly flat image is not made of noise)
     max_noise: float = 2.0  # grey levels; a stretched image whose noise would exceed this is smoothed first
 

@@ -25,11 +25,12 @@ from numpy.typing import NDArray
 from vision_submaps.camera.rig import StereoRig
 from vision_submaps.camera.stereo_camera import StereoCamera
 from vision_submaps.core.errors import VisionSubmapsError
-from vision_submaps.core.types import StereoLandmarks
+from vision_submaps.core.types import StereoKeypoints, StereoLandmarks
 
 from .config import StereoConfig
 from .descriptors import DESCRIPTOR_DIM, RegionDescriptor
 from .ellipses import ellipse_axes
+from .keypoints import stereo_keypoints
 from .matching import StereoMatches, candidate_pairs, match_regions, ncc_refine
 from .photometric import normalise_contrast
 from .rectification import check_pair
@@ -53,9 +54,11 @@ class FrontendResult:
         regions_left: all left regions.
         regions_right: all right regions.
         matches: the accepted matches (indices into the region sets; same order as ``landmarks``).
+        keypoints: the pair's stereo corner keypoints (:mod:`~vision_submaps.frontend.keypoints`), or None when
+            the previous pair gave enough landmarks.
         timings_ms: per step, milliseconds. CPU time of the thread that ran the step: detect_left,
             detect_right, describe (sum over both images). Wall time: detect_wall, describe_wall (the two
-            images run in parallel with ``parallel_detect``), detect_describe_wall, match, triangulate, total.
+            images run in parallel with ``parallel_detect``), detect_describe_wall, match, triangulate, keypoints, total.
             cpu_total: CPU time of the whole process during the call (all threads, including unrelated ones),
             plus that of the right image's steps in the worker process (``right_in_process``).
             described_left, described_right: numbers of regions described (those with a stereo candidate).
@@ -73,6 +76,7 @@ class FrontendResult:
     regions_right: EllipseRegions
     matches: StereoMatches
     timings_ms: dict[str, float]
+    keypoints: StereoKeypoints | None = None
 
 
 class StereoFrontend:
@@ -107,6 +111,7 @@ class StereoFrontend:
         # The thread also serves the pairs that arrive while the worker process is still starting.
         self._pool = ThreadPoolExecutor(max_workers=1) if self.cfg.parallel_detect else None
         self.sparse_scene = False  # the next pair is detected with cfg.sparse_regions
+        self.keypoints_next = False  # the next pair also gets corner keypoints (cfg.keypoints)
         # A right image sent to the worker ahead of its pair (prefetch), and its settings.
         self._prefetched: tuple[NDArray[np.uint8], RegionConfig] | None = None
 
@@ -241,6 +246,17 @@ class StereoFrontend:
         desc_l[use_l] = dl_sub
         landmarks = self.landmarks_from_matches(rl, rr, desc_l, matches)
         t4 = time.perf_counter()
+        # 4. Corner keypoints for the odometry, when the previous pair gave few landmarks.
+        keypoints = (
+            stereo_keypoints(
+                gl, gr, cfg.keypoints, cfg.row_tol_px, cfg.min_disparity_px, cfg.max_disparity_px
+            )
+            if self.keypoints_next
+            else None
+        )
+        kb = cfg.keypoints.below_landmarks
+        self.keypoints_next = kb > 0 and len(landmarks) < kb
+        t5 = time.perf_counter()
         t = {
             "detect_left": tdl,
             "detect_right": tdr,
@@ -250,7 +266,8 @@ class StereoFrontend:
             "describe_wall": 1e3 * (t2 - t1),
             "match": 1e3 * (t3 - t2),
             "triangulate": 1e3 * (t4 - t3),
-            "total": 1e3 * (t4 - t0),
+            "keypoints": 1e3 * (t5 - t4),
+            "total": 1e3 * (t5 - t0),
             # This process's CPU time, plus the worker process's share (the CPU times it reported).
             "cpu_total": 1e3 * (time.process_time() - c0) + (tdr + tsr if worker is not None else 0.0),
             "described_left": float(use_l.size),
@@ -266,7 +283,7 @@ class StereoFrontend:
             "front end: %d/%d regions (%d/%d described), %d landmarks, %.1f ms",
             len(rl), len(rr), use_l.size, use_r.size, len(landmarks), t["total"],
         )  # fmt: skip
-        return FrontendResult(landmarks, rl, rr, matches, t)
+        return FrontendResult(landmarks, rl, rr, matches, t, keypoints)
 
     def _start_right(
         self, in_worker: Callable[[], Callable[[], _R]] | None, here: Callable[[], _R]

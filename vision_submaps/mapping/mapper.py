@@ -46,7 +46,7 @@ from scipy.stats import chi2
 from vision_submaps.camera.stereo_camera import StereoCamera
 from vision_submaps.core.errors import VisionSubmapsError
 from vision_submaps.core.geometry import se3_inverse
-from vision_submaps.core.types import StereoLandmarks
+from vision_submaps.core.types import StereoKeypoints, StereoLandmarks
 
 from .association import (
     Association,
@@ -60,7 +60,13 @@ from .config import MapperConfig
 from .ekf import StereoEkf
 from .landmarks import LandmarkBookkeeping
 from .observation import compose_pose
-from .odometry import OdometryResult, constant_velocity_motion, estimate_relative_pose, stereo_measurements
+from .odometry import (
+    OdometryResult,
+    constant_velocity_motion,
+    estimate_relative_pose,
+    estimate_relative_pose_keypoints,
+    stereo_measurements,
+)
 from .records import FrameTimes, LocalMapState, MapFrame, MapLandmarks
 
 logger = logging.getLogger(__name__)
@@ -83,6 +89,7 @@ class _Tracked:
     candidate_obs: NDArray[np.bool_]  # (n_obs,) gated & descriptor-close to some landmark
     visible: NDArray[np.intp]  # landmarks predicted visible
     vo_ok: bool = False  # visual odometry gave the prediction
+    vo_keypoints: bool = False  # ... from the corner keypoints
     recovered: bool = False  # the pose was reset by relocalisation
     predicted_only: bool = False  # no update was made
     t_vo: float = 0.0  # seconds of the odometry, prediction, association and update
@@ -133,6 +140,7 @@ class LocalMapper(LandmarkBookkeeping):
         self._last_found: IdArray = np.zeros(0, dtype=np.int64)
         self._reset_map(StereoEkf())
         self._prev_frame: StereoLandmarks | None = None
+        self._prev_keypoints: StereoKeypoints | None = None
         self._prev_time: float | None = None
         self._last_motion: Array = np.eye(4)  # T_prev_cur of the last frame step (posterior)
         self._last_dt: float = 0.0
@@ -269,13 +277,21 @@ class LocalMapper(LandmarkBookkeeping):
 
     # -- the per-frame entry point ----------------------------------------------------------------------
 
-    def process(self, frame_index: int, timestamp_s: float, landmarks: StereoLandmarks) -> MapFrame:
+    def process(
+        self,
+        frame_index: int,
+        timestamp_s: float,
+        landmarks: StereoLandmarks,
+        keypoints: StereoKeypoints | None = None,
+    ) -> MapFrame:
         """Run prediction, association, update and map management for one frame.
 
         Args:
             frame_index: index of the frame in the sequence.
             timestamp_s: its time, seconds (strictly increasing).
             landmarks: the frame's stereo landmarks (rectified left pixels).
+            keypoints: the frame's stereo corner keypoints, when the front end gave them: the odometry also
+                tries them when the region landmarks give too little (``odometry.keypoint_below_inliers``).
 
         Returns:
             The frame's map output.
@@ -285,7 +301,7 @@ class LocalMapper(LandmarkBookkeeping):
                 (which the recovery logic should make impossible).
         """
         with self._blas_limit():
-            return self._process(frame_index, float(timestamp_s), landmarks)
+            return self._process(frame_index, float(timestamp_s), landmarks, keypoints)
 
     # -- checkpoints: the BLAS controller holds library handles; it is looked up again after unpickling ----
 
@@ -328,7 +344,9 @@ class LocalMapper(LandmarkBookkeeping):
 
     # -- the per-frame steps ----------------------------------------------------------------------------
 
-    def _process(self, frame_index: int, t_s: float, landmarks: StereoLandmarks) -> MapFrame:
+    def _process(
+        self, frame_index: int, t_s: float, landmarks: StereoLandmarks, keypoints: StereoKeypoints | None
+    ) -> MapFrame:
         t_start = time.perf_counter()
         self._check_timestamp(frame_index, t_s)
         obs = self._clean(frame_index, landmarks)
@@ -336,7 +354,7 @@ class LocalMapper(LandmarkBookkeeping):
         if self._desc.shape[1] == 0 and len(obs):
             self._desc = np.zeros((self.n_landmarks, obs.descriptor.shape[1]), dtype=np.float32)
         if self._started:
-            track = self._track(frame_index, t_s, obs, z_obs)
+            track = self._track(frame_index, t_s, obs, z_obs, keypoints)
         else:
             empty = np.zeros(0, dtype=np.intp)
             track = _Tracked(empty, empty, np.zeros(len(obs), dtype=bool), empty)
@@ -358,6 +376,7 @@ class LocalMapper(LandmarkBookkeeping):
             raise VisionSubmapsError(f"frame {frame_index}: the filter state became non-finite")
         self._started = True
         self._prev_frame = obs
+        self._prev_keypoints = keypoints
         self._prev_time = t_s
         self._last_frame_index = frame_index
         T_map_cam = self.ekf.T_map_cam
@@ -378,6 +397,7 @@ class LocalMapper(LandmarkBookkeeping):
             n_matched=int(len(matched_ids)),
             n_visible=int(len(track.visible)),
             vo_ok=track.vo_ok,
+            vo_keypoints=track.vo_keypoints,
             predicted_only=track.predicted_only,
             recovered=track.recovered,
             times=FrameTimes(
@@ -398,7 +418,14 @@ class LocalMapper(LandmarkBookkeeping):
                 f"frame {frame_index}: timestamp {t_s} s is not after the previous one ({self._prev_time} s)"
             )
 
-    def _track(self, frame_index: int, t_s: float, obs: StereoLandmarks, z_obs: Array) -> _Tracked:
+    def _track(
+        self,
+        frame_index: int,
+        t_s: float,
+        obs: StereoLandmarks,
+        z_obs: Array,
+        keypoints: StereoKeypoints | None,
+    ) -> _Tracked:
         """Steps 1-4 of a frame after the first: prediction, association (with recovery) and update."""
         T_before = self.ekf.T_map_cam
         dt_s = t_s - float(self._prev_time)  # type: ignore[arg-type]
@@ -407,6 +434,16 @@ class LocalMapper(LandmarkBookkeeping):
         vo: OdometryResult | None = None
         if self._prev_frame is not None and len(obs):
             vo = estimate_relative_pose(self._prev_frame, obs, self.camera, dt_s, self._odo_cfg)
+        vo_keypoints = False
+        prev_kp = getattr(self, "_prev_keypoints", None)  # None in a checkpoint of an older version
+        if (
+            keypoints is not None
+            and prev_kp is not None
+            and (vo is None or not vo.ok or vo.n_inliers < self._odo_cfg.keypoint_below_inliers)
+        ):
+            vo_kp = estimate_relative_pose_keypoints(prev_kp, keypoints, self.camera, dt_s, self._odo_cfg)
+            if vo_kp.ok and (vo is None or not vo.ok or vo_kp.n_inliers > vo.n_inliers):
+                vo, vo_keypoints = vo_kp, True
         t_vo = time.perf_counter() - t0
         t0 = time.perf_counter()
         vo_ok, gate_pose_cov = self._predict(frame_index, dt_s, vo)
@@ -431,6 +468,7 @@ class LocalMapper(LandmarkBookkeeping):
             assoc.candidate_obs,
             assoc.visible_slots,
             vo_ok=vo_ok,
+            vo_keypoints=vo_keypoints and vo_ok,
             recovered=recovered,
             predicted_only=predicted_only,
             t_vo=t_vo,

@@ -20,9 +20,10 @@ error is ``dR = dR̂ exp([δφ]x)``, ``dt = dt̂ + δt``; covariances are ordere
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import ClassVar
 
+import cv2
 import numpy as np
 import pycolmap
 from numpy.typing import NDArray
@@ -30,7 +31,7 @@ from numpy.typing import NDArray
 from vision_submaps.camera.stereo_camera import StereoCamera
 from vision_submaps.core.errors import ConfigError
 from vision_submaps.core.geometry import se3, so3_exp, so3_log
-from vision_submaps.core.types import StereoLandmarks
+from vision_submaps.core.types import StereoKeypoints, StereoLandmarks
 
 from .observation import observe, triangulate_stereo
 
@@ -60,6 +61,11 @@ class OdometryConfig:
     max_speed_m_s: float = 4.0  # implied translation speed above this is an implausible jump, m/s
     max_angular_speed_rad_s: float = 4.0  # implied rotation rate above this is an implausible jump, rad/s
     cov_inflation: float = 2.0  # covariance multiplier for the correlation with the EKF update (>= 1)
+    # Corner keypoints (where the front end gives them, frontend.keypoints): also tried when the region
+    # odometry fails or keeps fewer inliers than this; the estimate with more inliers gives the prediction.
+    keypoint_below_inliers: int = 30
+    keypoint_pixel_sigma_px: float = 0.7  # std of a keypoint's stereo pixel coordinates (FAST on a pyramid)
+    keypoint_ratio: float = 0.8  # Lowe ratio of Hamming distances for keypoint matches between frames
 
     #: Settings under this section's ``experimental:`` (:func:`vision_submaps.core.config.experimental_fields`).
     EXPERIMENTAL_FIELDS: ClassVar[frozenset[str]] = frozenset(
@@ -73,6 +79,8 @@ class OdometryConfig:
             "max_speed_m_s",
             "max_angular_speed_rad_s",
             "cov_inflation",
+            "keypoint_pixel_sigma_px",
+            "keypoint_ratio",
         }
     )
 
@@ -83,6 +91,12 @@ class OdometryConfig:
             raise ConfigError(f"OdometryConfig: cov_inflation={self.cov_inflation} must be >= 1")
         if self.min_inliers < 4 or self.min_matches < self.min_inliers:
             raise ConfigError("OdometryConfig: need min_matches >= min_inliers >= 4")
+        if self.keypoint_below_inliers < 0 or self.keypoint_pixel_sigma_px <= 0:
+            raise ConfigError(
+                "OdometryConfig: need keypoint_below_inliers >= 0 and keypoint_pixel_sigma_px > 0"
+            )
+        if not 0.0 < self.keypoint_ratio <= 1.0:
+            raise ConfigError(f"OdometryConfig: keypoint_ratio={self.keypoint_ratio} must be in (0, 1]")
 
 
 @dataclass(frozen=True)
@@ -201,25 +215,72 @@ def estimate_relative_pose(
     if n_matches < config.min_matches:
         return _fail(n_matches, 0, f"too few matches ({n_matches} < {config.min_matches})")
 
-    X_prev, J_tri = triangulate_stereo(camera, z_prev[ip])
+    reg = _register_pairs(z_prev[ip], z_cur[ic], camera, dt_s, config)
+    if not reg.ok:
+        return replace(reg, n_matches=n_matches)
+    return replace(reg, n_matches=n_matches, prev_index=ip[reg.cur_index], cur_index=ic[reg.cur_index])
+
+
+def estimate_relative_pose_keypoints(
+    prev: StereoKeypoints, cur: StereoKeypoints, camera: StereoCamera, dt_s: float, config: OdometryConfig
+) -> OdometryResult:
+    """Relative pose ``T_prev_cur`` from the corner keypoints of two consecutive frames
+    (:mod:`vision_submaps.frontend.keypoints`): the same registration as :func:`estimate_relative_pose`, on
+    ORB matches (mutual nearest Hamming neighbours with a ratio test) and at the keypoints' pixel noise
+    ``keypoint_pixel_sigma_px``. ``prev_index``/``cur_index`` index the keypoints.
+    """
+    valid_prev = prev.z_px[:, 0] - prev.z_px[:, 2] > config.min_disparity_px
+    valid_cur = cur.z_px[:, 0] - cur.z_px[:, 2] > config.min_disparity_px
+    ip_all, ic_all = np.flatnonzero(valid_prev), np.flatnonzero(valid_cur)
+    a, b = match_binary(prev.descriptor[ip_all], cur.descriptor[ic_all], config.keypoint_ratio)
+    ip, ic = ip_all[a], ic_all[b]
+    n_matches = int(len(ip))
+    if n_matches < config.min_matches:
+        return _fail(n_matches, 0, f"too few keypoint matches ({n_matches} < {config.min_matches})")
+    kcfg = replace(config, pixel_sigma_px=config.keypoint_pixel_sigma_px)
+    reg = _register_pairs(prev.z_px[ip], cur.z_px[ic], camera, dt_s, kcfg)
+    if not reg.ok:
+        return replace(reg, n_matches=n_matches)
+    return replace(reg, n_matches=n_matches, prev_index=ip[reg.cur_index], cur_index=ic[reg.cur_index])
+
+
+def match_binary(
+    desc_a: NDArray[np.uint8], desc_b: NDArray[np.uint8], ratio: float
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """Mutual nearest neighbours between two sets of binary descriptors (Hamming), with a ratio test.
+
+    Returns:
+        (k,) indices into ``a`` and (k,) indices into ``b``.
+    """
+    e = np.zeros(0, dtype=np.int64)
+    if len(desc_a) < 2 or len(desc_b) < 2:
+        return e, e.copy()
+    bf = cv2.BFMatcher(cv2.NORM_HAMMING)
+    back = {m[0].queryIdx: m[0].trainIdx for m in bf.knnMatch(desc_b, desc_a, k=1) if m}
+    ia, ib = [], []
+    for m in bf.knnMatch(desc_a, desc_b, k=2):
+        if len(m) == 2 and m[0].distance < ratio * m[1].distance and back.get(m[0].trainIdx) == m[0].queryIdx:
+            ia.append(m[0].queryIdx)
+            ib.append(m[0].trainIdx)
+    return np.asarray(ia, dtype=np.int64), np.asarray(ib, dtype=np.int64)
+
+
+def _register_pairs(
+    z_prev: Array, z_cur: Array, camera: StereoCamera, dt_s: float, config: OdometryConfig
+) -> OdometryResult:
+    """Triangulate the previous frame's stereo pixels, register them to the current ones
+    (:func:`register_to_points`) and reject implausible jumps; indices are rows of the inputs."""
+    X_prev, J_tri = triangulate_stereo(camera, z_prev)
     cov_X = config.pixel_sigma_px**2 * J_tri @ J_tri.transpose(0, 2, 1)
-    reg = register_to_points(X_prev, cov_X, z_cur[ic], camera, config)
+    reg = register_to_points(X_prev, cov_X, z_cur, camera, config)
     if not reg.ok:
         return reg
     dR, dt = reg.T_prev_cur[:3, :3], reg.T_prev_cur[:3, 3]
     speed = float(np.linalg.norm(dt)) / dt_s
     rate = float(np.linalg.norm(so3_log(dR))) / dt_s
     if speed > config.max_speed_m_s or rate > config.max_angular_speed_rad_s:
-        return _fail(n_matches, reg.n_inliers, f"implausible jump ({speed:.2f} m/s, {rate:.2f} rad/s)")
-    return OdometryResult(
-        ok=True,
-        T_prev_cur=reg.T_prev_cur,
-        cov=reg.cov,
-        n_matches=n_matches,
-        n_inliers=reg.n_inliers,
-        prev_index=ip[reg.cur_index],
-        cur_index=ic[reg.cur_index],
-    )
+        return _fail(reg.n_matches, reg.n_inliers, f"implausible jump ({speed:.2f} m/s, {rate:.2f} rad/s)")
+    return reg
 
 
 def register_to_points(

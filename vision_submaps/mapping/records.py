@@ -50,6 +50,7 @@ class MapFrame:
         n_matched: ``len(matched_ids)``.
         n_visible: landmarks predicted visible in this frame.
         vo_ok: visual odometry gave the prediction (False: constant velocity).
+        vo_keypoints: that odometry came from the corner keypoints rather than the region landmarks.
         predicted_only: no update was made (nothing associated).
         recovered: the pose was reset by relocalisation against the local map.
         times: per-step times.
@@ -73,6 +74,7 @@ class MapFrame:
     predicted_only: bool
     recovered: bool
     times: FrameTimes
+    vo_keypoints: bool = False
 
 
 @dataclass(frozen=True)

@@ -39,7 +39,7 @@ from vision_submaps.camera.rig import StereoRig
 from vision_submaps.camera.stereo_camera import StereoCamera
 from vision_submaps.core.errors import ConfigError, VisionSubmapsError
 from vision_submaps.core.geometry import se3_inverse, transform_points
-from vision_submaps.core.types import StereoLandmarks
+from vision_submaps.core.types import StereoKeypoints, StereoLandmarks
 from vision_submaps.frontend.config import StereoConfig
 from vision_submaps.frontend.rangescan import RangeScanner
 from vision_submaps.frontend.stereo import StereoFrontend
@@ -115,12 +115,15 @@ class FrontEndOutput(NamedTuple):
         n_regions: number of left-image regions.
         t_frontend_ms: front-end time, milliseconds.
         scan: (M, 3) range scan in the camera frame, or None on frames without one.
+        keypoints: the pair's stereo corner keypoints for the odometry, or None (the previous pair gave enough
+            landmarks, :mod:`vision_submaps.frontend.keypoints`).
     """
 
     landmarks: StereoLandmarks
     n_regions: int
     t_frontend_ms: float
     scan: Array | None
+    keypoints: StereoKeypoints | None = None
 
 
 @dataclass(frozen=True)
@@ -163,6 +166,7 @@ class Pipeline:
         # Built on the first pair that needs it (runs on cached front-end output never start its worker).
         self.frontend: StereoFrontend | None = None
         self._sparse_scene = False  # StereoFrontend.sparse_scene, kept across checkpoints
+        self._keypoints_next = False  # StereoFrontend.keypoints_next, kept across checkpoints
         self.mapper = LocalMapper(StereoCamera.from_rig(rig), self.cfg.mapping)
         self.detector = make_detector(self.cfg, rate_hz)
         self.topology = TopologicalMap(self.cfg.areas.revisit)
@@ -197,8 +201,7 @@ class Pipeline:
         self, frame_index: int, timestamp_s: float, left: NDArray[np.uint8], right: NDArray[np.uint8]
     ) -> FrameRecord:
         """Run every stage on one rectified pair."""
-        landmarks, n_regions, t_frontend_ms, scan = self.front_end(left, right, frame_index)
-        return self.process_landmarks(frame_index, timestamp_s, landmarks, n_regions, t_frontend_ms, scan)
+        return self.process_landmarks(frame_index, timestamp_s, *self.front_end(left, right, frame_index))
 
     def front_end(
         self, left: NDArray[np.uint8], right: NDArray[np.uint8], frame_index: int
@@ -211,12 +214,16 @@ class Pipeline:
         if self.frontend is None:
             self.frontend = StereoFrontend(self.rig, self.cfg.frontend)
             self.frontend.sparse_scene = self._sparse_scene  # a rebuilt front end (resume) keeps its mode
+            self.frontend.keypoints_next = getattr(self, "_keypoints_next", False)
         t0 = time.perf_counter()
         fe = self.frontend.process(left, right)
         self._sparse_scene = self.frontend.sparse_scene
+        self._keypoints_next = self.frontend.keypoints_next
         fs = self.cfg.frontend.rangescan
         scan = self.scanner.scan(left, right) if fs.enabled and frame_index % fs.every_frames == 0 else None
-        return FrontEndOutput(fe.landmarks, len(fe.regions_left), 1e3 * (time.perf_counter() - t0), scan)
+        return FrontEndOutput(
+            fe.landmarks, len(fe.regions_left), 1e3 * (time.perf_counter() - t0), scan, fe.keypoints
+        )
 
     def prefetch(self, right: NDArray[np.uint8]) -> bool:
         """Hand the next pair's right image to the front end ahead of :meth:`front_end`
@@ -231,6 +238,7 @@ class Pipeline:
         n_regions: int,
         t_frontend_ms: float,
         scan: Array | None = None,
+        keypoints: StereoKeypoints | None = None,
     ) -> FrameRecord:
         """Every stage after the front end, on the frame's stereo landmarks and range scan.
 
@@ -238,7 +246,7 @@ class Pipeline:
         output can be computed once and reused by runs that differ in later stages (``compare``).
         """
         t1 = time.perf_counter()
-        mf = self.mapper.process(frame_index, timestamp_s, landmarks)
+        mf = self.mapper.process(frame_index, timestamp_s, landmarks, keypoints)
         t2 = time.perf_counter()
         lm = self.mapper.landmarks()
         pts_world = (
@@ -309,6 +317,7 @@ class Pipeline:
             "vo_ok": mf.vo_ok,
             "predicted_only": mf.predicted_only,
             "recovered": mf.recovered,
+            "vo_keypoints": mf.vo_keypoints,
             "free_width_m": math.nan if width is None else width,
             "n_graph_nodes": decision.n_nodes,
             "ncut": decision.ncut,

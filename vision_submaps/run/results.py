@@ -39,6 +39,7 @@ FRAME_COLUMNS = (
     "vo_ok",
     "predicted_only",
     "recovered",
+    "vo_keypoints",
     "free_width_m",
     "n_graph_nodes",
     "ncut",
