@@ -24,7 +24,7 @@ from threadpoolctl import threadpool_limits
 from vision_submaps.camera.stereo_camera import StereoCamera
 from vision_submaps.core.errors import VisionSubmapsError
 from vision_submaps.core.geometry import se3, se3_inverse, so3_log
-from vision_submaps.core.types import StereoLandmarks
+from vision_submaps.core.types import StereoKeypoints, StereoLandmarks
 from vision_submaps.mapping.config import MapperConfig
 from vision_submaps.mapping.ekf import StereoEkf
 from vision_submaps.mapping.mapper import LocalMapper
@@ -534,3 +534,68 @@ def _front_end_and_map(seq: Any) -> list[Any]:
             landmarks = frontend.process(frame.left, frame.right).landmarks
             outputs.append(mapper.process(frame.index, frame.timestamp_s, landmarks))
     return outputs
+
+
+def _stereo_keypoints(
+    rng: np.random.Generator, T_world_cam: np.ndarray, points: np.ndarray, codes: np.ndarray, sigma_px: float
+) -> StereoKeypoints:
+    """The keypoints of a stereo pair at ``T_world_cam``: the visible points' stereo pixels with noise and their
+    binary codes with 8 of 256 bits flipped, in a random order."""
+    from vision_submaps.core.types import StereoKeypoints
+    from vision_submaps.mapping.observation import project_stereo
+
+    T = se3_inverse(T_world_cam)
+    pc = points @ T[:3, :3].T + T[:3, 3]
+    z, _ = project_stereo(CAM, np.where(pc[:, 2:3] > 0.2, pc, np.nan))
+    ok = (
+        (pc[:, 2] > 0.2)
+        & (z[:, 0] > 0) & (z[:, 0] < CAM.width_px) & (z[:, 1] > 0) & (z[:, 1] < CAM.height_px)
+        & (z[:, 0] - z[:, 2] > 1.0)
+    )  # fmt: skip
+    idx = rng.permutation(np.flatnonzero(ok))
+    bits = np.unpackbits(codes[idx], axis=1)
+    flip = np.argsort(rng.uniform(size=bits.shape), axis=1)[:, :8]
+    np.put_along_axis(bits, flip, 1 - np.take_along_axis(bits, flip, axis=1), axis=1)
+    return StereoKeypoints(z[idx] + rng.normal(0.0, sigma_px, (len(idx), 3)), np.packbits(bits, axis=1))
+
+
+def test_keypoint_odometry_keeps_the_pose_where_region_landmarks_are_few() -> None:
+    """Frames with 6 region landmarks each (too few for the region odometry) but a few hundred corner keypoints:
+    with the keypoints the odometry gives every prediction and the trajectory error stays below 1 % of the path
+    (1.4 cm over 5.2 m when written; 11 cm if the keypoint odometry gave the prediction's mean only, as the
+    region odometry does); without them the prediction is constant velocity on every frame."""
+    from vision_submaps.mapping.odometry import OdometryConfig, estimate_relative_pose_keypoints
+
+    sim = simulate(seed=21, n_frames=60)
+    rng = np.random.default_rng(22)
+    points = _surface_points(rng, density_per_m2=40.0)
+    codes = rng.integers(0, 256, (len(points), 32), dtype=np.uint8)
+    kps = [_stereo_keypoints(rng, T, points, codes, 0.5) for T in sim.poses]
+    # The odometry alone, between two frames: the relative motion to a fraction of a millimetre and degree.
+    res = estimate_relative_pose_keypoints(kps[10], kps[11], CAM, 0.1, OdometryConfig())
+    truth = se3_inverse(sim.poses[10]) @ sim.poses[11]
+    assert res.ok and res.n_inliers >= 100
+    assert np.linalg.norm(res.T_prev_cur[:3, 3] - truth[:3, 3]) < 2e-3
+    assert np.rad2deg(np.linalg.norm(so3_log(res.T_prev_cur[:3, :3].T @ truth[:3, :3]))) < 0.1
+    few = StereoKeypoints(kps[11].z_px[:8], kps[11].descriptor[:8])
+    assert not estimate_relative_pose_keypoints(kps[10], few, CAM, 0.1, OdometryConfig()).ok
+
+    def run(with_keypoints: bool) -> tuple[list[MapFrame], float]:
+        mapper = LocalMapper(CAM, SIM_CONFIG)
+        outs, errs = [], []
+        T0_inv = se3_inverse(sim.poses[0])
+        for i, f in enumerate(sim.frames):
+            lm = f.landmarks.subset(np.arange(min(6, len(f.landmarks))))
+            out = mapper.process(i, i / sim.rate_hz, lm, kps[i] if with_keypoints else None)
+            outs.append(out)
+            errs.append(np.linalg.norm(out.T_map_cam[:3, 3] - (T0_inv @ sim.poses[i])[:3, 3]))
+        return outs, float(np.sqrt(np.mean(np.square(errs))))
+
+    with_kp, ate_kp = run(True)
+    without, _ = run(False)
+    assert all(o.vo_ok and o.vo_keypoints for o in with_kp[1:])
+    assert not any(o.vo_ok for o in without[1:])
+    distance = sum(
+        np.linalg.norm(b[:3, 3] - a[:3, 3]) for a, b in zip(sim.poses, sim.poses[1:], strict=False)
+    )
+    assert ate_kp < 0.01 * distance, (ate_kp, distance)

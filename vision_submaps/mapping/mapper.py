@@ -446,7 +446,7 @@ class LocalMapper(LandmarkBookkeeping):
                 vo, vo_keypoints = vo_kp, True
         t_vo = time.perf_counter() - t0
         t0 = time.perf_counter()
-        vo_ok, gate_pose_cov = self._predict(frame_index, dt_s, vo)
+        vo_ok, gate_pose_cov = self._predict(frame_index, dt_s, vo, vo_keypoints)
         t_pred = time.perf_counter() - t0
 
         # 2. association (and 4. recovery)
@@ -477,8 +477,14 @@ class LocalMapper(LandmarkBookkeeping):
             t_upd=t_upd,
         )
 
-    def _predict(self, frame_index: int, dt_s: float, vo: OdometryResult | None) -> tuple[bool, Array | None]:
+    def _predict(
+        self, frame_index: int, dt_s: float, vo: OdometryResult | None, vo_keypoints: bool = False
+    ) -> tuple[bool, Array | None]:
         """EKF prediction by the odometry, or by constant velocity when it failed.
+
+        An odometry of the region landmarks shares its pixels with the update (``odometry_gates_only``: its mean
+        only); one of the corner keypoints (``vo_keypoints``) does not, as keypoints never enter the update, so
+        its covariance is the prediction noise.
 
         Returns:
             Whether the odometry gave the prediction, and the extra pose covariance of the association gates
@@ -490,7 +496,7 @@ class LocalMapper(LandmarkBookkeeping):
         )
         if vo is not None and vo.ok:
             dR, dt = vo.T_prev_cur[:3, :3], vo.T_prev_cur[:3, 3]
-            if cfg.odometry_gates_only:
+            if cfg.odometry_gates_only and not vo_keypoints:
                 # The odometry's information comes from the pixels of this frame and the previous one, which
                 # the update (and the map) use as well: it gives the mean of the prediction, its covariance
                 # only the association gates; the filter's prediction noise is the motion model's.
