@@ -108,3 +108,52 @@ def test_a_recognition_that_moves_the_camera_farther_than_drift_is_refused() -> 
         )
         is None
     )
+
+
+def _walk(topo: TopologicalMap, frames: range, start: list[float], step: list[float]) -> int:
+    """Observe ``frames`` with the camera moving by ``step`` metres per frame from ``start``; the last frame."""
+    for k, f in enumerate(frames):
+        topo.observe(f, [], np.asarray(start) + k * np.asarray(step))
+    return frames[-1]
+
+
+def _door_world(back_y: float, back_step_x: float, drift_x: float = 0.0) -> TopologicalMap:
+    """Room A (x < 3) left through a door at (3, 0) walking +x (frames 0-59, 5 cm per frame, map 1 entered at
+    frame 30, decided at 40), a walk up and down the corridor (frames 60-159), then a crossing at
+    (3 + drift_x, back_y) walking ``back_step_x`` per frame along x (frames 160-199, dated at frame 180)."""
+    rng = np.random.default_rng(7)
+    topo = TopologicalMap(TopologyConfig(), first_frame=0, landmark_ids=np.arange(50))
+    _walk(topo, range(0, 60), [1.5, 0.0, 0.0], [0.05, 0.0, 0.0])  # at x = 3.0 on frame 30
+    no = (np.zeros((0, 128), np.float32), np.zeros((0, 3)))
+    topo.transition(40, np.arange(50), _desc(rng, 50), rng.uniform(0, 3, (50, 3)), np.arange(50, 60), *no,
+                    np.eye(4), entered_frame=30)  # fmt: skip
+    _walk(topo, range(60, 110), [4.5, 0.0, 0.0], [0.0, 0.08, 0.0])  # 4 m along the corridor and back
+    _walk(topo, range(110, 160), [4.5, 4.0, 0.0], [0.0, -0.08 + back_y / 4.0 / 50, 0.0])
+    x0 = 3.0 + drift_x - 20 * back_step_x
+    _walk(topo, range(160, 200), [x0, back_y, 0.0], [back_step_x, 0.0, 0.0])  # at 3 + drift_x on frame 180
+    return topo
+
+
+def test_walking_back_through_the_door_reenters_the_room() -> None:
+    """The crossing back through the door the room was left by re-enters the room's map; another door, the same
+    door walked the same way, or a crossing farther away than odometry can drift are new areas."""
+    rng = np.random.default_rng(8)
+
+    def back(topo: TopologicalMap) -> str:
+        no = (np.zeros((0, 128), np.float32), np.zeros((0, 3)))
+        ev = topo.transition(190, np.arange(50, 60), _desc(rng, 10), rng.uniform(3, 6, (10, 3)),
+                             np.arange(60, 70), *no, np.eye(4), entered_frame=180)  # fmt: skip
+        return f"{ev.kind}:{ev.active_map_id}"
+
+    # Back through the same door, walking -x, with 0.4 m of drift: room A again.
+    topo = _door_world(back_y=0.0, back_step_x=-0.05, drift_x=0.4)
+    match = topo.find_door_revisit(180)
+    assert match is not None and match.map_id == 0 and match.door_frame == 30 and match.n_inliers == 0
+    assert abs(match.rmse_m - 0.4) < 0.05
+    assert back(topo) == "revisit:0" and topo.edges[-1].kind == "revisit" and len(topo.maps) == 2
+    # Another door 2.5 m along the same wall: 2.5 m > 1 m + 10 % of the 13 m walked since: a new area.
+    assert back(_door_world(back_y=2.5, back_step_x=-0.05)) == "new:2"
+    # The same place crossed the same way (+x): not back through the door.
+    assert back(_door_world(back_y=0.0, back_step_x=0.05)) == "new:2"
+    # Without the camera path (no positions observed) there is no door evidence.
+    assert TopologicalMap().find_door_revisit(10) is None

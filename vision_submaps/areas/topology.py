@@ -43,6 +43,11 @@ RECOGNISED_EVENT = "recognised"
 
 logger = logging.getLogger(__name__)
 
+#: Metres of camera path before and after a crossing whose chord gives its direction of travel.
+DOOR_CHORD_M = 0.5
+#: A crossing walks back through a door when its direction is more than 120° from the first crossing's.
+DOOR_AGAINST_COS = -0.5
+
 Array = NDArray[np.float64]
 
 
@@ -101,10 +106,12 @@ class RevisitMatch:
         map_id: the recognised map.
         n_matches: descriptor matches passing the ratio test.
         n_inliers: matches consistent with the rigid fit.
-        rmse_m: RMS residual of the inliers, metres.
+        rmse_m: RMS residual of the inliers, metres (a door re-entry: the distance between the two crossings).
         T_stored_now: (4, 4) rigid transform mapping current world positions onto the stored ones.
         query_index: (n_inliers,) rows of the current frame's landmarks that matched.
         map_landmark_ids: (n_inliers,) int64 the matched landmarks of the map.
+        door_frame: for a re-entry through the door the map was left by (:meth:`TopologicalMap.find_door_revisit`,
+            no landmark evidence: no matches, identity transform), the frame of that earlier crossing; else -1.
     """
 
     map_id: int
@@ -114,6 +121,7 @@ class RevisitMatch:
     T_stored_now: Array
     query_index: NDArray[np.intp]
     map_landmark_ids: NDArray[np.int64]
+    door_frame: int = -1
 
 
 @dataclass(frozen=True)
@@ -249,6 +257,7 @@ class TopologicalMap:
         # Camera path (observe): the frames seen, in order, and the metres travelled up to each.
         self._path_frames: list[int] = []
         self._path_m: list[float] = []
+        self._path_xyz: list[Array] = []
         self._camera: Array | None = None
 
     @property
@@ -272,6 +281,7 @@ class TopologicalMap:
             step = float(np.linalg.norm(c - self._camera)) if self._camera is not None else 0.0
             self._path_frames.append(int(frame))
             self._path_m.append((self._path_m[-1] if self._path_m else 0.0) + step)
+            self._path_xyz.append(c)
             self._camera = c
         m = self.active
         ids = np.union1d(m.landmark_ids, np.asarray(landmark_ids, dtype=np.int64))
@@ -332,6 +342,73 @@ class TopologicalMap:
         since = self._path_m[-1] - (self._path_m[k - 1] if k else 0.0)
         return shift, cfg.max_shift_m + cfg.max_shift_per_m * since
 
+    def _crossing(self, frame: int) -> tuple[Array, Array] | None:
+        """Where the camera was at ``frame`` and its unit direction of travel over the half metre before and
+        after it (None without a camera path, or when it did not move that far)."""
+        if not self._path_frames or frame < self._path_frames[0]:
+            return None
+        path_xyz = getattr(self, "_path_xyz", None)  # absent in a checkpoint of an older version
+        if not path_xyz or len(path_xyz) != len(self._path_frames):
+            return None
+        k = bisect.bisect_right(self._path_frames, frame) - 1
+        m = self._path_m[k]
+        a = bisect.bisect_left(self._path_m, m - DOOR_CHORD_M)
+        b = min(bisect.bisect_left(self._path_m, m + DOOR_CHORD_M), len(self._path_m) - 1)
+        d = path_xyz[b] - path_xyz[a]
+        n = float(np.linalg.norm(d))
+        return (path_xyz[k], d / n) if n >= DOOR_CHORD_M else None
+
+    def find_door_revisit(self, entered_frame: int, exclude: tuple[int, ...] = ()) -> RevisitMatch | None:
+        """The closed map the camera walks back into through the door it left it by, if any.
+
+        A door joins exactly two areas. If the active map B was entered from map A through a door at ``c``,
+        crossed in direction ``d``, then a crossing out of B at ``c'`` in direction ``d'`` with ``c'`` close to
+        ``c`` and ``d'`` against ``d`` is the same door walked back: the camera is in A again. Close means within
+        what odometry can have drifted since that crossing (the bound of the landmark recognition,
+        ``max_shift_m + max_shift_per_m x`` metres travelled since; the door is a place, not a view); against
+        means more than 120° apart (a door is crossed roughly across its wall, each way). The crossings are
+        the camera positions at the frames the area detector dated the entries at.
+
+        Used when the landmarks do not recognise A (:meth:`find_revisit` first): walking back into a room, the
+        camera faces the walls it had its back to on the way out. The re-entered map keeps the current pose
+        (no landmark fit, identity transform). Of several doors into B that match, the nearest (relative to its
+        bound) is taken; an entry by recognition (edge kind "recognised") was not at a door and is skipped.
+        """
+        cfg = self.config
+        now = self._crossing(entered_frame) if entered_frame >= 0 and cfg.max_shift_m > 0.0 else None
+        if now is None:
+            return None
+        c_now, d_now = now
+        best: tuple[float, float, MapEdge] | None = None
+        for e in self._edges:
+            if e.to_id != self._active or e.from_id in exclude or e.from_id == self._active:
+                continue
+            if e.kind == RECOGNISED_EVENT:  # recognised somewhere inside the area, not at a door
+                continue
+            then = self._crossing(e.entered_frame)
+            if then is None:
+                continue
+            c, d = then
+            k = bisect.bisect_right(self._path_frames, e.entered_frame)
+            since = self._path_m[-1] - (self._path_m[k - 1] if k else 0.0)
+            bound = cfg.max_shift_m + cfg.max_shift_per_m * since
+            dist = float(np.linalg.norm(c_now - c))
+            if (
+                dist <= bound
+                and float(d_now @ d) <= DOOR_AGAINST_COS
+                and (best is None or dist / bound < best[0])
+            ):
+                best = (dist / bound, dist, e)
+        if best is None:
+            return None
+        _, dist, e = best
+        logger.info(
+            "frame %d: back through the door of frame %d into local map %d (%.0f %% of the drift bound away)",
+            entered_frame, e.entered_frame, e.from_id, 100 * best[0],
+        )  # fmt: skip
+        empty = np.zeros(0, dtype=np.int64)
+        return RevisitMatch(e.from_id, 0, 0, dist, np.eye(4), empty.astype(np.intp), empty, e.entered_frame)
+
     def transition(
         self,
         frame: int,
@@ -378,6 +455,8 @@ class TopologicalMap:
         kept = np.setdiff1d(closed.landmark_ids, new_ids)
         self._maps[closed.id] = replace(closed, last_frame=int(frame), landmark_ids=np.union1d(kept, c_ids))
         match = self.find_revisit(current_descriptors, current_points_world, exclude=(closed.id, *exclude))
+        if match is None and not recognition:
+            match = self.find_door_revisit(int(entered_frame), exclude=exclude)
         if match is not None:
             target = self._maps[match.map_id]
             grown = np.union1d(target.landmark_ids, new_ids)

@@ -34,7 +34,7 @@ from vision_submaps.areas.detector import AreaDecision
 from vision_submaps.areas.freespace import FreeSpace
 from vision_submaps.areas.inputs import AreaInput
 from vision_submaps.areas.registry import make_area_detector
-from vision_submaps.areas.topology import RECOGNISED_EVENT, TopologicalMap
+from vision_submaps.areas.topology import RECOGNISED_EVENT, RevisitMatch, TopologicalMap
 from vision_submaps.camera.rig import StereoRig
 from vision_submaps.camera.stereo_camera import StereoCamera
 from vision_submaps.core.errors import ConfigError, VisionSubmapsError
@@ -356,7 +356,7 @@ class Pipeline:
             entered_frame=decision.entered_frame,
         )
         if ev.kind == "revisit" and ev.revisit is not None and ev.active_map_id in self.closed:
-            self._enter_closed(ev.active_map_id, ev.revisit.T_stored_now, old_id)
+            self._enter_closed(ev.active_map_id, ev.revisit.T_stored_now, old_id, _door_cov(ev.revisit))
             kind = "reenter"
         else:
             self.closed[old_id] = self.mapper.start_new_map(carry)
@@ -436,13 +436,15 @@ class Pipeline:
         )
         return RECOGNISED_EVENT
 
-    def _enter_closed(self, map_id: int, T_stored_now: Array, old_id: int) -> None:
+    def _enter_closed(
+        self, map_id: int, T_stored_now: Array, old_id: int, rel_cov: Array | None = None
+    ) -> None:
         """Close the active map ``old_id`` and continue in the closed map ``map_id`` recognised at
-        ``T_stored_now`` (the camera in the stored map's frame)."""
+        ``T_stored_now`` (the camera in the stored map's frame; ``rel_cov`` its covariance, zero when None)."""
         state = self.closed.pop(map_id)
         # The active map's frame in the stored map's frame, through the drift-corrected world.
         T_stored_current = se3_inverse(state.T_world_map) @ T_stored_now @ self.mapper.T_world_map
-        self.closed[old_id] = self.mapper.switch_to_map(state, T_stored_current)
+        self.closed[old_id] = self.mapper.switch_to_map(state, T_stored_current, rel_cov)
 
     # -- results
     def landmarks_world(self) -> tuple[Array, IdArray, IdArray]:
@@ -491,3 +493,18 @@ def _times(t_frontend_ms: float, t1: float, t2: float, t3: float) -> dict[str, f
         "t_areas_ms": 1e3 * (t3 - t2),
         "t_total_ms": t_frontend_ms + 1e3 * (t3 - t1),
     }
+
+
+#: Rotation uncertainty of a re-entry through a door (no landmark fit), radians: a few degrees of heading.
+DOOR_REENTRY_ROT_SIGMA_RAD = 0.05
+
+
+def _door_cov(match: RevisitMatch) -> Array | None:
+    """The relative-pose covariance of a re-entry: None (zero) for a landmark recognition, whose fit corrects
+    the drift; for a re-entry through a door, the drift it did not correct — the distance between the two
+    crossings (at least 0.1 m) per axis and :data:`DOOR_REENTRY_ROT_SIGMA_RAD` — so that the old landmarks are
+    associated within wider gates and pull the pose back."""
+    if match.door_frame < 0:
+        return None
+    sigma_p = max(float(match.rmse_m), 0.1)
+    return np.diag([DOOR_REENTRY_ROT_SIGMA_RAD**2] * 3 + [sigma_p**2] * 3)
