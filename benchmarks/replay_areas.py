@@ -225,14 +225,15 @@ class Replay:
         """Frame ``f``'s range scan in the camera frame, or None on frames without one."""
         return self._get("scan", f) if bool(self._z["has_scan"][f]) else None
 
-    def widths(self, cfg: FreeSpaceConfig) -> np.ndarray:
-        """Free widths at the camera per frame with the free-space settings ``cfg``, from the stored scans."""
-        if cfg == FreeSpaceConfig():
-            return self.width
+    def widths(self, cfg: FreeSpaceConfig) -> tuple[np.ndarray, np.ndarray]:
+        """Free widths at the camera per frame with the free-space settings ``cfg``, and their lower bounds
+        (:attr:`FreeSpace.lower_m`), from the stored scans."""
         fs = FreeSpace(cfg)
-        return np.array(
-            [fs.update(self.scan(f), self.poses[f], self.poses[f][:3, 1]) for f in range(self.n_frames)]
-        )
+        width, lower = np.full(self.n_frames, np.nan), np.full(self.n_frames, np.nan)
+        for f in range(self.n_frames):
+            width[f] = fs.update(self.scan(f), self.poses[f], self.poses[f][:3, 1])
+            lower[f] = fs.lower_m
+        return width, lower
 
     def descriptors(self, ids: np.ndarray) -> np.ndarray:
         pos = np.clip(np.searchsorted(self.desc_ids, ids), 0, max(len(self.desc_ids) - 1, 0))
@@ -323,7 +324,7 @@ def replay(
     events: list[tuple[int, str]] = []
     entered: dict[int, int] = {}  # decision frame -> estimated frame of entry into the new area
     t_total = 0.0
-    width = rep.widths(cfg.freespace)
+    width, lower = rep.widths(cfg.freespace)
     for f in range(rep.n_frames):
         matched, ids, pts, removed = rep.frame(f)
         if closed:
@@ -342,6 +343,7 @@ def replay(
                 removed,
                 cam_down_world=rep.poses[f][:3, 1],  # as the pipeline passes them
                 free_width_m=float(width[f]),
+                free_width_lower_m=float(lower[f]),
             )
         )
         t_total += time.perf_counter() - t0

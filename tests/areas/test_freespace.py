@@ -135,6 +135,12 @@ def test_unobserved_sides_give_no_narrow_way() -> None:
     three = _widths_along_x(WIDE_ROOM, 10.0, xs, three_state=True)
     assert np.nanmin(two[xs >= 1.0]) < 1.6  # what the doorway test would take for a door
     assert np.all(np.isinf(three[xs >= 1.0]) | np.isnan(three[xs >= 1.0]))
+    # The lower bound of such a width is the observed part of the run: the seen cone's chord, no more.
+    m = FreeSpaceMap(DOWN_STREAM, FreeSpaceConfig())
+    for x in xs[xs <= 3.0]:
+        m.integrate(_scan(np.array([x, 0.0]), WIDE_ROOM, 10.0), np.array([x, 0.0, 0.0]))
+    width, lower = m.free_width_bounds(np.array([3.0, 0.0, 0.0]), np.array([1.0, 0.0, 0.0]))
+    assert np.isinf(width) and 0.0 < lower == np.float64(lower) < 1.6
 
 
 def test_observed_jambs_give_the_door_width() -> None:

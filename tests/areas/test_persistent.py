@@ -122,12 +122,17 @@ def test_doorway_width_limits_single_and_double_doors() -> None:
     ordinary door (up to 1.6 m) needs the way 25 % wider on both sides, double doors (up to 1.8 m) 50 %."""
     travelled = np.round(np.arange(61) * 0.1, 6)
 
-    def door(narrowest: float, around: float, **cfg: float) -> int | None:
+    def door(narrowest: float, around: float, beyond_seen: float | None = None, **cfg: float) -> int | None:
         det = PersistentAreaDetector(AreaConfig(doorway=DoorwayConfig(**cfg)))
         widths = np.full(61, around)
         widths[29:32] = narrowest  # a 0.2 m deep passage at 2.9-3.1 m
         widths[:5] = np.nan  # no width at the start (unknown is no evidence)
+        lower = widths.copy()
+        if beyond_seen is not None:  # beyond the passage a side of the way was never observed
+            widths[32:] = np.inf
+            lower[32:] = beyond_seen  # the observed part of the width
         det._track_width = list(widths)
+        det._track_lower = list(lower)
         return det._doorway(travelled)
 
     assert door(1.0, 1.3) == 29  # an ordinary door: 30 % wider on both sides
@@ -140,6 +145,9 @@ def test_doorway_width_limits_single_and_double_doors() -> None:
     assert door(1.95, 4.0) is None  # wider than a double door: a gap between furniture
     assert door(1.95, 4.0, wide_max_width_m=2.0) == 29
     assert door(1.65, 3.5, wide_max_width_m=0.0) is None  # the wide tier switched off
+    # Beyond the passage one side is unobserved (width inf): only the observed part counts as wider.
+    assert door(1.0, 1.3, beyond_seen=0.9) is None  # 0.9 m seen: no evidence of a wider way
+    assert door(1.0, 1.3, beyond_seen=1.4) == 29  # 1.4 m seen: at least 40 % wider
 
 
 def test_a_doorway_crossing_needs_the_cut_on_either_side_of_the_door() -> None:

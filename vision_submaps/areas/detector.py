@@ -152,6 +152,7 @@ class AreaDetector(ABC):
         self._track_pos: deque[Array] = deque(maxlen=self.config.max_track_frames)
         self._track_ids: deque[NDArray[np.int64]] = deque(maxlen=self.config.max_track_frames)
         self._track_width: deque[float] = deque(maxlen=self.config.max_track_frames)
+        self._track_lower: deque[float] = deque(maxlen=self.config.max_track_frames)  # its lower bounds
         self._has_widths = False  # a finite free width was given once: the doorway test has evidence
         self._last_fiedler: dict[int, float] = {}
         self._frames_since_partition = 0
@@ -173,6 +174,7 @@ class AreaDetector(ABC):
         self._track_pos.clear()
         self._track_ids.clear()
         self._track_width.clear()
+        self._track_lower.clear()
         self._last_fiedler.clear()
         self._reset_validation()
         logger.debug("frame %d: covisibility graph restarted on %d landmarks", frame, len(self.graph))
@@ -189,7 +191,9 @@ class AreaDetector(ABC):
         """
         frame = inp.frame
         matched, ids_m, pts_m, cam = self._checked_inputs(inp)
-        width = self._record(frame, matched, cam, inp.removed_ids, inp.cam_down_world, inp.free_width_m)
+        width = self._record(
+            frame, matched, cam, inp.removed_ids, inp.cam_down_world, inp.free_width_m, inp.free_width_lower_m
+        )
         n_nodes = len(self.graph)
         self._frames_since_partition += 1
         if self._frames_since_partition < self.config.partition_every:
@@ -224,6 +228,7 @@ class AreaDetector(ABC):
         removed_ids: ArrayLike | None,
         cam_down_world: ArrayLike | None,
         free_width_m: float | None,
+        free_width_lower_m: float | None = None,
     ) -> float:
         """Add the frame to the graph, the current view, the vertical and the camera track; its free width."""
         if removed_ids is not None:
@@ -235,19 +240,24 @@ class AreaDetector(ABC):
         self.graph.add_frame(frame, matched)
         self._recent.append(matched)
         width = math.nan if free_width_m is None else float(free_width_m)
-        self._append_track(frame, cam, matched, width)
+        lower = width if free_width_lower_m is None else float(free_width_lower_m)
+        self._append_track(frame, cam, matched, width, lower)
         # With three states, free space that is measured (even unbounded, or not known here) makes the doorway
         # test apply: missing evidence is no doorway, never a fallback to the landmark tests alone.
         if math.isfinite(width) or (free_width_m is not None and self.config.freespace.three_state):
             self._has_widths = True
         return width
 
-    def _append_track(self, frame: int, cam: Array, matched: NDArray[np.int64], width: float) -> None:
-        """One position of the camera track: frame, camera centre, matched landmarks and free width."""
+    def _append_track(
+        self, frame: int, cam: Array, matched: NDArray[np.int64], width: float, lower: float | None = None
+    ) -> None:
+        """One position of the camera track: frame, camera centre, matched landmarks, free width and its lower
+        bound (the width itself when None)."""
         self._track_frames.append(int(frame))
         self._track_pos.append(cam.copy())
         self._track_ids.append(matched)
         self._track_width.append(width)
+        self._track_lower.append(width if lower is None else lower)
 
     def _partition(
         self,
@@ -310,8 +320,9 @@ class AreaDetector(ABC):
             cand.closed_ids.size,
         )
         entered = self._entered_frame(frame)
+        lower = self._track_lower[-1] if self._track_lower else None
         self.restart(frame, cand.new_ids)
-        self._append_track(frame, cam, matched, width)
+        self._append_track(frame, cam, matched, width, lower)
         return AreaDecision(
             frame,
             n_nodes,

@@ -151,30 +151,37 @@ class FreeSpaceMap:
             than ``max_width_m``, or, with ``three_state``, when a side ends in unobserved cells), or NaN when
             the point's cell is not free or the direction is vertical.
         """
+        return self.free_width_bounds(position_world, direction_world)[0]
+
+    def free_width_bounds(self, position_world: Array, direction_world: Array) -> tuple[float, float]:
+        """:meth:`free_width` and a lower bound of the true width: equal to it, except where a side ends in
+        unobserved cells (``three_state``; the width is then inf, "not bounded by what was seen") — the lower
+        bound is the observed free run, since the way is at least that wide, however far it goes beyond."""
         cfg = self.cfg
         q = self.to_plan(np.asarray(position_world, dtype=np.float64).reshape(3))
         t = self.to_plan(np.asarray(direction_world, dtype=np.float64).reshape(3))
         if float(np.linalg.norm(t)) < 1e-9:
-            return math.nan
+            return math.nan, math.nan
         t = t / np.linalg.norm(t)
         n = np.array([-t[1], t[0]])
         step = 0.5 * cfg.cell_m
         s = np.arange(step, 0.5 * cfg.max_width_m + step, step)
         if not bool(self.is_free(q)[0]):
-            return math.nan
+            return math.nan, math.nan
         total = 0.0
+        unseen = False
         for sign in (1.0, -1.0):
             blocked = ~self.is_free(q + sign * s[:, None] * n[None, :])
             # The run ends at three blocked samples in a row: a single unobserved cell (two samples) inside
             # free space is bridged.
             stop = blocked[:-2] & blocked[1:-1] & blocked[2:]
             if not np.any(stop):
-                return math.inf
+                return math.inf, math.inf
             run = int(np.argmax(stop))
             if cfg.three_state and not self._bounded(q + sign * float(s[run]) * n):
-                return math.inf  # this side ends in space never seen: no evidence of a narrow way
+                unseen = True  # this side ends in space never seen: no evidence of a narrow way
             total += float(s[run]) - 0.5 * step
-        return total
+        return (math.inf, total) if unseen else (total, total)
 
     def gap_width(self, position_world: Array, direction_world: Array) -> float:
         """Width of the narrowest gap between observed obstacles through a point, metres: the critical line
@@ -239,6 +246,8 @@ class FreeSpace:
     def __init__(self, cfg: FreeSpaceConfig | None = None) -> None:
         self.cfg = cfg or FreeSpaceConfig()
         self.map: FreeSpaceMap | None = None
+        #: The lower bound of the last width :meth:`update` returned (metres; NaN: unknown).
+        self.lower_m = math.nan
         # The last ``heading_window_m`` of the camera track: (distance travelled, position) per frame.
         self._track: deque[tuple[float, Array]] = deque()
 
@@ -253,7 +262,8 @@ class FreeSpace:
                 first call.
 
         Returns:
-            The free width across the recent direction of travel at the camera, metres (NaN: unknown).
+            The free width across the recent direction of travel at the camera, metres (NaN: unknown);
+            :attr:`lower_m` then holds its lower bound (:meth:`FreeSpaceMap.free_width_bounds`).
         """
         T = np.asarray(T_world_cam, dtype=np.float64)
         cam = T[:3, 3].copy()
@@ -266,8 +276,11 @@ class FreeSpace:
         while len(self._track) > 2 and s - self._track[1][0] >= self.cfg.heading_window_m:
             self._track.popleft()
         s0, start = self._track[0]
+        self.lower_m = math.nan
         if s - s0 < self.cfg.heading_window_m:
             return math.nan
         if self.cfg.width == "gap":
-            return self.map.gap_width(cam, cam - start)
-        return self.map.free_width(cam, cam - start)
+            self.lower_m = self.map.gap_width(cam, cam - start)
+            return self.lower_m
+        width, self.lower_m = self.map.free_width_bounds(cam, cam - start)
+        return width

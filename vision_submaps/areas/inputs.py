@@ -33,6 +33,10 @@ class AreaInput:
             metres (:class:`vision_submaps.areas.freespace.FreeSpace`; NaN: unknown). It gives the doorway
             test its evidence; while no finite width has been given, the detector uses the landmark
             boundary test alone.
+        free_width_lower_m: optional lower bound of the free width (:meth:`FreeSpaceMap.free_width_bounds
+            <vision_submaps.areas.freespace.FreeSpaceMap.free_width_bounds>`): where ``free_width_m`` is inf
+            because a side of the way ends in space never observed, the observed part; it counts as evidence
+            of a wider way, never of a narrow one. None: ``free_width_m`` itself.
     """
 
     frame: int
@@ -43,3 +47,4 @@ class AreaInput:
     removed_ids: ArrayLike | None = None
     cam_down_world: ArrayLike | None = None
     free_width_m: float | None = None
+    free_width_lower_m: float | None = None

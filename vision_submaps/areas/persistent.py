@@ -295,6 +295,8 @@ class PersistentAreaDetector(AreaDetector):
         the camera; a narrowest width up to ``doorway.wide_max_width_m`` needs the factor
         ``1 + doorway.wide_widening`` instead (double doors). A corridor keeps its width (no minimum); the
         first metre of a track, where the grid holds only the first views' cone, has no wider way before it.
+        Where a side of the way ends in unobserved cells the width is unknown: it is never the narrow minimum,
+        and it is wider only by its observed part (the lower bound), since space never seen proves nothing.
         """
         door_cfg = self.config.doorway
         w = np.asarray(self._track_width, dtype=np.float64)
@@ -316,8 +318,10 @@ class PersistentAreaDetector(AreaDetector):
             return None
         before = (s >= s[k] - door_cfg.span_m) & (np.arange(s.size) < k)
         after = np.arange(s.size) > k
-        # Unknown widths (NaN) are no evidence; an infinite width (open space beyond the search) is wider.
-        w_valid = np.where(np.isnan(w), -np.inf, w)
+        # Unknown widths (NaN) are no evidence; an infinite width (open space beyond the search) is wider; where
+        # a side of the way ends in space never observed, only the observed part (the lower bound) counts.
+        lower = np.asarray(self._track_lower, dtype=np.float64)
+        w_valid = np.where(np.isnan(lower), -np.inf, lower)
         if not (np.any(w_valid[before] >= wider) and np.any(w_valid[after] >= wider)):
             return None
         return k

@@ -269,6 +269,7 @@ class Pipeline:
                 mf.removed_ids,
                 cam_down_world=mf.T_world_cam[:3, 1],
                 free_width_m=width,
+                free_width_lower_m=self.freespace.lower_m if width is not None else None,
             )
         )
         event = self._change_map(frame_index, decision, lm, pts_world, mf)
