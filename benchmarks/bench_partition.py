@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from vision_submaps.areas.config import AreaConfig
+from vision_submaps.areas.config import MAX_TRACK_FRAMES, AreaConfig
 from vision_submaps.areas.covisibility import CovisibilityGraph
 from vision_submaps.areas.evidence import mostly_in
 from vision_submaps.areas.inputs import AreaInput
@@ -72,9 +72,9 @@ def timing() -> None:
     )
 
     # The view-region test looks at every frame of the camera track kept since the map started; after a long
-    # stay in one area that is up to AreaConfig.max_track_frames frames.
+    # stay in one area that is up to MAX_TRACK_FRAMES frames.
     rng = np.random.default_rng(0)
-    n_track = AreaConfig().max_track_frames
+    n_track = MAX_TRACK_FRAMES
     track = [rng.choice(5000, 50, replace=False).astype(np.int64) for _ in range(n_track)]
     closed = rng.choice(5000, 150, replace=False).astype(np.int64)
     times = []

@@ -247,7 +247,6 @@ _GRAPH_FIELDS = (
     "min_graph_nodes",
     "min_cluster_size",
     "keep_counts",
-    "max_graph_nodes",
     "view_window",
     "max_depth",
     "spectral",

@@ -1,7 +1,7 @@
 """Area detection: covisibility graph, normalized spectral cut, evidence, free space and the topological map."""
 
 from .baselines import BASELINES, make_baseline
-from .config import AreaConfig, BaselineConfig, DoorwayConfig, FreeSpaceConfig, TopologyConfig
+from .config import AreaConfig, BaselineConfig, BoundaryConfig, DoorwayConfig, FreeSpaceConfig, TopologyConfig
 from .covisibility import CovisibilityGraph, SimilarityMatrix
 from .detector import AreaDecision, AreaDetector, PaperAreaDetector
 from .freespace import FreeSpace, FreeSpaceMap
@@ -19,6 +19,7 @@ __all__ = [
     "AreaDetector",
     "AreaInput",
     "BaselineConfig",
+    "BoundaryConfig",
     "Bisection",
     "CovisibilityGraph",
     "FreeSpace",

@@ -163,6 +163,41 @@ class DoorwayConfig:
 
 
 @dataclass(frozen=True)
+class BoundaryConfig:
+    """The landmark boundary test: where the old cluster ends along the motion and where the entry is dated
+    (:meth:`vision_submaps.areas.persistent.PersistentAreaDetector._boundary_crossing`). The default detector
+    uses it only where no free widths are measured (``crossing_evidence`` "doorway" falls back to it)."""
+
+    extent_gap_m: float = 2.0  # metres; a wider gap along the normal ends the old cluster's bulk
+    extent_quantile: float = (
+        0.95  # quantile of the old cluster's landmarks along the normal = its far boundary
+    )
+    require_left_view_region: bool = True  # the camera beyond where the old area was seen from
+    entry_gap_fraction: float = 0.5  # where between the old and new clusters' boundaries the entry is dated
+
+    #: Settings under this section's ``experimental:`` (:func:`vision_submaps.core.config.experimental_fields`).
+    EXPERIMENTAL_FIELDS: ClassVar[frozenset[str]] = frozenset(
+        {"extent_gap_m", "extent_quantile", "require_left_view_region", "entry_gap_fraction"}
+    )
+
+    def __post_init__(self) -> None:
+        for name in ("extent_quantile", "entry_gap_fraction"):
+            if not 0.0 <= float(getattr(self, name)) <= 1.0:
+                raise ConfigError(f"boundary config: {name} must be in [0, 1], got {getattr(self, name)}")
+        if not float(self.extent_gap_m) > 0.0:
+            raise ConfigError(f"boundary config: extent_gap_m must be > 0, got {self.extent_gap_m}")
+
+
+#: Landmarks the covisibility graph holds at most; beyond, the least recently matched nodes are dropped. A bound
+#: on memory and on the eigen-solve, never reached by an area's map (at most ``mapping.max_landmarks`` = 200 per
+#: map plus the carried ones; the largest graph of a 10,000-frame stream held 275 nodes, docs/area_detection.md).
+MAX_GRAPH_NODES = 5000
+#: Frames of camera track kept for the position tests (5 minutes at 20 Hz in one area; the track restarts at
+#: every split). A bound on memory and on the view-region test's cost (2.8 ms at this length).
+MAX_TRACK_FRAMES = 6000
+
+
+@dataclass(frozen=True)
 class AreaConfig:
     """Parameters of new-area detection (paper values are the defaults of Eq. (8))."""
 
@@ -182,20 +217,28 @@ class AreaConfig:
         "persist_min_runs": "a rate-scaled persistence asks for at least 6 partitions (PERSIST_MIN_RUNS)",
         "view_min_new": "view dominance changed no split on either renderer (replay ablation, docs/area_detection.md)",
         "separation_max_overlap": "a threshold on the separation changed no split on either renderer (replay ablation)",
+        "max_graph_nodes": "a memory bound never reached by an area's map: the constant MAX_GRAPH_NODES (5000)",
+        "max_track_frames": "a memory bound: the constant MAX_TRACK_FRAMES (6000 frames, 5 minutes at 20 Hz)",
     }
 
     #: Settings that moved into a subsection: reading one at its old place is an error that names the new one.
     RENAMED_KEYS: ClassVar[dict[str, str]] = {
-        f"doorway_{k}": f"areas.doorway.{k}"
-        for k in (
-            "max_width_m",
-            "widening",
-            "wide_max_width_m",
-            "wide_widening",
-            "span_m",
-            "window_m",
-            "margin_m",
-        )
+        **{
+            f"doorway_{k}": f"areas.doorway.{k}"
+            for k in (
+                "max_width_m",
+                "widening",
+                "wide_max_width_m",
+                "wide_widening",
+                "span_m",
+                "window_m",
+                "margin_m",
+            )
+        },
+        **{
+            k: f"areas.boundary.experimental.{k}"
+            for k in ("extent_gap_m", "extent_quantile", "require_left_view_region", "entry_gap_fraction")
+        },
     }
 
     detector: str = (
@@ -207,27 +250,18 @@ class AreaConfig:
     min_graph_nodes: int = 30  # landmarks; smaller graphs are not partitioned
     min_cluster_size: int = 10  # landmarks; both sides of an accepted split have at least this many
     keep_counts: bool = True  # after a split, keep n_i and a_ij of the landmarks carried into the new map
-    max_graph_nodes: int = 5000  # landmarks; beyond this the least recently matched nodes are dropped
-    max_track_frames: int = 6000  # frames of camera track kept for the crossing test
     view_window: int = 3  # frames whose matched landmarks form "the current view"
     cross_margin_m: float = 0.4  # metres the camera must be past the plane (and was before it)
     crossing_evidence: CrossingEvidence = (
         "doorway"  # "boundary", "doorway", "both" or "either" (persistent.py)
     )
     doorway: DoorwayConfig = field(default_factory=DoorwayConfig)  # the doorway test on the free widths
-    require_left_view_region: bool = (
-        True  # persistent detector: camera beyond where the old area was seen from
-    )
+    boundary: BoundaryConfig = field(default_factory=BoundaryConfig)  # the landmark boundary test (fallback)
     motion_window_m: float = (
         1.0  # metres of recent travel whose direction sets the boundaries' normal (0: separating normal)
     )
-    extent_gap_m: float = 2.0  # metres; a wider gap along the normal ends the old cluster's bulk
-    extent_quantile: float = (
-        0.95  # quantile of the old cluster's landmarks along the normal = its far boundary
-    )
     max_depth: int = 3  # persistent detector: levels of recursive bisection of the current view's cluster
     motion_alignment_min: float = 0.5  # least cosine between the recent motion and the separating normal
-    entry_gap_fraction: float = 0.5  # where between the old and new clusters' boundaries the entry is dated
     persist_runs: int = (
         12  # consecutive partitions (at 20 Hz; at_rate scales them) that must agree before a split
     )
@@ -245,15 +279,9 @@ class AreaConfig:
     EXPERIMENTAL_FIELDS: ClassVar[frozenset[str]] = frozenset(
         {
             "keep_counts",
-            "max_graph_nodes",
-            "max_track_frames",
-            "require_left_view_region",
             "motion_window_m",
-            "extent_gap_m",
-            "extent_quantile",
             "max_depth",
             "motion_alignment_min",
-            "entry_gap_fraction",
             "persist_overlap",
         }
     )
@@ -267,8 +295,6 @@ class AreaConfig:
             "partition_every",
             "min_graph_nodes",
             "min_cluster_size",
-            "max_graph_nodes",
-            "max_track_frames",
             "view_window",
             "persist_runs",
             "max_depth",
@@ -283,11 +309,7 @@ class AreaConfig:
                 f"area config: crossing_evidence must be one of {', '.join(get_args(CrossingEvidence))}, "
                 f"got {self.crossing_evidence!r}"
             )
-        for name in (
-            "persist_overlap",
-            "extent_quantile",
-            "entry_gap_fraction",
-        ):
+        for name in ("persist_overlap",):
             if not 0.0 <= float(getattr(self, name)) <= 1.0:
                 raise ConfigError(f"area config: {name} must be in [0, 1], got {getattr(self, name)}")
         for name in (

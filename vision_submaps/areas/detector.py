@@ -57,7 +57,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from vision_submaps.core.errors import VisionSubmapsError
 
-from .config import AreaConfig
+from .config import MAX_GRAPH_NODES, MAX_TRACK_FRAMES, AreaConfig
 from .covisibility import CovisibilityGraph, SimilarityMatrix
 from .inputs import AreaInput
 from .spectral import Bisection, bisect, ncut_value
@@ -148,11 +148,11 @@ class AreaDetector(ABC):
         self._spectral = replace(self.config.spectral, min_cluster_size=self.config.min_cluster_size)
         self.graph = CovisibilityGraph()
         self._recent: deque[NDArray[np.int64]] = deque(maxlen=self.config.view_window)
-        self._track_frames: deque[int] = deque(maxlen=self.config.max_track_frames)
-        self._track_pos: deque[Array] = deque(maxlen=self.config.max_track_frames)
-        self._track_ids: deque[NDArray[np.int64]] = deque(maxlen=self.config.max_track_frames)
-        self._track_width: deque[float] = deque(maxlen=self.config.max_track_frames)
-        self._track_lower: deque[float] = deque(maxlen=self.config.max_track_frames)  # its lower bounds
+        self._track_frames: deque[int] = deque(maxlen=MAX_TRACK_FRAMES)
+        self._track_pos: deque[Array] = deque(maxlen=MAX_TRACK_FRAMES)
+        self._track_ids: deque[NDArray[np.int64]] = deque(maxlen=MAX_TRACK_FRAMES)
+        self._track_width: deque[float] = deque(maxlen=MAX_TRACK_FRAMES)
+        self._track_lower: deque[float] = deque(maxlen=MAX_TRACK_FRAMES)  # its lower bounds
         self._has_widths = False  # a finite free width was given once: the doorway test has evidence
         self._last_fiedler: dict[int, float] = {}
         self._frames_since_partition = 0
@@ -336,7 +336,7 @@ class AreaDetector(ABC):
         )
 
     def _prune(self, ids_sorted: NDArray[np.int64], frame: int) -> None:
-        """Drop graph nodes that left the map, and the least recently seen beyond ``max_graph_nodes``."""
+        """Drop graph nodes that left the map, and the least recently seen beyond :data:`~vision_submaps.areas.config.MAX_GRAPH_NODES`."""
         nodes = self.graph.node_ids()
         if ids_sorted.size:
             pos = np.clip(np.searchsorted(ids_sorted, nodes), 0, ids_sorted.size - 1)
@@ -345,7 +345,7 @@ class AreaDetector(ABC):
             gone = nodes
         if gone.size:
             self.graph.remove_nodes(gone)
-        excess = len(self.graph) - self.config.max_graph_nodes
+        excess = len(self.graph) - MAX_GRAPH_NODES
         if excess > 0:
             sim = self.graph.similarity()
             oldest = sim.ids[np.argsort(sim.last_seen, kind="stable")[:excess]]

@@ -38,14 +38,14 @@ once:
    open-plan hall) is one area; ``crossing_evidence="boundary"`` splits it on the landmarks.
 4. *Landmark boundary* (without free widths — covisibility streams, an API caller that gives none — and with
    ``crossing_evidence`` ``"boundary"``, ``"both"`` or ``"either"``): the old area's far boundary along the
-   direction of test 2 is the ``extent_quantile`` quantile of the contiguous bulk of its landmarks'
+   direction of test 2 is the ``boundary.extent_quantile`` quantile of the contiguous bulk of its landmarks'
    projections (:func:`vision_submaps.areas.evidence.far_boundary`; the bulk ends at the first gap wider than
-   ``extent_gap_m``, so far landmarks seen through a door do not push the room's boundary down the next
+   ``boundary.extent_gap_m``, so far landmarks seen through a door do not push the room's boundary down the next
    corridor). The camera must now lie ``cross_margin_m`` beyond it and have been ``cross_margin_m`` inside it
-   since the map began (a static camera never splits), and, with ``require_left_view_region``, be
+   since the map began (a static camera never splits), and, with ``boundary.require_left_view_region``, be
    ``cross_margin_m`` beyond every position of a frame that matched mostly old landmarks (walking across a
    room does not leave the region its walls were seen from; going through a door does). The entry is dated
-   ``entry_gap_fraction`` of the way across the gap between the old cluster's far and the new cluster's near
+   ``boundary.entry_gap_fraction`` of the way across the gap between the old cluster's far and the new cluster's near
    boundary. ``"both"`` asks this and test 3, ``"either"`` whichever holds first.
 5. *Eq. (8) and persistence*: the cut satisfies the paper's thresholds (``ncut_max`` and ``lambda2_max``,
    0.3 and 0.25), and 1-4 hold for ``persist_runs`` consecutive partitions with the same cut (Jaccard overlap
@@ -254,11 +254,11 @@ class PersistentAreaDetector(AreaDetector):
         cfg = self.config
         # The old area's far boundary along the normal: a high quantile of its landmarks' projections (robust
         # to a few mis-triangulated points). The camera has left the old area when it is past that boundary.
-        boundary = far_boundary(P_old @ normal, cfg.extent_quantile, cfg.extent_gap_m)
+        boundary = far_boundary(P_old @ normal, cfg.boundary.extent_quantile, cfg.boundary.extent_gap_m)
         s_cam = float(cam @ normal) - boundary
         if s_cam < cfg.cross_margin_m:
             return "camera_not_past_plane"
-        if cfg.require_left_view_region:
+        if cfg.boundary.require_left_view_region:
             # Where the old area was seen from: camera positions of the frames in which most matches were old
             # landmarks. Walking across a room does not leave that region (its walls were seen from all over
             # it); going through a door does (the room is not seen from beyond its walls).
@@ -277,8 +277,8 @@ class PersistentAreaDetector(AreaDetector):
         # boundary and the new cluster's near one (a door between a room's last landmarks and a corridor's
         # first); the camera entered the new area where its track last passed the point ``entry_gap_fraction``
         # of the way across that gap (the old boundary itself when the clusters overlap along the motion).
-        near_new = float(np.quantile(P_new @ normal, 1.0 - cfg.extent_quantile)) - boundary
-        gate = max(0.0, cfg.entry_gap_fraction * near_new)
+        near_new = float(np.quantile(P_new @ normal, 1.0 - cfg.boundary.extent_quantile)) - boundary
+        gate = max(0.0, cfg.boundary.entry_gap_fraction * near_new)
         inside = np.flatnonzero(s_track < gate)
         k_in = int(inside[-1]) + 1 if inside.size else 0
         self._entered = int(self._track_frames[min(k_in, len(self._track_frames) - 1)])
