@@ -16,6 +16,7 @@ another is not a fix.
 Usage:
     python benchmarks/validate_worlds.py                        # every case (18), the default detector
     python benchmarks/validate_worlds.py --cases V1,V4 --jobs 2
+    python benchmarks/validate_worlds.py --workers 2           # two cases at a time (the batch engine)
     python benchmarks/validate_worlds.py --detector paper --set areas.ncut_max=0.25 --markdown
 
 Runs go to ``--out`` (default ``validation_results/``), one folder per case and configuration; a finished run
@@ -35,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from vision_submaps.batch.engine import Engine
 from vision_submaps.batch.plan import config_id
 from vision_submaps.batch.sources import SCENARIOS, default_worlds_dir, worldgen_sequence
 from vision_submaps.core.config import apply_overrides, from_dict
@@ -215,6 +217,16 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--worlds", type=Path, default=None, help="cache folder of worldgen's renders")
     ap.add_argument("--jobs", type=int, default=2, help="processes for rendering worldgen's scenarios")
+    ap.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        help="cases run at once on the batch engine (vision_submaps.batch.engine: a local dask cluster, or a "
+        "process pool without dask; 1: one after the other in this process)",
+    )
+    ap.add_argument(
+        "--scheduler", default=None, help="run the cases on this dask scheduler (tcp://HOST:8786)"
+    )
     ap.add_argument("--detector", default="default", help="area detector (areas.detector)")
     ap.add_argument("--set", action="append", default=[], dest="overrides", help="KEY=VALUE (repeatable)")
     ap.add_argument("--out", type=Path, default=Path("validation_results"))
@@ -241,15 +253,16 @@ def main(argv: list[str] | None = None) -> int:
     cases += validation_cases(names)
 
     cfg = from_dict(PipelineConfig, apply_overrides({}, [f"areas.detector={args.detector}", *args.overrides]))
-    rows = []
-    for case in cases:
-        print(f"{case.key}: running ...", flush=True)
-        rows.append(run_case(case, cfg, args.detector, args.out, args.reuse))
-        r = rows[-1]
+
+    def report(_: int, r: dict[str, Any]) -> None:
         print(
-            f"{case.key}: {r['found']}/{r['true']} found, {r['false']} false, {r['seconds']:.0f} s",
+            f"{r['case']}: {r['found']}/{r['true']} found, {r['false']} false, {r['seconds']:.0f} s",
             flush=True,
         )
+
+    with Engine(workers=args.workers, scheduler=args.scheduler, dashboard=False) as engine:
+        print(f"{len(cases)} cases on {engine.note}", flush=True)
+        rows = engine.map(run_case, cases, args=(cfg, args.detector, args.out, args.reuse), on_result=report)
     table = list(rows)
     for renderer in ("project", "validation", "worldgen"):
         part = [r for r in rows if r["renderer"] == renderer]
