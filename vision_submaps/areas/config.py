@@ -217,6 +217,8 @@ class AreaConfig:
         "persist_min_runs": "a rate-scaled persistence asks for at least 6 partitions (PERSIST_MIN_RUNS)",
         "view_min_new": "view dominance changed no split on either renderer (replay ablation, docs/area_detection.md)",
         "separation_max_overlap": "a threshold on the separation changed no split on either renderer (replay ablation)",
+        "persist_overlap": "asking the new cluster to overlap between consecutive partitions changed no split on 21 "
+        "cases of both renderers (validate_worlds, 2026-12-24)",
         "max_graph_nodes": "a memory bound never reached by an area's map: the constant MAX_GRAPH_NODES (5000)",
         "max_track_frames": "a memory bound: the constant MAX_TRACK_FRAMES (6000 frames, 5 minutes at 20 Hz)",
     }
@@ -265,7 +267,6 @@ class AreaConfig:
     persist_runs: int = (
         12  # consecutive partitions (at 20 Hz; at_rate scales them) that must agree before a split
     )
-    persist_overlap: float = 0.6  # Jaccard overlap of the new cluster between consecutive partitions
     spectral: SpectralConfig = field(default_factory=SpectralConfig)  # solver parameters
     freespace: FreeSpaceConfig = field(
         default_factory=FreeSpaceConfig
@@ -282,7 +283,6 @@ class AreaConfig:
             "motion_window_m",
             "max_depth",
             "motion_alignment_min",
-            "persist_overlap",
         }
     )
 
@@ -309,9 +309,6 @@ class AreaConfig:
                 f"area config: crossing_evidence must be one of {', '.join(get_args(CrossingEvidence))}, "
                 f"got {self.crossing_evidence!r}"
             )
-        for name in ("persist_overlap",):
-            if not 0.0 <= float(getattr(self, name)) <= 1.0:
-                raise ConfigError(f"area config: {name} must be in [0, 1], got {getattr(self, name)}")
         for name in (
             "ncut_max",
             "lambda2_max",

@@ -48,8 +48,8 @@ once:
    ``boundary.entry_gap_fraction`` of the way across the gap between the old cluster's far and the new cluster's near
    boundary. ``"both"`` asks this and test 3, ``"either"`` whichever holds first.
 5. *Eq. (8) and persistence*: the cut satisfies the paper's thresholds (``ncut_max`` and ``lambda2_max``,
-   0.3 and 0.25), and 1-4 hold for ``persist_runs`` consecutive partitions with the same cut (Jaccard overlap
-   of the new cluster at least ``persist_overlap``): 12 partitions, 0.6 s at 20 Hz with ``partition_every=1``
+   0.3 and 0.25), and 1-4 hold for ``persist_runs`` consecutive partitions with such a cut (whether their new
+   clusters overlap was also asked once, and changed no split): 12 partitions, 0.6 s at 20 Hz with ``partition_every=1``
    (at other frame rates the run scales the count to the same time,
    :meth:`vision_submaps.areas.config.AreaConfig.at_rate`), is long enough that a cut that only appears while
    the camera sweeps past one wall of a room does not survive, and short enough that a door crossing is
@@ -74,7 +74,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .config import CrossingEvidence
-from .detector import AreaDetector, Candidate, _empty_ids
+from .detector import AreaDetector, Candidate
 from .evidence import far_boundary, mostly_in, passage, separating_plane
 
 Array = NDArray[np.float64]
@@ -104,7 +104,6 @@ class PersistentAreaDetector(AreaDetector):
         self._streak = 0
         self._cross_hist: deque[bool] = deque(maxlen=self.config.persist_runs)
         self._entered = -1
-        self._streak_ids: NDArray[np.int64] = _empty_ids()
 
     def _max_depth(self) -> int:
         return self.config.max_depth
@@ -145,11 +144,10 @@ class PersistentAreaDetector(AreaDetector):
             return False, first_reason, first
         best, best_geo = passing[-1]
         reason = self._position_evidence(best, cam, best_geo)
-        same = self._streak > 0 and self._same_cut(best)
-        self._streak = self._streak + 1 if same else 1
-        self._streak_ids = np.asarray(best.new_ids)
-        if not same:
-            self._cross_hist.clear()
+        # A streak is consecutive partitions with a cut that passes the graph tests. Asking also that their
+        # new clusters overlap (Jaccard >= 0.6, the former persist_overlap) changed no split on 21 cases of
+        # both renderers: the graph tests and the camera tests already tie the streak to one boundary.
+        self._streak += 1
         # Partitions of this streak (the last persist_runs) in which the camera tests held.
         self._cross_hist.append(not reason)
         crossed = sum(self._cross_hist)
@@ -158,12 +156,6 @@ class PersistentAreaDetector(AreaDetector):
         if self._streak < cfg.persist_runs or crossed < cfg.persist_runs:
             return False, f"L{best.level}:persisting_{self._streak}_{crossed}", best
         return True, f"L{best.level}:eq8+evidence", best
-
-    def _same_cut(self, cand: Candidate) -> bool:
-        """Whether ``cand``'s new cluster is the streak's (Jaccard overlap at least ``persist_overlap``)."""
-        inter = np.intersect1d(cand.new_ids, self._streak_ids, assume_unique=True).size
-        union = np.union1d(cand.new_ids, self._streak_ids).size
-        return union > 0 and inter / union >= self.config.persist_overlap
 
     def _geometry(self, cand: Candidate) -> _Geometry:
         """The candidate's clusters on the floor plan and the plane separating them (computed once)."""
