@@ -17,7 +17,8 @@ a per-image statistic, the image is brought to the contrast the thresholds were 
    to second order); when ``gain x noise`` exceeds ``max_noise`` (2 grey levels, the noise of the images the
    thresholds were chosen on) the image is first smoothed by a Gaussian whose white-noise reduction
    ``1 / (2 sqrt(pi) sigma)`` brings it back there. Otherwise MSER's stability test would fragment every region
-   on the amplified noise.
+   on the amplified noise. An image whose own noise (or fine texture, which the estimate partly counts as
+   noise) is above ``max_noise`` is smoothed only back to its own level, never below it.
 
 Each image of a pair is normalised on its own statistics (the two views of a rectified pair see the same
 scene and get nearly the same gain; the NCC refinement and the unit-norm descriptors are insensitive to the
@@ -103,9 +104,11 @@ def normalise_contrast(
         return grey, 1.0
     gain = min(cfg.spread / max(spread, 1.0), cfg.max_gain)
     img = grey.astype(np.float32)
-    noise = gain * noise_sigma(grey)
-    if noise > cfg.max_noise:
-        sigma = noise / (2.0 * math.sqrt(math.pi) * cfg.max_noise)
-        img = cv2.GaussianBlur(img, (0, 0), sigma)
+    sigma_n = noise_sigma(grey)
+    # Never smoother than the image was: a noisy image (or one whose fine texture the estimate counts as noise)
+    # keeps its own level, only the stretch's amplification of it is taken back.
+    target = max(cfg.max_noise, sigma_n)
+    if gain * sigma_n > target:
+        img = cv2.GaussianBlur(img, (0, 0), gain * sigma_n / (2.0 * math.sqrt(math.pi) * target))
     out = np.clip(np.rint(128.0 + gain * (img - median)), 0, 255).astype(np.uint8)
     return out, float(gain)
