@@ -12,6 +12,19 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 SHARED_DATA = Path(os.environ.get("VISION_SUBMAPS_DATA", REPO_ROOT.parent / "shared" / "data"))
 
 
+def pytest_configure(config: pytest.Config) -> None:
+    """In a parallel test worker (pytest-xdist, ``-n``), the libraries' own thread pools are limited to one
+    thread: the workers already fill the cores, and nested pools would only make them wait for each other."""
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        import cv2
+        import torch
+        from threadpoolctl import threadpool_limits
+
+        cv2.setNumThreads(1)
+        torch.set_num_threads(1)
+        threadpool_limits(limits=1)
+
+
 def shared_data(*parts: str) -> Path:
     """Path inside the shared data folder, or skip the calling test with a reason when it is absent."""
     path = SHARED_DATA.joinpath(*parts)

@@ -186,9 +186,10 @@ def test_decision_fields_and_restart() -> None:
 def test_split_dates_the_entry_before_the_decision() -> None:
     s = make_stream("room_corridor", seed=0)
     det = make_area_detector(AreaConfig())
-    decisions = [d for d in (det.update(AreaInput(**s.frame_inputs(f))) for f in range(len(s))) if d.split]
-    assert decisions, "no split on the room -> corridor stream"
-    d = decisions[0]
+    d = next(
+        (d for d in (det.update(AreaInput(**s.frame_inputs(f))) for f in range(len(s))) if d.split), None
+    )
+    assert d is not None, "no split on the room -> corridor stream"
     # The decision waits for the evidence to persist; the entry is dated at the crossing, earlier.
     assert d.entered_frame < d.frame
     assert d.frame - d.entered_frame >= AreaConfig().persist_runs - 1

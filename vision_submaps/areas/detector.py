@@ -395,7 +395,7 @@ class AreaDetector(ABC):
                 # New cluster: the view side of this sub-bisection; old: every other node of the graph.
                 labels_full = np.where(bis.labels >= 0, 0, -1).astype(np.int8)
                 labels_full[members[sub_labels == new_side]] = 1
-                ncut, _, _, _ = ncut_value(sim.W, labels_full)
+                ncut, _, _, _ = ncut_value(sim.W, labels_full, check=False)
                 new_lab = 1
             else:
                 ncut = bis.ncut

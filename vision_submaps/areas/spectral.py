@@ -124,7 +124,7 @@ class Bisection:
 
 
 def _check_similarity(W: sp.spmatrix | NDArray[np.float64]) -> sp.csr_matrix:
-    M = sp.csr_matrix(W, dtype=np.float64)
+    M = sp.csr_matrix(W, dtype=np.float64, copy=True)
     if M.shape[0] != M.shape[1]:
         raise VisionSubmapsError(f"similarity matrix must be square, got shape {M.shape}")
     if M.nnz:
@@ -133,24 +133,30 @@ def _check_similarity(W: sp.spmatrix | NDArray[np.float64]) -> sp.csr_matrix:
         asym = abs(M - M.T)
         if asym.nnz and asym.max() > 1e-9 * max(1.0, float(abs(M).max())):
             raise VisionSubmapsError("similarity matrix must be symmetric")
-    M = M.tolil()
-    M.setdiag(0.0)
-    M = M.tocsr()
+    if M.diagonal().any():
+        C = M.tocoo()
+        off = C.row != C.col
+        M = sp.csr_matrix((C.data[off], (C.row[off], C.col[off])), shape=M.shape)
     M.eliminate_zeros()
+    M.sort_indices()
     return M
 
 
-def ncut_value(W: sp.spmatrix | NDArray[np.float64], labels: ArrayLike) -> tuple[float, float, float, float]:
+def ncut_value(
+    W: sp.spmatrix | NDArray[np.float64], labels: ArrayLike, check: bool = True
+) -> tuple[float, float, float, float]:
     """Normalized cut of a two-way partition (Eqs. 4-6, Shi–Malik ``assoc``).
 
     Args:
         W: (N, N) symmetric non-negative similarity (dense or sparse); the diagonal is ignored.
         labels: (N,) side of each node, 0 or 1; nodes with any other label (e.g. -1) are left out.
+        check: validate ``W`` and drop its diagonal (as :func:`bisect`); a caller whose ``W`` is a CSR matrix
+            it built itself, symmetric and with an empty diagonal (the covisibility graph), passes False.
 
     Returns:
         ``(ncut, cut, assoc_A, assoc_B)``; ``ncut`` is NaN if a side has zero association.
     """
-    M = _check_similarity(W)
+    M = _check_similarity(W) if check else sp.csr_matrix(W, dtype=np.float64)
     lab = np.asarray(labels).reshape(-1)
     if lab.shape[0] != M.shape[0]:
         raise VisionSubmapsError(f"labels has {lab.shape[0]} entries for a {M.shape[0]}-node graph")

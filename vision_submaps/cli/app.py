@@ -10,6 +10,8 @@ from typing import Any, TypeVar
 
 import typer
 from rich.console import Console
+from rich.measure import Measurement
+from rich.table import Table
 from tqdm import tqdm
 
 from vision_submaps.core.errors import VisionSubmapsError
@@ -24,6 +26,17 @@ app = typer.Typer(
 
 console = Console(stderr=False)
 err_console = Console(stderr=True)
+
+
+def print_uncropped(table: Table) -> None:
+    """Print a table whole: where the output is no terminal (a log file, a pipe) at the table's own width
+    rather than at 80 columns, which would crop its right-hand columns."""
+    if console.is_terminal:
+        console.print(table)
+        return
+    width = max(console.width, Measurement.get(console, console.options.update_width(1000), table).maximum)
+    Console(file=console.file, width=width).print(table)  # a console's own width caps what it prints
+
 
 _state = {"debug": False, "verbose": False}
 _LOG_FORMAT = "%(levelname)s %(name)s: %(message)s"

@@ -7,8 +7,6 @@ from typing import Any
 
 import typer
 from rich import box
-from rich.console import Console
-from rich.measure import Measurement
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
@@ -17,7 +15,7 @@ from vision_submaps.batch.plan import Task, load_plan
 from vision_submaps.batch.summary import COLUMNS, TOTAL, cell
 from vision_submaps.batch.tasks import TaskResult
 
-from .app import app, console, err_console, handle_errors, quiet_dask_logs
+from .app import app, console, err_console, handle_errors, print_uncropped, quiet_dask_logs
 
 
 def batch_table(rows: list[dict[str, Any]], title: str) -> Table:
@@ -41,16 +39,6 @@ def batch_table(rows: list[dict[str, Any]], title: str) -> Table:
         style = "bold" if total else ("red" if r["state"] == "failed" else None)
         table.add_row(*(cell(r, k, f) for k, _, f in columns), style=style, end_section=total)
     return table
-
-
-def print_uncropped(table: Table) -> None:
-    """Print a table whole: where the output is no terminal (a log file, a pipe) at the table's own width
-    rather than at 80 columns, which would crop its right-hand columns."""
-    if console.is_terminal:
-        console.print(table)
-        return
-    width = max(console.width, Measurement.get(console, console.options.update_width(1000), table).maximum)
-    Console(file=console.file, width=width).print(table)  # a console's own width caps what it prints
 
 
 @app.command("batch")

@@ -27,7 +27,7 @@ from vision_submaps.calibration import (
 from vision_submaps.camera.opencv_yaml import write_rig
 from vision_submaps.core.errors import ConfigError, OutputError
 
-from .app import app, console, err_console, handle_errors
+from .app import app, console, err_console, handle_errors, print_uncropped
 
 logger = logging.getLogger(__name__)
 
@@ -84,7 +84,7 @@ def print_summary(result: StereoCalibrationResult, comparison: dict[str, float] 
         f"{result.coverage_left.cell_fraction:.0%} / {result.coverage_left.hull_fraction:.0%}",
         f"{result.coverage_right.cell_fraction:.0%} / {result.coverage_right.hull_fraction:.0%}",
     )
-    console.print(t)
+    print_uncropped(t)
     s = Table(show_header=False, title="stereo")
     s.add_row("stereo RMS", f"{result.stereo_rms_px:.3f} px over {len(result.stereo_views)} views")
     std = result.std_extrinsics
@@ -102,7 +102,7 @@ def print_summary(result: StereoCalibrationResult, comparison: dict[str, float] 
             f"{comparison['plain_epipolar_median_px']:.3f} / 95 % {comparison['plain_epipolar_p95_px']:.3f} px "
             f"(ours on the same corners: {comparison['epipolar_median_px']:.3f} / {comparison['epipolar_p95_px']:.3f})",
         )
-    console.print(s)
+    print_uncropped(s)
     v = Table(title="per view RMS [px]")
     for col in ("view", "corners L/R", "left", "right", "stereo L/R", "rectified |dy| median"):
         v.add_column(col, justify="right")
@@ -123,7 +123,7 @@ def print_summary(result: StereoCalibrationResult, comparison: dict[str, float] 
             f"{st[0]:.3f}/{st[1]:.3f}" if st else "-",
             _fmt(result.epipolar_per_view_px[name]) if name in result.epipolar_per_view_px else "-",
         )
-    console.print(v)
+    print_uncropped(v)
     for w in result.warnings:
         err_console.print(f"[bold yellow]warning:[/] {w}", highlight=False, soft_wrap=True)
 

@@ -12,7 +12,7 @@ from rich.table import Table
 from vision_submaps.core.errors import ConfigError
 from vision_submaps.evaluation.config import EvaluationConfig
 
-from .app import app, console, err_console, handle_errors
+from .app import app, console, err_console, handle_errors, print_uncropped
 
 
 def _fmt(v: Any, spec: str) -> str:
@@ -45,7 +45,7 @@ def print_evaluation(rep: dict[str, Any]) -> None:
             "" if e["error_frames"] is None else str(e["error_frames"]),
             "" if e["error_m"] is None else f"{e['error_m']:+.2f}",
         )
-    console.print(table)
+    print_uncropped(table)
     summary = Table(show_header=False)
     summary.add_row("precision / recall / F1", f"{tr['precision']:.2f} / {tr['recall']:.2f} / {tr['f1']:.2f}")
     summary.add_row("false splits (frames)", ", ".join(map(str, tr["false_splits"])) or "none")
@@ -146,7 +146,7 @@ def evaluate(
         reports.append(rep)
     if len(reports) < 2:
         return
-    console.print(summary_table(reports))
+    print_uncropped(summary_table(reports))
     cons = split_consistency(reports)
     table = Table(title="where each transition was detected (world frame of the truth)")
     for col in ("transition", "runs detected", "spread (m)"):
@@ -157,7 +157,7 @@ def evaluate(
             f"{v['n_detected']}/{len(v['runs'])}",
             "" if v["spread_m"] is None else f"{v['spread_m']:.2f}",
         )
-    console.print(table)
+    print_uncropped(table)
     console.print(
         "note: the spread compares where the runs detected each transition; it is only meaningful across runs "
         "of the same trajectory (the same sequence of areas) in one world, whose truths share a world frame",

@@ -17,7 +17,7 @@ from vision_submaps.synthetic.generate import list_cases, render_sequence
 from vision_submaps.synthetic.scene import RenderConfig
 from vision_submaps.synthetic.world_file import load_world
 
-from .app import LazyBar, app, console, handle_errors
+from .app import LazyBar, app, console, handle_errors, print_uncropped
 
 _WORLD_PANEL = "Synthetic worlds"
 _OUT_LAYOUTS = ("vision_submaps", "euroc")
@@ -31,7 +31,7 @@ def _print_cases() -> None:
         table.add_row(
             c.world, c.trajectory, str(c.n_frames), f"{c.length_m:.1f} m", " → ".join(c.areas), c.description
         )
-    console.print(table)
+    print_uncropped(table)
 
 
 def _flat_settings(settings: list[str], option: str, cls: str) -> dict[str, object]:

@@ -14,7 +14,7 @@ from vision_submaps.core.formats import read_image, write_tum
 from vision_submaps.core.geometry import se3_inverse
 from vision_submaps.datasets import SequenceWriter, open_sequence
 
-from .app import LazyBar, app, console, err_console, handle_errors
+from .app import LazyBar, app, console, err_console, handle_errors, print_uncropped
 
 
 @app.command("info")
@@ -68,7 +68,7 @@ def info(
     table.add_row("ground truth", f"found: {len(gt.timestamps_s)} poses ({gt.source})" if gt else "not found")
     for note in seq.skipped:
         table.add_row("note", note)
-    console.print(table)
+    print_uncropped(table)
     for warning in warnings:
         err_console.print(f"[bold yellow]warning:[/] {warning}", highlight=False, soft_wrap=True)
 
