@@ -1,4 +1,5 @@
-"""RootSIFT descriptors of affine-normalised elliptical regions (the only module that imports torch/kornia).
+"""RootSIFT descriptors of affine-normalised elliptical regions (the only module that uses torch/kornia, imported
+when a descriptor is first built, so that commands which describe nothing start without them).
 
 Each ellipse ``Σ`` becomes a local affine frame (LAF) ``[A | c]`` with ``A A^T = s² Σ``: ``A`` maps the unit
 square of a patch onto the measurement region, ``s`` times the detected ellipse (the region alone is too
@@ -22,16 +23,16 @@ import math
 import threading
 import time
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import cv2
 import numpy as np
-import torch
-import torch.nn.functional as F
-from kornia.feature import LAFOrienter, SIFTDescriptor
 from numpy.typing import NDArray
 
 from vision_submaps.core.errors import ConfigError, InputError, VisionSubmapsError
+
+if TYPE_CHECKING:
+    import torch
 
 logger = logging.getLogger(__name__)
 
@@ -172,6 +173,10 @@ class SiftHistograms:
     """
 
     def __init__(self, patch_size: int, device: torch.device) -> None:
+        import torch
+        import torch.nn.functional as F
+        from kornia.feature import SIFTDescriptor
+
         ref = SIFTDescriptor(patch_size=patch_size, rootsift=True)
         self.patch_size = patch_size
         self.n_angles = int(ref.num_ang_bins)
@@ -199,6 +204,9 @@ class SiftHistograms:
 
     def __call__(self, patches: NDArray[np.uint8]) -> torch.Tensor:
         """(B, P, P) uint8 patches → (B, 128) float32 RootSIFT descriptors (call under ``torch.inference_mode``)."""
+        import torch
+        import torch.nn.functional as F
+
         b, ps, na = patches.shape[0], self.patch_size, self.n_angles
         x = torch.from_numpy(patches).to(self.device, torch.float32).div_(255.0)
         p = F.pad(x[:, None], (1, 1, 1, 1), "replicate")[:, 0]
@@ -239,6 +247,9 @@ class RegionDescriptor:
     """
 
     def __init__(self, cfg: DescriptorConfig | None = None) -> None:
+        import torch
+        from kornia.feature import LAFOrienter
+
         self.cfg = cfg or DescriptorConfig()
         try:
             self.device = torch.device(self.cfg.device)
@@ -290,6 +301,8 @@ class RegionDescriptor:
         Raises:
             InputError: the image is not a 2-D uint8 array or the region arrays have mismatched shapes.
         """
+        import torch
+
         img = np.asarray(image)
         if img.ndim != 2 or img.dtype != np.uint8:
             raise InputError(

@@ -226,6 +226,9 @@ def _serve(inp: IO[bytes], out: IO[bytes]) -> None:
     from .regions import detect_regions
 
     cv2.setNumThreads(1)
+    # torch and kornia are loaded before the child says it is ready, not inside the first timed request.
+    import kornia.feature  # noqa: F401
+
     pickle.dump(("ready", None), out, protocol=pickle.HIGHEST_PROTOCOL)
     out.flush()
     cfg = StereoConfig()
