@@ -65,6 +65,9 @@ def test_one_worker_is_this_process_and_bad_settings(without_dask: None) -> None
 
 def test_a_scheduler_that_is_not_there() -> None:
     dask = pytest.importorskip("dask", reason="dask.distributed is not installed")
+    # distributed's defaults must be in dask's config before the override: a set() of a key whose section is
+    # not there yet removes the whole section on exit, and every later cluster in this process fails.
+    pytest.importorskip("distributed", reason="dask.distributed is not installed")
     with dask.config.set({"distributed.comm.timeouts.connect": "1s"}):
         with pytest.raises(ConfigError, match="--scheduler tcp://127.0.0.1:9: cannot connect"):
             with Engine[int, int](workers=2, scheduler="tcp://127.0.0.1:9"):
