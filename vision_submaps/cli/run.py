@@ -80,7 +80,9 @@ def run(
     ),
     out: Path = typer.Option(..., "--out", help="Results folder."),
     config: Path = typer.Option(
-        None, "--config", help="YAML file with sections stereo, mapping, areas, revisit."
+        None,
+        "--config",
+        help="YAML file with sections frontend, mapping, areas, run (vision-submaps config --defaults prints them).",
     ),
     set_: list[str] = typer.Option(
         [], "--set", help="Override a setting, e.g. --set areas.detector=paper (repeatable)."

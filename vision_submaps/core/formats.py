@@ -346,6 +346,7 @@ def write_landmarks_npz(
     t_frontend_ms: float,
     scan_m: Any = None,
     keypoints: Any = None,
+    thumbnail: Any = None,
 ) -> Path:
     """Store one frame's front-end output as a compressed ``.npz``.
 
@@ -356,6 +357,7 @@ def write_landmarks_npz(
         t_frontend_ms: front-end time, milliseconds.
         scan_m: optional (M, 3) range scan of :meth:`vision_submaps.areas.freespace.RangeScanner.scan`.
         keypoints: optional :class:`~vision_submaps.core.types.StereoKeypoints` (stored as ``keypoint_*``).
+        thumbnail: optional :class:`~vision_submaps.core.types.Thumbnail` (stored as ``thumbnail_*``).
     """
     path = Path(path)
     tmp = _atomic_path(path).with_suffix(".npz")
@@ -365,15 +367,18 @@ def write_landmarks_npz(
     if keypoints is not None:
         arrays["keypoint_z_px"] = keypoints.z_px
         arrays["keypoint_descriptor"] = keypoints.descriptor
+    if thumbnail is not None:
+        arrays["thumbnail_image"] = thumbnail.image
+        arrays["thumbnail_scale"] = np.array([thumbnail.scale_x, thumbnail.scale_y])
     np.savez_compressed(tmp, n_regions=np.int64(n_regions), t_frontend_ms=np.float64(t_frontend_ms), **arrays)
     tmp.replace(path)
     return path
 
 
-def read_landmarks_npz(path: str | Path) -> tuple[Any, int, float, Any, Any]:
+def read_landmarks_npz(path: str | Path) -> tuple[Any, int, float, Any, Any, Any]:
     """Read what :func:`write_landmarks_npz` wrote: (landmarks, n_regions, t_frontend_ms, scan_m or None,
-    keypoints or None)."""
-    from .types import StereoKeypoints, StereoLandmarks
+    keypoints or None, thumbnail or None)."""
+    from .types import StereoKeypoints, StereoLandmarks, Thumbnail
 
     path = Path(path)
     try:
@@ -385,6 +390,12 @@ def read_landmarks_npz(path: str | Path) -> tuple[Any, int, float, Any, Any]:
                 if "keypoint_z_px" in data.files
                 else None
             )
-            return StereoLandmarks(**fields), int(data["n_regions"]), float(data["t_frontend_ms"]), scan, kp
+            thumb = (
+                Thumbnail(data["thumbnail_image"], *(float(v) for v in data["thumbnail_scale"]))
+                if "thumbnail_image" in data.files
+                else None
+            )
+            landmarks = StereoLandmarks(**fields)
+            return landmarks, int(data["n_regions"]), float(data["t_frontend_ms"]), scan, kp, thumb
     except (OSError, KeyError, ValueError) as exc:
         raise InputError(path, f"not a landmark cache file ({exc})") from None

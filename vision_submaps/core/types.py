@@ -92,3 +92,25 @@ class StereoKeypoints:
     def empty() -> StereoKeypoints:
         """A pair without keypoints."""
         return StereoKeypoints(np.zeros((0, 3)), np.zeros((0, 32), dtype=np.uint8))
+
+
+@dataclass(frozen=True)
+class Thumbnail:
+    """A small, smoothed copy of a rectified left image: the odometry's whole-image evidence of a turn
+    (:mod:`vision_submaps.mapping.compass`).
+
+    Attributes:
+        image: (h, w) float32 grey levels of the contrast-normalised left image, area-averaged to about
+            ``THUMBNAIL_WIDTH_PX`` columns and Gaussian-smoothed (σ 1 px).
+        scale_x: ``w / W`` of the full image (pixel ``u`` of the full image is ``(u + 0.5) scale_x - 0.5`` here).
+        scale_y: ``h / H``.
+    """
+
+    image: NDArray[np.float32]
+    scale_x: float
+    scale_y: float
+
+
+#: Columns of a :class:`Thumbnail`: 160 px resolves about 0.5° at a 77° field of view, and one alignment of
+#: two thumbnails costs well under a millisecond.
+THUMBNAIL_WIDTH_PX = 160

@@ -115,6 +115,7 @@ def frontend_key(cfg: PipelineConfig) -> str:
         {
             "frontend": to_dict(cfg.frontend),
             "version": __version__,
+            "cache_format": 2,  # 2: with the left image's thumbnail
         },
         sort_keys=True,
     )

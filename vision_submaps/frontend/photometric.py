@@ -39,6 +39,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vision_submaps.core.errors import ConfigError
+from vision_submaps.core.types import THUMBNAIL_WIDTH_PX, Thumbnail
 
 #: Immerkær's noise mask: the difference of two Laplacians, zero on any locally quadratic intensity.
 _NOISE_MASK = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], dtype=np.float32)
@@ -112,3 +113,12 @@ def normalise_contrast(
         img = cv2.GaussianBlur(img, (0, 0), gain * sigma_n / (2.0 * math.sqrt(math.pi) * target))
     out = np.clip(np.rint(128.0 + gain * (img - median)), 0, 255).astype(np.uint8)
     return out, float(gain)
+
+
+def make_thumbnail(grey: NDArray[np.uint8]) -> Thumbnail:
+    """The :class:`Thumbnail` of a grey image (area averaging, then a Gaussian of σ 1 px)."""
+    h, w = grey.shape[:2]
+    tw = min(THUMBNAIL_WIDTH_PX, w)
+    th = max(1, round(h * tw / w))
+    small = cv2.resize(grey, (tw, th), interpolation=cv2.INTER_AREA).astype(np.float32)
+    return Thumbnail(cv2.GaussianBlur(small, (0, 0), 1.0), tw / w, th / h)

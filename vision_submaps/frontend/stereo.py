@@ -25,14 +25,14 @@ from numpy.typing import NDArray
 from vision_submaps.camera.rig import StereoRig
 from vision_submaps.camera.stereo_camera import StereoCamera
 from vision_submaps.core.errors import VisionSubmapsError
-from vision_submaps.core.types import StereoKeypoints, StereoLandmarks
+from vision_submaps.core.types import StereoKeypoints, StereoLandmarks, Thumbnail
 
 from .config import StereoConfig
 from .descriptors import DESCRIPTOR_DIM, RegionDescriptor
 from .ellipses import ellipse_axes
 from .keypoints import stereo_keypoints
 from .matching import StereoMatches, candidate_pairs, match_regions, ncc_refine
-from .photometric import normalise_contrast
+from .photometric import make_thumbnail, normalise_contrast
 from .rectification import check_pair
 from .regions import EllipseRegions, RegionConfig, as_grey_u8, detect_regions
 from .triangulation import triangulate, triangulation_covariance
@@ -56,6 +56,8 @@ class FrontendResult:
         matches: the accepted matches (indices into the region sets; same order as ``landmarks``).
         keypoints: the pair's stereo corner keypoints (:mod:`~vision_submaps.frontend.keypoints`), or None when
             the previous pair gave enough landmarks.
+        thumbnail: a small copy of the contrast-normalised left image (the odometry's whole-image evidence of
+            a turn, :mod:`vision_submaps.mapping.compass`).
         timings_ms: per step, milliseconds. CPU time of the thread that ran the step: detect_left,
             detect_right, describe (sum over both images). Wall time: detect_wall, describe_wall (the two
             images run in parallel with ``parallel_detect``), detect_describe_wall, match, triangulate, keypoints, total.
@@ -77,6 +79,7 @@ class FrontendResult:
     matches: StereoMatches
     timings_ms: dict[str, float]
     keypoints: StereoKeypoints | None = None
+    thumbnail: Thumbnail | None = None
 
 
 class StereoFrontend:
@@ -283,7 +286,7 @@ class StereoFrontend:
             "front end: %d/%d regions (%d/%d described), %d landmarks, %.1f ms",
             len(rl), len(rr), use_l.size, use_r.size, len(landmarks), t["total"],
         )  # fmt: skip
-        return FrontendResult(landmarks, rl, rr, matches, t, keypoints)
+        return FrontendResult(landmarks, rl, rr, matches, t, keypoints, make_thumbnail(gl))
 
     def _start_right(
         self, in_worker: Callable[[], Callable[[], _R]] | None, here: Callable[[], _R]

@@ -45,8 +45,8 @@ from scipy.stats import chi2
 
 from vision_submaps.camera.stereo_camera import StereoCamera
 from vision_submaps.core.errors import VisionSubmapsError
-from vision_submaps.core.geometry import se3_inverse
-from vision_submaps.core.types import StereoKeypoints, StereoLandmarks
+from vision_submaps.core.geometry import se3, se3_inverse
+from vision_submaps.core.types import StereoKeypoints, StereoLandmarks, Thumbnail
 
 from .association import (
     Association,
@@ -56,6 +56,7 @@ from .association import (
     ransac_check,
     register_to_map,
 )
+from .compass import align_rotation
 from .config import MapperConfig
 from .ekf import StereoEkf
 from .landmarks import LandmarkBookkeeping
@@ -64,6 +65,7 @@ from .odometry import (
     OdometryResult,
     constant_velocity_motion,
     estimate_relative_pose,
+    estimate_relative_pose_guided,
     estimate_relative_pose_keypoints,
     stereo_measurements,
 )
@@ -90,6 +92,7 @@ class _Tracked:
     visible: NDArray[np.intp]  # landmarks predicted visible
     vo_ok: bool = False  # visual odometry gave the prediction
     vo_keypoints: bool = False  # ... from the corner keypoints
+    vo_compass: bool = False  # the thumbnails' turn guided the matching or gave the prediction
     recovered: bool = False  # the pose was reset by relocalisation
     predicted_only: bool = False  # no update was made
     t_vo: float = 0.0  # seconds of the odometry, prediction, association and update
@@ -141,6 +144,7 @@ class LocalMapper(LandmarkBookkeeping):
         self._reset_map(StereoEkf())
         self._prev_frame: StereoLandmarks | None = None
         self._prev_keypoints: StereoKeypoints | None = None
+        self._prev_thumbnail: Thumbnail | None = None
         self._prev_time: float | None = None
         self._last_motion: Array = np.eye(4)  # T_prev_cur of the last frame step (posterior)
         self._last_dt: float = 0.0
@@ -283,6 +287,7 @@ class LocalMapper(LandmarkBookkeeping):
         timestamp_s: float,
         landmarks: StereoLandmarks,
         keypoints: StereoKeypoints | None = None,
+        thumbnail: Thumbnail | None = None,
     ) -> MapFrame:
         """Run prediction, association, update and map management for one frame.
 
@@ -292,6 +297,9 @@ class LocalMapper(LandmarkBookkeeping):
             landmarks: the frame's stereo landmarks (rectified left pixels).
             keypoints: the frame's stereo corner keypoints, when the front end gave them: the odometry also
                 tries them when the region landmarks give too little (``odometry.keypoint_below_inliers``).
+            thumbnail: a small copy of the frame's left image: when both odometries fail, the turn that aligns
+                it with the previous frame's (:mod:`vision_submaps.mapping.compass`) guides the matching, or
+                gives the prediction itself (``odometry.compass``).
 
         Returns:
             The frame's map output.
@@ -301,7 +309,7 @@ class LocalMapper(LandmarkBookkeeping):
                 (which the recovery logic should make impossible).
         """
         with self._blas_limit():
-            return self._process(frame_index, float(timestamp_s), landmarks, keypoints)
+            return self._process(frame_index, float(timestamp_s), landmarks, keypoints, thumbnail)
 
     # -- checkpoints: the BLAS controller holds library handles; it is looked up again after unpickling ----
 
@@ -345,7 +353,12 @@ class LocalMapper(LandmarkBookkeeping):
     # -- the per-frame steps ----------------------------------------------------------------------------
 
     def _process(
-        self, frame_index: int, t_s: float, landmarks: StereoLandmarks, keypoints: StereoKeypoints | None
+        self,
+        frame_index: int,
+        t_s: float,
+        landmarks: StereoLandmarks,
+        keypoints: StereoKeypoints | None,
+        thumbnail: Thumbnail | None,
     ) -> MapFrame:
         t_start = time.perf_counter()
         self._check_timestamp(frame_index, t_s)
@@ -354,7 +367,7 @@ class LocalMapper(LandmarkBookkeeping):
         if self._desc.shape[1] == 0 and len(obs):
             self._desc = np.zeros((self.n_landmarks, obs.descriptor.shape[1]), dtype=np.float32)
         if self._started:
-            track = self._track(frame_index, t_s, obs, z_obs, keypoints)
+            track = self._track(frame_index, t_s, obs, z_obs, keypoints, thumbnail)
         else:
             empty = np.zeros(0, dtype=np.intp)
             track = _Tracked(empty, empty, np.zeros(len(obs), dtype=bool), empty)
@@ -377,6 +390,7 @@ class LocalMapper(LandmarkBookkeeping):
         self._started = True
         self._prev_frame = obs
         self._prev_keypoints = keypoints
+        self._prev_thumbnail = thumbnail
         self._prev_time = t_s
         self._last_frame_index = frame_index
         T_map_cam = self.ekf.T_map_cam
@@ -398,6 +412,7 @@ class LocalMapper(LandmarkBookkeeping):
             n_visible=int(len(track.visible)),
             vo_ok=track.vo_ok,
             vo_keypoints=track.vo_keypoints,
+            vo_compass=track.vo_compass,
             predicted_only=track.predicted_only,
             recovered=track.recovered,
             times=FrameTimes(
@@ -425,6 +440,7 @@ class LocalMapper(LandmarkBookkeeping):
         obs: StereoLandmarks,
         z_obs: Array,
         keypoints: StereoKeypoints | None,
+        thumbnail: Thumbnail | None = None,
     ) -> _Tracked:
         """Steps 1-4 of a frame after the first: prediction, association (with recovery) and update."""
         T_before = self.ekf.T_map_cam
@@ -444,9 +460,22 @@ class LocalMapper(LandmarkBookkeeping):
             vo_kp = estimate_relative_pose_keypoints(prev_kp, keypoints, self.camera, dt_s, self._odo_cfg)
             if vo_kp.ok and (vo is None or not vo.ok or vo_kp.n_inliers > vo.n_inliers):
                 vo, vo_keypoints = vo_kp, True
+        vo_compass = False
+        prev_thumb = getattr(self, "_prev_thumbnail", None)  # None in a checkpoint of an older version
+        if (
+            (vo is None or not vo.ok)
+            and self._odo_cfg.compass
+            and thumbnail is not None
+            and prev_thumb is not None
+        ):
+            c_vo, c_kp, vo_compass = self._compass(frame_index, dt_s, obs, keypoints, prev_thumb, thumbnail)
+            if c_vo is not None:
+                vo, vo_keypoints = c_vo, c_kp
         t_vo = time.perf_counter() - t0
         t0 = time.perf_counter()
-        vo_ok, gate_pose_cov = self._predict(frame_index, dt_s, vo, vo_keypoints)
+        vo_ok, gate_pose_cov = self._predict(frame_index, dt_s, vo, vo_keypoints or vo_compass)
+        if vo_compass and vo is not None and vo.n_inliers == 0:
+            vo_ok = False  # the turn alone: the association's weak-prior checks apply
         t_pred = time.perf_counter() - t0
 
         # 2. association (and 4. recovery)
@@ -469,6 +498,7 @@ class LocalMapper(LandmarkBookkeeping):
             assoc.visible_slots,
             vo_ok=vo_ok,
             vo_keypoints=vo_keypoints and vo_ok,
+            vo_compass=vo_compass,
             recovered=recovered,
             predicted_only=predicted_only,
             t_vo=t_vo,
@@ -477,14 +507,62 @@ class LocalMapper(LandmarkBookkeeping):
             t_upd=t_upd,
         )
 
+    def _compass(
+        self,
+        frame_index: int,
+        dt_s: float,
+        obs: StereoLandmarks,
+        keypoints: StereoKeypoints | None,
+        prev_thumb: Thumbnail,
+        thumbnail: Thumbnail,
+    ) -> tuple[OdometryResult | None, bool, bool]:
+        """The odometry of a frame whose descriptor odometries failed, from the turn between the thumbnails.
+
+        The turn guides the matching of the previous frame's landmarks and corners
+        (:func:`~vision_submaps.mapping.odometry.estimate_relative_pose_guided`); when that registration fails
+        too, the prediction is the turn with the constant-velocity translation (``n_inliers`` 0), rotation std
+        ``compass_sigma_rad``. Returns the odometry (None: no turn found), whether it came from keypoints, and
+        whether the turn was found.
+        """
+        cfg = self._odo_cfg
+        turn = align_rotation(prev_thumb, thumbnail, self.camera, min_ncc=cfg.compass_min_ncc)
+        if not turn.ok:
+            logger.debug("frame %d: no turn from the thumbnails (%s)", frame_index, turn.reason)
+            return None, False, False
+        if self._prev_frame is not None:
+            vo, from_kp = estimate_relative_pose_guided(
+                self._prev_frame,
+                obs,
+                self._prev_keypoints,
+                keypoints,
+                turn.R_cur_prev,
+                self.camera,
+                dt_s,
+                cfg,
+            )
+            if vo.ok:
+                return vo, from_kp, True
+        T_cv, Q = constant_velocity_motion(
+            self._last_motion,
+            self._last_dt,
+            dt_s,
+            self.config.cv_rot_sigma_rad_s,
+            self.config.cv_trans_sigma_m_s,
+        )
+        cov = Q.copy()
+        cov[:3, :3] = cfg.compass_sigma_rad**2 * np.eye(3)
+        T = se3(turn.R_cur_prev.T, T_cv[:3, 3])
+        logger.debug("frame %d: prediction by the thumbnails' turn (NCC %.2f)", frame_index, turn.ncc)
+        return OdometryResult(ok=True, T_prev_cur=T, cov=cov, n_matches=0, n_inliers=0), False, True
+
     def _predict(
-        self, frame_index: int, dt_s: float, vo: OdometryResult | None, vo_keypoints: bool = False
+        self, frame_index: int, dt_s: float, vo: OdometryResult | None, independent: bool = False
     ) -> tuple[bool, Array | None]:
         """EKF prediction by the odometry, or by constant velocity when it failed.
 
         An odometry of the region landmarks shares its pixels with the update (``odometry_gates_only``: its mean
-        only); one of the corner keypoints (``vo_keypoints``) does not, as keypoints never enter the update, so
-        its covariance is the prediction noise.
+        only); one of the corner keypoints or of the thumbnails' turn (``independent``) does not, as neither
+        enters the update, so its covariance is the prediction noise.
 
         Returns:
             Whether the odometry gave the prediction, and the extra pose covariance of the association gates
@@ -496,7 +574,7 @@ class LocalMapper(LandmarkBookkeeping):
         )
         if vo is not None and vo.ok:
             dR, dt = vo.T_prev_cur[:3, :3], vo.T_prev_cur[:3, 3]
-            if cfg.odometry_gates_only and not vo_keypoints:
+            if cfg.odometry_gates_only and not independent:
                 # The odometry's information comes from the pixels of this frame and the previous one, which
                 # the update (and the map) use as well: it gives the mean of the prediction, its covariance
                 # only the association gates; the filter's prediction noise is the motion model's.

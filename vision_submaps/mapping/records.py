@@ -51,6 +51,8 @@ class MapFrame:
         n_visible: landmarks predicted visible in this frame.
         vo_ok: visual odometry gave the prediction (False: constant velocity).
         vo_keypoints: that odometry came from the corner keypoints rather than the region landmarks.
+        vo_compass: the turn between the frames' thumbnails (:mod:`vision_submaps.mapping.compass`) guided the
+            odometry's matching, or (with ``vo_ok`` False) gave the prediction itself.
         predicted_only: no update was made (nothing associated).
         recovered: the pose was reset by relocalisation against the local map.
         times: per-step times.
@@ -75,6 +77,7 @@ class MapFrame:
     recovered: bool
     times: FrameTimes
     vo_keypoints: bool = False
+    vo_compass: bool = False
 
 
 @dataclass(frozen=True)

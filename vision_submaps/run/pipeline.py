@@ -39,7 +39,7 @@ from vision_submaps.camera.rig import StereoRig
 from vision_submaps.camera.stereo_camera import StereoCamera
 from vision_submaps.core.errors import ConfigError, VisionSubmapsError
 from vision_submaps.core.geometry import se3_inverse, transform_points
-from vision_submaps.core.types import StereoKeypoints, StereoLandmarks
+from vision_submaps.core.types import StereoKeypoints, StereoLandmarks, Thumbnail
 from vision_submaps.frontend.config import StereoConfig
 from vision_submaps.frontend.rangescan import RangeScanner
 from vision_submaps.frontend.stereo import StereoFrontend
@@ -117,6 +117,7 @@ class FrontEndOutput(NamedTuple):
         scan: (M, 3) range scan in the camera frame, or None on frames without one.
         keypoints: the pair's stereo corner keypoints for the odometry, or None (the previous pair gave enough
             landmarks, :mod:`vision_submaps.frontend.keypoints`).
+        thumbnail: the small copy of the left image the odometry aligns on fast turns, or None.
     """
 
     landmarks: StereoLandmarks
@@ -124,6 +125,7 @@ class FrontEndOutput(NamedTuple):
     t_frontend_ms: float
     scan: Array | None
     keypoints: StereoKeypoints | None = None
+    thumbnail: Thumbnail | None = None
 
 
 @dataclass(frozen=True)
@@ -222,7 +224,12 @@ class Pipeline:
         fs = self.cfg.frontend.rangescan
         scan = self.scanner.scan(left, right) if fs.enabled and frame_index % fs.every_frames == 0 else None
         return FrontEndOutput(
-            fe.landmarks, len(fe.regions_left), 1e3 * (time.perf_counter() - t0), scan, fe.keypoints
+            fe.landmarks,
+            len(fe.regions_left),
+            1e3 * (time.perf_counter() - t0),
+            scan,
+            fe.keypoints,
+            fe.thumbnail,
         )
 
     def prefetch(self, right: NDArray[np.uint8]) -> bool:
@@ -239,6 +246,7 @@ class Pipeline:
         t_frontend_ms: float,
         scan: Array | None = None,
         keypoints: StereoKeypoints | None = None,
+        thumbnail: Thumbnail | None = None,
     ) -> FrameRecord:
         """Every stage after the front end, on the frame's stereo landmarks and range scan.
 
@@ -246,7 +254,7 @@ class Pipeline:
         output can be computed once and reused by runs that differ in later stages (``compare``).
         """
         t1 = time.perf_counter()
-        mf = self.mapper.process(frame_index, timestamp_s, landmarks, keypoints)
+        mf = self.mapper.process(frame_index, timestamp_s, landmarks, keypoints, thumbnail)
         t2 = time.perf_counter()
         lm = self.mapper.landmarks()
         pts_world = (
@@ -319,6 +327,7 @@ class Pipeline:
             "predicted_only": mf.predicted_only,
             "recovered": mf.recovered,
             "vo_keypoints": mf.vo_keypoints,
+            "vo_compass": mf.vo_compass,
             "free_width_m": math.nan if width is None else width,
             "n_graph_nodes": decision.n_nodes,
             "ncut": decision.ncut,

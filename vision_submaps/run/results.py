@@ -40,6 +40,7 @@ FRAME_COLUMNS = (
     "predicted_only",
     "recovered",
     "vo_keypoints",
+    "vo_compass",
     "free_width_m",
     "n_graph_nodes",
     "ncut",
