@@ -100,13 +100,13 @@ class Thumbnail:
     (:mod:`vision_submaps.mapping.compass`).
 
     Attributes:
-        image: (h, w) float32 grey levels of the contrast-normalised left image, area-averaged to about
-            ``THUMBNAIL_WIDTH_PX`` columns and Gaussian-smoothed (σ 1 px).
+        image: (h, w) uint8 grey levels of the contrast-normalised left image, area-averaged to
+            ``THUMBNAIL_WIDTH_PX`` columns (19 kB at 160 x 120; the alignment smooths it).
         scale_x: ``w / W`` of the full image (pixel ``u`` of the full image is ``(u + 0.5) scale_x - 0.5`` here).
         scale_y: ``h / H``.
     """
 
-    image: NDArray[np.float32]
+    image: NDArray[np.uint8]
     scale_x: float
     scale_y: float
 

@@ -116,9 +116,8 @@ def normalise_contrast(
 
 
 def make_thumbnail(grey: NDArray[np.uint8]) -> Thumbnail:
-    """The :class:`Thumbnail` of a grey image (area averaging, then a Gaussian of σ 1 px)."""
+    """The :class:`Thumbnail` of a grey image (area averaging)."""
     h, w = grey.shape[:2]
     tw = min(THUMBNAIL_WIDTH_PX, w)
     th = max(1, round(h * tw / w))
-    small = cv2.resize(grey, (tw, th), interpolation=cv2.INTER_AREA).astype(np.float32)
-    return Thumbnail(cv2.GaussianBlur(small, (0, 0), 1.0), tw / w, th / h)
+    return Thumbnail(cv2.resize(grey, (tw, th), interpolation=cv2.INTER_AREA), tw / w, th / h)

@@ -41,6 +41,9 @@ Array = NDArray[np.float64]
 
 #: Yaw step of the coarse search on the half-size thumbnails, radians (2° is about one pixel there at f = 50).
 COARSE_STEP_RAD = math.radians(2.0)
+#: Gaussian smoothing of the thumbnails before alignment, pixels: the translation between frames (a few
+#: centimetres) moves near points by a thumbnail pixel or two, which it absorbs.
+SMOOTH_PX = 1.0
 #: Steps of the coordinate-descent refinement on the thumbnails, radians.
 REFINE_STEPS_RAD = tuple(math.radians(s) for s in (1.0, 0.5, 0.25, 0.125))
 
@@ -130,10 +133,11 @@ def align_rotation(
     if prev.image.shape != cur.image.shape:
         return CompassResult(False, eye, 0.0, 0.0, "thumbnails differ in size")
     K = _intrinsics(camera, cur.scale_x, cur.scale_y)
+    img_prev, img_cur = (cv2.GaussianBlur(t.image.astype(np.float32), (0, 0), SMOOTH_PX) for t in (prev, cur))
     # 1. Coarse yaw profile on half-size thumbnails, over every yaw that leaves min_overlap shared.
-    half_prev, half_cur = cv2.pyrDown(prev.image), cv2.pyrDown(cur.image)
-    sx = half_cur.shape[1] / cur.image.shape[1]
-    sy = half_cur.shape[0] / cur.image.shape[0]
+    half_prev, half_cur = cv2.pyrDown(img_prev), cv2.pyrDown(img_cur)
+    sx = half_cur.shape[1] / img_cur.shape[1]
+    sy = half_cur.shape[0] / img_cur.shape[0]
     K_half = np.array([[sx, 0, 0.5 * sx - 0.5], [0, sy, 0.5 * sy - 0.5], [0, 0, 1.0]]) @ K
     coarse = _Scorer(half_prev, half_cur, K_half, min_overlap)
     reach = horizontal_fov_rad(camera) * (1.0 - min_overlap)
@@ -152,7 +156,7 @@ def align_rotation(
             False, eye, best, 0.0, f"ambiguous turn ({math.degrees(float(yaws[k])):.0f}° or {y2:.0f}°)"
         )
     # 2. Yaw, pitch and roll refined by coordinate descent on the full thumbnails.
-    fine = _Scorer(prev.image, cur.image, K, min_overlap)
+    fine = _Scorer(img_prev, img_cur, K, min_overlap)
     rv = np.array([0.0, float(yaws[k]), 0.0])
     score, overlap = fine(rv)
     for step in REFINE_STEPS_RAD:
