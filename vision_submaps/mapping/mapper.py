@@ -45,7 +45,7 @@ from scipy.stats import chi2
 
 from vision_submaps.camera.stereo_camera import StereoCamera
 from vision_submaps.core.errors import VisionSubmapsError
-from vision_submaps.core.geometry import se3, se3_inverse
+from vision_submaps.core.geometry import se3, se3_inverse, so3_log
 from vision_submaps.core.types import StereoKeypoints, StereoLandmarks, Thumbnail
 
 from .association import (
@@ -62,6 +62,7 @@ from .ekf import StereoEkf
 from .landmarks import LandmarkBookkeeping
 from .observation import compose_pose
 from .odometry import (
+    CHI2_3_99,
     OdometryResult,
     constant_velocity_motion,
     estimate_relative_pose,
@@ -520,9 +521,9 @@ class LocalMapper(LandmarkBookkeeping):
 
         The turn guides the matching of the previous frame's landmarks and corners
         (:func:`~vision_submaps.mapping.odometry.estimate_relative_pose_guided`); when that registration fails
-        too, the prediction is the turn with the constant-velocity translation (``n_inliers`` 0), rotation std
-        ``compass_sigma_rad``. Returns the odometry (None: no turn found), whether it came from keypoints, and
-        whether the turn was found.
+        too and the turn refutes constant velocity, the prediction is the turn with the constant-velocity
+        translation (``n_inliers`` 0), rotation std ``compass_sigma_rad``. Returns the odometry (None: constant
+        velocity stands), whether it came from keypoints, and whether the turn was used.
         """
         cfg = self._odo_cfg
         turn = align_rotation(prev_thumb, thumbnail, self.camera, min_ncc=cfg.compass_min_ncc)
@@ -549,6 +550,13 @@ class LocalMapper(LandmarkBookkeeping):
             self.config.cv_rot_sigma_rad_s,
             self.config.cv_trans_sigma_m_s,
         )
+        # The turn alone replaces constant velocity only where it refutes it (outside the χ²(3) 99 % bound of
+        # the motion model's rotation noise); within it the steadier of the two stands: aligned thumbnails of a
+        # near wall read 0.5-1° per frame off, biased by the parallax of the translation (worldgen V2).
+        miss = float(np.linalg.norm(so3_log(T_cv[:3, :3].T @ turn.R_cur_prev.T)))
+        if miss**2 < CHI2_3_99 * float(Q[0, 0]):
+            logger.debug("frame %d: the thumbnails' turn agrees with constant velocity", frame_index)
+            return None, False, False
         cov = Q.copy()
         cov[:3, :3] = cfg.compass_sigma_rad**2 * np.eye(3)
         T = se3(turn.R_cur_prev.T, T_cv[:3, 3])
