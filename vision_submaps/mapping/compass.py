@@ -15,7 +15,7 @@ the two :class:`~vision_submaps.core.types.Thumbnail` images over their overlap,
 roll by coordinate descent. The translation between frames (centimetres) only shifts near points by a few
 thumbnail pixels, which the smoothing absorbs.
 
-The result is accepted only when the alignment is good (NCC at least ``min_ncc`` over at least
+The result is accepted only when the alignment is good (NCC at least ``min_ncc``, 0.9, over at least
 ``min_overlap`` of the image) and unambiguous (no other local maximum of the yaw profile within ``margin``
 of the best: a plain wall aligns with itself at every angle and repeated tiles at several). The map stage
 (:meth:`vision_submaps.mapping.mapper.LocalMapper`) then uses it to predict where each landmark and corner of
@@ -41,6 +41,8 @@ Array = NDArray[np.float64]
 
 #: Yaw step of the coarse search on the half-size thumbnails, radians (2° is about one pixel there at f = 50).
 COARSE_STEP_RAD = math.radians(2.0)
+#: The coarse profile (half size, 2° steps) may sit this far below the refined NCC of the same turn.
+COARSE_SLACK = 0.15
 #: Gaussian smoothing of the thumbnails before alignment, pixels: the translation between frames (a few
 #: centimetres) moves near points by a thumbnail pixel or two, which it absorbs.
 SMOOTH_PX = 1.0
@@ -112,7 +114,7 @@ def align_rotation(
     prev: Thumbnail,
     cur: Thumbnail,
     camera: StereoCamera,
-    min_ncc: float = 0.8,
+    min_ncc: float = 0.9,
     min_overlap: float = 0.2,
     margin: float = 0.05,
 ) -> CompassResult:
@@ -145,7 +147,7 @@ def align_rotation(
     profile = np.array([coarse(np.array([0.0, y, 0.0]))[0] for y in yaws])
     k = int(np.argmax(profile))
     best = float(profile[k])
-    if best < min_ncc:
+    if best < min_ncc - COARSE_SLACK:  # the refinement gains less than this
         return CompassResult(False, eye, best, 0.0, f"no alignment (best NCC {best:.2f} < {min_ncc})")
     padded = np.concatenate([[-np.inf], profile, [-np.inf]])
     peaks = np.flatnonzero((padded[1:-1] >= padded[:-2]) & (padded[1:-1] >= padded[2:]))

@@ -72,7 +72,7 @@ class OdometryConfig:
     # When both fail: the turn from aligning the two frames' thumbnails (mapping.compass), then matches only
     # where it predicts each landmark and corner; with too few of those, the turn itself is the prediction.
     compass: bool = True
-    compass_min_ncc: float = 0.8  # thumbnails aligned worse than this give no turn (true turns: 0.92-0.99)
+    compass_min_ncc: float = 0.9  # thumbnails aligned worse than this give no turn (true turns: 0.96-0.99)
     compass_window_rad: float = 0.05  # guided-match window radius, as an angle (20 px at f = 400)
     compass_sigma_rad: float = 0.02  # rotation std of a prediction by the turn alone (measured error < 0.7°)
 
