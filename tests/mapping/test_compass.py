@@ -12,13 +12,18 @@ from vision_submaps.core.errors import ConfigError
 from vision_submaps.core.geometry import se3, so3_exp, so3_log
 from vision_submaps.core.types import StereoKeypoints, StereoLandmarks
 from vision_submaps.frontend.photometric import make_thumbnail
-from vision_submaps.mapping.compass import align_rotation, horizontal_fov_rad
+from vision_submaps.mapping.compass import align_rotation
 from vision_submaps.mapping.observation import observe
 from vision_submaps.mapping.odometry import (
     OdometryConfig,
     estimate_relative_pose,
-    estimate_relative_pose_guided,
     estimate_relative_pose_keypoints,
+)
+from vision_submaps.mapping.prediction import (
+    FrameOdometry,
+    PreviousFrame,
+    estimate_relative_pose_guided,
+    frame_odometry,
 )
 from vision_submaps.run.pipeline import PipelineConfig
 
@@ -144,7 +149,7 @@ def test_a_turn_beyond_the_field_of_view_is_an_implausible_jump() -> None:
         _frame(z0, d0), _frame(z1, d1), CAM, 0.02, OdometryConfig(pixel_sigma_px=SIGMA_PX)
     )
     assert res.ok, res.reason  # 30° in 20 ms: 26 rad/s
-    assert np.rad2deg(horizontal_fov_rad(CAM)) == pytest.approx(74.6, abs=0.1)
+    assert np.rad2deg(CAM.horizontal_fov_rad) == pytest.approx(74.6, abs=0.1)
     with pytest.raises(ConfigError, match="field of view"):
         load_config(PipelineConfig, None, ["mapping.odometry.experimental.max_angular_speed_rad_s=4"])
 
@@ -154,3 +159,33 @@ def test_keypoint_odometry_still_needs_matches() -> None:
     empty = StereoKeypoints.empty()
     res = estimate_relative_pose_keypoints(empty, empty, CAM, 0.05, OdometryConfig())
     assert not res.ok and "few" in res.reason
+
+
+def test_the_turn_alone_predicts_only_where_it_refutes_constant_velocity() -> None:
+    """Frames with no landmark to register: a 40° turn after a 5° one replaces constant velocity (the turn
+    alone, within 0.5°); after a 39° one constant velocity stands (1° apart, inside its 4.8° bound at 20 Hz)."""
+    R = so3_exp(np.deg2rad([0.0, 40.0, 0.0]))  # X_cur = R X_prev
+    prev_img = _texture(7)
+    cur_img = _rotated(prev_img, R)
+    unseen = _rotated(np.full_like(prev_img, 255), R) == 0
+    cur_img[unseen] = _texture(8)[unseen]
+    empty = StereoLandmarks.empty()
+    cfg = OdometryConfig()
+
+    def odometry(last_turn_deg: float) -> FrameOdometry:
+        last = se3(so3_exp(np.deg2rad([0.0, last_turn_deg, 0.0])).T, [0.0, 0.0, 0.02])
+        prev = PreviousFrame(empty, None, make_thumbnail(prev_img), last, 0.05)
+        return frame_odometry(prev, empty, None, make_thumbnail(cur_img), CAM, 0.05, cfg, (0.5, 0.5))
+
+    fast = odometry(5.0)
+    assert fast.turn_only and fast.independent and fast.vo is not None and fast.vo.ok
+    err = np.rad2deg(np.linalg.norm(so3_log(fast.vo.T_prev_cur[:3, :3] @ R)))
+    assert err < 0.5, err
+    np.testing.assert_allclose(fast.vo.T_prev_cur[:3, 3], [0.0, 0.0, 0.02], atol=1e-9)  # constant velocity's
+    steady = odometry(39.0)
+    assert not steady.turn and (steady.vo is None or not steady.vo.ok)
+    off = frame_odometry(
+        PreviousFrame(empty, None, make_thumbnail(prev_img), np.eye(4), 0.05),
+        empty, None, make_thumbnail(cur_img), CAM, 0.05, OdometryConfig(compass=False), (0.5, 0.5),
+    )  # fmt: skip
+    assert not off.turn

@@ -7,6 +7,7 @@ dense disparities with it. It is built once from a rectified :class:`~vision_sub
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -57,6 +58,11 @@ class StereoCamera:
     def focal_px(self) -> float:
         """The focal length of the projection model of the map (``fx_px``), pixels."""
         return self.fx_px
+
+    @property
+    def horizontal_fov_rad(self) -> float:
+        """The horizontal field of view of the rectified left image, radians."""
+        return 2.0 * math.atan(0.5 * self.width_px / self.fx_px)
 
     @staticmethod
     def from_rig(rig: StereoRig | StereoCamera) -> StereoCamera:

@@ -18,9 +18,9 @@ thumbnail pixels, which the smoothing absorbs.
 The result is accepted only when the alignment is good (NCC at least ``min_ncc``, 0.9, over at least
 ``min_overlap`` of the image) and unambiguous (no other local maximum of the yaw profile within ``margin``
 of the best: a plain wall aligns with itself at every angle and repeated tiles at several). The map stage
-(:meth:`vision_submaps.mapping.mapper.LocalMapper`) then uses it to predict where each landmark and corner of
-the previous frame reappears and matches inside that window only
-(:func:`vision_submaps.mapping.odometry.estimate_relative_pose_guided`), which the usual P3P RANSAC and
+(:func:`vision_submaps.mapping.prediction.frame_odometry`) then uses it to predict where each landmark and
+corner of the previous frame reappears and matches inside that window only
+(:func:`vision_submaps.mapping.prediction.estimate_relative_pose_guided`), which the usual P3P RANSAC and
 stereo refinement verify; when even that keeps too few matches, the rotation itself gives the prediction.
 """
 
@@ -68,11 +68,6 @@ class CompassResult:
     ncc: float
     overlap: float
     reason: str = ""
-
-
-def horizontal_fov_rad(camera: StereoCamera) -> float:
-    """The horizontal field of view of the rectified left camera, radians."""
-    return 2.0 * math.atan(0.5 * camera.width_px / camera.fx_px)
 
 
 def _intrinsics(camera: StereoCamera, sx: float, sy: float) -> Array:
@@ -142,7 +137,7 @@ def align_rotation(
     sy = half_cur.shape[0] / img_cur.shape[0]
     K_half = np.array([[sx, 0, 0.5 * sx - 0.5], [0, sy, 0.5 * sy - 0.5], [0, 0, 1.0]]) @ K
     coarse = _Scorer(half_prev, half_cur, K_half, min_overlap)
-    reach = horizontal_fov_rad(camera) * (1.0 - min_overlap)
+    reach = camera.horizontal_fov_rad * (1.0 - min_overlap)
     yaws = np.arange(-reach, reach + 1e-9, COARSE_STEP_RAD)
     profile = np.array([coarse(np.array([0.0, y, 0.0]))[0] for y in yaws])
     k = int(np.argmax(profile))

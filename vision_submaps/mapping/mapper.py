@@ -2,12 +2,11 @@
 
 Per frame (:meth:`LocalMapper.process`):
 
-1. **Prediction** from stereo visual odometry against the previous frame (:mod:`vision_submaps.mapping.odometry`): it
-   gives the predicted pose, and its covariance sets the association gates; the filter's prediction noise is
-   the motion model's ``diag(σ_ω² Δt², σ_v² Δt²)`` (``odometry_gates_only``), because the odometry is computed
-   from the pixels of this frame and the previous one, which the update and the map use too (counting them
-   twice made the stage overconfident; docs/ekf.md). When the odometry fails (few matches, low inlier ratio,
-   implausible jump) the constant-velocity prediction is used instead (``vo_ok`` False).
+1. **Prediction** from visual odometry against the previous frame (:mod:`vision_submaps.mapping.prediction`:
+   region landmarks, corner keypoints, or the thumbnails' turn): its mean gives the predicted pose and its
+   covariance the association gates; the filter's prediction noise is the motion model's
+   ``diag(σ_ω² Δt², σ_v² Δt²)`` (``odometry_gates_only``: the region odometry's pixels enter the update too;
+   docs/ekf.md). When it fails, the constant-velocity prediction is used instead (``vo_ok`` False).
 2. **Data association** (:mod:`vision_submaps.mapping.association`): χ²(3) gates on the stereo innovation,
    descriptor choice (mutual best + ratio test), a P3P RANSAC check and joint compatibility (χ²(3k)). This is
    the batch data association whose output drives the covisibility graph.
@@ -45,7 +44,7 @@ from scipy.stats import chi2
 
 from vision_submaps.camera.stereo_camera import StereoCamera
 from vision_submaps.core.errors import VisionSubmapsError
-from vision_submaps.core.geometry import se3, se3_inverse, so3_log
+from vision_submaps.core.geometry import se3_inverse
 from vision_submaps.core.types import StereoKeypoints, StereoLandmarks, Thumbnail
 
 from .association import (
@@ -56,20 +55,12 @@ from .association import (
     ransac_check,
     register_to_map,
 )
-from .compass import align_rotation
 from .config import MapperConfig
 from .ekf import StereoEkf
 from .landmarks import LandmarkBookkeeping
 from .observation import compose_pose
-from .odometry import (
-    CHI2_3_99,
-    OdometryResult,
-    constant_velocity_motion,
-    estimate_relative_pose,
-    estimate_relative_pose_guided,
-    estimate_relative_pose_keypoints,
-    stereo_measurements,
-)
+from .odometry import OdometryResult, constant_velocity_motion, stereo_measurements
+from .prediction import PreviousFrame, frame_odometry
 from .records import FrameTimes, LocalMapState, MapFrame, MapLandmarks
 
 logger = logging.getLogger(__name__)
@@ -296,11 +287,9 @@ class LocalMapper(LandmarkBookkeeping):
             frame_index: index of the frame in the sequence.
             timestamp_s: its time, seconds (strictly increasing).
             landmarks: the frame's stereo landmarks (rectified left pixels).
-            keypoints: the frame's stereo corner keypoints, when the front end gave them: the odometry also
-                tries them when the region landmarks give too little (``odometry.keypoint_below_inliers``).
-            thumbnail: a small copy of the frame's left image: when both odometries fail, the turn that aligns
-                it with the previous frame's (:mod:`vision_submaps.mapping.compass`) guides the matching, or
-                gives the prediction itself (``odometry.compass``).
+            keypoints: the frame's stereo corner keypoints, when the front end gave them, and
+            thumbnail: a small copy of its left image: the odometry's further evidence
+                (:mod:`vision_submaps.mapping.prediction`).
 
         Returns:
             The frame's map output.
@@ -448,35 +437,19 @@ class LocalMapper(LandmarkBookkeeping):
         dt_s = t_s - float(self._prev_time)  # type: ignore[arg-type]
         # 1. prediction
         t0 = time.perf_counter()
-        vo: OdometryResult | None = None
-        if self._prev_frame is not None and len(obs):
-            vo = estimate_relative_pose(self._prev_frame, obs, self.camera, dt_s, self._odo_cfg)
-        vo_keypoints = False
-        prev_kp = getattr(self, "_prev_keypoints", None)  # None in a checkpoint of an older version
-        if (
-            keypoints is not None
-            and prev_kp is not None
-            and (vo is None or not vo.ok or vo.n_inliers < self._odo_cfg.keypoint_below_inliers)
-        ):
-            vo_kp = estimate_relative_pose_keypoints(prev_kp, keypoints, self.camera, dt_s, self._odo_cfg)
-            if vo_kp.ok and (vo is None or not vo.ok or vo_kp.n_inliers > vo.n_inliers):
-                vo, vo_keypoints = vo_kp, True
-        vo_compass = False
-        prev_thumb = getattr(self, "_prev_thumbnail", None)  # None in a checkpoint of an older version
-        if (
-            (vo is None or not vo.ok)
-            and self._odo_cfg.compass
-            and thumbnail is not None
-            and prev_thumb is not None
-        ):
-            c_vo, c_kp, vo_compass = self._compass(frame_index, dt_s, obs, keypoints, prev_thumb, thumbnail)
-            if c_vo is not None:
-                vo, vo_keypoints = c_vo, c_kp
+        prev = PreviousFrame(
+            self._prev_frame,
+            getattr(self, "_prev_keypoints", None),  # None in a checkpoint of an older version
+            getattr(self, "_prev_thumbnail", None),
+            self._last_motion,
+            self._last_dt,
+        )
+        cv_sigmas = (self.config.cv_rot_sigma_rad_s, self.config.cv_trans_sigma_m_s)
+        odo = frame_odometry(prev, obs, keypoints, thumbnail, self.camera, dt_s, self._odo_cfg, cv_sigmas)
         t_vo = time.perf_counter() - t0
         t0 = time.perf_counter()
-        vo_ok, gate_pose_cov = self._predict(frame_index, dt_s, vo, vo_keypoints or vo_compass)
-        if vo_compass and vo is not None and vo.n_inliers == 0:
-            vo_ok = False  # the turn alone: the association's weak-prior checks apply
+        vo_ok, gate_pose_cov = self._predict(frame_index, dt_s, odo.vo, odo.independent)
+        vo_ok = vo_ok and not odo.turn_only  # the turn alone: the association's weak-prior checks apply
         t_pred = time.perf_counter() - t0
 
         # 2. association (and 4. recovery)
@@ -498,8 +471,8 @@ class LocalMapper(LandmarkBookkeeping):
             assoc.candidate_obs,
             assoc.visible_slots,
             vo_ok=vo_ok,
-            vo_keypoints=vo_keypoints and vo_ok,
-            vo_compass=vo_compass,
+            vo_keypoints=odo.keypoints and vo_ok,
+            vo_compass=odo.turn,
             recovered=recovered,
             predicted_only=predicted_only,
             t_vo=t_vo,
@@ -507,61 +480,6 @@ class LocalMapper(LandmarkBookkeeping):
             t_assoc=t_assoc,
             t_upd=t_upd,
         )
-
-    def _compass(
-        self,
-        frame_index: int,
-        dt_s: float,
-        obs: StereoLandmarks,
-        keypoints: StereoKeypoints | None,
-        prev_thumb: Thumbnail,
-        thumbnail: Thumbnail,
-    ) -> tuple[OdometryResult | None, bool, bool]:
-        """The odometry of a frame whose descriptor odometries failed, from the turn between the thumbnails.
-
-        The turn guides the matching of the previous frame's landmarks and corners
-        (:func:`~vision_submaps.mapping.odometry.estimate_relative_pose_guided`); when that registration fails
-        too and the turn refutes constant velocity, the prediction is the turn with the constant-velocity
-        translation (``n_inliers`` 0), rotation std ``compass_sigma_rad``. Returns the odometry (None: constant
-        velocity stands), whether it came from keypoints, and whether the turn was used.
-        """
-        cfg = self._odo_cfg
-        turn = align_rotation(prev_thumb, thumbnail, self.camera, min_ncc=cfg.compass_min_ncc)
-        if not turn.ok:
-            logger.debug("frame %d: no turn from the thumbnails (%s)", frame_index, turn.reason)
-            return None, False, False
-        if self._prev_frame is not None:
-            vo, from_kp = estimate_relative_pose_guided(
-                self._prev_frame,
-                obs,
-                self._prev_keypoints,
-                keypoints,
-                turn.R_cur_prev,
-                self.camera,
-                dt_s,
-                cfg,
-            )
-            if vo.ok:
-                return vo, from_kp, True
-        T_cv, Q = constant_velocity_motion(
-            self._last_motion,
-            self._last_dt,
-            dt_s,
-            self.config.cv_rot_sigma_rad_s,
-            self.config.cv_trans_sigma_m_s,
-        )
-        # The turn alone replaces constant velocity only where it refutes it (outside the χ²(3) 99 % bound of
-        # the motion model's rotation noise); within it the steadier of the two stands: aligned thumbnails of a
-        # near wall read 0.5-1° per frame off, biased by the parallax of the translation (worldgen V2).
-        miss = float(np.linalg.norm(so3_log(T_cv[:3, :3].T @ turn.R_cur_prev.T)))
-        if miss**2 < CHI2_3_99 * float(Q[0, 0]):
-            logger.debug("frame %d: the thumbnails' turn agrees with constant velocity", frame_index)
-            return None, False, False
-        cov = Q.copy()
-        cov[:3, :3] = cfg.compass_sigma_rad**2 * np.eye(3)
-        T = se3(turn.R_cur_prev.T, T_cv[:3, 3])
-        logger.debug("frame %d: prediction by the thumbnails' turn (NCC %.2f)", frame_index, turn.ncc)
-        return OdometryResult(ok=True, T_prev_cur=T, cov=cov, n_matches=0, n_inliers=0), False, True
 
     def _predict(
         self, frame_index: int, dt_s: float, vo: OdometryResult | None, independent: bool = False
@@ -593,11 +511,8 @@ class LocalMapper(LandmarkBookkeeping):
             self.ekf.predict(dR, dt, vo.cov)
             return True, None
         self.ekf.predict(T_cv[:3, :3], T_cv[:3, 3], Q)
-        logger.debug(
-            "frame %d: constant-velocity prediction (%s)",
-            frame_index,
-            vo.reason if vo is not None else "no previous frame or no landmarks",
-        )
+        why = vo.reason if vo is not None else "no previous frame or no landmarks"
+        logger.debug("frame %d: constant-velocity prediction (%s)", frame_index, why)
         return False, None
 
     def _associate_or_recover(
@@ -611,11 +526,9 @@ class LocalMapper(LandmarkBookkeeping):
         ):
             if self._relocalise(obs, z_obs):
                 assoc = self._associate(obs, z_obs, weak_prior=False)
+                n = len(assoc.slots)
                 logger.info(
-                    "frame %d: relocalised in local map %d (%d associations)",
-                    frame_index,
-                    self.map_id,
-                    len(assoc.slots),
+                    "frame %d: relocalised in local map %d (%d associations)", frame_index, self.map_id, n
                 )
                 return assoc, True
         return assoc, False

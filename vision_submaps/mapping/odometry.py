@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import ClassVar
 
@@ -29,14 +28,12 @@ import cv2
 import numpy as np
 import pycolmap
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
 from vision_submaps.camera.stereo_camera import StereoCamera
 from vision_submaps.core.errors import ConfigError
 from vision_submaps.core.geometry import se3, so3_exp, so3_log
 from vision_submaps.core.types import StereoKeypoints, StereoLandmarks
 
-from .compass import horizontal_fov_rad
 from .observation import observe, triangulate_stereo
 
 logger = logging.getLogger(__name__)
@@ -268,139 +265,6 @@ def estimate_relative_pose_keypoints(
     return replace(reg, n_matches=n_matches, prev_index=ip[reg.cur_index], cur_index=ic[reg.cur_index])
 
 
-def estimate_relative_pose_guided(
-    prev: StereoLandmarks,
-    cur: StereoLandmarks,
-    prev_kp: StereoKeypoints | None,
-    cur_kp: StereoKeypoints | None,
-    R_cur_prev: Array,
-    camera: StereoCamera,
-    dt_s: float,
-    config: OdometryConfig,
-) -> tuple[OdometryResult, bool]:
-    """Relative pose of two frames whose rotation is known roughly (:mod:`vision_submaps.mapping.compass`).
-
-    Each landmark (and corner keypoint, where both frames have them) of the previous frame is triangulated,
-    rotated by ``R_cur_prev`` and projected into the current left image; it is matched only to the current
-    ones within ``compass_window_rad`` of that prediction (the best descriptor, with the ratio test among
-    those candidates alone, one previous point per current point), and the pairs are registered as in
-    :func:`estimate_relative_pose`. The window absorbs the prior's error and the parallax of a few
-    centimetres of translation.
-
-    Returns:
-        The estimate with more inliers of the two sets, and whether it came from the keypoints.
-    """
-    radius = config.compass_window_rad * camera.focal_px
-    z_prev, z_cur = stereo_measurements(prev), stereo_measurements(cur)
-    pd, cd = prev.descriptor.astype(np.float64), cur.descriptor.astype(np.float64)
-
-    def l2(i: int, js: NDArray[np.intp]) -> Array:
-        return np.sqrt(np.clip(2.0 - 2.0 * (cd[js] @ pd[i]), 0.0, None))
-
-    ip, ic = guided_pairs(
-        z_prev, z_cur, R_cur_prev, camera, radius, l2, config.ratio_test, config, config.max_descriptor_dist
-    )
-    best = _register_guided(z_prev, z_cur, ip, ic, camera, dt_s, config)
-    from_kp = False
-    if prev_kp is not None and cur_kp is not None and len(prev_kp) and len(cur_kp):
-        bits_prev = np.unpackbits(prev_kp.descriptor, axis=1)
-        bits_cur = np.unpackbits(cur_kp.descriptor, axis=1)
-
-        def hamming(i: int, js: NDArray[np.intp]) -> Array:
-            return np.count_nonzero(bits_cur[js] != bits_prev[i], axis=1).astype(np.float64)
-
-        kp_ip, kp_ic = guided_pairs(
-            prev_kp.z_px, cur_kp.z_px, R_cur_prev, camera, radius, hamming, config.keypoint_ratio, config
-        )
-        kcfg = replace(config, pixel_sigma_px=config.keypoint_pixel_sigma_px)
-        kp = _register_guided(prev_kp.z_px, cur_kp.z_px, kp_ip, kp_ic, camera, dt_s, kcfg)
-        if kp.ok and (not best.ok or kp.n_inliers > best.n_inliers):
-            best, from_kp = kp, True
-    return best, from_kp
-
-
-def _register_guided(
-    z_prev: Array,
-    z_cur: Array,
-    ip: NDArray[np.int64],
-    ic: NDArray[np.int64],
-    camera: StereoCamera,
-    dt_s: float,
-    config: OdometryConfig,
-) -> OdometryResult:
-    """Registration of guided pairs (indices into ``z_prev``/``z_cur``), with at least ``min_matches`` of them."""
-    n = int(len(ip))
-    if n < config.min_matches:
-        return _fail(n, 0, f"too few guided matches ({n} < {config.min_matches})")
-    reg = _register_pairs(z_prev[ip], z_cur[ic], camera, dt_s, config)
-    if not reg.ok:
-        return replace(reg, n_matches=n)
-    return replace(reg, n_matches=n, prev_index=ip[reg.cur_index], cur_index=ic[reg.cur_index])
-
-
-def guided_pairs(
-    z_prev: Array,
-    z_cur: Array,
-    R_cur_prev: Array,
-    camera: StereoCamera,
-    radius_px: float,
-    distance: Callable[[int, NDArray[np.intp]], Array],
-    ratio: float,
-    config: OdometryConfig,
-    max_distance: float = math.inf,
-) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-    """Matches of previous stereo points to current ones near where a rotation predicts them.
-
-    Args:
-        z_prev: (n, 3) previous ``(u_left, v, u_right)`` pixels.
-        z_cur: (m, 3) current ones.
-        R_cur_prev: (3, 3) the rotation prior (``X_cur = R X_prev``).
-        camera: the rectified rig.
-        radius_px: search radius around each prediction, pixels.
-        distance: ``distance(i, js)`` between previous point ``i``'s descriptor and current points ``js``.
-        ratio: best / second-best distance among the candidates must be below this.
-        config: ``min_disparity_px``.
-        max_distance: a best candidate farther than this is no match.
-
-    Returns:
-        (k,) indices into the previous points and (k,) into the current ones, one previous point per current one.
-    """
-    e = np.zeros(0, dtype=np.int64)
-    valid_prev = np.isfinite(z_prev).all(axis=1) & (z_prev[:, 0] - z_prev[:, 2] > config.min_disparity_px)
-    valid_cur = np.isfinite(z_cur).all(axis=1) & (z_cur[:, 0] - z_cur[:, 2] > config.min_disparity_px)
-    ip_all, ic_all = np.flatnonzero(valid_prev), np.flatnonzero(valid_cur)
-    if len(ip_all) == 0 or len(ic_all) == 0:
-        return e, e.copy()
-    X, _ = triangulate_stereo(camera, z_prev[ip_all])
-    Xc = X @ np.asarray(R_cur_prev, dtype=np.float64).T
-    front = Xc[:, 2] > 1e-6
-    uv = np.column_stack(
-        [
-            camera.fx_px * Xc[:, 0] / np.where(front, Xc[:, 2], 1.0) + camera.cx_px,
-            camera.fy_px * Xc[:, 1] / np.where(front, Xc[:, 2], 1.0) + camera.cy_px,
-        ]
-    )
-    tree = cKDTree(z_cur[ic_all, :2])
-    best: dict[int, tuple[int, float]] = {}
-    for row in np.flatnonzero(front):
-        near = tree.query_ball_point(uv[row], radius_px)
-        if not near:
-            continue
-        js = ic_all[np.asarray(near, dtype=np.intp)]
-        d = distance(int(ip_all[row]), js)
-        order = np.argsort(d)
-        if d[order[0]] > max_distance or (len(order) > 1 and not d[order[0]] < ratio * d[order[1]]):
-            continue
-        j, dj = int(js[order[0]]), float(d[order[0]])
-        if j not in best or dj < best[j][1]:
-            best[j] = (int(ip_all[row]), dj)
-    if not best:
-        return e, e.copy()
-    ic = np.fromiter(best.keys(), dtype=np.int64)
-    ip = np.array([best[j][0] for j in ic.tolist()], dtype=np.int64)
-    return ip, ic
-
-
 def match_binary(
     desc_a: NDArray[np.uint8], desc_b: NDArray[np.uint8], ratio: float
 ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
@@ -435,7 +299,7 @@ def _register_pairs(
     dR, dt = reg.T_prev_cur[:3, :3], reg.T_prev_cur[:3, 3]
     speed = float(np.linalg.norm(dt)) / dt_s
     turn = float(np.linalg.norm(so3_log(dR)))
-    if speed > config.max_speed_m_s or turn > horizontal_fov_rad(camera):
+    if speed > config.max_speed_m_s or turn > camera.horizontal_fov_rad:
         return _fail(
             reg.n_matches,
             reg.n_inliers,
