@@ -231,15 +231,28 @@ def estimate_relative_pose(
     a, b, _ = match_descriptors(
         prev.descriptor[ip_all], cur.descriptor[ic_all], config.max_descriptor_dist, config.ratio_test
     )
-    ip, ic = ip_all[a], ic_all[b]
-    n_matches = int(len(ip))
-    if n_matches < config.min_matches:
-        return _fail(n_matches, 0, f"too few matches ({n_matches} < {config.min_matches})")
+    return register_matches(z_prev, z_cur, ip_all[a], ic_all[b], camera, dt_s, config)
 
+
+def register_matches(
+    z_prev: Array,
+    z_cur: Array,
+    ip: NDArray[np.int64],
+    ic: NDArray[np.int64],
+    camera: StereoCamera,
+    dt_s: float,
+    config: OdometryConfig,
+    what: str = "matches",
+) -> OdometryResult:
+    """Registration of matched pairs (rows ``ip`` of ``z_prev`` with rows ``ic`` of ``z_cur``), which needs
+    ``min_matches`` of them; ``prev_index``/``cur_index`` of the result index the inputs."""
+    n = int(len(ip))
+    if n < config.min_matches:
+        return _fail(n, 0, f"too few {what} ({n} < {config.min_matches})")
     reg = _register_pairs(z_prev[ip], z_cur[ic], camera, dt_s, config)
     if not reg.ok:
-        return replace(reg, n_matches=n_matches)
-    return replace(reg, n_matches=n_matches, prev_index=ip[reg.cur_index], cur_index=ic[reg.cur_index])
+        return replace(reg, n_matches=n)
+    return replace(reg, n_matches=n, prev_index=ip[reg.cur_index], cur_index=ic[reg.cur_index])
 
 
 def estimate_relative_pose_keypoints(
@@ -254,15 +267,8 @@ def estimate_relative_pose_keypoints(
     valid_cur = cur.z_px[:, 0] - cur.z_px[:, 2] > config.min_disparity_px
     ip_all, ic_all = np.flatnonzero(valid_prev), np.flatnonzero(valid_cur)
     a, b = match_binary(prev.descriptor[ip_all], cur.descriptor[ic_all], config.keypoint_ratio)
-    ip, ic = ip_all[a], ic_all[b]
-    n_matches = int(len(ip))
-    if n_matches < config.min_matches:
-        return _fail(n_matches, 0, f"too few keypoint matches ({n_matches} < {config.min_matches})")
     kcfg = replace(config, pixel_sigma_px=config.keypoint_pixel_sigma_px)
-    reg = _register_pairs(prev.z_px[ip], cur.z_px[ic], camera, dt_s, kcfg)
-    if not reg.ok:
-        return replace(reg, n_matches=n_matches)
-    return replace(reg, n_matches=n_matches, prev_index=ip[reg.cur_index], cur_index=ic[reg.cur_index])
+    return register_matches(prev.z_px, cur.z_px, ip_all[a], ic_all[b], camera, dt_s, kcfg, "keypoint matches")
 
 
 def match_binary(

@@ -37,11 +37,10 @@ from .odometry import (
     CHI2_3_99,
     OdometryConfig,
     OdometryResult,
-    _fail,
-    _register_pairs,
     constant_velocity_motion,
     estimate_relative_pose,
     estimate_relative_pose_keypoints,
+    register_matches,
     stereo_measurements,
 )
 
@@ -180,7 +179,7 @@ def estimate_relative_pose_guided(
     ip, ic = guided_pairs(
         z_prev, z_cur, R_cur_prev, camera, radius, l2, config.ratio_test, config, config.max_descriptor_dist
     )
-    best = _register_guided(z_prev, z_cur, ip, ic, camera, dt_s, config)
+    best = register_matches(z_prev, z_cur, ip, ic, camera, dt_s, config, "guided matches")
     from_kp = False
     if prev_kp is not None and cur_kp is not None and len(prev_kp) and len(cur_kp):
         bits_prev = np.unpackbits(prev_kp.descriptor, axis=1)
@@ -193,29 +192,10 @@ def estimate_relative_pose_guided(
             prev_kp.z_px, cur_kp.z_px, R_cur_prev, camera, radius, hamming, config.keypoint_ratio, config
         )
         kcfg = replace(config, pixel_sigma_px=config.keypoint_pixel_sigma_px)
-        kp = _register_guided(prev_kp.z_px, cur_kp.z_px, kp_ip, kp_ic, camera, dt_s, kcfg)
+        kp = register_matches(prev_kp.z_px, cur_kp.z_px, kp_ip, kp_ic, camera, dt_s, kcfg, "guided matches")
         if kp.ok and (not best.ok or kp.n_inliers > best.n_inliers):
             best, from_kp = kp, True
     return best, from_kp
-
-
-def _register_guided(
-    z_prev: Array,
-    z_cur: Array,
-    ip: NDArray[np.int64],
-    ic: NDArray[np.int64],
-    camera: StereoCamera,
-    dt_s: float,
-    config: OdometryConfig,
-) -> OdometryResult:
-    """Registration of guided pairs (indices into ``z_prev``/``z_cur``), with at least ``min_matches`` of them."""
-    n = int(len(ip))
-    if n < config.min_matches:
-        return _fail(n, 0, f"too few guided matches ({n} < {config.min_matches})")
-    reg = _register_pairs(z_prev[ip], z_cur[ic], camera, dt_s, config)
-    if not reg.ok:
-        return replace(reg, n_matches=n)
-    return replace(reg, n_matches=n, prev_index=ip[reg.cur_index], cur_index=ic[reg.cur_index])
 
 
 def guided_pairs(
