@@ -155,10 +155,15 @@ def test_a_turn_beyond_the_field_of_view_is_an_implausible_jump() -> None:
 
 
 def test_keypoint_odometry_still_needs_matches() -> None:
-    """Guided matching adds nothing when the frames share no corner: the keypoint odometry fails as before."""
+    """Frames without corners: the keypoint odometry fails as before, and so does the guided matching."""
     empty = StereoKeypoints.empty()
     res = estimate_relative_pose_keypoints(empty, empty, CAM, 0.05, OdometryConfig())
     assert not res.ok and "few" in res.reason
+    none = StereoLandmarks.empty()
+    guided, from_kp = estimate_relative_pose_guided(
+        none, none, empty, empty, np.eye(3), CAM, 0.05, OdometryConfig()
+    )
+    assert not guided.ok and not from_kp and "few guided matches" in guided.reason
 
 
 def test_the_turn_alone_predicts_only_where_it_refutes_constant_velocity() -> None:

@@ -96,7 +96,7 @@ class StereoKeypoints:
 
 @dataclass(frozen=True)
 class Thumbnail:
-    """A small, smoothed copy of a rectified left image: the odometry's whole-image evidence of a turn
+    """A small copy of a rectified left image: the odometry's whole-image evidence of a turn
     (:mod:`vision_submaps.mapping.compass`).
 
     Attributes:

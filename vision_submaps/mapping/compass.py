@@ -59,14 +59,12 @@ class CompassResult:
         R_cur_prev: (3, 3) rotation taking previous-camera coordinates into the current camera
             (``X_cur = R X_prev`` for a pure rotation).
         ncc: normalised cross-correlation of the aligned thumbnails over their overlap.
-        overlap: fraction of the current thumbnail that the warped previous one covers.
         reason: why it failed ("" when ok).
     """
 
     ok: bool
     R_cur_prev: Array
     ncc: float
-    overlap: float
     reason: str = ""
 
 
@@ -90,19 +88,18 @@ class _Scorer:
         self.size = (cur.shape[1], cur.shape[0])
         self.min_overlap = min_overlap
 
-    def __call__(self, rotvec: Array) -> tuple[float, float]:
+    def __call__(self, rotvec: Array) -> float:
         H = self.K @ Rotation.from_rotvec(rotvec).as_matrix() @ self.Ki
         warped = cv2.warpPerspective(self.prev, H, self.size, flags=cv2.INTER_LINEAR)
         mask = cv2.warpPerspective(self.ones, H, self.size, flags=cv2.INTER_NEAREST) > 0.5
-        overlap = float(mask.mean())
-        if overlap < self.min_overlap:
-            return -1.0, overlap
+        if mask.mean() < self.min_overlap:
+            return -1.0
         a = warped[mask].astype(np.float64)
         b = self.cur[mask].astype(np.float64)
         a -= a.mean()
         b -= b.mean()
         den = math.sqrt(float(a @ a) * float(b @ b))
-        return (float(a @ b) / den if den > 0 else -1.0), overlap
+        return float(a @ b) / den if den > 0 else -1.0
 
 
 def align_rotation(
@@ -124,50 +121,43 @@ def align_rotation(
         margin: another local maximum of the coarse yaw profile within this NCC of the best is an ambiguity.
 
     Returns:
-        The rotation with its NCC and overlap; ``ok`` False with a reason when the checks fail.
+        The rotation with its NCC; ``ok`` False with a reason when the checks fail.
     """
     eye = np.eye(3)
     if prev.image.shape != cur.image.shape:
-        return CompassResult(False, eye, 0.0, 0.0, "thumbnails differ in size")
-    K = _intrinsics(camera, cur.scale_x, cur.scale_y)
+        return CompassResult(False, eye, 0.0, "thumbnails differ in size")
     img_prev, img_cur = (cv2.GaussianBlur(t.image.astype(np.float32), (0, 0), SMOOTH_PX) for t in (prev, cur))
     # 1. Coarse yaw profile on half-size thumbnails, over every yaw that leaves min_overlap shared.
     half_prev, half_cur = cv2.pyrDown(img_prev), cv2.pyrDown(img_cur)
-    sx = half_cur.shape[1] / img_cur.shape[1]
-    sy = half_cur.shape[0] / img_cur.shape[0]
-    K_half = np.array([[sx, 0, 0.5 * sx - 0.5], [0, sy, 0.5 * sy - 0.5], [0, 0, 1.0]]) @ K
+    h, w = img_cur.shape
+    K_half = _intrinsics(camera, cur.scale_x * half_cur.shape[1] / w, cur.scale_y * half_cur.shape[0] / h)
     coarse = _Scorer(half_prev, half_cur, K_half, min_overlap)
     reach = camera.horizontal_fov_rad * (1.0 - min_overlap)
     yaws = np.arange(-reach, reach + 1e-9, COARSE_STEP_RAD)
-    profile = np.array([coarse(np.array([0.0, y, 0.0]))[0] for y in yaws])
+    profile = np.array([coarse(np.array([0.0, y, 0.0])) for y in yaws])
     k = int(np.argmax(profile))
     best = float(profile[k])
     if best < min_ncc - COARSE_SLACK:  # the refinement gains less than this
-        return CompassResult(False, eye, best, 0.0, f"no alignment (best NCC {best:.2f} < {min_ncc})")
+        return CompassResult(False, eye, best, f"no alignment (best NCC {best:.2f} < {min_ncc})")
     padded = np.concatenate([[-np.inf], profile, [-np.inf]])
     peaks = np.flatnonzero((padded[1:-1] >= padded[:-2]) & (padded[1:-1] >= padded[2:]))
     rivals = peaks[(np.abs(peaks - k) > 1) & (profile[peaks] >= best - margin)]
     if len(rivals):
         y2 = math.degrees(float(yaws[rivals[0]]))
         return CompassResult(
-            False, eye, best, 0.0, f"ambiguous turn ({math.degrees(float(yaws[k])):.0f}° or {y2:.0f}°)"
+            False, eye, best, f"ambiguous turn ({math.degrees(float(yaws[k])):.0f}° or {y2:.0f}°)"
         )
-    # 2. Yaw, pitch and roll refined by coordinate descent on the full thumbnails.
-    fine = _Scorer(img_prev, img_cur, K, min_overlap)
+    # 2. Yaw, pitch and roll refined by coordinate descent on the full thumbnails: at each step size, each
+    # axis moves once if a move of that size up or down scores better (the steps halve from half the coarse
+    # step, so the yaw reaches any angle between coarse samples, pitch and roll up to 1.9°).
+    fine = _Scorer(img_prev, img_cur, _intrinsics(camera, cur.scale_x, cur.scale_y), min_overlap)
     rv = np.array([0.0, float(yaws[k]), 0.0])
-    score, overlap = fine(rv)
-    for step in REFINE_STEPS_RAD:
-        improved, moves = True, 0
-        while improved and moves < 3:  # at most 3 moves per step: the coarse search is within one step
-            improved, moves = False, moves + 1
-            for axis in (1, 0, 2):
-                for sign in (1.0, -1.0):
-                    trial = rv.copy()
-                    trial[axis] += sign * step
-                    s, o = fine(trial)
-                    if s > score:
-                        rv, score, overlap, improved = trial, s, o, True
-                        break
+    score = fine(rv)
+    for step, axis in ((s, a) for s in REFINE_STEPS_RAD for a in (1, 0, 2)):
+        for trial in (rv + step * np.eye(3)[axis], rv - step * np.eye(3)[axis]):
+            if (s := fine(trial)) > score:
+                rv, score = trial, s
+                break
     if score < min_ncc:
-        return CompassResult(False, eye, score, overlap, f"no alignment (NCC {score:.2f} < {min_ncc})")
-    return CompassResult(True, Rotation.from_rotvec(rv).as_matrix(), score, overlap)
+        return CompassResult(False, eye, score, f"no alignment (NCC {score:.2f} < {min_ncc})")
+    return CompassResult(True, Rotation.from_rotvec(rv).as_matrix(), score)

@@ -71,7 +71,7 @@ class OdometryConfig:
     compass: bool = True
     compass_min_ncc: float = 0.9  # thumbnails aligned worse than this give no turn (true turns: 0.96-0.99)
     compass_window_rad: float = 0.05  # guided-match window radius, as an angle (20 px at f = 400)
-    compass_sigma_rad: float = 0.02  # rotation std of a prediction by the turn alone (measured error < 0.7°)
+    compass_sigma_rad: float = 0.02  # rotation std of a prediction by the turn alone (measured 0.1-0.9° off)
 
     #: Settings under this section's ``experimental:`` (:func:`vision_submaps.core.config.experimental_fields`).
     EXPERIMENTAL_FIELDS: ClassVar[frozenset[str]] = frozenset(
@@ -157,6 +157,12 @@ def stereo_measurements(landmarks: StereoLandmarks) -> Array:
     )
 
 
+def usable_stereo(z: Array, min_disparity_px: float) -> NDArray[np.bool_]:
+    """(N,) which stereo pixels ``(u_left, v, u_right)`` are finite with a disparity above ``min_disparity_px``
+    (the points the odometry triangulates)."""
+    return np.all(np.isfinite(z), axis=1) & (z[:, 0] - z[:, 2] > min_disparity_px)
+
+
 def match_descriptors(
     desc_a: NDArray[np.floating], desc_b: NDArray[np.floating], max_dist: float, ratio: float
 ) -> tuple[NDArray[np.int64], NDArray[np.int64], Array]:
@@ -224,10 +230,8 @@ def estimate_relative_pose(
     """
     z_prev = stereo_measurements(prev)
     z_cur = stereo_measurements(cur)
-    valid_prev = np.all(np.isfinite(z_prev), axis=1) & (z_prev[:, 0] - z_prev[:, 2] > config.min_disparity_px)
-    valid_cur = np.all(np.isfinite(z_cur), axis=1) & (z_cur[:, 0] - z_cur[:, 2] > config.min_disparity_px)
-    ip_all = np.flatnonzero(valid_prev)
-    ic_all = np.flatnonzero(valid_cur)
+    ip_all = np.flatnonzero(usable_stereo(z_prev, config.min_disparity_px))
+    ic_all = np.flatnonzero(usable_stereo(z_cur, config.min_disparity_px))
     a, b, _ = match_descriptors(
         prev.descriptor[ip_all], cur.descriptor[ic_all], config.max_descriptor_dist, config.ratio_test
     )
@@ -263,9 +267,8 @@ def estimate_relative_pose_keypoints(
     ORB matches (mutual nearest Hamming neighbours with a ratio test) and at the keypoints' pixel noise
     ``keypoint_pixel_sigma_px``. ``prev_index``/``cur_index`` index the keypoints.
     """
-    valid_prev = prev.z_px[:, 0] - prev.z_px[:, 2] > config.min_disparity_px
-    valid_cur = cur.z_px[:, 0] - cur.z_px[:, 2] > config.min_disparity_px
-    ip_all, ic_all = np.flatnonzero(valid_prev), np.flatnonzero(valid_cur)
+    ip_all = np.flatnonzero(usable_stereo(prev.z_px, config.min_disparity_px))
+    ic_all = np.flatnonzero(usable_stereo(cur.z_px, config.min_disparity_px))
     a, b = match_binary(prev.descriptor[ip_all], cur.descriptor[ic_all], config.keypoint_ratio)
     kcfg = replace(config, pixel_sigma_px=config.keypoint_pixel_sigma_px)
     return register_matches(prev.z_px, cur.z_px, ip_all[a], ic_all[b], camera, dt_s, kcfg, "keypoint matches")

@@ -32,7 +32,7 @@ from vision_submaps.core.geometry import se3, so3_log
 from vision_submaps.core.types import StereoKeypoints, StereoLandmarks, Thumbnail
 
 from .compass import align_rotation
-from .observation import triangulate_stereo
+from .observation import observe, triangulate_stereo
 from .odometry import (
     CHI2_3_99,
     OdometryConfig,
@@ -42,6 +42,7 @@ from .odometry import (
     estimate_relative_pose_keypoints,
     register_matches,
     stereo_measurements,
+    usable_stereo,
 )
 
 logger = logging.getLogger(__name__)
@@ -173,8 +174,8 @@ def estimate_relative_pose_guided(
     z_prev, z_cur = stereo_measurements(prev), stereo_measurements(cur)
     pd, cd = prev.descriptor.astype(np.float64), cur.descriptor.astype(np.float64)
 
-    def l2(i: int, js: NDArray[np.intp]) -> Array:
-        return np.sqrt(np.clip(2.0 - 2.0 * (cd[js] @ pd[i]), 0.0, None))
+    def l2(i: NDArray[np.intp], j: NDArray[np.intp]) -> Array:  # unit descriptors: |a - b|² = 2 - 2 a·b
+        return np.sqrt(np.clip(2.0 - 2.0 * np.einsum("ij,ij->i", pd[i], cd[j]), 0.0, None))
 
     ip, ic = guided_pairs(
         z_prev, z_cur, R_cur_prev, camera, radius, l2, config.ratio_test, config, config.max_descriptor_dist
@@ -182,11 +183,11 @@ def estimate_relative_pose_guided(
     best = register_matches(z_prev, z_cur, ip, ic, camera, dt_s, config, "guided matches")
     from_kp = False
     if prev_kp is not None and cur_kp is not None and len(prev_kp) and len(cur_kp):
-        bits_prev = np.unpackbits(prev_kp.descriptor, axis=1)
-        bits_cur = np.unpackbits(cur_kp.descriptor, axis=1)
 
-        def hamming(i: int, js: NDArray[np.intp]) -> Array:
-            return np.count_nonzero(bits_cur[js] != bits_prev[i], axis=1).astype(np.float64)
+        def hamming(i: NDArray[np.intp], j: NDArray[np.intp]) -> Array:
+            return np.unpackbits(prev_kp.descriptor[i] ^ cur_kp.descriptor[j], axis=1).sum(
+                axis=1, dtype=np.float64
+            )
 
         kp_ip, kp_ic = guided_pairs(
             prev_kp.z_px, cur_kp.z_px, R_cur_prev, camera, radius, hamming, config.keypoint_ratio, config
@@ -204,7 +205,7 @@ def guided_pairs(
     R_cur_prev: Array,
     camera: StereoCamera,
     radius_px: float,
-    distance: Callable[[int, NDArray[np.intp]], Array],
+    distance: Callable[[NDArray[np.intp], NDArray[np.intp]], Array],
     ratio: float,
     config: OdometryConfig,
     max_distance: float = math.inf,
@@ -217,8 +218,8 @@ def guided_pairs(
         R_cur_prev: (3, 3) the rotation prior (``X_cur = R X_prev``).
         camera: the rectified rig.
         radius_px: search radius around each prediction, pixels.
-        distance: ``distance(i, js)`` between previous point ``i``'s descriptor and current points ``js``.
-        ratio: best / second-best distance among the candidates must be below this.
+        distance: ``distance(i, j)``, (k,) descriptor distances of previous points ``i`` to current points ``j``.
+        ratio: best / second-best distance among a point's candidates must be below this.
         config: ``min_disparity_px``.
         max_distance: a best candidate farther than this is no match.
 
@@ -226,36 +227,30 @@ def guided_pairs(
         (k,) indices into the previous points and (k,) into the current ones, one previous point per current one.
     """
     e = np.zeros(0, dtype=np.int64)
-    valid_prev = np.isfinite(z_prev).all(axis=1) & (z_prev[:, 0] - z_prev[:, 2] > config.min_disparity_px)
-    valid_cur = np.isfinite(z_cur).all(axis=1) & (z_cur[:, 0] - z_cur[:, 2] > config.min_disparity_px)
-    ip_all, ic_all = np.flatnonzero(valid_prev), np.flatnonzero(valid_cur)
+    ip_all = np.flatnonzero(usable_stereo(z_prev, config.min_disparity_px))
+    ic_all = np.flatnonzero(usable_stereo(z_cur, config.min_disparity_px))
     if len(ip_all) == 0 or len(ic_all) == 0:
         return e, e.copy()
     X, _ = triangulate_stereo(camera, z_prev[ip_all])
-    Xc = X @ np.asarray(R_cur_prev, dtype=np.float64).T
-    front = Xc[:, 2] > 1e-6
-    uv = np.column_stack(
-        [
-            camera.fx_px * Xc[:, 0] / np.where(front, Xc[:, 2], 1.0) + camera.cx_px,
-            camera.fy_px * Xc[:, 1] / np.where(front, Xc[:, 2], 1.0) + camera.cy_px,
-        ]
-    )
-    tree = cKDTree(z_cur[ic_all, :2])
-    best: dict[int, tuple[int, float]] = {}
-    for row in np.flatnonzero(front):
-        near = tree.query_ball_point(uv[row], radius_px)
-        if not near:
-            continue
-        js = ic_all[np.asarray(near, dtype=np.intp)]
-        d = distance(int(ip_all[row]), js)
-        order = np.argsort(d)
-        if d[order[0]] > max_distance or (len(order) > 1 and not d[order[0]] < ratio * d[order[1]]):
-            continue
-        j, dj = int(js[order[0]]), float(d[order[0]])
-        if j not in best or dj < best[j][1]:
-            best[j] = (int(ip_all[row]), dj)
-    if not best:
+    z_pred, _, _, X_cur = observe(camera, np.asarray(R_cur_prev, dtype=np.float64).T, np.zeros(3), X)
+    front = np.flatnonzero(X_cur[:, 2] > 1e-6)
+    near = cKDTree(z_cur[ic_all, :2]).query_ball_point(z_pred[front, :2], radius_px)
+    rows = np.repeat(front, [len(n) for n in near])
+    if len(rows) == 0:
         return e, e.copy()
-    ic = np.fromiter(best.keys(), dtype=np.int64)
-    ip = np.array([best[j][0] for j in ic.tolist()], dtype=np.int64)
-    return ip, ic
+    cols = np.concatenate([np.asarray(n, dtype=np.intp) for n in near])
+    d = distance(ip_all[rows], ic_all[cols])
+    # Each previous point's best candidate, kept if it passes the ratio test against its second best.
+    order = np.lexsort((d, rows))
+    rows, cols, d = rows[order], cols[order], d[order]
+    first = np.flatnonzero(np.r_[True, rows[1:] != rows[:-1]])
+    has_second = np.r_[first[1:], len(rows)] - first > 1
+    second = np.where(has_second, d[np.minimum(first + 1, len(d) - 1)], np.inf)
+    keep = first[(d[first] <= max_distance) & (~has_second | (d[first] < ratio * second))]
+    if len(keep) == 0:
+        return e, e.copy()
+    # One previous point per current point: the closest in descriptor distance.
+    order = np.lexsort((d[keep], cols[keep]))
+    keep = keep[order]
+    keep = keep[np.r_[True, cols[keep][1:] != cols[keep][:-1]]]
+    return ip_all[rows[keep]].astype(np.int64), ic_all[cols[keep]].astype(np.int64)
