@@ -221,11 +221,26 @@ def test_frontend_cache_gives_the_same_run(short_sequence: Path, short_run: Path
         max_frames=30,
         frontend_cache=cache,
     )
+    # A cache with a gap (a run cut short, or another run's frames): the pairs after the gap are computed in
+    # the state the cached pairs left the front end in (sparse-scene settings, corner keypoints).
+    for index in range(8, 20):
+        (cache / f"{index:06d}.npz").unlink()
+    third = tmp_path / "third"
+    run_sequence(
+        short_sequence,
+        third,
+        PipelineConfig(run=RunConfig(checkpoint_every=0)),
+        max_frames=30,
+        frontend_cache=cache,
+    )
     keys = [c for c in FRAME_COLUMNS if c not in ("t_map_ms", "t_areas_ms", "t_total_ms")]
-    a, b, c = (read_csv(p / "frames.csv") for p in (first, second, short_run))
+    a, b, c, d = (read_csv(p / "frames.csv") for p in (first, second, short_run, third))
     assert [[r[k] for k in keys] for r in a] == [[r[k] for k in keys] for r in b]
     keys = [k for k in keys if not k.startswith("t_")]
     assert [[r[k] for k in keys] for r in a] == [[r[k] for k in keys] for r in c[:30]]
+    assert [[r[k] for k in keys] for r in a] == [[r[k] for k in keys] for r in d]
+    # The state matters here: the pair before the gap asked for corner keypoints or sparse-scene settings.
+    assert int(a[7]["n_stereo"]) < 60 or int(a[7]["n_regions"]) < 100
 
 
 def test_prefetched_right_images_give_the_same_run(

@@ -38,7 +38,7 @@ from .regions import EllipseRegions, RegionConfig, as_grey_u8, detect_regions
 from .triangulation import triangulate, triangulation_covariance
 from .worker import ImageWorker
 
-__all__ = ["FrontendResult", "StereoConfig", "StereoFrontend", "match_and_triangulate"]
+__all__ = ["FrontendResult", "StereoConfig", "StereoFrontend", "match_and_triangulate", "next_pair_state"]
 
 logger = logging.getLogger(__name__)
 
@@ -82,6 +82,25 @@ class FrontendResult:
     thumbnail: Thumbnail | None = None
 
 
+def next_pair_state(
+    cfg: StereoConfig, sparse_scene: bool, n_left: int, n_landmarks: int
+) -> tuple[bool, bool]:
+    """How the next pair of a sequence is processed, from this pair's counts: ``(sparse_scene,
+    keypoints_next)``.
+
+    The detection settings switch to ``cfg.sparse_regions`` below ``cfg.sparse_below`` left regions and back
+    at ``cfg.sparse_exit`` times that (:class:`StereoFrontend`); the next pair gets corner keypoints when
+    this one gave fewer than ``cfg.keypoints.below_landmarks`` stereo landmarks. A caller that takes a pair's
+    output from elsewhere (a front-end cache) advances the state with that output's counts, so that the pairs
+    after it are processed as if the front end had processed it.
+    """
+    sparse = sparse_scene
+    if cfg.sparse_below:
+        sparse = n_left < cfg.sparse_exit * cfg.sparse_below if sparse_scene else n_left < cfg.sparse_below
+    kb = cfg.keypoints.below_landmarks
+    return sparse, kb > 0 and n_landmarks < kb
+
+
 class StereoFrontend:
     """The region-landmark front end for a sequence: holds the descriptor modules between frames.
 
@@ -118,14 +137,10 @@ class StereoFrontend:
         # A right image sent to the worker ahead of its pair (prefetch), and its settings.
         self._prefetched: tuple[NDArray[np.uint8], RegionConfig] | None = None
 
-    def _update_sparse_scene(self, n_left: int) -> None:
-        """Switch the detection settings of the next pair from the left region count of this one."""
-        cfg = self.cfg
-        if not cfg.sparse_below:
-            return
-        sparse = (
-            n_left < cfg.sparse_exit * cfg.sparse_below if self.sparse_scene else n_left < cfg.sparse_below
-        )
+    def follow(self, n_left: int, n_landmarks: int) -> None:
+        """Set :attr:`sparse_scene` and :attr:`keypoints_next` for the next pair from this pair's counts
+        (:func:`next_pair_state`); :meth:`process` calls it for every pair."""
+        sparse, self.keypoints_next = next_pair_state(self.cfg, self.sparse_scene, n_left, n_landmarks)
         if sparse != self.sparse_scene:
             logger.info(
                 "front end: %d regions in the left image; %s", n_left,
@@ -223,7 +238,6 @@ class StereoFrontend:
         )  # fmt: skip
         rl, tdl, sl = self._detect(gl, rcfg)
         rr, tdr, sr = wait_right()
-        self._update_sparse_scene(len(rl))
         t1 = time.perf_counter()
         # 2. Only regions that take part in a geometric candidate pair need a descriptor.
         valid = candidate_pairs(rl, rr, cfg) if len(rl) and len(rr) else np.zeros((len(rl), len(rr)), bool)
@@ -257,8 +271,7 @@ class StereoFrontend:
             if self.keypoints_next
             else None
         )
-        kb = cfg.keypoints.below_landmarks
-        self.keypoints_next = kb > 0 and len(landmarks) < kb
+        self.follow(len(rl), len(landmarks))
         t5 = time.perf_counter()
         t = {
             "detect_left": tdl,

@@ -42,7 +42,7 @@ from vision_submaps.core.geometry import se3_inverse, transform_points
 from vision_submaps.core.types import StereoKeypoints, StereoLandmarks, Thumbnail
 from vision_submaps.frontend.config import StereoConfig
 from vision_submaps.frontend.rangescan import RangeScanner
-from vision_submaps.frontend.stereo import StereoFrontend
+from vision_submaps.frontend.stereo import StereoFrontend, next_pair_state
 from vision_submaps.mapping import LocalMapper, LocalMapState, MapFrame, MapLandmarks, MapperConfig
 
 log = logging.getLogger(__name__)
@@ -231,6 +231,18 @@ class Pipeline:
             fe.keypoints,
             fe.thumbnail,
         )
+
+    def follow_cached(self, fe: FrontEndOutput) -> None:
+        """Take note of a pair whose front-end output came from a cache instead of :meth:`front_end`: the
+        state the next pair is processed in (:func:`~vision_submaps.frontend.stereo.next_pair_state`) is
+        advanced as if the front end had processed it, so that a run on a partly filled cache gives the
+        output of a run without one."""
+        self._sparse_scene, self._keypoints_next = next_pair_state(
+            self.cfg.frontend, self._sparse_scene, fe.n_regions, len(fe.landmarks)
+        )
+        if self.frontend is not None:
+            self.frontend.sparse_scene = self._sparse_scene
+            self.frontend.keypoints_next = self._keypoints_next
 
     def prefetch(self, right: NDArray[np.uint8]) -> bool:
         """Hand the next pair's right image to the front end ahead of :meth:`front_end`

@@ -221,6 +221,8 @@ def _front_end(pipe: Pipeline, frame: FrameInput, frontend_cache: str | Path | N
         frame.read_ahead()
         if frontend_cache is not None:
             write_cached(frontend_cache, frame.index, frame.frontend)
+    else:
+        pipe.follow_cached(frame.frontend)
     return frame.frontend
 
 
