@@ -12,7 +12,10 @@ on one core (``frontend.experimental.parallel_detect=false``; by default it work
 child process of its own, a second core that a worker process does not have). Prints the wall time of each,
 their ratio, the CPU count and the 1-minute load average before and after each (wall times on a shared
 machine are only comparable at the same load), and checks that both give the same table (timings and
-configuration ids aside).
+configuration ids aside). The four detectors of a sequence share one front end, so the batch computes it
+once per sequence (``DIR/.frontend``, :mod:`vision_submaps.batch.batch`) where the serial loop, like a shell
+loop of ``run``, computes it for every task; ``--also-unshared`` also times the batch with every task computing
+its own (``batch --no-shared-frontend``).
 """
 
 from __future__ import annotations
@@ -49,15 +52,18 @@ def tasks(frames: int, stride: int, extra: list[str]) -> list[Task]:
     return Plan(tuple(sources), tuple(configs)).tasks()
 
 
-def timed(work: list[Task], out: Path, workers: int) -> tuple[float, list[dict[str, object]]]:
+def timed(
+    work: list[Task], out: Path, workers: int, share_frontend: bool
+) -> tuple[float, list[dict[str, object]]]:
     """Wall time of the batch on an engine of ``workers`` (started and stopped inside), and its table."""
     load = os.getloadavg()[0]
     started = time.perf_counter()
     with Engine[Task, TaskResult](workers, dashboard=False) as engine:
-        result = run_batch(work, out, engine)
+        result = run_batch(work, out, engine, share_frontend=share_frontend)
     seconds = time.perf_counter() - started
     print(
-        f"{engine.note}: {seconds:.1f} s (load average {load:.2f} before, {os.getloadavg()[0]:.2f} after)",
+        f"{engine.note}{', the front end shared' if share_frontend else ''}: {seconds:.1f} s "
+        f"(load average {load:.2f} before, {os.getloadavg()[0]:.2f} after)",
         flush=True,
     )
     if result.failed:
@@ -87,16 +93,27 @@ def main() -> int:
         metavar="KEY=VALUE",
         help=f"override of the batch's tasks (default {BATCH_SET})",
     )
+    ap.add_argument(
+        "--also-unshared",
+        action="store_true",
+        help="also time the batch with every task computing its own front end (--no-shared-frontend)",
+    )
     args = ap.parse_args()
     batch_set = BATCH_SET if args.set is None else args.set
     serial_work, batch_work = tasks(args.frames, args.stride, []), tasks(args.frames, args.stride, batch_set)
     print(f"{len(serial_work)} tasks of {args.frames} frames, {os.cpu_count()} CPUs", flush=True)
     print(f"serial: run's defaults; batch: {' '.join(batch_set) or 'the same'}", flush=True)
     with tempfile.TemporaryDirectory() as tmp:
-        serial, rows_serial = timed(serial_work, Path(tmp) / "serial", 1)
-        batch, rows_batch = timed(batch_work, Path(tmp) / "batch", args.workers)
-    same = _scores(rows_serial) == _scores(rows_batch)
-    print(f"serial {serial:.1f} s, batch on {args.workers} workers {batch:.1f} s, ratio {batch / serial:.2f}")
+        serial, rows_serial = timed(serial_work, Path(tmp) / "serial", 1, share_frontend=False)
+        batch, rows_batch = timed(batch_work, Path(tmp) / "batch", args.workers, share_frontend=True)
+        same = _scores(rows_serial) == _scores(rows_batch)
+        print(
+            f"serial {serial:.1f} s, batch on {args.workers} workers {batch:.1f} s, ratio {batch / serial:.2f}"
+        )
+        if args.also_unshared:
+            alone, rows_alone = timed(batch_work, Path(tmp) / "alone", args.workers, share_frontend=False)
+            same &= _scores(rows_serial) == _scores(rows_alone)
+            print(f"batch without the shared front end {alone:.1f} s, ratio {alone / serial:.2f}")
     print(f"the same table (timings aside): {'yes' if same else 'NO'}")
     return 0 if same else 1
 

@@ -15,6 +15,7 @@ from typing import Any
 from typer.testing import CliRunner
 
 from tests.batch.plans import SEQUENCES, same_outputs, write_plan
+from tests.batch.workloads import WAITS, check_waits, logged
 from vision_submaps.batch.batch import BatchResult, run_batch
 from vision_submaps.batch.engine import Engine
 from vision_submaps.batch.plan import Task, load_plan
@@ -175,3 +176,24 @@ def test_cli_batch(plan_2x2: list[Task], tmp_path: Path) -> None:
     bad = write_plan(tmp_path / "bad", ["nowhere"], ["default"])
     done = runner.invoke(app, ["batch", str(bad), "--out", str(out)])
     assert done.exit_code == 1 and "nowhere does not exist" in done.output
+
+
+def test_on_the_cluster_an_item_starts_after_the_one_it_waits_for(
+    engine: Engine[int, int], tmp_path: Path
+) -> None:
+    got = engine.map(logged, range(5), args=(str(tmp_path),), on_error=lambda i, e: -1, after=WAITS)
+    assert got == [0, 1, 2, -1, 4]
+    check_waits(tmp_path, WAITS)
+
+
+def test_configurations_of_one_front_end_share_it(batch_2x2: tuple[Path, BatchResult]) -> None:
+    """The 2 × 2 plan's two detectors share each sequence's front end: one cache per sequence, filled by the
+    first task, read by the second (whose outputs are those of ``run``, test above)."""
+    out, result = batch_2x2
+    caches = sorted(p.parent for p in (out / ".frontend").glob("*/*/000000.npz"))
+    assert len(caches) == 2
+    assert {t.frontend_cache for t in result.tasks} == {str(c) for c in caches}
+    for task in result.tasks:
+        run = json.loads((task_folder(out, task) / "run.json").read_text())
+        assert task.frontend_cache is not None
+        assert len(list(Path(task.frontend_cache).glob("*.npz"))) == run["frames_done"]

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.batch.workloads import die_on_one, fail_on_one, square
+from tests.batch.workloads import WAITS, check_waits, die_on_one, fail_on_one, logged, square
 from vision_submaps.batch import engine as engine_module
 from vision_submaps.batch.engine import Engine
 from vision_submaps.core.errors import ConfigError
@@ -72,3 +72,16 @@ def test_a_scheduler_that_is_not_there() -> None:
         with pytest.raises(ConfigError, match="--scheduler tcp://127.0.0.1:9: cannot connect"):
             with Engine[int, int](workers=2, scheduler="tcp://127.0.0.1:9"):
                 pass
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_an_item_starts_after_the_one_it_waits_for(without_dask: None, workers: int, tmp_path: Path) -> None:
+    with Engine[int, int](workers=workers) as engine:
+        got = engine.map(logged, range(5), args=(str(tmp_path),), on_error=_failure, after=WAITS)
+        # 4 waits for 3, which fails: it runs all the same.
+        assert got == [0, 1, 2, -1, 4]
+        check_waits(tmp_path, WAITS)
+        with pytest.raises(ConfigError, match="one entry per item"):
+            engine.map(square, range(3), after=[None, 0])
+        with pytest.raises(ConfigError, match="an item that does not wait"):
+            engine.map(square, range(3), after=[None, 0, 1])

@@ -14,6 +14,9 @@
   second death fails it;
 * ``workers=1`` and no scheduler: this process, one item after the other (no cluster to start).
 
+An item may wait for another one (``after``): it starts only once that one has finished, whatever its
+outcome (a batch runs a sequence's front end once and lets the other configurations read it).
+
 The function must be importable by the workers (a module-level function of the package) and must not raise
 for an item it can fail on: an error that reaches the engine (a worker that died twice, a function that
 raised) is handed to ``on_error``, which makes the item's result from it.
@@ -61,6 +64,15 @@ def _outcome(
         return i, call()
     except Exception as exc:  # noqa: BLE001 - handed to on_error
         return failed(i, exc)
+
+
+def _first_ready(queue: deque[int], waits: list[int | None], done: set[int]) -> int:
+    """Take the first item of ``queue`` that waits for nothing, or for an item in ``done``."""
+    for i in queue:
+        if waits[i] is None or waits[i] in done:
+            queue.remove(i)
+            return i
+    raise RuntimeError("no item is ready")  # the items waited for never wait themselves
 
 
 class Engine(Generic[T, R]):
@@ -171,6 +183,7 @@ class Engine(Generic[T, R]):
         args: tuple[Any, ...] = (),
         on_error: Callable[[T, BaseException], R] | None = None,
         on_result: Callable[[int, R], None] | None = None,
+        after: Sequence[int | None] | None = None,
     ) -> list[R]:
         """``[fn(item, *args) for item in items]``, computed by the engine's workers.
 
@@ -180,10 +193,20 @@ class Engine(Generic[T, R]):
             args: the other arguments (the same for every item).
             on_error: the result of an item whose call did not return (default: the error is raised).
             on_result: told ``(index, result)`` of each item as it arrives (in the order they finish).
+            after: for each item, the index of an item that must have finished (either way) before it
+                starts, or None; the items waited for must not wait themselves.
 
         Returns:
             The results in the order of ``items``.
+
+        Raises:
+            ConfigError: ``after`` has another length than ``items``, or names an item that waits itself.
         """
+        waits: list[int | None] = list(after) if after is not None else [None] * len(items)
+        if len(waits) != len(items) or any(j is not None and waits[j] is not None for j in waits):
+            raise ConfigError(
+                "after: one entry per item, each None or the index of an item that does not wait"
+            )
 
         def failed(i: int, exc: BaseException) -> tuple[int, R]:
             if on_error is None:
@@ -191,11 +214,11 @@ class Engine(Generic[T, R]):
             return i, on_error(items[i], exc)
 
         if self.kind == "serial":
-            results = self._serial_results(fn, items, args, failed)
+            results = self._serial_results(fn, items, args, failed, waits)
         elif self.kind == "dask":
-            results = self._dask_results(fn, items, args, failed)
+            results = self._dask_results(fn, items, args, failed, waits)
         else:
-            results = self._pool_results(fn, items, args, failed)
+            results = self._pool_results(fn, items, args, failed, waits)
         out: dict[int, R] = {}
         for i, result in results:
             out[i] = result
@@ -209,9 +232,14 @@ class Engine(Generic[T, R]):
         items: Sequence[T],
         args: tuple[Any, ...],
         failed: Callable[[int, BaseException], tuple[int, R]],
+        waits: list[int | None],
     ) -> Iterator[tuple[int, R]]:
-        for i, item in enumerate(items):
-            yield _outcome(i, partial(fn, item, *args), failed)
+        queue = deque(range(len(items)))
+        done: set[int] = set()
+        while queue:
+            i = _first_ready(queue, waits, done)
+            done.add(i)
+            yield _outcome(i, partial(fn, items[i], *args), failed)
 
     def _dask_results(
         self,
@@ -219,13 +247,27 @@ class Engine(Generic[T, R]):
         items: Sequence[T],
         args: tuple[Any, ...],
         failed: Callable[[int, BaseException], tuple[int, R]],
+        waits: list[int | None],
     ) -> Iterator[tuple[int, R]]:
         from distributed import as_completed
 
-        futures = [self.client.submit(fn, item, *args, pure=False) for item in items]
-        index = {f.key: i for i, f in enumerate(futures)}
-        for future in as_completed(futures):
-            yield _outcome(index[future.key], future.result, failed)
+        index: dict[str, int] = {}
+
+        def submit(i: int) -> Any:
+            future = self.client.submit(fn, items[i], *args, pure=False)
+            index[future.key] = i
+            return future
+
+        followers: dict[int, list[int]] = {}
+        for i, j in enumerate(waits):
+            if j is not None:
+                followers.setdefault(j, []).append(i)
+        pending = as_completed([submit(i) for i, j in enumerate(waits) if j is None])
+        for future in pending:
+            i = index[future.key]
+            for k in followers.get(i, []):  # what waited for this item starts now, whatever its outcome
+                pending.add(submit(k))
+            yield _outcome(i, future.result, failed)
 
     def _pool_results(
         self,
@@ -233,18 +275,21 @@ class Engine(Generic[T, R]):
         items: Sequence[T],
         args: tuple[Any, ...],
         failed: Callable[[int, BaseException], tuple[int, R]],
+        waits: list[int | None],
     ) -> Iterator[tuple[int, R]]:
         """The local processes' results, one task at a time in each; a dead process is replaced."""
         queue = deque(range(len(items)))
         runs = [0] * len(items)  # how many times each task was started
+        finished: set[int] = set()
         running: dict[Future[R], tuple[int, int]] = {}  # -> (task, process)
         while queue or running:
             busy = {slot for _, slot in running.values()}
             for slot in (s for s in range(self.workers) if s not in busy):
-                if not queue:
+                if not any(waits[i] is None or waits[i] in finished for i in queue):
                     break
-                running[self._submit(slot, fn, items[queue[0]], args)] = (queue[0], slot)
-                runs[queue.popleft()] += 1
+                i = _first_ready(queue, waits, finished)
+                running[self._submit(slot, fn, items[i], args)] = (i, slot)
+                runs[i] += 1
             done, _ = wait(running, return_when=FIRST_COMPLETED)
             for future in done:
                 i, slot = running.pop(future)
@@ -253,13 +298,16 @@ class Engine(Generic[T, R]):
                 except BrokenProcessPool as exc:
                     self._discard(slot)
                     if runs[i] > POOL_RETRIES:
+                        finished.add(i)
                         yield failed(i, exc)
                     else:
                         log.warning("a worker process died while running a task: running it again")
                         queue.appendleft(i)
                 except Exception as exc:  # noqa: BLE001 - handed to on_error
+                    finished.add(i)
                     yield failed(i, exc)
                 else:
+                    finished.add(i)
                     yield i, result
 
     def _submit(self, slot: int, fn: Callable[..., R], item: T, args: tuple[Any, ...]) -> Future[R]:

@@ -92,6 +92,9 @@ class Task:
         config_id: the configuration's id (the second folder level).
         overrides: the configuration as ``--set`` overrides of the defaults.
         max_frames: process at most this many frames.
+        frontend_cache: a front-end cache folder the run reads and extends (``run_sequence``'s
+            ``frontend_cache``), shared with the sequence's other configurations of the same front end; None:
+            the run computes its own.
     """
 
     sequence: str
@@ -100,6 +103,7 @@ class Task:
     config_id: str
     overrides: tuple[str, ...]
     max_frames: int | None = None
+    frontend_cache: str | None = None
 
     @property
     def key(self) -> str:

@@ -100,6 +100,7 @@ def _run_atomically(task: Task, out: Path) -> None:
             task.pipeline_config(),
             overwrite=True,
             max_frames=task.max_frames,
+            frontend_cache=task.frontend_cache,
         )
 
 

@@ -58,6 +58,12 @@ def batch(
     resume: bool = typer.Option(
         False, "--resume", help="Skip the runs of finished tasks (run.json says finished); run the rest."
     ),
+    shared_frontend: bool = typer.Option(
+        True,
+        "--shared-frontend/--no-shared-frontend",
+        help="Compute each sequence's front end once for all its configurations of one front end "
+        "(DIR/.frontend/), or once per task.",
+    ),
 ) -> None:
     """Run and evaluate every sequence of a plan with every configuration; one summary table."""
     from vision_submaps.batch.batch import run_batch
@@ -88,7 +94,9 @@ def batch(
                 note = f"{task.key}: {result.state}" + (f" ({result.error})" if result.error else "")
                 progress.update(bar, advance=1, description=note)
 
-            result = run_batch(tasks, out, engine, resume=resume, on_result=on_result)
+            result = run_batch(
+                tasks, out, engine, resume=resume, on_result=on_result, share_frontend=shared_frontend
+            )
     print_uncropped(batch_table(result.rows, f"{plan.name}: {len(tasks)} task(s), tolerances 0.5 and 1.0 m"))
     for r in result.failed:
         err_console.print(f"[bold red]failed:[/] {r.sequence}/{r.config_id}: {r.error}", highlight=False)
