@@ -158,9 +158,18 @@ def test_resume_runs_only_what_is_not_finished(
         same_outputs(task_folder(out, t), task_folder(batch_2x2[0], t))
 
     def scores(path: Path) -> list[dict[str, str]]:
-        return [{k: v for k, v in r.items() if k not in ("fps", "state")} for r in read_csv(path)]
+        return [{k: v for k, v in r.items() if k not in ("fps", "state", "frontend")} for r in read_csv(path)]
 
     assert scores(out / "summary.csv") == scores(batch_2x2[0] / "summary.csv")
+    # --resume kept the front-end caches: the task run again read its front end; the resumed ones keep
+    # what the first batch said of theirs.
+    frontend = {(r["sequence"], r["config"]): r["frontend"] for r in read_csv(out / "summary.csv")}
+    before = {(r["sequence"], r["config"]): r["frontend"] for r in read_csv(batch_2x2[0] / "summary.csv")}
+    rerun = (plan_2x2[2].sequence, plan_2x2[2].config_id)
+    assert frontend[rerun] == "shared" and before[rerun] == ""
+    assert {k: v for k, v in frontend.items() if k != rerun} == {
+        k: v for k, v in before.items() if k != rerun
+    }
 
 
 def test_cli_batch(plan_2x2: list[Task], tmp_path: Path) -> None:
@@ -197,3 +206,7 @@ def test_configurations_of_one_front_end_share_it(batch_2x2: tuple[Path, BatchRe
         run = json.loads((task_folder(out, task) / "run.json").read_text())
         assert task.frontend_cache is not None
         assert len(list(Path(task.frontend_cache).glob("*.npz"))) == run["frames_done"]
+    # The summary says which runs read their front end (the second detector of each sequence).
+    table = read_csv(out / "summary.csv")
+    shared = {(r["sequence"], r["config"]) for r in table if r["frontend"] == "shared"}
+    assert shared == {(t.sequence, t.config_id) for t in result.tasks[1::2]}

@@ -20,6 +20,7 @@ would have written without one (timings aside). A fresh batch deletes the plan's
 
 from __future__ import annotations
 
+import json
 import shutil
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
@@ -84,9 +85,13 @@ def run_batch(
         if on_result is not None:
             on_result(tasks[i], result)
 
+    earlier = _earlier_frontends(out) if resume else {}
     results = engine.map(
         run_task, tasks, args=(str(out), resume), on_error=_engine_failure, on_result=report, after=after
     )
+    for t, r in zip(tasks, results, strict=True):  # a resumed run read its front end as the batch.json says
+        if r.state == "resumed" and earlier.get((t.sequence, t.config_id)):
+            r.scores["frontend"] = earlier[(t.sequence, t.config_id)]
     _remove_leftovers(out, tasks)  # those of tasks whose worker was killed (each ran again)
     rows = summary_rows(tasks, results)
     write_summary(out, rows)
@@ -127,6 +132,16 @@ def share_front_ends(tasks: list[Task], out: Path) -> tuple[list[Task], list[int
         shared.append(replace(t, frontend_cache=str(out / FRONTEND_DIR / key[0] / key[1])))
         after.append(None if first[key] == i else first[key])
     return shared, after
+
+
+def _earlier_frontends(out: Path) -> dict[tuple[str, str], str]:
+    """``(sequence, config id) -> frontend`` column of the tasks of the batch.json an earlier batch left
+    (empty when there is none, or it cannot be read)."""
+    try:
+        earlier = json.loads((out / "batch.json").read_text())["tasks"]
+        return {(t["sequence"], t["config_id"]): t["scores"].get("frontend", "") for t in earlier}
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return {}
 
 
 def _engine_failure(task: Task, exc: BaseException) -> TaskResult:

@@ -3,7 +3,10 @@
 Rows are grouped by configuration, the configurations sorted by their pooled F1 at 1.0 m (best first);
 each group ends with its totals: transitions, found and false splits summed, F1 of the sums at each
 tolerance, the median of every |error| of the group, the median ATE and the frames/s over all its frames.
-A failed task is a row with its error and no scores. ``DIR/summary.csv`` holds the table as printed.
+A failed task is a row with its error and no scores. ``frontend`` says ``shared`` for a task whose run read
+its front end from another task's (:mod:`~vision_submaps.batch.batch`): its frames/s count the later stages
+only (``batch --no-shared-frontend`` times every task whole). ``DIR/summary.csv`` holds the table as
+printed.
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ COLUMNS = (
     ("median_abs_error_m", "|err|m", "{:.2f}"),
     ("ate_percent", "ATE%", "{:.2f}"),
     ("fps", "fps", "{:.1f}"),
+    ("frontend", "front end", "{}"),
     ("error", "error", "{}"),
 )
 

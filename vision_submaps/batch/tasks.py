@@ -76,9 +76,14 @@ def run_task(task: Task, out_root: str, resume: bool = False) -> TaskResult:
     out = task_folder(out_root, task)
     try:
         state = "resumed" if resume and is_finished(out) else "finished"
+        read = 0  # pairs whose front end was in the shared cache when the run started
         if state == "finished":
+            if task.frontend_cache is not None and Path(task.frontend_cache).is_dir():
+                read = len(list(Path(task.frontend_cache).glob("*.npz")))
             _run_atomically(task, out)
         result = scores(out, task, evaluate_task(out, task))
+        if state == "finished" and read:
+            result["frontend"] = "shared" if read >= (result.get("frames") or 0) else "partly shared"
         return TaskResult(task.sequence, task.config_id, state, result, seconds=time.perf_counter() - started)
     except Exception as exc:  # noqa: BLE001 - a task's failure is its result, the others go on
         return TaskResult(
@@ -124,7 +129,9 @@ def evaluate_task(out: Path, task: Task) -> dict[float, dict[str, Any]]:
 def scores(out: Path, task: Task, reports: dict[float, dict[str, Any]]) -> dict[str, Any]:
     """The summary's columns of a task: transitions, found, false splits and F1 at each tolerance, the
     median |error|, ATE (% of travel) and frames/s, and what the totals need (matched and detected
-    counts, every |error|, frames and run time)."""
+    counts, every |error|, frames and run time). :func:`run_task` adds ``frontend`` (``shared``, ``partly
+    shared``) when the run read its front end from another task's cache: its frames/s are then those of the
+    later stages."""
     run = json.loads((out / "run.json").read_text())
     row: dict[str, Any] = {
         "frames": run.get("frames_done"),

@@ -22,13 +22,20 @@ def batch_table(rows: list[dict[str, Any]], title: str) -> Table:
     """The summary table as printed: the columns of ``summary.csv`` but the errors (printed below it)."""
     table = Table(
         title=title,
-        caption="true: transitions; det.: detected; found, false: at 1.0 m; |err|: median over those found (m); ATE: % of travel; fps: frames/s",
+        caption="true: transitions; det.: detected; found, false: at 1.0 m; |err|: median over those found (m); "
+        "ATE: % of travel; fps: frames/s (of the later stages only where the front end is shared: read from "
+        "the sequence's first task)",
         box=box.SIMPLE_HEAD,
         pad_edge=False,
     )
     # The state only when some task did not simply finish (failed, or resumed from an earlier batch).
     plain = all(r["state"] == "finished" for r in rows if r["sequence"] != TOTAL)
-    columns = [c for c in COLUMNS if c[0] != "error" and not (plain and c[0] == "state")]
+    shared = any(r.get("frontend") for r in rows)
+    columns = [
+        c
+        for c in COLUMNS
+        if c[0] != "error" and not (plain and c[0] == "state") and (shared or c[0] != "frontend")
+    ]
     for key, header, _ in columns:
         if key in ("sequence", "config", "state"):
             table.add_column(header, overflow="fold", min_width=min(16, max(len(str(r[key])) for r in rows)))
