@@ -180,14 +180,14 @@ def _kmeans2(Y: NDArray[np.float64], restarts: int, max_iter: int, seed: int) ->
     """Deterministic k-means (k = 2) with k-means++ seeding and several restarts; labels (n,) in {0, 1}.
 
     The first restart is seeded with the two rows farthest apart along the dominant axis, the others with
-    k-means++ from a seeded generator; the run of least inertia wins.
+    k-means++ from a seeded generator; the run of least inertia wins (the first of equal ones). The restarts'
+    Lloyd iterations run side by side, each stopping when its labels no longer change or one side is empty.
     """
     rng = np.random.default_rng(seed)
     n = Y.shape[0]
-    best_labels = np.zeros(n, dtype=np.int8)
-    best_inertia = np.inf
     spread = Y - Y.mean(axis=0)
     axis = int(np.argmax(np.sum(spread**2, axis=0)))
+    seeds: list[tuple[int, int]] = []
     for r in range(restarts):
         if r == 0:
             i0, i1 = int(np.argmin(Y[:, axis])), int(np.argmax(Y[:, axis]))
@@ -198,25 +198,37 @@ def _kmeans2(Y: NDArray[np.float64], restarts: int, max_iter: int, seed: int) ->
             if total <= 0.0:
                 break
             i1 = int(rng.choice(n, p=d2 / total))
-        c0, c1 = Y[i0].copy(), Y[i1].copy()
-        if np.array_equal(c0, c1):
+        if np.array_equal(Y[i0], Y[i1]):
             break  # all rows identical: no split in the embedding
-        labels = np.zeros(n, dtype=bool)
-        for it in range(max_iter):
-            # Two centres: a row goes to c1 iff it lies beyond the bisecting hyperplane of c0 and c1.
-            new = Y @ (c1 - c0) > 0.5 * (c1 @ c1 - c0 @ c0)
-            if it > 0 and np.array_equal(new, labels):
-                break
-            labels = new
-            n1 = int(labels.sum())
-            if n1 == 0 or n1 == n:
-                break
-            c1 = Y[labels].mean(axis=0)
-            c0 = Y[~labels].mean(axis=0)
-        inertia = float(np.sum((Y[labels] - c1) ** 2) + np.sum((Y[~labels] - c0) ** 2))
-        if inertia < best_inertia - 1e-15:
-            best_inertia, best_labels = inertia, labels.astype(np.int8)
-    return best_labels
+        seeds.append((i0, i1))
+    if not seeds:
+        return np.zeros(n, dtype=np.int8)
+    pairs = np.array(seeds)
+    c0, c1 = Y[pairs[:, 0]], Y[pairs[:, 1]]  # (R, d) centres of each restart
+    labels = np.zeros((n, len(seeds)), dtype=bool)  # column r: the rows of restart r nearer c1
+    active = np.ones(len(seeds), dtype=bool)
+    for it in range(max_iter):
+        # Two centres: a row goes to c1 iff it lies beyond the bisecting hyperplane of c0 and c1.
+        new = Y @ (c1 - c0).T > 0.5 * (np.sum(c1 * c1, axis=1) - np.sum(c0 * c0, axis=1))
+        if it > 0:
+            active &= np.any(new != labels, axis=0)
+        if not active.any():
+            break
+        labels[:, active] = new[:, active]
+        n1 = labels.sum(axis=0)
+        active &= (n1 > 0) & (n1 < n)
+        if active.any():
+            side = labels[:, active].T.astype(np.float64)  # (A, n)
+            c1[active] = (side @ Y) / n1[active, None]
+            c0[active] = ((1.0 - side) @ Y) / (n - n1[active])[:, None]
+    d1 = np.sum((Y[:, None, :] - c1[None]) ** 2, axis=2)
+    d0 = np.sum((Y[:, None, :] - c0[None]) ** 2, axis=2)
+    inertia = np.sum(np.where(labels, d1, d0), axis=0)
+    best = 0
+    for r in range(1, len(seeds)):
+        if inertia[r] < inertia[best] - 1e-15:
+            best = r
+    return labels[:, best].astype(np.int8)
 
 
 def _sweep(M: sp.csr_matrix, f: NDArray[np.float64], min_size: int) -> NDArray[np.int8] | None:
