@@ -7,14 +7,14 @@
 Prints the median and mean ms per frame of each stage (front end, map, area detection), the frames/s of
 the whole run (including image reading and rectification) and the load average before and after the run
 (wall times on a shared machine are only comparable at the same load; the CPU time per frame is steadier).
-``--profile`` runs the pipeline instead in one thread (the right image detected in line, no read-ahead) under
-:mod:`cProfile` and prints the CPU ms per frame of each sub-step (region detection of both images,
-descriptors, stereo matching, range scan, odometry, EKF, covisibility graph, eigen-solve, evidence, free-space
-grid, image reading, the rest): each function's own time goes to the sub-step of its module, and time in
-library code (OpenCV, NumPy, SciPy) to the sub-step of the project function that called it. In one thread
-the work is the serial CPU work per frame, without the overlap of the default run. Reading and rectifying the
-next pair still runs in the reader's thread, which the profiler does not see ("image reading" is what the main
-thread waits for).
+``--profile`` runs the pipeline instead in one thread (the right image detected in line: no worker process or
+second thread, no read-ahead) under :mod:`cProfile` and prints the CPU ms per frame of each sub-step (region
+detection of both images, descriptors, corner keypoints, contrast normalisation, stereo matching, range scan, odometry, EKF, covisibility graph,
+eigen-solve, evidence, free-space grid, image reading, the rest; the run's start-up apart, in seconds): each
+function's own time goes to the sub-step of its module, and time in library code (OpenCV, NumPy, SciPy) to
+the sub-step of the project function that called it. In one thread the work is the serial CPU work per
+frame, without the overlap of the default run. Reading and rectifying the next pair still runs in the
+reader's thread, which the profiler does not see ("image reading" is what the main thread waits for).
 
 The free-space stage is timed on its own afterwards over the run's first 60 frames and poses: the range scan
 (part of the front end's time, on every ``every_frames``-th frame) and the grid update (part of the area
@@ -76,6 +76,8 @@ SUBSTEPS = (
     ("region detection", ("vision_submaps/frontend/regions.py", "vision_submaps/frontend/worker.py")),
     ("descriptors", ("vision_submaps/frontend/descriptors.py",)),
     ("range scan", ("vision_submaps/frontend/rangescan.py",)),
+    ("corner keypoints", ("vision_submaps/frontend/keypoints.py",)),
+    ("contrast, thumbnail", ("vision_submaps/frontend/photometric.py",)),
     ("stereo matching", ("vision_submaps/frontend/",)),
     ("odometry", ("vision_submaps/mapping/odometry.py",)),
     ("EKF", ("vision_submaps/mapping/",)),
@@ -88,8 +90,19 @@ SUBSTEPS = (
 )
 
 
-def _substep(filename: str) -> str | None:
+#: Work done once per run, not per frame (printed apart): imports, the rectification check of the first
+#: pair, building the descriptor's modules.
+START_UP = "start-up (once per run)"
+_START_UP_FUNCTIONS = (
+    ("vision_submaps/frontend/rectification.py", "check_rectified"),
+    ("vision_submaps/frontend/descriptors.py", "__init__"),
+)
+
+
+def _substep(filename: str, function: str = "") -> str | None:
     path = filename.replace("\\", "/")
+    if "importlib" in path or any(f in path and function == n for f, n in _START_UP_FUNCTIONS):
+        return START_UP
     for name, prefixes in SUBSTEPS:
         if any(p in path for p in prefixes):
             return name
@@ -104,7 +117,7 @@ def _profile_table(stats: pstats.Stats, n_frames: int) -> list[tuple[str, float]
 
     def owners(func: tuple[str, int, str], depth: int = 0) -> dict[str, float]:
         """The fractions of ``func``'s time that belong to each sub-step."""
-        step = _substep(func[0])
+        step = _substep(func[0], func[2])
         if step is not None:
             return {step: 1.0}
         if func in memo:
@@ -124,7 +137,7 @@ def _profile_table(stats: pstats.Stats, n_frames: int) -> list[tuple[str, float]
     for func, (_, _, tt, _, _) in raw.items():
         for k, f in owners(func).items():
             ms[k] = ms.get(k, 0.0) + 1e3 * tt * f / n_frames
-    order = [name for name, _ in SUBSTEPS] + ["other (threads, interpreter)"]
+    order = [name for name, _ in SUBSTEPS] + ["other (threads, interpreter)", START_UP]
     return [(k, ms.get(k, 0.0)) for k in order if k in ms]
 
 
@@ -143,12 +156,17 @@ def profile(seq: Path, cfg: PipelineConfig, frames: int) -> None:
         wall = time.perf_counter() - t0
     n = summary.n_frames
     table = _profile_table(pstats.Stats(prof), n)
+    once = sum(v for k, v in table if k == START_UP) * n / 1e3  # seconds
+    table = [(k, v) for k, v in table if k != START_UP]
     total = sum(v for _, v in table)
     print(f"{seq}: {n} frames in one thread, {1e3 * wall / n:.0f} ms/frame wall under the profiler")
     print(f"{'sub-step':<30}{'CPU ms/frame':>14}{'share':>8}")
     for name, v in table:
         print(f"{name:<30}{v:>14.1f}{100 * v / total:>7.0f}%")
     print(f"{'total':<30}{total:>14.1f}")
+    print(
+        f"{START_UP}: {once:.1f} s (imports, the first pair's rectification check, the descriptor's modules)"
+    )
     print(
         f"load average (1 min) before / after: {load0:.1f} / {os.getloadavg()[0]:.1f} ({os.cpu_count()} cores)"
     )
