@@ -120,6 +120,36 @@ def test_rendered_plane_disparity(depth_m: float, tilt_deg: float) -> None:
     assert np.mean(np.abs(lm.disparity_px[i] - true_d) < 1.0) > 0.97
 
 
+@pytest.mark.parametrize(("depth_m", "tilt_deg"), [(2.0, 0.0), (2.5, 35.0)])
+def test_row_search_finds_the_left_regions_in_the_right_image(depth_m: float, tilt_deg: float) -> None:
+    """``right_regions="search"``: one detection per pair, each left region found along its row; the rendered
+    planes' disparities as accurate as with two detections, and at least as many landmarks."""
+    cfg = StereoConfig(right_regions="search", parallel_detect=False)
+    lm, i, truth = _blob_errors(3, depth_m, tilt_deg, cfg)
+    both, _, _ = _blob_errors(3, depth_m, tilt_deg)
+    assert len(lm) >= max(150, len(both))
+    assert i.size >= 0.8 * len(lm)
+    true_d = CAM.fx_px * CAM.baseline_m / truth[:, 2]
+    assert np.median(np.abs(lm.disparity_px[i] - true_d)) < 0.1
+    assert np.mean(np.abs(lm.disparity_px[i] - true_d) < 1.0) > 0.97
+    assert np.allclose(lm.right_center_px[:, 1], lm.center_px[:, 1])
+
+
+def test_row_search_refuses_a_texture_repeated_along_the_row() -> None:
+    """Identical discs every 24 px along the rows: every one matches several shifts equally well, and none
+    may come back at a wrong disparity (true 10 px)."""
+    img = np.full((H, W), 200, np.uint8)
+    for y in range(40, H - 40, 60):
+        for x in range(40, W - 40, 24):
+            cv2.circle(img, (x, y), 6, 30, -1)
+    rng = np.random.default_rng(0)
+    left = np.clip(img + rng.normal(0, 1.0, img.shape), 0, 255).astype(np.uint8)
+    right = np.clip(np.roll(img, -10, axis=1) + rng.normal(0, 1.0, img.shape), 0, 255).astype(np.uint8)
+    for mode in ("search", "detect"):
+        lm = match_and_triangulate(left, right, None, StereoConfig(right_regions=mode, parallel_detect=False))
+        assert np.all(np.abs(lm.disparity_px - 10.0) < 0.5), (mode, np.unique(np.round(lm.disparity_px)))
+
+
 def test_rendered_plane_nees_with_calibrated_pixel_noise() -> None:
     """With σ_u, σ_v, σ_d measured on one rendered plane, the 3-D errors on another
     are consistent with the propagated covariances: mean NEES within 20 % of 3 (same pose, new texture)."""
@@ -201,6 +231,10 @@ def test_bad_config_raises() -> None:
         StereoConfig(refine="magic")
     with pytest.raises(ConfigError):
         StereoConfig(min_disparity_px=10, max_disparity_px=5)
+    with pytest.raises(ConfigError, match="right_regions must be one of"):
+        StereoConfig(right_regions="guess")
+    with pytest.raises(ConfigError, match="search_level"):
+        StereoConfig(search_grid=1)
 
 
 def test_check_rectified_flags_vertical_offset() -> None:

@@ -19,6 +19,7 @@ from .photometric import ContrastConfig
 from .regions import RegionConfig
 
 REFINE_METHODS = ("ncc", "centroid")
+RIGHT_REGIONS = ("detect", "search")
 
 
 @dataclass(frozen=True)
@@ -103,6 +104,12 @@ class StereoConfig:
     rangescan: RangeScanConfig = field(
         default_factory=RangeScanConfig
     )  # dense-stereo scans of the free space
+    # The right image's regions: "detect" (detected like the left image's, matched by descriptor) or "search"
+    # (each left region found along its row by NCC, coarse to fine: matching.search_along_rows).
+    right_regions: str = "detect"
+    search_level: int = 1  # "search": pyramid level of the coarse search (1: half size)
+    search_grid: int = 7  # "search": NCC window of search_grid x search_grid cells at that level
+    search_ratio: float = 0.7  # "search": largest (1 - best NCC) / (1 - NCC of the best shift away from it)
     parallel_detect: bool = True  # detect and describe the left and right images at the same time
     right_in_process: bool = True  # with parallel_detect: the right image in a child process, not a thread
 
@@ -120,12 +127,24 @@ class StereoConfig:
             "min_ncc",
             "parallel_detect",
             "right_in_process",
+            "right_regions",
+            "search_level",
+            "search_grid",
+            "search_ratio",
         }
     )
 
     def __post_init__(self) -> None:
         if self.refine not in REFINE_METHODS:
             raise ConfigError(f"StereoConfig.refine must be one of {REFINE_METHODS}, got {self.refine!r}")
+        if self.right_regions not in RIGHT_REGIONS:
+            raise ConfigError(
+                f"StereoConfig.right_regions must be one of {RIGHT_REGIONS}, got {self.right_regions!r}"
+            )
+        if not (0 <= self.search_level <= 3 and self.search_grid >= 3 and 0.0 < self.search_ratio <= 1.0):
+            raise ConfigError(
+                "StereoConfig: need search_level in [0, 3], search_grid >= 3, search_ratio in (0, 1]"
+            )
         if not (0.0 < self.min_disparity_px < self.max_disparity_px):
             raise ConfigError("StereoConfig: need 0 < min_disparity_px < max_disparity_px")
         if min(self.sigma_u_px, self.sigma_v_px, self.sigma_d_px) <= 0.0:

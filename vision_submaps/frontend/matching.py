@@ -240,6 +240,63 @@ def _parabola_peak(
     return np.where(interior, disparity, np.nan), peak
 
 
+#: NCC differences below this are taken as noise by the distinctness test of :func:`search_along_rows`.
+_NCC_NOISE = 0.05
+
+
+def search_along_rows(
+    left: NDArray[np.uint8], right: NDArray[np.uint8], regions_l: EllipseRegions, cfg: StereoConfig
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
+    """Each left region's disparity found in the right image along its row, without right regions.
+
+    Coarse search for ``right_regions="search"``: both images reduced ``search_level`` times (``cv2.pyrDown``),
+    each region's Gaussian-weighted window (:func:`ncc_refine`'s, on a ``search_grid`` grid) compared by NCC
+    with the right image at every whole disparity of ``[min_disparity_px, max_disparity_px]`` at that level
+    (positions whose window would leave the image are not candidates). A region is kept when its best shift
+    is distinct: ``(1 - best NCC + e) / (1 - best NCC at least 1.5 coarse pixels away + e) < search_ratio``
+    (a repeated texture along the row gives two near-equal peaks). ``e`` = :data:`_NCC_NOISE`: near 1, NCC
+    differences of a few hundredths are the images' noise, and two peaks of 0.998 and 0.990 are as
+    ambiguous as two of 0.95 and 0.94. The caller refines the kept disparities with
+    :func:`ncc_refine` (±``ncc_search_px`` at full size) and its ``min_ncc``.
+
+    Returns:
+        ((N,) full-size disparity of the best shift, (N,) that ratio, (N,) kept).
+    """
+    n = len(regions_l)
+    if n == 0:
+        return np.zeros((0,)), np.zeros((0,)), np.zeros((0,), dtype=bool)
+    f = 2**cfg.search_level
+    small_l, small_r = left, right
+    for _ in range(cfg.search_level):
+        small_l, small_r = cv2.pyrDown(small_l), cv2.pyrDown(small_r)
+    center = (regions_l.center_px + 0.5) / f - 0.5  # pyrDown's pixel centres
+    coarse = StereoConfig(
+        ncc_grid=cfg.search_grid, ncc_window_scale=cfg.ncc_window_scale, ncc_max_cell_px=2.0
+    )
+    xs, ys, w = _ncc_window_grid(center, regions_l.shape_px2 / (f * f), coarse)
+    g = cfg.search_grid
+    lw = cv2.remap(
+        small_l, xs.reshape(n * g, g).astype(np.float32), ys.reshape(n * g, g).astype(np.float32),
+        cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE,
+    ).astype(np.float64).reshape(n, g, g)  # fmt: skip
+    shifts = np.arange(np.floor(cfg.min_disparity_px / f), np.ceil(cfg.max_disparity_px / f) + 1.0)
+    # Chunks of regions keep the (regions x shifts x window) arrays to a few MB.
+    chunk = max(1, 4096 // max(shifts.size, 1))
+    scores = np.empty((n, shifts.size))
+    for a in range(0, n, chunk):
+        b = min(n, a + chunk)
+        rw = _right_windows(small_r, xs[a:b], ys[a:b], np.zeros(b - a), shifts)
+        scores[a:b] = _window_ncc(w[a:b], lw[a:b], rw)
+    scores[xs.min(axis=(1, 2))[:, None] - shifts[None, :] < 0.0] = -1.0  # window left of the image
+    k = np.argmax(scores, axis=1)
+    best = scores[np.arange(n), k]
+    away = np.abs(shifts[None, :] - shifts[k][:, None]) > 1.5
+    second = np.max(np.where(away, scores, -1.0), axis=1, initial=-1.0)
+    ratio = (1.0 - best + _NCC_NOISE) / (1.0 - second + _NCC_NOISE)
+    kept = (best > -1.0) & (ratio < cfg.search_ratio)
+    return shifts[k] * f, ratio, kept
+
+
 def candidate_pairs(
     regions_l: EllipseRegions, regions_r: EllipseRegions, cfg: StereoConfig
 ) -> NDArray[np.bool_]:
@@ -321,9 +378,7 @@ def match_regions(
     d0 = cl[il, 0] - cr[ir, 0]
     t1 = time.perf_counter()
     if cfg.refine == "ncc":
-        disparity, ncc = _refine_split(
-            left, right, cl[il], regions_l.shape_px2[il], d0, cfg, refine_elsewhere
-        )
+        disparity, ncc = refine_split(left, right, cl[il], regions_l.shape_px2[il], d0, cfg, refine_elsewhere)
         ok = np.isfinite(disparity) & (ncc >= cfg.min_ncc)
     else:
         disparity, ncc = d0, np.full(d0.shape, np.nan)
@@ -336,7 +391,7 @@ def match_regions(
     return StereoMatches(il[ok], ir[ok], disparity[ok], d1[ok], r[ok], ncc[ok])
 
 
-def _refine_split(
+def refine_split(
     left: NDArray[np.uint8],
     right: NDArray[np.uint8],
     c_m: NDArray[np.float64],

@@ -31,7 +31,14 @@ from .config import StereoConfig
 from .descriptors import DESCRIPTOR_DIM, RegionDescriptor
 from .ellipses import ellipse_axes
 from .keypoints import stereo_keypoints
-from .matching import StereoMatches, candidate_pairs, match_regions, ncc_refine
+from .matching import (
+    StereoMatches,
+    candidate_pairs,
+    match_regions,
+    ncc_refine,
+    refine_split,
+    search_along_rows,
+)
 from .photometric import make_thumbnail, normalise_contrast
 from .rectification import check_pair
 from .regions import EllipseRegions, RegionConfig, as_grey_u8, detect_regions
@@ -123,7 +130,10 @@ class StereoFrontend:
         self.cfg = cfg or StereoConfig()
         self.camera = StereoCamera.from_rig(camera) if camera is not None else None
         self.describer = RegionDescriptor(self.cfg.descriptors)
-        in_process = self.cfg.parallel_detect and self.cfg.right_in_process
+        # With right_regions "search" there is no right image to detect: no worker process.
+        in_process = (
+            self.cfg.parallel_detect and self.cfg.right_in_process and self.cfg.right_regions == "detect"
+        )
         self._worker: ImageWorker | None = None
         if in_process:
             try:
@@ -174,7 +184,7 @@ class StereoFrontend:
             True if the image was sent; False without a ready worker process, or with one prefetch pending.
         """
         worker = self._worker if self._worker is not None and self._worker.ready else None
-        if worker is None or self._prefetched is not None:
+        if worker is None or self._prefetched is not None or self.cfg.right_regions != "detect":
             return False
         grey, _ = normalise_contrast(as_grey_u8(right, "right image"), self.cfg.contrast)
         if np.shares_memory(grey, right):
@@ -227,40 +237,47 @@ class StereoFrontend:
         # 0. Low-contrast images stretched to the contrast the detector's thresholds are set for.
         (gl, gain_l), (gr, gain_r) = (normalise_contrast(g, cfg.contrast) for g in (gl, gr))
         t_contrast = 1e3 * (time.perf_counter() - t0)
-        # 1. Regions of both images; the right image on the other core (OpenCV releases the GIL).
         steps: dict[str, float] = {}
-        worker = self._worker if self._worker is not None and self._worker.ready else None
         sparse = self.sparse_scene
         rcfg = cfg.sparse_regions if sparse else cfg.regions
-        prefetched = self._take_prefetched(gr, rcfg)  # only ever sent to a ready worker
-        wait_right = worker.result if worker is not None and prefetched else self._start_right(
-            partial(worker.detect, gr, rcfg) if worker else None, partial(self._detect, gr, rcfg)
-        )  # fmt: skip
-        rl, tdl, sl = self._detect(gl, rcfg)
-        rr, tdr, sr = wait_right()
-        t1 = time.perf_counter()
-        # 2. Only regions that take part in a geometric candidate pair need a descriptor.
-        valid = candidate_pairs(rl, rr, cfg) if len(rl) and len(rr) else np.zeros((len(rl), len(rr)), bool)
-        use_l, use_r = np.nonzero(valid.any(axis=1))[0], np.nonzero(valid.any(axis=0))[0]
-        wait_described = self._start_right(
-            partial(worker.describe, use_r, gl) if worker else None, partial(self._describe, (gr, rr, use_r))
-        )  # fmt: skip
-        dl_sub, tsl, pl = self._describe((gl, rl, use_l))
-        dr_sub, tsr, pr = wait_described()
-        for side, d in (("left", sl), ("right", sr), ("left", pl), ("right", pr)):
-            steps.update({f"{side}_{k}": v for k, v in d.items()})
-        t2 = time.perf_counter()
-        # 3. Matching among the described regions (the ratio and mutual tests only ever look at candidates).
-        sub = match_regions(
-            gl, gr, rl.subset(use_l), rr.subset(use_r), dl_sub, dr_sub, cfg, valid[np.ix_(use_l, use_r)],
-            refine_elsewhere=lambda c, s, d0: self._start_right(
-                partial(worker.refine, c, s, d0) if worker else None, partial(ncc_refine, gl, gr, c, s, d0, cfg)
-            ), timings_ms=steps,
-        )  # fmt: skip
-        matches = replace(sub, left_index=use_l[sub.left_index], right_index=use_r[sub.right_index])
-        t3 = time.perf_counter()
-        desc_l = np.zeros((len(rl), DESCRIPTOR_DIM), dtype=np.float32)
-        desc_l[use_l] = dl_sub
+        if cfg.right_regions == "search":
+            rl, rr, matches, desc_l, use_l, use_r, (tdl, tdr, tsl, tsr) = self._search(gl, gr, rcfg, steps)
+            worker, prefetched = None, False
+            t1 = t2 = t3 = time.perf_counter()
+        else:
+            # 1. Regions of both images; the right image on the other core (OpenCV releases the GIL).
+            worker = self._worker if self._worker is not None and self._worker.ready else None
+            prefetched = self._take_prefetched(gr, rcfg)  # only ever sent to a ready worker
+            wait_right = worker.result if worker is not None and prefetched else self._start_right(
+                partial(worker.detect, gr, rcfg) if worker else None, partial(self._detect, gr, rcfg)
+            )  # fmt: skip
+            rl, tdl, sl = self._detect(gl, rcfg)
+            rr, tdr, sr = wait_right()
+            t1 = time.perf_counter()
+            # 2. Only regions that take part in a geometric candidate pair need a descriptor.
+            valid = (
+                candidate_pairs(rl, rr, cfg) if len(rl) and len(rr) else np.zeros((len(rl), len(rr)), bool)
+            )
+            use_l, use_r = np.nonzero(valid.any(axis=1))[0], np.nonzero(valid.any(axis=0))[0]
+            wait_described = self._start_right(
+                partial(worker.describe, use_r, gl) if worker else None, partial(self._describe, (gr, rr, use_r))
+            )  # fmt: skip
+            dl_sub, tsl, pl = self._describe((gl, rl, use_l))
+            dr_sub, tsr, pr = wait_described()
+            for side, d in (("left", sl), ("right", sr), ("left", pl), ("right", pr)):
+                steps.update({f"{side}_{k}": v for k, v in d.items()})
+            t2 = time.perf_counter()
+            # 3. Matching among the described regions (the ratio and mutual tests only ever look at candidates).
+            sub = match_regions(
+                gl, gr, rl.subset(use_l), rr.subset(use_r), dl_sub, dr_sub, cfg, valid[np.ix_(use_l, use_r)],
+                refine_elsewhere=lambda c, s, d0: self._start_right(
+                    partial(worker.refine, c, s, d0) if worker else None, partial(ncc_refine, gl, gr, c, s, d0, cfg)
+                ), timings_ms=steps,
+            )  # fmt: skip
+            matches = replace(sub, left_index=use_l[sub.left_index], right_index=use_r[sub.right_index])
+            t3 = time.perf_counter()
+            desc_l = np.zeros((len(rl), DESCRIPTOR_DIM), dtype=np.float32)
+            desc_l[use_l] = dl_sub
         landmarks = self.landmarks_from_matches(rl, rr, desc_l, matches)
         t4 = time.perf_counter()
         # 4. Corner keypoints for the odometry, when the previous pair gave few landmarks.
@@ -300,6 +317,56 @@ class StereoFrontend:
             len(rl), len(rr), use_l.size, use_r.size, len(landmarks), t["total"],
         )  # fmt: skip
         return FrontendResult(landmarks, rl, rr, matches, t, keypoints, make_thumbnail(gl))
+
+    def _search(
+        self, gl: NDArray[np.uint8], gr: NDArray[np.uint8], rcfg: RegionConfig, steps: dict[str, float]
+    ) -> tuple[
+        EllipseRegions,
+        EllipseRegions,
+        StereoMatches,
+        NDArray[np.float32],
+        NDArray[np.intp],
+        NDArray[np.intp],
+        tuple[float, float, float, float],
+    ]:
+        """Steps 1-3 with ``right_regions="search"``: the left image's regions found in the right image along
+        their rows (:func:`~vision_submaps.frontend.matching.search_along_rows`), refined by NCC (half of them
+        on the second thread with ``parallel_detect``), the matched ones described. The right regions are the
+        matched left ellipses moved by their disparities.
+
+        Returns:
+            (left regions, right regions, matches, (N_left, D) descriptors (zero where not matched), the
+            described left indices, the right indices, CPU ms of (left detection, right detection, left
+            description, right description)).
+        """
+        cfg = self.cfg
+        rl, tdl, sl = self._detect(gl, rcfg)
+        steps.update({f"left_{k}": v for k, v in sl.items()})
+        t0 = time.perf_counter()
+        d0, ratio, kept = search_along_rows(gl, gr, rl, cfg)
+        idx = np.flatnonzero(kept)
+        t1 = time.perf_counter()
+        disparity, ncc = refine_split(
+            gl, gr, rl.center_px[idx], rl.shape_px2[idx], d0[idx], cfg,
+            lambda c, sh, d: self._start_right(None, partial(ncc_refine, gl, gr, c, sh, d, cfg)),
+        )  # fmt: skip
+        ok = np.isfinite(disparity) & (ncc >= cfg.min_ncc)
+        ok &= (disparity >= cfg.min_disparity_px) & (disparity <= cfg.max_disparity_px)
+        il = idx[ok]
+        t2 = time.perf_counter()
+        steps["match_search"] = steps.get("match_search", 0.0) + 1e3 * (t1 - t0)
+        steps["match_ncc"] = steps.get("match_ncc", 0.0) + 1e3 * (t2 - t1)
+        moved = rl.subset(il)
+        rr = replace(moved, center_px=moved.center_px - np.stack([disparity[ok], np.zeros(il.size)], axis=1))
+        m = il.size
+        matches = StereoMatches(
+            il, np.arange(m, dtype=np.intp), disparity[ok], np.full(m, np.nan), ratio[il], ncc[ok]
+        )
+        dl_sub, tsl, pl = self._describe((gl, rl, il))
+        steps.update({f"left_{k}": v for k, v in pl.items()})
+        desc_l = np.zeros((len(rl), DESCRIPTOR_DIM), dtype=np.float32)
+        desc_l[il] = dl_sub
+        return rl, rr, matches, desc_l, il, np.arange(m, dtype=np.intp), (tdl, 0.0, tsl, 0.0)
 
     def _start_right(
         self, in_worker: Callable[[], Callable[[], _R]] | None, here: Callable[[], _R]
