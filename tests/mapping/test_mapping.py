@@ -560,15 +560,16 @@ def _stereo_keypoints(
 
 
 def test_keypoint_odometry_keeps_the_pose_where_region_landmarks_are_few() -> None:
-    """Frames with 6 region landmarks each (too few for the region odometry) but a few hundred corner keypoints:
-    with the keypoints the odometry gives every prediction and the trajectory error stays below 1 % of the path
-    (1.4 cm over 5.2 m when written; 11 cm if the keypoint odometry gave the prediction's mean only, as the
-    region odometry does); without them the prediction is constant velocity on every frame."""
+    """Frames with 6 region landmarks each (too few for the region odometry) but about 940 corner keypoints (ORB
+    keeps at most 1,000 an image): with the keypoints the odometry gives every prediction and the trajectory
+    error stays below 1 % of the path (1.5 cm over 5.2 m; with 4,800 keypoints a frame it was 1.4 cm, and 11 cm
+    if the keypoint odometry gave the prediction's mean only, as the region odometry does); without them the
+    prediction is constant velocity on every frame."""
     from vision_submaps.mapping.odometry import OdometryConfig, estimate_relative_pose_keypoints
 
     sim = simulate(seed=21, n_frames=60)
     rng = np.random.default_rng(22)
-    points = _surface_points(rng, density_per_m2=40.0)
+    points = _surface_points(rng, density_per_m2=8.0)  # ~1,000 keypoints a frame, as ORB's n_features
     codes = rng.integers(0, 256, (len(points), 32), dtype=np.uint8)
     kps = [_stereo_keypoints(rng, T, points, codes, 0.5) for T in sim.poses]
     # The odometry alone, between two frames: the relative motion to a fraction of a millimetre and degree.
