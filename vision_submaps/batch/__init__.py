@@ -1,27 +1,33 @@
-"""Batch runs: many sequences × many configurations, each one ``run`` + ``evaluate``, on dask or locally."""
+"""Batch runs: many sequences × many configurations, each one ``run`` + ``evaluate``, on dask or locally.
 
-from vision_submaps.batch.batch import BatchResult, run_batch
-from vision_submaps.batch.engine import Engine, dask_available
-from vision_submaps.batch.plan import Plan, PlanConfig, SequenceSource, Task, config_id, load_plan
-from vision_submaps.batch.sources import SCENARIOS, default_worlds_dir, worldgen_sequence
-from vision_submaps.batch.summary import summary_rows
-from vision_submaps.batch.tasks import TaskResult, run_task
+The names below are imported on first use (PEP 562): the command line imports the engine and the plan reader
+at start, and the evaluation (scikit-learn among others) only when a batch runs.
+"""
 
-__all__ = [
-    "SCENARIOS",
-    "BatchResult",
-    "Engine",
-    "Plan",
-    "PlanConfig",
-    "SequenceSource",
-    "Task",
-    "TaskResult",
-    "config_id",
-    "dask_available",
-    "default_worlds_dir",
-    "load_plan",
-    "run_batch",
-    "run_task",
-    "summary_rows",
-    "worldgen_sequence",
-]
+from __future__ import annotations
+
+from vision_submaps.core.lazy import lazy_exports
+
+#: Public name -> the module of the package that defines it.
+_EXPORTS = {
+    "BatchResult": "batch",
+    "run_batch": "batch",
+    "Engine": "engine",
+    "dask_available": "engine",
+    "Plan": "plan",
+    "PlanConfig": "plan",
+    "SequenceSource": "plan",
+    "Task": "plan",
+    "config_id": "plan",
+    "load_plan": "plan",
+    "SCENARIOS": "sources",
+    "default_worlds_dir": "sources",
+    "worldgen_sequence": "sources",
+    "summary_rows": "summary",
+    "TaskResult": "tasks",
+    "run_task": "tasks",
+}
+
+__all__ = sorted(_EXPORTS)
+
+__getattr__ = lazy_exports(__name__, _EXPORTS)

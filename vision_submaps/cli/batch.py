@@ -12,14 +12,14 @@ from rich.table import Table
 
 from vision_submaps.batch.engine import Engine
 from vision_submaps.batch.plan import Task, load_plan
-from vision_submaps.batch.summary import COLUMNS, TOTAL, cell
-from vision_submaps.batch.tasks import TaskResult
 
 from .app import app, console, err_console, handle_errors, print_uncropped, quiet_dask_logs
 
 
 def batch_table(rows: list[dict[str, Any]], title: str) -> Table:
     """The summary table as printed: the columns of ``summary.csv`` but the errors (printed below it)."""
+    from vision_submaps.batch.summary import COLUMNS, TOTAL, cell
+
     table = Table(
         title=title,
         caption="true: transitions; det.: detected; found, false: at 1.0 m; |err|: median over those found (m); "
@@ -74,6 +74,7 @@ def batch(
 ) -> None:
     """Run and evaluate every sequence of a plan with every configuration; one summary table."""
     from vision_submaps.batch.batch import run_batch
+    from vision_submaps.batch.tasks import TaskResult
 
     loaded = load_plan(plan)
     tasks = loaded.tasks(announce=lambda line: console.print(line, highlight=False), jobs=workers)

@@ -6,6 +6,7 @@ import signal
 import sys
 from pathlib import Path
 from types import FrameType
+from typing import TYPE_CHECKING
 
 import typer
 from rich import box
@@ -16,8 +17,9 @@ from vision_submaps.areas.registry import detector_names
 from vision_submaps.core.config import load_config
 from vision_submaps.core.errors import ConfigError
 from vision_submaps.run.pipeline import PipelineConfig
-from vision_submaps.run.plots import plot_with_truth
-from vision_submaps.run.runner import RunSummary, run_sequence
+
+if TYPE_CHECKING:
+    from vision_submaps.run.runner import RunSummary
 
 from .app import LazyBar, app, console, handle_errors, quiet_dask_logs
 from .evaluate import print_evaluation
@@ -34,6 +36,8 @@ def _run_with_bar(
     rerun: Path | None = None,
     skip_unreadable: bool = False,
 ) -> RunSummary:
+    from vision_submaps.run.runner import run_sequence  # with the plots (matplotlib): on first use
+
     # In a log file (no terminal) a line every few seconds instead of a redraw per frame.
     bar = tqdm(total=0, desc=desc, unit="frame", mininterval=0.2 if sys.stderr.isatty() else 5.0)
 
@@ -211,6 +215,7 @@ def demo(
     from vision_submaps.core.formats import write_json
     from vision_submaps.evaluation import evaluate_results, read_results
     from vision_submaps.evaluation.experiments import DEMO_CASE, method_config
+    from vision_submaps.run.plots import plot_with_truth
     from vision_submaps.synthetic.generate import cached_sequence
 
     w, t = world or DEMO_CASE[0], trajectory or DEMO_CASE[1]

@@ -10,7 +10,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from sklearn.metrics import adjusted_rand_score, normalized_mutual_info_score
 
 Array = NDArray[np.float64]
 
@@ -67,6 +66,9 @@ def partition_scores(
         side = "true area" if n_areas < 2 else "local map"
         out["note"] = f"n/a: all {int(ok.sum())} scored landmarks are in one {side}"
     else:
+        # scikit-learn (about 1 s to import) only where a partition is scored.
+        from sklearn.metrics import adjusted_rand_score, normalized_mutual_info_score
+
         out["ari"] = float(adjusted_rand_score(truth, pred))
         out["nmi"] = float(normalized_mutual_info_score(truth, pred))
     return out

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.stats import chi2
+from scipy.special import chdtri
 
 from vision_submaps.camera.stereo_camera import StereoCamera
 from vision_submaps.core.types import StereoLandmarks
@@ -29,6 +29,13 @@ from .ekf import StereoEkf
 from .odometry import OdometryConfig, OdometryResult, match_descriptors, ransac_pnp, register_to_points
 
 Array = NDArray[np.float64]
+
+
+def chi2_quantile(probability: float, dof: int) -> float:
+    """The ``probability`` quantile of χ²(``dof``), as ``scipy.stats.chi2.ppf`` (the inverse survival function
+    of ``scipy.special``, without the distribution object: 1.6 µs a call instead of 84 µs, and no import of
+    ``scipy.stats``)."""
+    return float(chdtri(dof, 1.0 - probability))
 
 
 @dataclass(frozen=True)
@@ -202,7 +209,7 @@ def joint_compatibility(
         except np.linalg.LinAlgError:
             break
         y = S_inv @ nu_k
-        if float(nu_k @ y) <= chi2.ppf(joint_probability, len(idx)):
+        if float(nu_k @ y) <= chi2_quantile(joint_probability, len(idx)):
             break
         # Conditional Mahalanobis distance of each pair given all the others: y_i^T (S^-1)_ii^-1 y_i.
         Yb = y.reshape(-1, 3)

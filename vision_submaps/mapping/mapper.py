@@ -40,7 +40,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.stats import chi2
 
 from vision_submaps.camera.stereo_camera import StereoCamera
 from vision_submaps.core.errors import VisionSubmapsError
@@ -49,6 +48,7 @@ from vision_submaps.core.types import StereoKeypoints, StereoLandmarks, Thumbnai
 
 from .association import (
     Association,
+    chi2_quantile,
     individual_pairs,
     joint_compatibility,
     predict_visible,
@@ -120,7 +120,7 @@ class LocalMapper(LandmarkBookkeeping):
         # The initial-covariance re-check applies to Cartesian landmarks only (the inverse-depth pixel term is
         # exact); without it no creation pixels are kept.
         self._recheck = self.config.recheck_init_cov and not self.config.inverse_depth
-        self._gate = float(chi2.ppf(self.config.gate_probability, 3))
+        self._gate = chi2_quantile(self.config.gate_probability, 3)
         self._next_id = 0
         self._next_map_id = 1
         self.map_id = 0

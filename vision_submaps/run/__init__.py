@@ -1,21 +1,29 @@
-"""Running the pipeline over a sequence: the per-frame pipeline, the runner, results, plots and the viewer."""
+"""Running the pipeline over a sequence: the per-frame pipeline, the runner, results, plots and the viewer.
 
-from vision_submaps.run.pipeline import FrameRecord, FrontEndOutput, Pipeline, PipelineConfig, make_detector
-from vision_submaps.run.plots import plot_with_truth
-from vision_submaps.run.results import FRAME_COLUMNS, ResultsWriter, read_run
-from vision_submaps.run.runner import RunSummary, run_sequence, single_threaded_libraries
+The names below are imported on first use (PEP 562): a module that needs only the configuration does not load
+the plots (matplotlib) or the runner.
+"""
 
-__all__ = [
-    "FRAME_COLUMNS",
-    "FrameRecord",
-    "FrontEndOutput",
-    "Pipeline",
-    "PipelineConfig",
-    "ResultsWriter",
-    "RunSummary",
-    "make_detector",
-    "plot_with_truth",
-    "read_run",
-    "run_sequence",
-    "single_threaded_libraries",
-]
+from __future__ import annotations
+
+from vision_submaps.core.lazy import lazy_exports
+
+#: Public name -> the module of the package that defines it.
+_EXPORTS = {
+    "FrameRecord": "pipeline",
+    "FrontEndOutput": "pipeline",
+    "Pipeline": "pipeline",
+    "PipelineConfig": "pipeline",
+    "make_detector": "pipeline",
+    "plot_with_truth": "plots",
+    "FRAME_COLUMNS": "results",
+    "ResultsWriter": "results",
+    "read_run": "results",
+    "RunSummary": "runner",
+    "run_sequence": "runner",
+    "single_threaded_libraries": "runner",
+}
+
+__all__ = sorted(_EXPORTS)
+
+__getattr__ = lazy_exports(__name__, _EXPORTS)
