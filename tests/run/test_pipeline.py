@@ -204,35 +204,21 @@ def test_recognitions_are_map_changes_but_not_area_changes() -> None:
 def test_frontend_cache_gives_the_same_run(short_sequence: Path, short_run: Path, tmp_path: Path) -> None:
     """A run fed from the front-end cache (as ``compare`` does) equals a run that computes everything."""
     cache = tmp_path / "cache"
-    first = tmp_path / "first"
-    run_sequence(
-        short_sequence,
-        first,
-        PipelineConfig(run=RunConfig(checkpoint_every=0)),
-        max_frames=30,
-        frontend_cache=cache,
-    )
+
+    def run(name: str) -> Path:
+        out = tmp_path / name
+        cfg = PipelineConfig(run=RunConfig(checkpoint_every=0))
+        run_sequence(short_sequence, out, cfg, max_frames=30, frontend_cache=cache)
+        return out
+
+    first = run("first")
     assert len(list(cache.glob("*.npz"))) == 30
-    second = tmp_path / "second"
-    run_sequence(
-        short_sequence,
-        second,
-        PipelineConfig(run=RunConfig(checkpoint_every=0)),
-        max_frames=30,
-        frontend_cache=cache,
-    )
+    second = run("second")
     # A cache with a gap (a run cut short, or another run's frames): the pairs after the gap are computed in
     # the state the cached pairs left the front end in (sparse-scene settings, corner keypoints).
     for index in range(8, 20):
         (cache / f"{index:06d}.npz").unlink()
-    third = tmp_path / "third"
-    run_sequence(
-        short_sequence,
-        third,
-        PipelineConfig(run=RunConfig(checkpoint_every=0)),
-        max_frames=30,
-        frontend_cache=cache,
-    )
+    third = run("third")
     keys = [c for c in FRAME_COLUMNS if c not in ("t_map_ms", "t_areas_ms", "t_total_ms")]
     a, b, c, d = (read_csv(p / "frames.csv") for p in (first, second, short_run, third))
     assert [[r[k] for k in keys] for r in a] == [[r[k] for k in keys] for r in b]
