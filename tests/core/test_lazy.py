@@ -20,6 +20,12 @@ def test_the_command_line_starts_without_the_heavy_libraries() -> None:
 
 
 def test_package_names_are_imported_on_first_use() -> None:
-    assert run_package.run_sequence.__module__ == "vision_submaps.run.runner"
+    """``vision_submaps.run`` loads its runner only when a name of it is asked for; unknown names fail."""
+    code = (
+        "import sys, vision_submaps.run as r; a = 'vision_submaps.run.runner' in sys.modules; "
+        "f = r.run_sequence; b = 'vision_submaps.run.runner' in sys.modules; print(a, b, f.__module__)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "True", "vision_submaps.run.runner"]
     with pytest.raises(AttributeError, match="has no attribute 'nope'"):
         _ = run_package.nope  # type: ignore[attr-defined]

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import json
 import shutil
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -89,9 +90,13 @@ def run_batch(
     results = engine.map(
         run_task, tasks, args=(str(out), resume), on_error=_engine_failure, on_result=report, after=after
     )
-    for t, r in zip(tasks, results, strict=True):  # a resumed run read its front end as the batch.json says
-        if r.state == "resumed" and earlier.get((t.sequence, t.config_id)):
-            r.scores["frontend"] = earlier[(t.sequence, t.config_id)]
+    # A resumed run read its front end as the earlier batch.json says.
+    results = [
+        replace(r, scores={**r.scores, "frontend": earlier[(t.sequence, t.config_id)]})
+        if r.state == "resumed" and earlier.get((t.sequence, t.config_id))
+        else r
+        for t, r in zip(tasks, results, strict=True)
+    ]
     _remove_leftovers(out, tasks)  # those of tasks whose worker was killed (each ran again)
     rows = summary_rows(tasks, results)
     write_summary(out, rows)
@@ -121,7 +126,7 @@ def share_front_ends(tasks: list[Task], out: Path) -> tuple[list[Task], list[int
     first: dict[tuple[str, str], int] = {}
     for i, key in enumerate(keys):
         first.setdefault(key, i)
-    size = {key: keys.count(key) for key in first}
+    size = Counter(keys)
     shared: list[Task] = []
     after: list[int | None] = []
     for i, (t, key) in enumerate(zip(tasks, keys, strict=True)):

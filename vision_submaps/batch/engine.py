@@ -66,13 +66,14 @@ def _outcome(
         return failed(i, exc)
 
 
-def _first_ready(queue: deque[int], waits: list[int | None], done: set[int]) -> int:
-    """Take the first item of ``queue`` that waits for nothing, or for an item in ``done``."""
+def _first_ready(queue: deque[int], waits: list[int | None], done: set[int]) -> int | None:
+    """Take the first item of ``queue`` that waits for nothing, or for an item in ``done``; None if none is
+    ready."""
     for i in queue:
         if waits[i] is None or waits[i] in done:
             queue.remove(i)
             return i
-    raise RuntimeError("no item is ready")  # the items waited for never wait themselves
+    return None
 
 
 class Engine(Generic[T, R]):
@@ -203,7 +204,9 @@ class Engine(Generic[T, R]):
             ConfigError: ``after`` has another length than ``items``, or names an item that waits itself.
         """
         waits: list[int | None] = list(after) if after is not None else [None] * len(items)
-        if len(waits) != len(items) or any(j is not None and waits[j] is not None for j in waits):
+        if len(waits) != len(items) or any(
+            j is not None and not (0 <= j < len(items) and waits[j] is None) for j in waits
+        ):
             raise ConfigError(
                 "after: one entry per item, each None or the index of an item that does not wait"
             )
@@ -236,8 +239,8 @@ class Engine(Generic[T, R]):
     ) -> Iterator[tuple[int, R]]:
         queue = deque(range(len(items)))
         done: set[int] = set()
-        while queue:
-            i = _first_ready(queue, waits, done)
+        # In list order, an item after the one it waits for; the items waited for never wait, so one is ready.
+        while (i := _first_ready(queue, waits, done)) is not None:
             done.add(i)
             yield _outcome(i, partial(fn, items[i], *args), failed)
 
@@ -285,9 +288,8 @@ class Engine(Generic[T, R]):
         while queue or running:
             busy = {slot for _, slot in running.values()}
             for slot in (s for s in range(self.workers) if s not in busy):
-                if not any(waits[i] is None or waits[i] in finished for i in queue):
+                if (i := _first_ready(queue, waits, finished)) is None:
                     break
-                i = _first_ready(queue, waits, finished)
                 running[self._submit(slot, fn, items[i], args)] = (i, slot)
                 runs[i] += 1
             done, _ = wait(running, return_when=FIRST_COMPLETED)

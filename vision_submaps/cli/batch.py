@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import typer
 from rich import box
@@ -14,6 +14,9 @@ from vision_submaps.batch.engine import Engine
 from vision_submaps.batch.plan import Task, load_plan
 
 from .app import app, console, err_console, handle_errors, print_uncropped, quiet_dask_logs
+
+if TYPE_CHECKING:
+    from vision_submaps.batch.tasks import TaskResult
 
 
 def batch_table(rows: list[dict[str, Any]], title: str) -> Table:
@@ -74,7 +77,6 @@ def batch(
 ) -> None:
     """Run and evaluate every sequence of a plan with every configuration; one summary table."""
     from vision_submaps.batch.batch import run_batch
-    from vision_submaps.batch.tasks import TaskResult
 
     loaded = load_plan(plan)
     tasks = loaded.tasks(announce=lambda line: console.print(line, highlight=False), jobs=workers)

@@ -18,11 +18,11 @@ from vision_submaps.core.config import load_config
 from vision_submaps.core.errors import ConfigError
 from vision_submaps.run.pipeline import PipelineConfig
 
-if TYPE_CHECKING:
-    from vision_submaps.run.runner import RunSummary
-
 from .app import LazyBar, app, console, handle_errors, quiet_dask_logs
 from .evaluate import print_evaluation
+
+if TYPE_CHECKING:
+    from vision_submaps.run.runner import RunSummary
 
 
 def _run_with_bar(

@@ -130,28 +130,29 @@ def ncc_refine(
     step = 0.5
     n_shift = int(round(cfg.ncc_search_px / step))
     shifts = np.arange(-n_shift, n_shift + 1) * step  # (S,)
-    xs, ys, w = _ncc_window_grid(center_l, shape_l, cfg)
-    lmap_x, lmap_y = xs.reshape(m * g, g).astype(np.float32), ys.reshape(m * g, g).astype(np.float32)
-    lw = cv2.remap(left, lmap_x, lmap_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    lw = lw.astype(np.float64).reshape(m, g, g)
+    xs, ys, w = _ncc_window_grid(center_l, shape_l, g, cfg.ncc_window_scale, cfg.ncc_max_cell_px)
+    lw = _left_windows(left, xs, ys)
     rw = _right_windows(right, xs, ys, disparity0, shifts)
     ncc = _window_ncc(w, lw, rw)
     return _parabola_peak(ncc, disparity0, shifts, step)
 
 
 def _ncc_window_grid(
-    center_l: NDArray[np.float64], shape_l: NDArray[np.float64], cfg: StereoConfig
+    center_l: NDArray[np.float64],
+    shape_l: NDArray[np.float64],
+    g: int,
+    window_scale: float,
+    max_cell_px: float,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """The left windows of :func:`ncc_refine`: (M, g, g) sample x and y, pixels, and (M, g, g) Gaussian weights
-    (summing to 1 per window)."""
+    (summing to 1 per window) of covariance ``window_scale² Σ``, cells at most ``max_cell_px`` apart."""
     m = center_l.shape[0]
-    g = cfg.ncc_grid
     half = (g - 1) / 2.0
-    sw = (cfg.ncc_window_scale**2) * shape_l  # Gaussian window covariance Σ_w = s² Σ, pixels²
+    sw = (window_scale**2) * shape_l  # Gaussian window covariance Σ_w = s² Σ, pixels²
     # The grid spans ±2.5 σ of the window along x and y; cells are 1 px apart for small regions and
     # stretched for large ones (bilinear sampling), so that the region's boundary always lies inside.
-    sx = np.clip(2.5 * np.sqrt(sw[:, 0, 0]) / half, 1.0, cfg.ncc_max_cell_px)
-    sy = np.clip(2.5 * np.sqrt(sw[:, 1, 1]) / half, 1.0, cfg.ncc_max_cell_px)
+    sx = np.clip(2.5 * np.sqrt(sw[:, 0, 0]) / half, 1.0, max_cell_px)
+    sy = np.clip(2.5 * np.sqrt(sw[:, 1, 1]) / half, 1.0, max_cell_px)
     off = np.arange(g, dtype=np.float64) - half
     ox = off[None, None, :] * sx[:, None, None]  # (M, 1, g)
     oy = off[None, :, None] * sy[:, None, None]  # (M, g, 1)
@@ -164,6 +165,16 @@ def _ncc_window_grid(
     xs = center_l[:, 0, None, None] + ox  # (M, g, g)
     ys = center_l[:, 1, None, None] + oy
     return xs, ys, w
+
+
+def _left_windows(
+    left: NDArray[np.uint8], xs: NDArray[np.float64], ys: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """(M, g, g) left-image samples at the (M, g, g) window grid ``xs``, ``ys`` (bilinear)."""
+    m, g = xs.shape[0], xs.shape[1]
+    lmap_x, lmap_y = xs.reshape(m * g, g).astype(np.float32), ys.reshape(m * g, g).astype(np.float32)
+    lw = cv2.remap(left, lmap_x, lmap_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    return lw.astype(np.float64).reshape(m, g, g)
 
 
 def _right_windows(
@@ -270,15 +281,9 @@ def search_along_rows(
     for _ in range(cfg.search_level):
         small_l, small_r = cv2.pyrDown(small_l), cv2.pyrDown(small_r)
     center = (regions_l.center_px + 0.5) / f - 0.5  # pyrDown's pixel centres
-    coarse = StereoConfig(
-        ncc_grid=cfg.search_grid, ncc_window_scale=cfg.ncc_window_scale, ncc_max_cell_px=2.0
-    )
-    xs, ys, w = _ncc_window_grid(center, regions_l.shape_px2 / (f * f), coarse)
     g = cfg.search_grid
-    lw = cv2.remap(
-        small_l, xs.reshape(n * g, g).astype(np.float32), ys.reshape(n * g, g).astype(np.float32),
-        cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE,
-    ).astype(np.float64).reshape(n, g, g)  # fmt: skip
+    xs, ys, w = _ncc_window_grid(center, regions_l.shape_px2 / (f * f), g, cfg.ncc_window_scale, 2.0)
+    lw = _left_windows(small_l, xs, ys)
     shifts = np.arange(np.floor(cfg.min_disparity_px / f), np.ceil(cfg.max_disparity_px / f) + 1.0)
     # Chunks of regions keep the (regions x shifts x window) arrays to a few MB.
     chunk = max(1, 4096 // max(shifts.size, 1))

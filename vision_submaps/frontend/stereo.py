@@ -241,8 +241,9 @@ class StereoFrontend:
         sparse = self.sparse_scene
         rcfg = cfg.sparse_regions if sparse else cfg.regions
         if cfg.right_regions == "search":
-            rl, rr, matches, desc_l, use_l, use_r, (tdl, tdr, tsl, tsr) = self._search(gl, gr, rcfg, steps)
-            worker, prefetched = None, False
+            rl, rr, matches, desc_l, tdl, tsl = self._search(gl, gr, rcfg, steps)
+            use_l, use_r = matches.left_index, matches.right_index  # only the matched regions are described
+            worker, prefetched, tdr, tsr = None, False, 0.0, 0.0  # no right regions to detect or describe
             t1 = t2 = t3 = time.perf_counter()
         else:
             # 1. Regions of both images; the right image on the other core (OpenCV releases the GIL).
@@ -320,24 +321,15 @@ class StereoFrontend:
 
     def _search(
         self, gl: NDArray[np.uint8], gr: NDArray[np.uint8], rcfg: RegionConfig, steps: dict[str, float]
-    ) -> tuple[
-        EllipseRegions,
-        EllipseRegions,
-        StereoMatches,
-        NDArray[np.float32],
-        NDArray[np.intp],
-        NDArray[np.intp],
-        tuple[float, float, float, float],
-    ]:
+    ) -> tuple[EllipseRegions, EllipseRegions, StereoMatches, NDArray[np.float32], float, float]:
         """Steps 1-3 with ``right_regions="search"``: the left image's regions found in the right image along
         their rows (:func:`~vision_submaps.frontend.matching.search_along_rows`), refined by NCC (half of them
         on the second thread with ``parallel_detect``), the matched ones described. The right regions are the
         matched left ellipses moved by their disparities.
 
         Returns:
-            (left regions, right regions, matches, (N_left, D) descriptors (zero where not matched), the
-            described left indices, the right indices, CPU ms of (left detection, right detection, left
-            description, right description)).
+            (left regions, right regions, matches, (N_left, D) descriptors (zero where not matched), CPU ms of
+            the left detection, CPU ms of its description).
         """
         cfg = self.cfg
         rl, tdl, sl = self._detect(gl, rcfg)
@@ -366,7 +358,7 @@ class StereoFrontend:
         steps.update({f"left_{k}": v for k, v in pl.items()})
         desc_l = np.zeros((len(rl), DESCRIPTOR_DIM), dtype=np.float32)
         desc_l[il] = dl_sub
-        return rl, rr, matches, desc_l, il, np.arange(m, dtype=np.intp), (tdl, 0.0, tsl, 0.0)
+        return rl, rr, matches, desc_l, tdl, tsl
 
     def _start_right(
         self, in_worker: Callable[[], Callable[[], _R]] | None, here: Callable[[], _R]
