@@ -14,8 +14,14 @@ SHARED_DATA = Path(os.environ.get("VISION_SUBMAPS_DATA", REPO_ROOT.parent / "sha
 
 def pytest_configure(config: pytest.Config) -> None:
     """In a parallel test worker (pytest-xdist, ``-n``), the libraries' own thread pools are limited to one
-    thread: the workers already fill the cores, and nested pools would only make them wait for each other."""
+    thread: the workers already fill the cores, and nested pools would only make them wait for each other.
+
+    A pool is limited when its library is loaded: the environment variables reach the BLAS builds loaded
+    later (SciPy bundles its own OpenBLAS, loaded with ``scipy.linalg``) and the processes the tests start;
+    ``threadpool_limits`` the ones already loaded."""
     if os.environ.get("PYTEST_XDIST_WORKER"):
+        for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+            os.environ[var] = "1"
         import cv2
         import torch
         from threadpoolctl import threadpool_limits
