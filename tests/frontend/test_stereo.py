@@ -519,3 +519,19 @@ def test_sparse_scenes_switch_to_finer_detection_with_hysteresis() -> None:
     with StereoFrontend(CAM, replace(cfg, sparse_below=0, parallel_detect=False)) as fe:
         fe.process(sparse_l, sparse_r)
         assert not fe.sparse_scene and len(fe.process(sparse_l, sparse_r).regions_left) == n_default
+
+
+def test_a_front_end_expecting_few_pairs_starts_no_worker_process() -> None:
+    """The worker process is started for runs of at least WORKER_MIN_PAIRS pairs (or an unknown number); a
+    shorter one processes the right image in the second thread, with the same landmarks."""
+    from vision_submaps.frontend.stereo import WORKER_MIN_PAIRS
+
+    left, right, _ = rendered_pair(seed=3)
+    with StereoFrontend(CAM, expected_pairs=WORKER_MIN_PAIRS - 1) as few:
+        assert few._worker is None and few._pool is not None and not few.wait_for_worker(0.1)
+        a = few.process(left, right)
+    with StereoFrontend(CAM, expected_pairs=WORKER_MIN_PAIRS) as many:
+        assert many._worker is not None and many.wait_for_worker()
+        b = many.process(left, right)
+    for name in ("center_px", "disparity_px", "point_cam_m", "descriptor", "quality"):
+        np.testing.assert_array_equal(getattr(a.landmarks, name), getattr(b.landmarks, name))

@@ -147,6 +147,32 @@ def test_evaluate_leaves_a_run_without_plots_alone(short_sequence: Path, tmp_pat
     assert (out / "evaluation.json").is_file() and not (out / "plots" / "ncut_lambda2.png").exists()
 
 
+def test_a_short_run_starts_no_worker_process(
+    short_sequence: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Runs of fewer pairs to compute than WORKER_MIN_PAIRS (the frames a front-end cache does not hold) leave the
+    right images to the front end's thread, and do not start the worker process."""
+    import vision_submaps.frontend.stereo as stereo
+    from vision_submaps.run.frames import pairs_to_compute
+
+    started: list[int] = []
+
+    class Counted(stereo.ImageWorker):
+        def __init__(self, cfg: Any) -> None:
+            started.append(1)
+            super().__init__(cfg)
+
+    monkeypatch.setattr(stereo, "ImageWorker", Counted)
+    cache = tmp_path / "cache"
+    cfg = PipelineConfig(run=RunConfig(checkpoint_every=0))
+    run_sequence(short_sequence, tmp_path / "a", cfg, max_frames=6, plots=False, frontend_cache=cache)
+    assert started == []
+    seq = open_sequence(short_sequence)
+    assert pairs_to_compute(seq, 0, 6, cache) == 0 and pairs_to_compute(seq, 0, 40, cache) == 34
+    assert pairs_to_compute(seq, 2, 40, None) == 38
+    # Longer runs start it: the prefetches of test_prefetched_right_images_give_the_same_run go to the worker.
+
+
 def test_evaluate_redraws_the_cut_plot_with_the_truth(
     short_run: Path, short_sequence: Path, tmp_path: Path
 ) -> None:

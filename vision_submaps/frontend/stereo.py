@@ -51,6 +51,11 @@ logger = logging.getLogger(__name__)
 
 _R = TypeVar("_R")
 
+#: The fewest pairs a front end must expect to process for its worker process to be started. The child takes
+#: about 1.5 s of CPU to start (importing torch), during which the second thread serves the pairs (10-15 of
+#: them at the thread's pace); a shorter run would spend more on the start than the process gives back.
+WORKER_MIN_PAIRS = 30
+
 
 @dataclass(frozen=True)
 class FrontendResult:
@@ -124,15 +129,26 @@ class StereoFrontend:
     Args:
         camera: rectified rig (``StereoRig``/``StereoCamera``), or None for disparities only (points are nan).
         cfg: front-end parameters.
+        expected_pairs: how many pairs this front end will process, when the caller knows: below
+            :data:`WORKER_MIN_PAIRS` the right image is processed in the second thread, without starting the
+            worker process (the same results).
     """
 
-    def __init__(self, camera: StereoRig | StereoCamera | None, cfg: StereoConfig | None = None) -> None:
+    def __init__(
+        self,
+        camera: StereoRig | StereoCamera | None,
+        cfg: StereoConfig | None = None,
+        expected_pairs: int | None = None,
+    ) -> None:
         self.cfg = cfg or StereoConfig()
         self.camera = StereoCamera.from_rig(camera) if camera is not None else None
         self.describer = RegionDescriptor(self.cfg.descriptors)
         # With right_regions "search" there is no right image to detect: no worker process.
         in_process = (
-            self.cfg.parallel_detect and self.cfg.right_in_process and self.cfg.right_regions == "detect"
+            self.cfg.parallel_detect
+            and self.cfg.right_in_process
+            and self.cfg.right_regions == "detect"
+            and (expected_pairs is None or expected_pairs >= WORKER_MIN_PAIRS)
         )
         self._worker: ImageWorker | None = None
         if in_process:

@@ -62,6 +62,14 @@ def write_cached(cache: str | Path, index: int, fe: FrontEndOutput) -> None:
     write_landmarks_npz(cache_file(cache, index), *fe)
 
 
+def pairs_to_compute(seq: Sequence, start: int, total: int, cache: str | Path | None) -> int:
+    """How many of the frames ``start``..``total - 1`` the front end computes (those the cache does not hold)."""
+    refs = seq.frames[start:total]
+    if cache is None:
+        return len(refs)
+    return sum(not cache_file(cache, r.index).is_file() for r in refs)
+
+
 def frames_to_process(
     seq: Sequence,
     start: int,

@@ -167,6 +167,7 @@ class Pipeline:
         StereoCamera.from_rig(rig)  # checks the rig now; the front end itself starts with the first pair
         # Built on the first pair that needs it (runs on cached front-end output never start its worker).
         self.frontend: StereoFrontend | None = None
+        self.pairs_expected: int | None = None  # pairs the front end will compute, when known (expect_pairs)
         self._sparse_scene = False  # StereoFrontend.sparse_scene, kept across checkpoints
         self._keypoints_next = False  # StereoFrontend.keypoints_next, kept across checkpoints
         self.mapper = LocalMapper(StereoCamera.from_rig(rig), self.cfg.mapping)
@@ -192,6 +193,12 @@ class Pipeline:
         if "scanner" not in state:  # a checkpoint written before the scanner kept state
             self.scanner = RangeScanner(self.rig, self.cfg.frontend.rangescan)
 
+    def expect_pairs(self, n: int | None) -> None:
+        """Tell the pipeline how many pairs its front end will compute (the frames not in a front-end cache):
+        a run of a few pairs does not start the front end's worker process
+        (:data:`~vision_submaps.frontend.stereo.WORKER_MIN_PAIRS`)."""
+        self.pairs_expected = n
+
     def close(self) -> None:
         """Release the front end's worker thread and process."""
         if self.frontend is not None:
@@ -214,7 +221,7 @@ class Pipeline:
         every ``freespace.every_frames``-th frame; it is None on the others and when ``freespace.enabled`` is off.
         """
         if self.frontend is None:
-            self.frontend = StereoFrontend(self.rig, self.cfg.frontend)
+            self.frontend = StereoFrontend(self.rig, self.cfg.frontend, expected_pairs=self.pairs_expected)
             self.frontend.sparse_scene = self._sparse_scene  # a rebuilt front end (resume) keeps its mode
             self.frontend.keypoints_next = getattr(self, "_keypoints_next", False)
         t0 = time.perf_counter()

@@ -27,7 +27,7 @@ from vision_submaps.datasets import Sequence, open_sequence
 from vision_submaps.frontend.rectification import check_rectified
 
 from .checkpoint import Checkpoints
-from .frames import FrameInput, frames_to_process, write_cached
+from .frames import FrameInput, frames_to_process, pairs_to_compute, write_cached
 from .pipeline import FrameRecord, FrontEndOutput, Pipeline, PipelineConfig
 from .recorder import ResultsRecorder, RunSeries, is_recognition
 from .results import ResultsWriter
@@ -188,6 +188,7 @@ def _process_frames(
     K_rect = seq.rectified_rig.K_rect
     # Closing the frames first stops the reader's thread, and with it any right image it is still handing
     # to the front end, before the front end is closed.
+    pipe.expect_pairs(pairs_to_compute(seq, pipe.frames_done, clock.total, frontend_cache))
     frames = frames_to_process(
         seq,
         pipe.frames_done,
