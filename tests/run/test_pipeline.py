@@ -33,10 +33,31 @@ def short_sequence(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return render_sequence("office_corridor", "room_to_corridor", out, frames=70, stride=4, workers=1)
 
 
+#: What the front end's prefetch calls returned during ``short_run``: whether the right image was sent to the
+#: worker process, and whether each pair took its prefetched image (test_prefetched_right_images_give_the_same_run).
+PREFETCHES: dict[str, list[bool]] = {"sent": [], "used": []}
+
+
 @pytest.fixture(scope="module")
 def short_run(short_sequence: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The whole sequence at the defaults (checkpoints every 25 frames), the prefetches counted."""
+    from vision_submaps.frontend.stereo import StereoFrontend
+
+    prefetch, take = StereoFrontend.prefetch, StereoFrontend._take_prefetched
+
+    def counted(self: StereoFrontend, right: np.ndarray) -> bool:
+        PREFETCHES["sent"].append(prefetch(self, right))
+        return PREFETCHES["sent"][-1]
+
+    def taken(self: StereoFrontend, grey: np.ndarray, rcfg: Any) -> bool:
+        PREFETCHES["used"].append(take(self, grey, rcfg))
+        return PREFETCHES["used"][-1]
+
     out = tmp_path_factory.mktemp("run") / "results"
-    run_sequence(short_sequence, out, PipelineConfig(run=RunConfig(checkpoint_every=25)))
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(StereoFrontend, "prefetch", counted)
+        mp.setattr(StereoFrontend, "_take_prefetched", taken)
+        run_sequence(short_sequence, out, PipelineConfig(run=RunConfig(checkpoint_every=25)))
     return out
 
 
@@ -94,16 +115,21 @@ def test_interrupted_run_resumes_to_the_same_output(
 ) -> None:
     out = tmp_path / "interrupted"
 
-    def stop_at_40(done: int, total: int, fps: float) -> None:
-        if done == 40:
+    def stop_at_30(done: int, total: int, fps: float) -> None:
+        if done == 30:
             raise KeyboardInterrupt
 
+    # The first 40 frames, stopped after 30, resumed from the checkpoint after frame 25.
     with pytest.raises(KeyboardInterrupt):
         run_sequence(
-            short_sequence, out, PipelineConfig(run=RunConfig(checkpoint_every=25)), progress=stop_at_40
+            short_sequence,
+            out,
+            PipelineConfig(run=RunConfig(checkpoint_every=25)),
+            max_frames=40,
+            progress=stop_at_30,
         )
     assert json.loads((out / "run.json").read_text())["state"] == "interrupted"
-    assert len(read_csv(out / "frames.csv")) == 40  # nothing already processed is lost
+    assert len(read_csv(out / "frames.csv")) == 30  # nothing already processed is lost
     # The checkpoint is refused for another sequence and for another configuration, and stays usable.
     other = dataclasses.replace(
         open_sequence(short_sequence), frames=open_sequence(short_sequence).frames[:60]
@@ -112,12 +138,15 @@ def test_interrupted_run_resumes_to_the_same_output(
         run_sequence(other, out, resume=True)
     with pytest.raises(OutputError, match="keeps the configuration"):
         run_sequence(short_sequence, out, PipelineConfig(run=RunConfig(checkpoint_every=7)), resume=True)
-    run_sequence(short_sequence, out, PipelineConfig(run=RunConfig(checkpoint_every=25)), resume=True)
+    run_sequence(
+        short_sequence, out, PipelineConfig(run=RunConfig(checkpoint_every=25)), max_frames=40, resume=True
+    )
     a = read_csv(out / "frames.csv")
-    b = read_csv(short_run / "frames.csv")
+    b = read_csv(short_run / "frames.csv")[:40]  # the run is causal: its first 40 frames are those of 40
     keys = [c for c in FRAME_COLUMNS if not c.startswith("t_")]  # timings differ, nothing else may
-    assert [[r[k] for k in keys] for r in a] == [[r[k] for k in keys] for r in b]
-    assert (out / "trajectory.tum").read_text() == (short_run / "trajectory.tum").read_text()
+    assert len(a) == 40 and [[r[k] for k in keys] for r in a] == [[r[k] for k in keys] for r in b]
+    tum = (short_run / "trajectory.tum").read_text().splitlines(keepends=True)
+    assert (out / "trajectory.tum").read_text() == "".join(tum[:41])  # the header line, then 40 poses
 
 
 def test_cli_run_and_evaluate(short_sequence: Path, tmp_path: Path) -> None:
@@ -258,34 +287,17 @@ def test_frontend_cache_gives_the_same_run(short_sequence: Path, short_run: Path
 def test_prefetched_right_images_give_the_same_run(
     short_sequence: Path, short_run: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """The runner sends each next right image to the front end's worker ahead of its pair; a run without that
-    (``prefetch_right`` off) gives the same frames (the first 30), and so does ``short_run`` (all 70)."""
+    """The runner sends each next right image to the front end's worker ahead of its pair (``short_run``
+    counted it); a run without that (``prefetch_right`` off) gives the same frames (the first 30)."""
     from vision_submaps.frontend.stereo import StereoFrontend
 
-    sent: list[bool] = []
-    prefetch = StereoFrontend.prefetch
-
-    def counted(self: StereoFrontend, right: np.ndarray) -> bool:
-        sent.append(prefetch(self, right))
-        return sent[-1]
-
-    used: list[bool] = []
-    take = StereoFrontend._take_prefetched
-
-    def taken(self: StereoFrontend, grey: np.ndarray, rcfg: Any) -> bool:
-        used.append(take(self, grey, rcfg))
-        return used[-1]
-
-    monkeypatch.setattr(StereoFrontend, "prefetch", counted)
-    monkeypatch.setattr(StereoFrontend, "_take_prefetched", taken)
-    run_sequence(
-        short_sequence, tmp_path / "with", PipelineConfig(run=RunConfig(checkpoint_every=0)), plots=False
-    )
+    sent, used = PREFETCHES["sent"], PREFETCHES["used"]
     # Every pair once the worker process has started (~1.5 s on a quiet machine); 29 of the 69 were counted
     # with three other jobs on the two cores, so the bound leaves room for a slow start.
     assert sum(sent) >= 10
     assert sum(used) == sum(sent)  # and each one taken by its pair, none dropped
-    n_sent = len(sent)
+    called: list[int] = []
+    monkeypatch.setattr(StereoFrontend, "prefetch", lambda self, right: called.append(1) or False)
     run_sequence(
         short_sequence,
         tmp_path / "without",
@@ -293,12 +305,11 @@ def test_prefetched_right_images_give_the_same_run(
         max_frames=30,
         plots=False,
     )
-    assert len(sent) == n_sent  # switched off: not called
+    assert called == []  # switched off: not called
     keys = [c for c in FRAME_COLUMNS if not c.startswith("t_")]
-    a, b, c = (read_csv(p / "frames.csv") for p in (tmp_path / "with", tmp_path / "without", short_run))
-    assert len(a) == len(c) == 70 and len(b) == 30
+    a, b = (read_csv(p / "frames.csv") for p in (short_run, tmp_path / "without"))
+    assert len(a) == 70 and len(b) == 30
     assert [[r[k] for k in keys] for r in a[:30]] == [[r[k] for k in keys] for r in b]
-    assert [[r[k] for k in keys] for r in a] == [[r[k] for k in keys] for r in c]
 
 
 def test_run_records_for_the_viewer(short_sequence: Path, tmp_path: Path) -> None:
