@@ -130,6 +130,7 @@ def test_measured_but_unknown_free_space_is_no_doorway() -> None:
     assert splits == {"unknown": 0, "not given": 1}
 
 
+@pytest.mark.slow
 def test_doorway_evidence_dates_both_entries() -> None:
     s = make_stream("room_corridor_room", seed=0)
     entries = _doorway_run(s)

@@ -40,7 +40,8 @@ PREFETCHES: dict[str, list[bool]] = {"sent": [], "used": []}
 
 @pytest.fixture(scope="module")
 def short_run(short_sequence: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The whole sequence at the defaults (checkpoints every 25 frames), the prefetches counted."""
+    """The whole sequence at the defaults (checkpoints every 25 frames), the prefetches counted, its front-end
+    output stored in the cache ``frontend-cache`` beside the results folder."""
     from vision_submaps.frontend.stereo import StereoFrontend
 
     prefetch, take = StereoFrontend.prefetch, StereoFrontend._take_prefetched
@@ -57,7 +58,12 @@ def short_run(short_sequence: Path, tmp_path_factory: pytest.TempPathFactory) ->
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(StereoFrontend, "prefetch", counted)
         mp.setattr(StereoFrontend, "_take_prefetched", taken)
-        run_sequence(short_sequence, out, PipelineConfig(run=RunConfig(checkpoint_every=25)))
+        run_sequence(
+            short_sequence,
+            out,
+            PipelineConfig(run=RunConfig(checkpoint_every=25)),
+            frontend_cache=out.parent / "frontend-cache",
+        )
     return out
 
 
@@ -257,17 +263,19 @@ def test_recognitions_are_map_changes_but_not_area_changes() -> None:
 
 
 def test_frontend_cache_gives_the_same_run(short_sequence: Path, short_run: Path, tmp_path: Path) -> None:
-    """A run fed from the front-end cache (as ``compare`` does) equals a run that computes everything."""
-    cache = tmp_path / "cache"
+    """A run fed from the front-end cache (as ``compare`` does) equals the run that filled it; ``short_run``
+    filled it, and equals a run without a cache (test_prefetched_right_images_give_the_same_run)."""
+    import shutil
+
+    cache = shutil.copytree(short_run.parent / "frontend-cache", tmp_path / "cache")
+    assert len(list(cache.glob("*.npz"))) == 70
 
     def run(name: str) -> Path:
         out = tmp_path / name
         cfg = PipelineConfig(run=RunConfig(checkpoint_every=0))
-        run_sequence(short_sequence, out, cfg, max_frames=30, frontend_cache=cache)
+        run_sequence(short_sequence, out, cfg, max_frames=30, frontend_cache=cache, plots=False)
         return out
 
-    first = run("first")
-    assert len(list(cache.glob("*.npz"))) == 30
     second = run("second")
     # A cache with a gap (a run cut short, or another run's frames): the pairs after the gap are computed in
     # the state the cached pairs left the front end in (sparse-scene settings, corner keypoints).
@@ -275,11 +283,12 @@ def test_frontend_cache_gives_the_same_run(short_sequence: Path, short_run: Path
         (cache / f"{index:06d}.npz").unlink()
     third = run("third")
     keys = [c for c in FRAME_COLUMNS if c not in ("t_map_ms", "t_areas_ms", "t_total_ms")]
-    a, b, c, d = (read_csv(p / "frames.csv") for p in (first, second, short_run, third))
+    a, b, d = (read_csv(p / "frames.csv") for p in (short_run, second, third))
+    a = a[:30]
     assert [[r[k] for k in keys] for r in a] == [[r[k] for k in keys] for r in b]
     keys = [k for k in keys if not k.startswith("t_")]
-    assert [[r[k] for k in keys] for r in a] == [[r[k] for k in keys] for r in c[:30]]
     assert [[r[k] for k in keys] for r in a] == [[r[k] for k in keys] for r in d]
+    assert len(list(cache.glob("*.npz"))) == 70  # the gap filled again
     # The state matters here: the pair before the gap asked for corner keypoints or sparse-scene settings.
     assert int(a[7]["n_stereo"]) < 60 or int(a[7]["n_regions"]) < 100
 
@@ -288,7 +297,8 @@ def test_prefetched_right_images_give_the_same_run(
     short_sequence: Path, short_run: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """The runner sends each next right image to the front end's worker ahead of its pair (``short_run``
-    counted it); a run without that (``prefetch_right`` off) gives the same frames (the first 30)."""
+    counted it); a run without that (``prefetch_right`` off) and without a front-end cache gives the same
+    frames (the first 30)."""
     from vision_submaps.frontend.stereo import StereoFrontend
 
     sent, used = PREFETCHES["sent"], PREFETCHES["used"]
