@@ -41,7 +41,7 @@ def middlebury(name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 @pytest.mark.parametrize(("name", "min_matches"), [("cones", 50), ("teddy", 35), ("motorcycle", 150)])
 def test_middlebury_disparity_at_region_centres(name: str, min_matches: int) -> None:
     left, right, gt = middlebury(name)
-    with StereoFrontend(None, StereoConfig(max_disparity_px=100.0)) as fe:
+    with StereoFrontend(None, StereoConfig(max_disparity_px=100.0), expected_pairs=1) as fe:
         lm = fe.process(left, right).landmarks
     u = np.round(lm.center_px).astype(int)
     truth = gt[u[:, 1], u[:, 0]]
@@ -79,7 +79,7 @@ def test_euroc_static_repeatability_and_stereo() -> None:
         same_size = np.abs(np.log(a.area_px / b.area_px[j])) < np.log(1.4)
         rates.append(np.mean((d[np.arange(len(a)), j] < 1.5) & same_size))
     assert min(rates) >= 0.8, rates
-    with StereoFrontend(rig) as fe:
+    with StereoFrontend(rig, expected_pairs=1) as fe:
         lm = fe.process(*rect[0]).landmarks
     assert len(lm) >= 100
     # The room is 2-8 m deep; no landmark behind the camera or at absurd range.

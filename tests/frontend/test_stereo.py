@@ -249,7 +249,7 @@ def test_check_rectified_flags_vertical_offset() -> None:
 
 def test_frontend_is_reusable_and_reports_timings() -> None:
     left, right, _ = rendered_pair(seed=7)
-    with StereoFrontend(CAM) as fe:
+    with StereoFrontend(CAM, expected_pairs=2) as fe:
         a = fe.process(left, right)
         b = fe.process(left, right)
     np.testing.assert_array_equal(a.landmarks.disparity_px, b.landmarks.disparity_px)
@@ -319,7 +319,7 @@ def test_synthetic_world_disparity_and_repeatability() -> None:
     for k in (20, 120):
         left, right, depth = render_stereo_pair(scene, poses[k], cam, seed=k)
         nxt, _, _ = render_stereo_pair(scene, poses[k + 1], cam, seed=k + 1)
-        with StereoFrontend(stereo_cam) as fe:
+        with StereoFrontend(stereo_cam, expected_pairs=1) as fe:
             lm = fe.process(left, right).landmarks
         u = np.round(lm.center_px).astype(int)
         true_d = cam.focal_px * cam.baseline_m / depth[u[:, 1], u[:, 0]].astype(np.float64)

@@ -529,7 +529,7 @@ def _front_end_and_map(seq: Any) -> list[Any]:
     rig = seq.rectified_rig
     mapper = LocalMapper(StereoCamera.from_rig(rig))
     outputs = []
-    with StereoFrontend(rig) as frontend:
+    with StereoFrontend(rig, expected_pairs=len(seq)) as frontend:
         for frame in seq:
             landmarks = frontend.process(frame.left, frame.right).landmarks
             outputs.append(mapper.process(frame.index, frame.timestamp_s, landmarks))
