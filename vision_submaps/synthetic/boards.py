@@ -154,10 +154,12 @@ def _random_pose(
     rng: np.random.Generator,
     aim: Array,
     frac: float,
+    extent: tuple[Array, Array],
 ) -> Array:
-    """A board pose whose centre lies on the ray of image point ``aim`` (fractions of width, height)."""
+    """A board pose whose centre lies on the ray of image point ``aim`` (fractions of width, height);
+    ``extent`` is the board's ``_board_frame_extent``."""
     w, h = rig.image_size
-    centre, outer = _board_frame_extent(board)
+    centre, outer = extent
     board_w = float(np.linalg.norm(outer[1] - outer[0]))
     depth = rig.K_left[0, 0] * board_w / (frac * w)
     tilt = math.radians(cfg.max_tilt_deg) * math.sqrt(rng.uniform(0.05, 1.0))
@@ -237,31 +239,34 @@ def _candidate_corners(
     # The board must face both cameras (its normal pointing away from them).
     if (T_lb[:3, 2] @ T_lb[:3, 3]) <= 0 or (T_rb[:3, 2] @ T_rb[:3, 3]) <= 0:
         return None
+    # The cheap tests first (most candidates fail one): the outer corners of a full view, the left image's
+    # visible fraction of a partial one; the outcome is that of testing everything.
+    if not partial:
+        margin = 3.0
+        for T, K, dist in ((T_lb, rig.K_left, rig.dist_left), (T_rb, rig.K_right, rig.dist_right)):
+            o = project_board(T, outer, K, dist, rig.image_size)
+            inside = (
+                np.all(np.isfinite(o))
+                and o[:, 0].min() >= margin
+                and o[:, 0].max() <= w - 1 - margin
+                and o[:, 1].min() >= margin
+                and o[:, 1].max() <= h - 1 - margin
+            )
+            if not inside:
+                return None
     cl = project_board(T_lb, obj, rig.K_left, rig.dist_left, rig.image_size)
+    vis_l = np.isfinite(cl[:, 0])
+    if partial and not 0.25 <= vis_l.mean() <= 0.85:
+        return None
     cr = project_board(T_rb, obj, rig.K_right, rig.dist_right, rig.image_size)
-    vis_l, vis_r = np.isfinite(cl[:, 0]), np.isfinite(cr[:, 0])
+    vis_r = np.isfinite(cr[:, 0])
+    if (partial and vis_r.mean() < 0.25) or (not partial and not (vis_l.all() and vis_r.all())):
+        return None
     spacing = min(_neighbour_spacing(cl, board), _neighbour_spacing(cr, board))
     if spacing < cfg.min_spacing_px:
         return None
     if isinstance(board, CharucoSpec) and spacing * board.marker_m / board.square_m < cfg.min_marker_px:
         return None  # the markers' code bits would be too small to decode
-    if partial:
-        if not (0.25 <= vis_l.mean() <= 0.85 and vis_r.mean() >= 0.25):
-            return None
-    else:
-        margin = 3.0
-        ol = project_board(T_lb, outer, rig.K_left, rig.dist_left, rig.image_size)
-        orr = project_board(T_rb, outer, rig.K_right, rig.dist_right, rig.image_size)
-        inside = all(
-            np.all(np.isfinite(o))
-            and o[:, 0].min() >= margin
-            and o[:, 0].max() <= w - 1 - margin
-            and o[:, 1].min() >= margin
-            and o[:, 1].max() <= h - 1 - margin
-            for o in (ol, orr)
-        )
-        if not (inside and vis_l.all() and vis_r.all()):
-            return None
     return cl, cr
 
 
@@ -282,7 +287,8 @@ def _sample_pose(
     right image) wins, so that the corners cover the whole image after a few views, corners included.
     """
     w, h = rig.image_size
-    _, outer = _board_frame_extent(board)
+    extent = _board_frame_extent(board)
+    outer = extent[1]
     obj = board.object_points()
     best: tuple[float, Array] | None = None
     n_valid = 0
@@ -291,7 +297,7 @@ def _sample_pose(
             break
         frac = rng.uniform(cfg.min_width_fraction, cfg.max_width_fraction)
         aim = _candidate_aim(rng, partial)
-        T_lb = _random_pose(board, rig, cfg, rng, aim, frac)
+        T_lb = _random_pose(board, rig, cfg, rng, aim, frac, extent)
         corners = _candidate_corners(board, rig, cfg, T_lb, partial, obj, outer)
         if corners is None:
             continue
