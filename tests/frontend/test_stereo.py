@@ -3,6 +3,7 @@ parallel modes and the worker process, bad input and the rectification check."""
 
 from __future__ import annotations
 
+import signal
 from dataclasses import replace
 
 import cv2
@@ -523,15 +524,17 @@ def test_sparse_scenes_switch_to_finer_detection_with_hysteresis() -> None:
 
 def test_a_front_end_expecting_few_pairs_starts_no_worker_process() -> None:
     """The worker process is started for runs of at least WORKER_MIN_PAIRS pairs (or an unknown number); a
-    shorter one processes the right image in the second thread, with the same landmarks."""
+    shorter one processes the right image in the second thread (the same landmarks as the worker's:
+    test_worker_process_and_two_threads_give_the_serial_result_and_step_timings)."""
     from vision_submaps.frontend.stereo import WORKER_MIN_PAIRS
 
     left, right, _ = rendered_pair(seed=3)
     with StereoFrontend(CAM, expected_pairs=WORKER_MIN_PAIRS - 1) as few:
         assert few._worker is None and few._pool is not None and not few.wait_for_worker(0.1)
-        a = few.process(left, right)
+        assert len(few.process(left, right).landmarks) >= 64
     with StereoFrontend(CAM, expected_pairs=WORKER_MIN_PAIRS) as many:
-        assert many._worker is not None and many.wait_for_worker()
-        b = many.process(left, right)
-    for name in ("center_px", "disparity_px", "point_cam_m", "descriptor", "quality"):
-        np.testing.assert_array_equal(getattr(a.landmarks, name), getattr(b.landmarks, name))
+        assert many._worker is not None
+        proc = many._worker._proc
+        ready = many._worker._ready.is_set()
+    # Closed before it said it was ready (it had no request yet): stopped at once, not after its imports.
+    assert proc is not None and proc.returncode == (0 if ready else -signal.SIGKILL)

@@ -159,14 +159,19 @@ class ImageWorker:
         """Stop the child process (it exits when its input is closed).
 
         Replies not read yet are read first: the child writes a reply before it reads the end of its input,
-        and a reply larger than the pipe's buffer would otherwise block it until it is killed.
+        and a reply larger than the pipe's buffer would otherwise block it until it is killed. A child that
+        has not said it is ready yet has been sent no request (the front end used its thread meanwhile): it is
+        stopped at once instead of after its imports.
         """
         self._drain()
         proc, self._proc = self._proc, None
         if proc is None:
             return
         startup = getattr(self, "_startup", None)
+        ready = getattr(self, "_ready", None)
         try:
+            if ready is not None and not ready.is_set():
+                proc.kill()
             if proc.stdin is not None:
                 proc.stdin.close()
             proc.wait(timeout=10)
