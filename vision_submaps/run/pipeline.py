@@ -190,6 +190,7 @@ class Pipeline:
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)  # the front end is rebuilt on the next pair
+        self.__dict__.setdefault("pairs_expected", None)  # a checkpoint written before expect_pairs
         if "scanner" not in state:  # a checkpoint written before the scanner kept state
             self.scanner = RangeScanner(self.rig, self.cfg.frontend.rangescan)
 

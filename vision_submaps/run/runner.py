@@ -186,9 +186,9 @@ def _process_frames(
     pipeline, recorded, shown, checkpointed."""
     cfg = pipe.cfg
     K_rect = seq.rectified_rig.K_rect
+    pipe.expect_pairs(pairs_to_compute(seq, pipe.frames_done, clock.total, frontend_cache))
     # Closing the frames first stops the reader's thread, and with it any right image it is still handing
     # to the front end, before the front end is closed.
-    pipe.expect_pairs(pairs_to_compute(seq, pipe.frames_done, clock.total, frontend_cache))
     frames = frames_to_process(
         seq,
         pipe.frames_done,
