@@ -493,3 +493,32 @@ def test_inflate_landmarks_touches_only_the_landmark_blocks() -> None:
         expected[i : i + 3, i : i + 3] += block
     np.testing.assert_allclose(ekf.P, expected, rtol=0, atol=1e-15)
     _assert_spd(ekf.P)
+
+
+def test_joint_compatibility_drops_exactly_the_inconsistent_pairs() -> None:
+    """Consistent observations all pass the joint χ² test; two shifted by 12 px among 40 are the pairs dropped,
+    the worst first; the kept pairs' S is the filter's for them."""
+    from vision_submaps.mapping.association import Prediction, joint_compatibility
+
+    rng = np.random.default_rng(7)
+    ekf = StereoEkf(pose_cov=np.diag([1e-6] * 3 + [1e-5] * 3))
+    pts = _points_in_front(rng, np.eye(3), np.zeros(3), 40)
+    z_true = observe(CAM, np.eye(3), np.zeros(3), pts)[0]
+    meas_cov = 0.25 * np.eye(3)
+    ekf.augment(CAM, z_true, meas_cov)
+    slots = np.arange(40)
+    z_hat, Hp, Hm, _ = ekf.observe(CAM, slots)
+    pred = Prediction(slots, z_hat, Hp, Hm)
+    z = z_hat + rng.normal(0.0, 0.5, z_hat.shape)
+    rows = cols = np.arange(40)
+    kept_r, kept_c, PHt, S = joint_compatibility(ekf, pred, rows, cols, z, meas_cov, 0.99)
+    assert kept_r.tolist() == rows.tolist() and S.shape == (120, 120)
+    z_bad = z.copy()
+    z_bad[[5, 23], 0] += [12.0, 20.0]
+    z_bad[[5, 23], 2] += [12.0, 20.0]  # both images: a consistent-looking but wrong pixel
+    kept_r, kept_c, PHt, S = joint_compatibility(ekf, pred, rows, cols, z_bad, meas_cov, 0.99)
+    assert sorted(set(rows.tolist()) - set(kept_r.tolist())) == [5, 23]
+    assert kept_c.tolist() == kept_r.tolist()
+    _, S_all = ekf.joint_terms(slots[kept_r], Hp[kept_r], Hm[kept_r], meas_cov)
+    np.testing.assert_allclose(S, S_all, rtol=1e-12, atol=1e-12)
+    assert PHt.shape == (ekf.P.shape[0], 3 * len(kept_r))

@@ -18,6 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg
 from numpy.typing import NDArray
 from scipy.special import chdtri
 
@@ -204,13 +205,26 @@ def joint_compatibility(
         idx = (3 * keep[:, None] + np.arange(3)).reshape(-1)
         S_k = S_test[np.ix_(idx, idx)]
         nu_k = nu[idx]
+        # The joint NIS from a Cholesky factor (a sixth of an inverse's time at 3k = 450); S^-1 itself only
+        # when a pair has to go, or when S_k is not positive definite.
+        S_inv: Array | None = None
         try:
-            S_inv = np.linalg.inv(S_k)
+            w = scipy.linalg.solve_triangular(np.linalg.cholesky(S_k), nu_k, lower=True, check_finite=False)
+            nis = float(w @ w)
         except np.linalg.LinAlgError:
+            try:
+                S_inv = np.linalg.inv(S_k)
+            except np.linalg.LinAlgError:
+                break
+            nis = float(nu_k @ (S_inv @ nu_k))
+        if nis <= chi2_quantile(joint_probability, len(idx)):
             break
+        if S_inv is None:
+            try:
+                S_inv = np.linalg.inv(S_k)
+            except np.linalg.LinAlgError:
+                break
         y = S_inv @ nu_k
-        if float(nu_k @ y) <= chi2_quantile(joint_probability, len(idx)):
-            break
         # Conditional Mahalanobis distance of each pair given all the others: y_i^T (S^-1)_ii^-1 y_i.
         Yb = y.reshape(-1, 3)
         blocks = np.stack([S_inv[3 * i : 3 * i + 3, 3 * i : 3 * i + 3] for i in range(len(keep))])
