@@ -21,6 +21,7 @@ from vision_submaps.evaluation.evaluate import evaluate_results
 from vision_submaps.run.pipeline import PipelineConfig, RunConfig
 from vision_submaps.run.results import FRAME_COLUMNS
 from vision_submaps.run.runner import run_sequence
+from vision_submaps.synthetic import CameraConfig
 from vision_submaps.synthetic.generate import render_sequence
 
 runner = CliRunner()
@@ -28,9 +29,19 @@ runner = CliRunner()
 
 @pytest.fixture(scope="module")
 def short_sequence(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The room → corridor world at 5 fps (every 4th frame), its first 70 frames (~10 m of travel)."""
+    """The room → corridor world at 5 fps (every 4th frame), its first 70 frames (~10 m of travel), at 320x240
+    (the run's plumbing does not depend on the image size; the default size is run in tests/mapping and by
+    the validation table)."""
     out = tmp_path_factory.mktemp("seq") / "office"
-    return render_sequence("office_corridor", "room_to_corridor", out, frames=70, stride=4, workers=1)
+    return render_sequence(
+        "office_corridor",
+        "room_to_corridor",
+        out,
+        frames=70,
+        stride=4,
+        workers=1,
+        camera=CameraConfig(width=320, height=240, focal_px=200.0),
+    )
 
 
 #: What the front end's prefetch calls returned during ``short_run``: whether the right image was sent to the
@@ -302,10 +313,10 @@ def test_prefetched_right_images_give_the_same_run(
     from vision_submaps.frontend.stereo import StereoFrontend
 
     sent, used = PREFETCHES["sent"], PREFETCHES["used"]
-    # Every pair once the worker process has started (~1.5 s on a quiet machine); 29 of the 69 were counted
-    # with three other jobs on the two cores, so the bound leaves room for a slow start.
-    assert sum(sent) >= 10
-    assert sum(used) == sum(sent)  # and each one taken by its pair, none dropped
+    # Every pair once the worker process has started (~1.5 s: half of the 69 pairs after the first on a quiet
+    # machine), and each one taken by its pair, none dropped.
+    assert any(sent) and all(sent[sent.index(True) :])
+    assert sum(used) == sum(sent)
     called: list[int] = []
     monkeypatch.setattr(StereoFrontend, "prefetch", lambda self, right: called.append(1) or False)
     run_sequence(
