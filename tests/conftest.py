@@ -31,6 +31,32 @@ def pytest_configure(config: pytest.Config) -> None:
         threadpool_limits(limits=1)
 
 
+#: The test files that take longest, longest first (whole runs on real data, the dask cluster, the map's Monte
+#: Carlo runs, the worker process tests, the renders): handed to the test workers first, so that the workers
+#: finish together (pytest-xdist hands out files in collection order with ``--no-loadscope-reorder``).
+LONGEST_FIRST = (
+    "tests/batch/test_cluster.py",
+    "tests/mapping/test_mapping.py",
+    "tests/frontend/test_stereo.py",
+    "tests/run/test_euroc.py",
+    "tests/calibration/test_calibration.py",
+    "tests/run/test_pipeline.py",
+    "tests/areas/test_detector.py",
+    "tests/synthetic/test_synthetic.py",
+    "tests/batch/test_compare.py",
+)
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """The files of :data:`LONGEST_FIRST` first, in that order; the others after them as collected."""
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+
+    def key(item: pytest.Item) -> int:
+        return rank.get(item.path.relative_to(REPO_ROOT).as_posix(), len(rank))
+
+    items.sort(key=key)  # stable: the order within a file and among the others is kept
+
+
 def shared_data(*parts: str) -> Path:
     """Path inside the shared data folder, or skip the calling test with a reason when it is absent."""
     path = SHARED_DATA.joinpath(*parts)
