@@ -523,7 +523,8 @@ def test_landmarks_are_created_by_parallax_whatever_the_resolution() -> None:
 
 
 def _front_end_and_map(seq: Any) -> list[Any]:
-    """The real front end and the map stage over every pair of a sequence: the mapper's output per frame."""
+    """The real front end and the map stage over every pair of a sequence, as the pipeline feeds it (landmarks,
+    the corner keypoints of pairs after one with few landmarks, the thumbnails): the mapper's output per frame."""
     from vision_submaps.frontend.stereo import StereoFrontend
 
     rig = seq.rectified_rig
@@ -531,8 +532,10 @@ def _front_end_and_map(seq: Any) -> list[Any]:
     outputs = []
     with StereoFrontend(rig, expected_pairs=len(seq)) as frontend:
         for frame in seq:
-            landmarks = frontend.process(frame.left, frame.right).landmarks
-            outputs.append(mapper.process(frame.index, frame.timestamp_s, landmarks))
+            fe = frontend.process(frame.left, frame.right)
+            outputs.append(
+                mapper.process(frame.index, frame.timestamp_s, fe.landmarks, fe.keypoints, fe.thumbnail)
+            )
     return outputs
 
 
