@@ -205,25 +205,16 @@ def joint_compatibility(
         idx = (3 * keep[:, None] + np.arange(3)).reshape(-1)
         S_k = S_test[np.ix_(idx, idx)]
         nu_k = nu[idx]
-        # The joint NIS from a Cholesky factor (a sixth of an inverse's time at 3k = 450); S^-1 itself only
-        # when a pair has to go, or when S_k is not positive definite.
-        S_inv: Array | None = None
+        # The joint NIS from a Cholesky factor (a sixth of an inverse's time at 3k = 450); S^-1 only when a pair
+        # has to go. S = H P H^T + R is positive definite; the update reports one that is not.
         try:
-            w = scipy.linalg.solve_triangular(np.linalg.cholesky(S_k), nu_k, lower=True, check_finite=False)
-            nis = float(w @ w)
+            L = np.linalg.cholesky(S_k)
         except np.linalg.LinAlgError:
-            try:
-                S_inv = np.linalg.inv(S_k)
-            except np.linalg.LinAlgError:
-                break
-            nis = float(nu_k @ (S_inv @ nu_k))
-        if nis <= chi2_quantile(joint_probability, len(idx)):
             break
-        if S_inv is None:
-            try:
-                S_inv = np.linalg.inv(S_k)
-            except np.linalg.LinAlgError:
-                break
+        w = scipy.linalg.solve_triangular(L, nu_k, lower=True, check_finite=False)
+        if float(w @ w) <= chi2_quantile(joint_probability, len(idx)):
+            break
+        S_inv = np.linalg.inv(S_k)
         y = S_inv @ nu_k
         # Conditional Mahalanobis distance of each pair given all the others: y_i^T (S^-1)_ii^-1 y_i.
         Yb = y.reshape(-1, 3)

@@ -62,12 +62,16 @@ def write_cached(cache: str | Path, index: int, fe: FrontEndOutput) -> None:
     write_landmarks_npz(cache_file(cache, index), *fe)
 
 
+def cached_indices(seq: Sequence, start: int, total: int, cache: str | Path | None) -> set[int]:
+    """The indices of the frames ``start``..``total - 1`` whose front-end output the cache holds."""
+    if cache is None:
+        return set()
+    return {r.index for r in seq.frames[start:total] if cache_file(cache, r.index).is_file()}
+
+
 def pairs_to_compute(seq: Sequence, start: int, total: int, cache: str | Path | None) -> int:
     """How many of the frames ``start``..``total - 1`` the front end computes (those the cache does not hold)."""
-    refs = seq.frames[start:total]
-    if cache is None:
-        return len(refs)
-    return sum(not cache_file(cache, r.index).is_file() for r in refs)
+    return len(seq.frames[start:total]) - len(cached_indices(seq, start, total, cache))
 
 
 def frames_to_process(
@@ -86,15 +90,13 @@ def frames_to_process(
     """
     if cache is not None:
         Path(cache).mkdir(parents=True, exist_ok=True)
-    refs = [r for r in seq.frames[start:total]]
-    cached = [cache is not None and cache_file(cache, r.index).is_file() for r in refs]
-    if all(cached) and not need_images:
+    refs = seq.frames[start:total]
+    in_cache = cached_indices(seq, start, total, cache)
+    if len(in_cache) == len(refs) and not need_images:
         for ref in refs:
             fe = read_cached(cache, ref.index)  # type: ignore[arg-type]
             yield FrameInput(ref.index, ref.timestamp_s, None, None, fe)
         return
-
-    in_cache = {ref.index for ref, hit in zip(refs, cached, strict=True) if hit}
 
     def then(frame: StereoFrame) -> None:
         if prefetch is not None and frame.index < total and frame.index not in in_cache:
