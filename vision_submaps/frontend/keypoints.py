@@ -76,26 +76,72 @@ def stereo_keypoints(
     kr, dr = orb.detectAndCompute(right, None)
     if dl is None or dr is None or len(kl) < 2 or len(kr) < 2:
         return StereoKeypoints.empty()
-    pl = np.array([k.pt for k in kl], dtype=np.float64)
-    pr = np.array([k.pt for k in kr], dtype=np.float64)
-    disparity = pl[:, 0, None] - pr[None, :, 0]
-    allowed = (
-        (np.abs(pl[:, 1, None] - pr[None, :, 1]) <= row_tol_px)
-        & (disparity >= min_disparity_px)
-        & (disparity <= max_disparity_px)
-    )
-    matches = cv2.BFMatcher(cv2.NORM_HAMMING).knnMatch(dl, dr, k=2, mask=allowed.astype(np.uint8))
-    il, ir = [], []
-    for m in matches:
-        if not m or m[0].distance > cfg.max_hamming:
-            continue
-        if len(m) == 1 or m[0].distance < cfg.ratio * m[1].distance:
-            il.append(m[0].queryIdx)
-            ir.append(m[0].trainIdx)
-    if not il:
+    pl = cv2.KeyPoint_convert(kl).astype(np.float64)
+    pr = cv2.KeyPoint_convert(kr).astype(np.float64)
+    li, ri = row_matches(pl, pr, dl, dr, cfg, row_tol_px, min_disparity_px, max_disparity_px)
+    if li.size == 0:
         return StereoKeypoints.empty()
-    li, ri = np.asarray(il, dtype=np.intp), np.asarray(ir, dtype=np.intp)
     unique = np.bincount(ri, minlength=len(kr))[ri] == 1  # a right corner claimed by two left ones: neither
     li, ri = li[unique], ri[unique]
     z = np.column_stack([pl[li, 0], pl[li, 1], pr[ri, 0]])
     return StereoKeypoints(z, np.ascontiguousarray(dl[li], dtype=np.uint8))
+
+
+def row_matches(
+    pl: NDArray[np.float64],
+    pr: NDArray[np.float64],
+    dl: NDArray[np.uint8],
+    dr: NDArray[np.uint8],
+    cfg: KeypointConfig,
+    row_tol_px: float,
+    min_disparity_px: float,
+    max_disparity_px: float,
+) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """Each left corner's nearest right descriptor among the right corners it may pair with, by the ratio test.
+
+    A right corner is a candidate of a left one when ``|v_l - v_r| <= row_tol_px`` and ``min_disparity_px <=
+    u_l - u_r <= max_disparity_px``. A left corner keeps its candidate of least Hamming distance when that
+    distance is at most ``cfg.max_hamming`` and, with two candidates or more, below ``cfg.ratio`` times the
+    second least (a tie for the least never passes). This is what a brute-force k = 2 matcher with the
+    candidate mask gives, computed only over the candidate pairs (a row band holds a few per cent of the
+    corners) instead of over all of them.
+
+    Args:
+        pl, pr: (L, 2) and (R, 2) corner positions ``(u, v)``, pixels.
+        dl, dr: (L, 32) and (R, 32) uint8 ORB descriptors.
+        cfg: the distance and ratio thresholds.
+        row_tol_px, min_disparity_px, max_disparity_px: the pairing constraints.
+
+    Returns:
+        (left indices (increasing), right indices) of the matches.
+    """
+    none = np.zeros(0, dtype=np.intp)
+    order = np.argsort(pr[:, 1], kind="stable")
+    vr = pr[order, 1]
+    # Row bands found by bisection, a little wide; the exact constraints are tested on the pairs below.
+    lo = np.searchsorted(vr, pl[:, 1] - row_tol_px - 1e-6, side="left")
+    hi = np.searchsorted(vr, pl[:, 1] + row_tol_px + 1e-6, side="right")
+    counts = hi - lo
+    if counts.sum() == 0:
+        return none, none
+    qi = np.repeat(np.arange(pl.shape[0]), counts)
+    offsets = np.arange(qi.size) - np.repeat(np.cumsum(counts) - counts, counts)
+    tj = order[np.repeat(lo, counts) + offsets]
+    disparity = pl[qi, 0] - pr[tj, 0]
+    ok = (
+        (np.abs(pl[qi, 1] - pr[tj, 1]) <= row_tol_px)
+        & (disparity >= min_disparity_px)
+        & (disparity <= max_disparity_px)
+    )
+    qi, tj = qi[ok], tj[ok]
+    if qi.size == 0:
+        return none, none
+    dist = np.bitwise_count(np.bitwise_xor(dl[qi], dr[tj])).sum(axis=1, dtype=np.int64)
+    srt = np.lexsort((dist, qi))  # by left corner, then distance
+    qi, tj, dist = qi[srt], tj[srt], dist[srt]
+    first = np.flatnonzero(np.r_[True, qi[1:] != qi[:-1]])
+    n_cand = np.diff(np.r_[first, qi.size])
+    d0 = dist[first]
+    d1 = np.where(n_cand > 1, dist[np.minimum(first + 1, qi.size - 1)], 0)
+    keep = (d0 <= cfg.max_hamming) & ((n_cand == 1) | (d0 < cfg.ratio * d1))
+    return qi[first[keep]].astype(np.intp), tj[first[keep]].astype(np.intp)
