@@ -233,6 +233,8 @@ def variant_configs() -> dict[str, tuple[RegionConfig, DescriptorConfig]]:
             upright,
         ),
         "upsample_1.5": (replace(default, mser_upsample=1.5), upright),
+        # MSER on the image at half size (a quarter of the pixels), the moments mapped back.
+        "half_size": (replace(default, mser_upsample=0.5), upright),
     }
 
 

@@ -180,4 +180,30 @@ def test_upsampled_mser_measures_small_regions_between_pixels() -> None:
     assert err2.mean() < 0.6 * err1.mean()
     assert np.all(np.abs(offsets[2.0].mean(axis=0)) < 0.03)
     with pytest.raises(ConfigError, match="mser_upsample"):
-        RegionConfig(mser_upsample=0.5)
+        RegionConfig(mser_upsample=0.25)
+
+
+def test_half_size_mser_maps_its_regions_back_without_offset() -> None:
+    """MSER on the image at half size (``mser_upsample=0.5``, the fast setting): every drawn ellipse (semi-axes
+    5-14 px) is found, its centre mapped back to the full image's pixels with no offset from the resize, at about
+    twice the centre error of the full-size detection (when written: 0.133 against 0.069 px mean)."""
+    rng = np.random.default_rng(3)
+    img = np.full((480, 640), 128, np.uint8)
+    truth = []
+    for k in range(48):
+        a, b = rng.uniform(8, 14), rng.uniform(5, 8)
+        ang, grey = rng.uniform(-80, 80), 40 if k % 2 else 216
+        c = (40 + (k % 8) * 80 + rng.uniform(-0.5, 0.5), 40 + (k // 8) * 80 + rng.uniform(-0.5, 0.5))
+        cv2.ellipse(img, (round(c[0] * 16), round(c[1] * 16)), (round(a * 16), round(b * 16)), ang, 0, 360, grey,
+                    -1, cv2.LINE_AA, shift=4)  # fmt: skip
+        truth.append(c)
+    centres = np.asarray(truth)
+    err = {}
+    for scale in (1.0, 0.5):
+        reg = detect_regions(img, RegionConfig(mser_upsample=scale))
+        offsets = reg.center_px[np.argmin(np.linalg.norm(reg.center_px[None] - centres[:, None], axis=2), axis=1)]
+        offsets = offsets - centres
+        err[scale] = np.linalg.norm(offsets, axis=1)
+        assert np.all(np.abs(offsets.mean(axis=0)) < 0.05)
+    assert err[0.5].max() < 0.4 and err[0.5].mean() < 0.2
+    assert err[0.5].mean() > 1.3 * err[1.0].mean()

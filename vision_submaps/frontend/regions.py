@@ -49,7 +49,7 @@ class RegionConfig:
     mser_delta: int = 5  # MSER stability step, grey levels
     mser_max_variation: float = 0.25  # MSER: max relative area change over ±delta grey levels
     mser_min_diversity: float = 0.2  # MSER: min relative area difference between a region and its parent
-    mser_upsample: float = 1.0  # MSER on the image resized by this factor (bilinear), in [1, 4]; cost ~ s²
+    mser_upsample: float = 1.0  # MSER on the image resized by this factor (bilinear), in [0.5, 4]; cost ~ s²
     graph_sigma: float = 0.8  # graph segmentation: Gaussian pre-smoothing, pixels
     graph_k: float = (
         300.0  # graph segmentation: merge threshold scale (larger k = larger segments), grey levels
@@ -103,8 +103,8 @@ class RegionConfig:
             raise ConfigError(f"RegionConfig.nest_iou must be in (0, 1), got {self.nest_iou}")
         if self.mser_delta < 1:
             raise ConfigError(f"RegionConfig.mser_delta must be >= 1, got {self.mser_delta}")
-        if not (1.0 <= self.mser_upsample <= 4.0):
-            raise ConfigError(f"RegionConfig.mser_upsample must be in [1, 4], got {self.mser_upsample}")
+        if not (0.5 <= self.mser_upsample <= 4.0):
+            raise ConfigError(f"RegionConfig.mser_upsample must be in [0.5, 4], got {self.mser_upsample}")
 
 
 @dataclass(frozen=True)
@@ -268,7 +268,9 @@ def _mser_candidates(
 
     With ``cfg.mser_upsample`` = s > 1 the extremal regions are found on the bilinearly resized image: their
     boundaries then follow the image between pixel centres (every pixel of ``grey`` is split into s² samples),
-    so small regions are measured at finer area steps. The moments are mapped back with the pixel-centre
+    so small regions are measured at finer area steps. With s < 1 (down to 0.5: each pixel of the resized image
+    averages 2x2 pixels of ``grey``) the detector runs on s² of the pixels, and the regions are measured on that
+    coarser grid. The moments are mapped back with the pixel-centre
     convention of ``cv2.resize`` (``x = (x_s + 1/2) / s - 1/2``), areas and ellipse matrices divided by s²;
     the area limits are applied in the pixels of ``grey``.
     """
