@@ -201,8 +201,8 @@ def test_half_size_mser_maps_its_regions_back_without_offset() -> None:
     err = {}
     for scale in (1.0, 0.5):
         reg = detect_regions(img, RegionConfig(mser_upsample=scale))
-        offsets = reg.center_px[np.argmin(np.linalg.norm(reg.center_px[None] - centres[:, None], axis=2), axis=1)]
-        offsets = offsets - centres
+        nearest = np.argmin(np.linalg.norm(reg.center_px[None] - centres[:, None], axis=2), axis=1)
+        offsets = reg.center_px[nearest] - centres
         err[scale] = np.linalg.norm(offsets, axis=1)
         assert np.all(np.abs(offsets.mean(axis=0)) < 0.05)
     assert err[0.5].max() < 0.4 and err[0.5].mean() < 0.2
