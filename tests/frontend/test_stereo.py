@@ -379,31 +379,49 @@ def test_worker_process_and_two_threads_give_the_serial_result_and_step_timings(
     assert par.timings_ms["left_mser"] > 0.0
 
 
-def test_a_prefetched_right_image_gives_the_same_landmarks() -> None:
-    """The next pair's right image detected ahead of its pair: same landmarks as without; a prefetch of an
-    image that is not the pair's right image, or made under other settings, is dropped."""
+def test_a_prefetched_pair_gives_the_same_landmarks_and_keypoints() -> None:
+    """The next pair's right image detected ahead of its pair, and its corner keypoints found there when the pair
+    gets them: same landmarks and keypoints as without; a prefetch of other images, or made under other
+    settings, is dropped."""
     left, right, _ = rendered_pair(seed=3)
     left2, right2 = right[:, ::-1].copy(), left[:, ::-1].copy()
     with StereoFrontend(CAM, StereoConfig(parallel_detect=False)) as fe:
-        assert not fe.prefetch(right)  # no worker process: nothing to send
+        assert not fe.prefetch(left, right)  # no worker process: nothing to send
         ser = fe.process(left, right)
+        fe.keypoints_next = True
+        ser_kp = fe.process(left, right)
         ser2 = fe.process(left2, right2)
     with StereoFrontend(CAM) as fe:
         assert fe.wait_for_worker()
-        assert fe.prefetch(right) and not fe.prefetch(right)  # one pending prefetch at a time
+        assert fe.prefetch(left, right) and not fe.prefetch(left, right)  # one pending prefetch at a time
         pre = fe.process(left, right)
-        assert fe.prefetch(right)  # the wrong image: dropped, the pair's own right image is detected
+        fe.keypoints_next = True
+        assert fe.prefetch(left, right)
+        pre_kp = fe.process(left, right)
+        assert not fe.prefetch(left, right[:, :-2].copy())  # not a pair: process reports it
+        assert fe.prefetch(left, right)  # other images: dropped, the pair's own images are processed
         wrong = fe.process(left2, right2)
-        assert fe.prefetch(right2)
+        assert fe.prefetch(left2, right2)
         fe.sparse_scene = True  # the pair now gets other settings than the prefetch had: dropped
         other = fe.process(left2, right2)
+        fe.keypoints_next = False
+        assert fe.prefetch(left, right)
+        fe.keypoints_next = True  # keypoints now wanted, not found ahead: dropped
+        late_kp = fe.process(left, right)
     assert len(pre.landmarks) >= 64
-    assert pre.timings_ms["right_prefetched"] == 1.0
-    assert wrong.timings_ms["right_prefetched"] == 0.0 and other.timings_ms["right_prefetched"] == 0.0
+    assert pre.timings_ms["right_prefetched"] == 1.0 and pre_kp.timings_ms["right_prefetched"] == 1.0
+    for dropped in (wrong, other, late_kp):
+        assert dropped.timings_ms["right_prefetched"] == 0.0
     assert other.timings_ms["sparse_scene"] == 1.0
     for name in ("center_px", "disparity_px", "point_cam_m", "descriptor", "quality"):
         np.testing.assert_array_equal(getattr(pre.landmarks, name), getattr(ser.landmarks, name))
+        np.testing.assert_array_equal(getattr(pre_kp.landmarks, name), getattr(ser_kp.landmarks, name))
         np.testing.assert_array_equal(getattr(wrong.landmarks, name), getattr(ser2.landmarks, name))
+    assert pre.keypoints is None and ser_kp.keypoints is not None and len(ser_kp.keypoints) >= 50
+    for got in (pre_kp.keypoints, late_kp.keypoints):
+        assert got is not None
+        np.testing.assert_array_equal(got.z_px, ser_kp.keypoints.z_px)
+        np.testing.assert_array_equal(got.descriptor, ser_kp.keypoints.descriptor)
     assert len(other.regions_right) > len(ser2.regions_right)  # detected with the sparse-scene settings
 
 
@@ -422,7 +440,7 @@ def test_closing_with_a_prefetch_pending_does_not_wait_for_the_worker() -> None:
         assert fe.wait_for_worker() and fe._worker is not None
         assert len(detect_regions(busy, fe.cfg.regions)) >= 1000  # a reply larger than a pipe's buffer
         proc = fe._worker._proc
-        assert proc is not None and fe.prefetch(busy)
+        assert proc is not None and fe.prefetch(busy, busy)
         t0 = time.perf_counter()
     finally:
         fe.close()

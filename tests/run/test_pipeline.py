@@ -57,12 +57,12 @@ def short_run(short_sequence: Path, tmp_path_factory: pytest.TempPathFactory) ->
 
     prefetch, take = StereoFrontend.prefetch, StereoFrontend._take_prefetched
 
-    def counted(self: StereoFrontend, right: np.ndarray) -> bool:
-        PREFETCHES["sent"].append(prefetch(self, right))
+    def counted(self: StereoFrontend, left: np.ndarray, right: np.ndarray) -> bool:
+        PREFETCHES["sent"].append(prefetch(self, left, right))
         return PREFETCHES["sent"][-1]
 
-    def taken(self: StereoFrontend, grey: np.ndarray, rcfg: Any) -> bool:
-        PREFETCHES["used"].append(take(self, grey, rcfg))
+    def taken(self: StereoFrontend, gl: np.ndarray, gr: np.ndarray, rcfg: Any) -> bool:
+        PREFETCHES["used"].append(take(self, gl, gr, rcfg))
         return PREFETCHES["used"][-1]
 
     out = tmp_path_factory.mktemp("run") / "results"
@@ -318,7 +318,7 @@ def test_prefetched_right_images_give_the_same_run(
     assert any(sent) and all(sent[sent.index(True) :])
     assert sum(used) == sum(sent)
     called: list[int] = []
-    monkeypatch.setattr(StereoFrontend, "prefetch", lambda self, right: called.append(1) or False)
+    monkeypatch.setattr(StereoFrontend, "prefetch", lambda self, left, right: called.append(1) or False)
     run_sequence(
         short_sequence,
         tmp_path / "without",

@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 
 from vision_submaps.camera.rig import StereoRig
 from vision_submaps.camera.stereo_camera import StereoCamera
-from vision_submaps.core.errors import VisionSubmapsError
+from vision_submaps.core.errors import InputError, VisionSubmapsError
 from vision_submaps.core.types import StereoKeypoints, StereoLandmarks, Thumbnail
 
 from .config import StereoConfig
@@ -41,7 +41,7 @@ from .matching import (
 )
 from .photometric import make_thumbnail, normalise_contrast
 from .rectification import check_pair
-from .regions import EllipseRegions, RegionConfig, as_grey_u8, detect_regions
+from .regions import EllipseRegions, RegionConfig, detect_regions
 from .triangulation import triangulate, triangulation_covariance
 from .worker import ImageWorker
 
@@ -92,6 +92,16 @@ class FrontendResult:
     timings_ms: dict[str, float]
     keypoints: StereoKeypoints | None = None
     thumbnail: Thumbnail | None = None
+
+
+@dataclass(frozen=True)
+class _Prefetch:
+    """A pair sent to the worker process ahead of its turn: its contrast-normalised right image, its left one
+    when the worker also finds the pair's corner keypoints (else None), and the detection settings."""
+
+    right: NDArray[np.uint8]
+    left: NDArray[np.uint8] | None
+    rcfg: RegionConfig
 
 
 def next_pair_state(
@@ -160,8 +170,8 @@ class StereoFrontend:
         self._pool = ThreadPoolExecutor(max_workers=1) if self.cfg.parallel_detect else None
         self.sparse_scene = False  # the next pair is detected with cfg.sparse_regions
         self.keypoints_next = False  # the next pair also gets corner keypoints (cfg.keypoints)
-        # A right image sent to the worker ahead of its pair (prefetch), and its settings.
-        self._prefetched: tuple[NDArray[np.uint8], RegionConfig] | None = None
+        # A pair sent to the worker ahead of its turn (prefetch), with its settings.
+        self._prefetched: _Prefetch | None = None
 
     def follow(self, n_left: int, n_landmarks: int) -> None:
         """Set :attr:`sparse_scene` and :attr:`keypoints_next` for the next pair from this pair's counts
@@ -182,40 +192,57 @@ class StereoFrontend:
         """
         return self._worker is not None and self._worker.wait_ready(timeout_s)
 
-    def prefetch(self, right: NDArray[np.generic]) -> bool:
-        """Start detecting the next pair's right image in the worker process now, ahead of :meth:`process`.
+    def prefetch(self, left: NDArray[np.generic], right: NDArray[np.generic]) -> bool:
+        """Start the next pair's right-image detection (and its corner keypoints) in the worker process now.
 
         The right image's detection is the longest step of a pair (it sets the pair's wall time, the left image
         being detected meanwhile). A caller that has the next pair before it has finished with the current one
-        (the runner reads it ahead while the later stages run on one core) sends the right image here, and the
-        worker detects it on the otherwise idle core; :meth:`process` of that pair then takes the regions
-        instead of detecting the image again. The settings are the ones that pair gets (:attr:`sparse_scene`
-        as the last pair left it), so the landmarks are identical with and without a prefetch; a prefetched
-        image that is not the pair's right image is discarded. Not to be called while :meth:`process` runs.
+        (the runner reads it ahead while the later stages run on one core) sends the pair here, and the worker
+        detects the right image on the otherwise idle core; when the pair gets corner keypoints
+        (:attr:`keypoints_next`), the worker finds them too, which would otherwise be the main thread's work
+        after the matching. :meth:`process` of that pair then takes these results instead of computing them
+        again. The settings are the ones that pair gets (:attr:`sparse_scene` and :attr:`keypoints_next` as the
+        last pair left them), so the landmarks and keypoints are identical with and without a prefetch; a
+        prefetch of other images, or with other settings, is discarded. Not to be called while :meth:`process`
+        runs.
 
         Args:
-            right: the next pair's rectified right image.
+            left: the next pair's rectified left image (only read when the pair gets keypoints).
+            right: its rectified right image.
 
         Returns:
-            True if the image was sent; False without a ready worker process, or with one prefetch pending.
+            True if the pair was sent; False without a ready worker process, with one prefetch pending, or for
+            images that are not a pair (:meth:`process` reports those).
         """
         worker = self._worker if self._worker is not None and self._worker.ready else None
         if worker is None or self._prefetched is not None or self.cfg.right_regions != "detect":
             return False
-        grey, _ = normalise_contrast(as_grey_u8(right, "right image"), self.cfg.contrast)
+        try:
+            raw_l, raw_r = check_pair(left, right)
+        except InputError:
+            return False
+        grey, _ = normalise_contrast(raw_r, self.cfg.contrast)
         if np.shares_memory(grey, right):
             grey = grey.copy()  # the caller may reuse its buffer for the next image before process
+        grey_l = None
+        if self.keypoints_next:
+            grey_l, _ = normalise_contrast(raw_l, self.cfg.contrast)
+            if np.shares_memory(grey_l, left):
+                grey_l = grey_l.copy()
         rcfg = self.cfg.sparse_regions if self.sparse_scene else self.cfg.regions
-        worker.detect(grey, rcfg)
-        self._prefetched = (grey, rcfg)
+        worker.detect_ahead(grey, rcfg, grey_l)
+        self._prefetched = _Prefetch(grey, grey_l, rcfg)
         return True
 
-    def _take_prefetched(self, grey: NDArray[np.uint8], rcfg: RegionConfig) -> bool:
-        """Whether the pending prefetch (if any) was made of ``grey`` with ``rcfg``, so that the worker's next
-        result is this pair's right regions. A prefetch of another image is forgotten: the worker drops its
-        reply at the next request."""
+    def _take_prefetched(self, gl: NDArray[np.uint8], gr: NDArray[np.uint8], rcfg: RegionConfig) -> bool:
+        """Whether the pending prefetch (if any) was made of this pair (``gl``, ``gr``: its contrast-normalised
+        images) with the settings it gets now, so that the worker's next result is this pair's right regions
+        (and keypoints). A prefetch of another pair is forgotten: the worker drops its reply at the next
+        request."""
         pre, self._prefetched = self._prefetched, None
-        return pre is not None and pre[1] == rcfg and np.array_equal(pre[0], grey)
+        if pre is None or pre.rcfg != rcfg or (pre.left is not None) != self.keypoints_next:
+            return False
+        return np.array_equal(pre.right, gr) and (pre.left is None or np.array_equal(pre.left, gl))
 
     def close(self) -> None:
         """Stop the detection thread and worker process (the front end can no longer be used)."""
@@ -254,6 +281,8 @@ class StereoFrontend:
         (gl, gain_l), (gr, gain_r) = (normalise_contrast(g, cfg.contrast) for g in (gl, gr))
         t_contrast = 1e3 * (time.perf_counter() - t0)
         steps: dict[str, float] = {}
+        pre_keypoints: StereoKeypoints | None = None
+        t_keypoints = 0.0  # CPU ms of the keypoints found in the worker process (a prefetched pair)
         sparse = self.sparse_scene
         rcfg = cfg.sparse_regions if sparse else cfg.regions
         if cfg.right_regions == "search":
@@ -264,12 +293,16 @@ class StereoFrontend:
         else:
             # 1. Regions of both images; the right image on the other core (OpenCV releases the GIL).
             worker = self._worker if self._worker is not None and self._worker.ready else None
-            prefetched = self._take_prefetched(gr, rcfg)  # only ever sent to a ready worker
-            wait_right = worker.result if worker is not None and prefetched else self._start_right(
-                partial(worker.detect, gr, rcfg) if worker else None, partial(self._detect, gr, rcfg)
-            )  # fmt: skip
-            rl, tdl, sl = self._detect(gl, rcfg)
-            rr, tdr, sr = wait_right()
+            prefetched = self._take_prefetched(gl, gr, rcfg)  # only ever sent to a ready worker
+            if worker is not None and prefetched:
+                rl, tdl, sl = self._detect(gl, rcfg)
+                (rr, tdr, sr), (pre_keypoints, t_keypoints) = worker.result()
+            else:
+                wait_right = self._start_right(
+                    partial(worker.detect, gr, rcfg) if worker else None, partial(self._detect, gr, rcfg)
+                )  # fmt: skip
+                rl, tdl, sl = self._detect(gl, rcfg)
+                rr, tdr, sr = wait_right()
             t1 = time.perf_counter()
             # 2. Only regions that take part in a geometric candidate pair need a descriptor.
             valid = (
@@ -298,13 +331,14 @@ class StereoFrontend:
         landmarks = self.landmarks_from_matches(rl, rr, desc_l, matches)
         t4 = time.perf_counter()
         # 4. Corner keypoints for the odometry, when the previous pair gave few landmarks.
-        keypoints = (
-            stereo_keypoints(
+        if not self.keypoints_next:
+            keypoints = None
+        elif prefetched:
+            keypoints = pre_keypoints  # found in the worker with the pair's right regions
+        else:
+            keypoints = stereo_keypoints(
                 gl, gr, cfg.keypoints, cfg.row_tol_px, cfg.min_disparity_px, cfg.max_disparity_px
             )
-            if self.keypoints_next
-            else None
-        )
         self.follow(len(rl), len(landmarks))
         t5 = time.perf_counter()
         t = {
@@ -319,7 +353,8 @@ class StereoFrontend:
             "keypoints": 1e3 * (t5 - t4),
             "total": 1e3 * (t5 - t0),
             # This process's CPU time, plus the worker process's share (the CPU times it reported).
-            "cpu_total": 1e3 * (time.process_time() - c0) + (tdr + tsr if worker is not None else 0.0),
+            "cpu_total": 1e3 * (time.process_time() - c0)
+            + (tdr + tsr + t_keypoints if worker is not None else 0.0),
             "described_left": float(use_l.size),
             "described_right": float(use_r.size),
             "sparse_scene": float(sparse),

@@ -45,8 +45,8 @@ Steps = dict[str, float]
 class ImageWorker:
     """A child process that detects and describes the right image of each pair and refines some matches.
 
-    Usage per pair: :meth:`detect` sends the right image and returns at once, with :meth:`result` to wait for
-    its regions; :meth:`describe` sends the indices of the regions to describe (and the left image), its result
+    Usage per pair: :meth:`detect` (or :meth:`detect_ahead` for a pair read ahead, with its corner keypoints)
+    sends the right image and returns at once, with :meth:`result` to wait for its regions; :meth:`describe` sends the indices of the regions to describe (and the left image), its result
     is their descriptors; optionally :meth:`refine` for the NCC refinement of some matches. The child answers
     its requests in order; a reply that was not taken before the next request is dropped then (and at
     :meth:`close`), so every :meth:`result` is the reply to its own request.
@@ -118,6 +118,15 @@ class ImageWorker:
         """Start detecting the regions of ``grey`` ((H, W) uint8) with ``rcfg``; returns :meth:`result`, which
         gives ``(regions, CPU ms, steps)``."""
         self._request(("detect", grey, rcfg))
+        return self.result
+
+    def detect_ahead(
+        self, grey: NDArray[np.uint8], rcfg: RegionConfig, left: NDArray[np.uint8] | None
+    ) -> Callable[[], Any]:
+        """:meth:`detect` for a pair read ahead of its turn, and with ``left`` (the pair's left image) the pair's
+        stereo corner keypoints (:func:`~vision_submaps.frontend.keypoints.stereo_keypoints`); returns
+        :meth:`result`, which gives ``((regions, CPU ms, steps), (keypoints or None, CPU ms))``."""
+        self._request(("detect_ahead", grey, rcfg, left))
         return self.result
 
     def describe(self, index: NDArray[np.intp], left: NDArray[np.uint8]) -> Callable[[], Any]:
@@ -227,6 +236,7 @@ def _serve(inp: IO[bytes], out: IO[bytes]) -> None:
 
     from .config import StereoConfig
     from .descriptors import RegionDescriptor
+    from .keypoints import stereo_keypoints
     from .matching import ncc_refine
     from .regions import detect_regions
 
@@ -253,10 +263,22 @@ def _serve(inp: IO[bytes], out: IO[bytes]) -> None:
         try:
             steps: Steps = {}
             t0 = time.thread_time()
-            if kind == "detect":
+            if kind in ("detect", "detect_ahead"):
                 grey, left = message[1], None
                 regions = detect_regions(grey, message[2], timings_ms=steps)
                 value: Any = (regions, 1e3 * (time.thread_time() - t0), steps)
+                if kind == "detect_ahead":
+                    t0 = time.thread_time()
+                    pair_left = message[3]
+                    keypoints = (
+                        None
+                        if pair_left is None
+                        else stereo_keypoints(
+                            pair_left, grey, cfg.keypoints, cfg.row_tol_px, cfg.min_disparity_px,
+                            cfg.max_disparity_px,
+                        )
+                    )  # fmt: skip
+                    value = (value, (keypoints, 1e3 * (time.thread_time() - t0)))
             elif kind == "describe":
                 if grey is None or regions is None:
                     raise VisionSubmapsError("describe before detect")

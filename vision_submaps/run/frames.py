@@ -80,11 +80,11 @@ def frames_to_process(
     total: int,
     cache: str | Path | None,
     need_images: bool,
-    prefetch: Callable[[NDArray[np.uint8]], object] | None = None,
+    prefetch: Callable[[NDArray[np.uint8], NDArray[np.uint8]], object] | None = None,
 ) -> Generator[FrameInput, None, None]:
     """The frames to process: cached front-end results where they exist, images (read ahead) otherwise.
 
-    ``prefetch`` is given each pair's right image as soon as it has been read ahead (the front end's
+    ``prefetch`` is given each pair's images as soon as they have been read ahead (the front end's
     :meth:`~vision_submaps.frontend.stereo.StereoFrontend.prefetch`), unless that pair's front-end result is cached.
     Pairs read in the foreground (the first one) get none.
     """
@@ -100,11 +100,11 @@ def frames_to_process(
 
     def then(frame: StereoFrame) -> None:
         if prefetch is not None and frame.index < total and frame.index not in in_cache:
-            prefetch(frame.right)
+            prefetch(frame.left, frame.right)
 
     # The next pair is read in the background once the current one has been through the front end (the runner
-    # calls ``read_ahead``): the front end keeps both cores busy, the later stages only one. Its right image then
-    # goes to ``prefetch`` at once, so that its detection runs on the core the later stages leave idle.
+    # calls ``read_ahead``): the front end keeps both cores busy, the later stages only one. The pair then goes to
+    # ``prefetch`` at once, so that its right image's detection runs on the core the later stages leave idle.
     with seq.reader(start) as reader:
         for frame in reader:
             if frame.index >= total:

@@ -56,7 +56,7 @@ class RunConfig:
     """How a run is carried out; the results do not depend on these."""
 
     checkpoint_every: int = 100  # frames between two checkpoints of the state (for --resume); 0 disables
-    prefetch_right: bool = True  # detect the next right image while the later stages run (same results)
+    prefetch_right: bool = True  # detect the next right image (and keypoints) while the map stage runs
 
     def __post_init__(self) -> None:
         if self.checkpoint_every < 0:
@@ -252,10 +252,10 @@ class Pipeline:
             self.frontend.sparse_scene = self._sparse_scene
             self.frontend.keypoints_next = self._keypoints_next
 
-    def prefetch(self, right: NDArray[np.uint8]) -> bool:
-        """Hand the next pair's right image to the front end ahead of :meth:`front_end`
-        (:meth:`StereoFrontend.prefetch`); False when nothing was sent (no front end or worker process yet)."""
-        return self.frontend.prefetch(right) if self.frontend is not None else False
+    def prefetch(self, left: NDArray[np.uint8], right: NDArray[np.uint8]) -> bool:
+        """Hand the next pair to the front end ahead of :meth:`front_end` (:meth:`StereoFrontend.prefetch`);
+        False when nothing was sent (no front end or worker process yet)."""
+        return self.frontend.prefetch(left, right) if self.frontend is not None else False
 
     def process_landmarks(
         self,
