@@ -155,21 +155,27 @@ def test_default_suppression_unchanged_by_the_persistence_option() -> None:
         RegionConfig(nest_iou=1.0)
 
 
-def test_upsampled_mser_measures_small_regions_between_pixels() -> None:
-    """MSER on the 2x resized image: the centres of small drawn ellipses (semi-axes 2.5-7 px, sub-pixel centres)
-    are found about twice as accurately, with no offset from the resize (a wrong pixel-centre convention would
-    shift every centre by 0.25 px)."""
+def _drawn_ellipses(major: tuple[float, float], minor: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
+    """48 anti-aliased ellipses, dark and bright in turn, on a grey 640x480 image: the image and the (48, 2) true
+    centres (sub-pixel); semi-axes drawn uniformly from ``major`` and ``minor``, pixels."""
     rng = np.random.default_rng(3)
     img = np.full((480, 640), 128, np.uint8)
     truth = []
     for k in range(48):
-        a, b = rng.uniform(4, 7), rng.uniform(2.5, 4)
+        a, b = rng.uniform(*major), rng.uniform(*minor)
         ang, grey = rng.uniform(-80, 80), 40 if k % 2 else 216
         c = (40 + (k % 8) * 80 + rng.uniform(-0.5, 0.5), 40 + (k // 8) * 80 + rng.uniform(-0.5, 0.5))
         cv2.ellipse(img, (round(c[0] * 16), round(c[1] * 16)), (round(a * 16), round(b * 16)), ang, 0, 360, grey,
                     -1, cv2.LINE_AA, shift=4)  # fmt: skip
         truth.append(c)
-    centres = np.asarray(truth)
+    return img, np.asarray(truth)
+
+
+def test_upsampled_mser_measures_small_regions_between_pixels() -> None:
+    """MSER on the 2x resized image: the centres of small drawn ellipses (semi-axes 2.5-7 px, sub-pixel centres)
+    are found about twice as accurately, with no offset from the resize (a wrong pixel-centre convention would
+    shift every centre by 0.25 px)."""
+    img, centres = _drawn_ellipses(major=(4.0, 7.0), minor=(2.5, 4.0))
     offsets = {}
     for up in (1.0, 2.0):
         reg = detect_regions(img, RegionConfig(mser_upsample=up, min_area_px=10))
@@ -187,17 +193,7 @@ def test_half_size_mser_maps_its_regions_back_without_offset() -> None:
     """MSER on the image at half size (``mser_upsample=0.5``, the fast setting): every drawn ellipse (semi-axes
     5-14 px) is found, its centre mapped back to the full image's pixels with no offset from the resize, at about
     twice the centre error of the full-size detection (when written: 0.133 against 0.069 px mean)."""
-    rng = np.random.default_rng(3)
-    img = np.full((480, 640), 128, np.uint8)
-    truth = []
-    for k in range(48):
-        a, b = rng.uniform(8, 14), rng.uniform(5, 8)
-        ang, grey = rng.uniform(-80, 80), 40 if k % 2 else 216
-        c = (40 + (k % 8) * 80 + rng.uniform(-0.5, 0.5), 40 + (k // 8) * 80 + rng.uniform(-0.5, 0.5))
-        cv2.ellipse(img, (round(c[0] * 16), round(c[1] * 16)), (round(a * 16), round(b * 16)), ang, 0, 360, grey,
-                    -1, cv2.LINE_AA, shift=4)  # fmt: skip
-        truth.append(c)
-    centres = np.asarray(truth)
+    img, centres = _drawn_ellipses(major=(8.0, 14.0), minor=(5.0, 8.0))
     err = {}
     for scale in (1.0, 0.5):
         reg = detect_regions(img, RegionConfig(mser_upsample=scale))
