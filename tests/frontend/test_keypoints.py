@@ -97,5 +97,6 @@ def test_row_matches_equal_the_brute_force_matcher(seed: int, depth_m: float) ->
     loose = KeypointConfig(max_hamming=256)
     got = row_matches(pl, pr, dl, dr, loose, 2.0, 1.0, 192.0)
     want = _brute_force_row_matches(pl, pr, dl, dr, loose, 2.0)
+    assert want[0].size >= 10  # some matches pass, so the comparison is not of two empty sets
     np.testing.assert_array_equal(got[0], want[0])
     np.testing.assert_array_equal(got[1], want[1])

@@ -61,9 +61,10 @@ def short_run(short_sequence: Path, tmp_path_factory: pytest.TempPathFactory) ->
         PREFETCHES["sent"].append(prefetch(self, left, right))
         return PREFETCHES["sent"][-1]
 
-    def taken(self: StereoFrontend, gl: np.ndarray, gr: np.ndarray, rcfg: Any) -> bool:
-        PREFETCHES["used"].append(take(self, gl, gr, rcfg))
-        return PREFETCHES["used"][-1]
+    def taken(self: StereoFrontend, left: np.ndarray, right: np.ndarray, rcfg: Any) -> Any:
+        pre = take(self, left, right, rcfg)
+        PREFETCHES["used"].append(pre is not None)
+        return pre
 
     out = tmp_path_factory.mktemp("run") / "results"
     with pytest.MonkeyPatch.context() as mp:

@@ -30,7 +30,7 @@ from vision_submaps.core.types import StereoKeypoints, StereoLandmarks, Thumbnai
 from .config import StereoConfig
 from .descriptors import DESCRIPTOR_DIM, RegionDescriptor
 from .ellipses import ellipse_axes
-from .keypoints import stereo_keypoints
+from .keypoints import pair_keypoints
 from .matching import (
     StereoMatches,
     candidate_pairs,
@@ -96,12 +96,16 @@ class FrontendResult:
 
 @dataclass(frozen=True)
 class _Prefetch:
-    """A pair sent to the worker process ahead of its turn: its contrast-normalised right image, its left one
-    when the worker also finds the pair's corner keypoints (else None), and the detection settings."""
+    """A pair sent to the worker process ahead of its turn: its grey images as given (copies, to recognise the
+    pair), the contrast-normalised images with their gains (the right one detected by the worker, the left one
+    given to it only when it also finds the pair's corner keypoints), and the detection settings."""
 
-    right: NDArray[np.uint8]
-    left: NDArray[np.uint8] | None
+    raw_left: NDArray[np.uint8]
+    raw_right: NDArray[np.uint8]
+    left: tuple[NDArray[np.uint8], float]
+    right: tuple[NDArray[np.uint8], float]
     rcfg: RegionConfig
+    keypoints: bool
 
 
 def next_pair_state(
@@ -200,8 +204,8 @@ class StereoFrontend:
         (the runner reads it ahead while the later stages run on one core) sends the pair here, and the worker
         detects the right image on the otherwise idle core; when the pair gets corner keypoints
         (:attr:`keypoints_next`), the worker finds them too, which would otherwise be the main thread's work
-        after the matching. :meth:`process` of that pair then takes these results instead of computing them
-        again. The settings are the ones that pair gets (:attr:`sparse_scene` and :attr:`keypoints_next` as the
+        after the matching. :meth:`process` of that pair then takes these results, and the contrast-normalised
+        images made here, instead of computing them again. The settings are the ones that pair gets (:attr:`sparse_scene` and :attr:`keypoints_next` as the
         last pair left them), so the landmarks and keypoints are identical with and without a prefetch; a
         prefetch of other images, or with other settings, is discarded. Not to be called while :meth:`process`
         runs.
@@ -221,28 +225,25 @@ class StereoFrontend:
             raw_l, raw_r = check_pair(left, right)
         except InputError:
             return False
-        grey, _ = normalise_contrast(raw_r, self.cfg.contrast)
-        if np.shares_memory(grey, right):
-            grey = grey.copy()  # the caller may reuse its buffer for the next image before process
-        grey_l = None
-        if self.keypoints_next:
-            grey_l, _ = normalise_contrast(raw_l, self.cfg.contrast)
-            if np.shares_memory(grey_l, left):
-                grey_l = grey_l.copy()
+        # Copies: the caller may reuse its buffers for the next pair before process compares them.
+        raw_l, raw_r = raw_l.copy(), raw_r.copy()
+        norm_l, norm_r = (normalise_contrast(g, self.cfg.contrast) for g in (raw_l, raw_r))
         rcfg = self.cfg.sparse_regions if self.sparse_scene else self.cfg.regions
-        worker.detect_ahead(grey, rcfg, grey_l)
-        self._prefetched = _Prefetch(grey, grey_l, rcfg)
+        worker.detect_ahead(norm_r[0], rcfg, norm_l[0] if self.keypoints_next else None)
+        self._prefetched = _Prefetch(raw_l, raw_r, norm_l, norm_r, rcfg, self.keypoints_next)
         return True
 
-    def _take_prefetched(self, gl: NDArray[np.uint8], gr: NDArray[np.uint8], rcfg: RegionConfig) -> bool:
-        """Whether the pending prefetch (if any) was made of this pair (``gl``, ``gr``: its contrast-normalised
-        images) with the settings it gets now, so that the worker's next result is this pair's right regions
-        (and keypoints). A prefetch of another pair is forgotten: the worker drops its reply at the next
-        request."""
+    def _take_prefetched(
+        self, raw_l: NDArray[np.uint8], raw_r: NDArray[np.uint8], rcfg: RegionConfig
+    ) -> _Prefetch | None:
+        """The pending prefetch if it was made of this pair (``raw_l``, ``raw_r``: its grey images as given) with
+        the settings it gets now, so that the worker's next result is this pair's right regions (and keypoints);
+        else None. A prefetch of another pair is forgotten: the worker drops its reply at the next request."""
         pre, self._prefetched = self._prefetched, None
-        if pre is None or pre.rcfg != rcfg or (pre.left is not None) != self.keypoints_next:
-            return False
-        return np.array_equal(pre.right, gr) and (pre.left is None or np.array_equal(pre.left, gl))
+        if pre is None or pre.rcfg != rcfg or pre.keypoints != self.keypoints_next:
+            return None
+        same = np.array_equal(pre.raw_right, raw_r) and np.array_equal(pre.raw_left, raw_l)
+        return pre if same else None
 
     def close(self) -> None:
         """Stop the detection thread and worker process (the front end can no longer be used)."""
@@ -276,25 +277,30 @@ class StereoFrontend:
         cfg = self.cfg
         t0 = time.perf_counter()
         c0 = time.process_time()
-        gl, gr = check_pair(left, right)
+        raw_l, raw_r = check_pair(left, right)
+        sparse = self.sparse_scene
+        rcfg = cfg.sparse_regions if sparse else cfg.regions
+        # A prefetched pair (only ever sent to a ready worker) was normalised when it was sent.
+        pre = self._take_prefetched(raw_l, raw_r, rcfg) if cfg.right_regions == "detect" else None
         # 0. Low-contrast images stretched to the contrast the detector's thresholds are set for.
-        (gl, gain_l), (gr, gain_r) = (normalise_contrast(g, cfg.contrast) for g in (gl, gr))
+        (gl, gain_l), (gr, gain_r) = (
+            (pre.left, pre.right) if pre else (normalise_contrast(g, cfg.contrast) for g in (raw_l, raw_r))
+        )
         t_contrast = 1e3 * (time.perf_counter() - t0)
         steps: dict[str, float] = {}
         pre_keypoints: StereoKeypoints | None = None
         t_keypoints = 0.0  # CPU ms of the keypoints found in the worker process (a prefetched pair)
-        sparse = self.sparse_scene
-        rcfg = cfg.sparse_regions if sparse else cfg.regions
+        prefetched = pre is not None
         if cfg.right_regions == "search":
             rl, rr, matches, desc_l, tdl, tsl = self._search(gl, gr, rcfg, steps)
             use_l, use_r = matches.left_index, matches.right_index  # only the matched regions are described
-            worker, prefetched, tdr, tsr = None, False, 0.0, 0.0  # no right regions to detect or describe
+            worker, tdr, tsr = None, 0.0, 0.0  # no right regions to detect or describe
             t1 = t2 = t3 = time.perf_counter()
         else:
             # 1. Regions of both images; the right image on the other core (OpenCV releases the GIL).
             worker = self._worker if self._worker is not None and self._worker.ready else None
-            prefetched = self._take_prefetched(gl, gr, rcfg)  # only ever sent to a ready worker
-            if worker is not None and prefetched:
+            if prefetched:
+                assert worker is not None  # a prefetch goes to a ready worker, and a worker stays ready
                 rl, tdl, sl = self._detect(gl, rcfg)
                 (rr, tdr, sr), (pre_keypoints, t_keypoints) = worker.result()
             else:
@@ -336,9 +342,7 @@ class StereoFrontend:
         elif prefetched:
             keypoints = pre_keypoints  # found in the worker with the pair's right regions
         else:
-            keypoints = stereo_keypoints(
-                gl, gr, cfg.keypoints, cfg.row_tol_px, cfg.min_disparity_px, cfg.max_disparity_px
-            )
+            keypoints = pair_keypoints(gl, gr, cfg)
         self.follow(len(rl), len(landmarks))
         t5 = time.perf_counter()
         t = {

@@ -46,8 +46,8 @@ class ImageWorker:
     """A child process that detects and describes the right image of each pair and refines some matches.
 
     Usage per pair: :meth:`detect` (or :meth:`detect_ahead` for a pair read ahead, with its corner keypoints)
-    sends the right image and returns at once, with :meth:`result` to wait for its regions; :meth:`describe` sends the indices of the regions to describe (and the left image), its result
-    is their descriptors; optionally :meth:`refine` for the NCC refinement of some matches. The child answers
+    sends the right image and returns at once, with :meth:`result` to wait for its regions; :meth:`describe`
+    sends the indices of the regions to describe (and the left image), its result is their descriptors; optionally :meth:`refine` for the NCC refinement of some matches. The child answers
     its requests in order; a reply that was not taken before the next request is dropped then (and at
     :meth:`close`), so every :meth:`result` is the reply to its own request.
 
@@ -236,7 +236,7 @@ def _serve(inp: IO[bytes], out: IO[bytes]) -> None:
 
     from .config import StereoConfig
     from .descriptors import RegionDescriptor
-    from .keypoints import stereo_keypoints
+    from .keypoints import pair_keypoints
     from .matching import ncc_refine
     from .regions import detect_regions
 
@@ -267,17 +267,9 @@ def _serve(inp: IO[bytes], out: IO[bytes]) -> None:
                 grey, left = message[1], None
                 regions = detect_regions(grey, message[2], timings_ms=steps)
                 value: Any = (regions, 1e3 * (time.thread_time() - t0), steps)
-                if kind == "detect_ahead":
+                if kind == "detect_ahead":  # with the pair's left image, its keypoints too
                     t0 = time.thread_time()
-                    pair_left = message[3]
-                    keypoints = (
-                        None
-                        if pair_left is None
-                        else stereo_keypoints(
-                            pair_left, grey, cfg.keypoints, cfg.row_tol_px, cfg.min_disparity_px,
-                            cfg.max_disparity_px,
-                        )
-                    )  # fmt: skip
+                    keypoints = None if message[3] is None else pair_keypoints(message[3], grey, cfg)
                     value = (value, (keypoints, 1e3 * (time.thread_time() - t0)))
             elif kind == "describe":
                 if grey is None or regions is None:
