@@ -17,7 +17,7 @@ fewer than ``below_landmarks`` stereo landmarks, so rich scenes pay nothing.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, ClassVar
+from typing import ClassVar
 
 import cv2
 import numpy as np
@@ -25,9 +25,6 @@ from numpy.typing import NDArray
 
 from vision_submaps.core.errors import ConfigError
 from vision_submaps.core.types import StereoKeypoints
-
-if TYPE_CHECKING:
-    from .config import StereoConfig
 
 
 @dataclass(frozen=True)
@@ -88,14 +85,6 @@ def stereo_keypoints(
     li, ri = li[unique], ri[unique]
     z = np.column_stack([pl[li, 0], pl[li, 1], pr[ri, 0]])
     return StereoKeypoints(z, np.ascontiguousarray(dl[li], dtype=np.uint8))
-
-
-def pair_keypoints(left: NDArray[np.uint8], right: NDArray[np.uint8], cfg: StereoConfig) -> StereoKeypoints:
-    """:func:`stereo_keypoints` of a pair with the front end's settings (``cfg.keypoints`` and its row tolerance
-    and disparity range): the one call of the front end and of its worker process."""
-    return stereo_keypoints(
-        left, right, cfg.keypoints, cfg.row_tol_px, cfg.min_disparity_px, cfg.max_disparity_px
-    )
 
 
 def row_matches(

@@ -7,7 +7,8 @@ stretch only, so the vertical extent is preserved) and similar area (:func:`cand
 candidates, descriptor distance with Lowe's ratio test and a mutual-nearest check picks the match
 (:func:`ratio_and_mutual`). Sub-pixel disparity is refined by Gaussian-weighted NCC along the row with a
 parabola fit (``refine="ncc"``, :func:`ncc_refine`) or taken from the region centroids (``refine="centroid"``);
-docs/frontend.md compares them on Middlebury.
+docs/frontend.md compares them on Middlebury. :func:`pair_keypoints` matches a pair's corner keypoints along
+the rows under the same row tolerance and disparity range (:mod:`vision_submaps.frontend.keypoints`).
 """
 
 from __future__ import annotations
@@ -21,8 +22,11 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from vision_submaps.core.types import StereoKeypoints
+
 from .config import StereoConfig
 from .ellipses import ellipse_axes
+from .keypoints import stereo_keypoints
 from .regions import EllipseRegions
 
 #: Starts the NCC refinement of some matches elsewhere, from their (M, 2) left centres, (M, 2, 2) ellipses and
@@ -417,3 +421,12 @@ def refine_split(
         d_b, ncc_b = rest()
         return np.concatenate([d_a, d_b]), np.concatenate([ncc_a, ncc_b])
     return ncc_refine(left, right, c_m, s_m, d0, cfg)
+
+
+def pair_keypoints(left: NDArray[np.uint8], right: NDArray[np.uint8], cfg: StereoConfig) -> StereoKeypoints:
+    """The stereo corner keypoints of a pair (:func:`~vision_submaps.frontend.keypoints.stereo_keypoints`) under
+    the front end's settings (``cfg.keypoints``, the row tolerance and the disparity range): the one call of
+    the front end and of its worker process."""
+    return stereo_keypoints(
+        left, right, cfg.keypoints, cfg.row_tol_px, cfg.min_disparity_px, cfg.max_disparity_px
+    )

@@ -30,12 +30,12 @@ from vision_submaps.core.types import StereoKeypoints, StereoLandmarks, Thumbnai
 from .config import StereoConfig
 from .descriptors import DESCRIPTOR_DIM, RegionDescriptor
 from .ellipses import ellipse_axes
-from .keypoints import pair_keypoints
 from .matching import (
     StereoMatches,
     candidate_pairs,
     match_regions,
     ncc_refine,
+    pair_keypoints,
     refine_split,
     search_along_rows,
 )

@@ -236,8 +236,7 @@ def _serve(inp: IO[bytes], out: IO[bytes]) -> None:
 
     from .config import StereoConfig
     from .descriptors import RegionDescriptor
-    from .keypoints import pair_keypoints
-    from .matching import ncc_refine
+    from .matching import ncc_refine, pair_keypoints
     from .regions import detect_regions
 
     cv2.setNumThreads(1)
