@@ -235,6 +235,8 @@ def variant_configs() -> dict[str, tuple[RegionConfig, DescriptorConfig]]:
         "upsample_1.5": (replace(default, mser_upsample=1.5), upright),
         # MSER on the image at half size (a quarter of the pixels), the moments mapped back.
         "half_size": (replace(default, mser_upsample=0.5), upright),
+        # The same, each kept region measured again in the full-size image (RegionConfig.full_res_regions).
+        "half_size_full_res": (replace(default, mser_upsample=0.5, full_res_regions=True), upright),
     }
 
 

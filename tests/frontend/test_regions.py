@@ -203,3 +203,48 @@ def test_half_size_mser_maps_its_regions_back_without_offset() -> None:
         assert np.all(np.abs(offsets.mean(axis=0)) < 0.05)
     assert err[0.5].max() < 0.4 and err[0.5].mean() < 0.2
     assert err[0.5].mean() > 1.3 * err[1.0].mean()
+
+
+def test_half_size_regions_measured_again_at_full_size() -> None:
+    """``full_res_regions``: the regions MSER finds at half size, each grown again from its most extreme pixel
+    in the full image to the region's grey level, are measured as precisely as the full-size detection's (when
+    written: 0.069 / 0.064 px mean centre error against 0.069 / 0.075 at full size and 0.133 / 0.166 at half
+    size, for semi-axes 5-14 and 2.5-7 px), with no offset and every drawn ellipse found."""
+    for major, minor in (((8.0, 14.0), (5.0, 8.0)), ((4.0, 7.0), (2.5, 4.0))):
+        img, centres = _drawn_ellipses(major=major, minor=minor)
+        err, off = {}, {}
+        for name, cfg in {
+            "full": RegionConfig(min_area_px=10),
+            "half": RegionConfig(min_area_px=10, mser_upsample=0.5),
+            "remeasured": RegionConfig(min_area_px=10, mser_upsample=0.5, full_res_regions=True),
+        }.items():
+            reg = detect_regions(img, cfg)
+            nearest = np.argmin(np.linalg.norm(reg.center_px[None] - centres[:, None], axis=2), axis=1)
+            off[name] = reg.center_px[nearest] - centres
+            err[name] = np.linalg.norm(off[name], axis=1)
+        assert err["remeasured"].max() < 0.25
+        assert err["remeasured"].mean() < 1.1 * err["full"].mean()
+        assert err["remeasured"].mean() < 0.6 * err["half"].mean()
+        assert np.all(np.abs(off["remeasured"].mean(axis=0)) < 0.03)
+    # Without the reduced image (mser_upsample 1) the option changes nothing.
+    img, _ = _drawn_ellipses(major=(8.0, 14.0), minor=(5.0, 8.0))
+    a, b = detect_regions(img, RegionConfig()), detect_regions(img, RegionConfig(full_res_regions=True))
+    np.testing.assert_array_equal(a.center_px, b.center_px)
+
+
+def test_a_region_that_leaks_at_full_size_keeps_its_half_size_measurement() -> None:
+    """A dark disc joined to a large dark block by a one-pixel line: at half size the line averages with its
+    neighbours to mid grey and the disc is a region of its own; grown again at full size it would run along the
+    line out of its window, so it keeps the half-size measurement instead of becoming the block (at full size
+    MSER does not find the disc at all: its extremal region contains the block)."""
+    img = np.full((240, 320), 128, np.uint8)
+    cv2.circle(img, (80, 120), 12, 40, -1)
+    img[120, 80:] = 40
+    img[:, 260:] = 40
+    assert len(detect_regions(img, RegionConfig())) == 0
+    half = detect_regions(img, RegionConfig(mser_upsample=0.5))
+    again = detect_regions(img, RegionConfig(mser_upsample=0.5, full_res_regions=True))
+    assert len(half) == len(again) == 1
+    np.testing.assert_allclose(again.center_px, [[80.0, 120.0]], atol=0.2)
+    np.testing.assert_array_equal(again.center_px, half.center_px)
+    np.testing.assert_array_equal(again.area_px, half.area_px)

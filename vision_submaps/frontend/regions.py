@@ -16,6 +16,11 @@ Every region becomes an ellipse with the same first and second moments as its pi
 of :mod:`vision_submaps.frontend.ellipses`), then the regions are kept by size, compactness (fill ratio) and
 contrast against a ring just outside them, and nested near-duplicates (MSER returns chains of nested regions)
 are suppressed greedily by ellipse overlap, keeping one per nest (:mod:`vision_submaps.frontend.suppression`).
+
+Experimental, for speed (``RegionConfig.mser_upsample`` < 1, measured in docs/frontend.md): MSER runs on the
+reduced image (a quarter of the pixels at 0.5), and with ``full_res_regions`` each kept region is measured
+again at full size: the full-size pixels beyond the grey level MSER chose, grown from the region's most
+extreme pixel (:func:`_remeasure_full_res`).
 """
 
 from __future__ import annotations
@@ -50,6 +55,7 @@ class RegionConfig:
     mser_max_variation: float = 0.25  # MSER: max relative area change over ±delta grey levels
     mser_min_diversity: float = 0.2  # MSER: min relative area difference between a region and its parent
     mser_upsample: float = 1.0  # MSER on the image resized by this factor (bilinear), in [0.5, 4]; cost ~ s²
+    full_res_regions: bool = False  # mser_upsample < 1: kept regions measured again at full size
     graph_sigma: float = 0.8  # graph segmentation: Gaussian pre-smoothing, pixels
     graph_k: float = (
         300.0  # graph segmentation: merge threshold scale (larger k = larger segments), grey levels
@@ -77,6 +83,7 @@ class RegionConfig:
             "graph_k",
             "mser_min_diversity",
             "mser_upsample",
+            "full_res_regions",
             "ring_scale",
             "border_px",
             "nms_iou",
@@ -261,10 +268,25 @@ class _StepClock:
             self.t = now
 
 
+@dataclass(frozen=True)
+class _PointLists:
+    """MSER's output: one (k, 1, 2) int32 point list per region, in the pixels of the image it ran on."""
+
+    regions: tuple[NDArray[np.int32], ...] | list[NDArray[np.int32]]
+    image: NDArray[np.uint8]
+
+
 def _mser_candidates(
     grey: NDArray[np.uint8], cfg: RegionConfig, clock: _StepClock | None = None
-) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """MSER regions of ``grey`` as (centre, ellipse matrix, area, mean grey), in the pixels of ``grey``.
+) -> tuple[
+    NDArray[np.float64],
+    NDArray[np.float64],
+    NDArray[np.float64],
+    NDArray[np.float64],
+    _PointLists,
+]:
+    """MSER regions of ``grey`` as (centre, ellipse matrix, area, mean grey), in the pixels of ``grey``, and
+    the point lists they were measured from.
 
     With ``cfg.mser_upsample`` = s > 1 the extremal regions are found on the bilinearly resized image: their
     boundaries then follow the image between pixel centres (every pixel of ``grey`` is split into s² samples),
@@ -294,15 +316,95 @@ def _mser_candidates(
     regions, _ = mser.detectRegions(img)
     if clock is not None:
         clock.step("mser")
+    lists = _PointLists(regions, img)
     if len(regions) == 0:
         z = np.zeros((0,))
-        return np.zeros((0, 2)), np.zeros((0, 2, 2)), z, z
+        return np.zeros((0, 2)), np.zeros((0, 2, 2)), z, z, lists
     center, shape, area, mean_grey = _moments_from_point_lists(regions, img)
     if img is not grey:
         center = center * f + 0.5 * (f - 1.0)
         shape *= f * f
         area *= f * f
-    return center, shape, area, mean_grey
+    return center, shape, area, mean_grey, lists
+
+
+def _remeasure_full_res(
+    grey: NDArray[np.uint8],
+    small: NDArray[np.uint8],
+    lists: list[NDArray[np.int32]],
+    bright: NDArray[np.bool_],
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Each extremal region found on the reduced image ``small``, measured again in ``grey``: the connected
+    set of full-size pixels beyond the region's grey level (4-neighbours, as MSER), grown from its most extreme
+    pixel inside a window around it. A region whose full-size set leaks out of the window or changes its area
+    by more than a factor 2 keeps the reduced image's measurement."""
+    h, w = grey.shape
+    sh, sw = small.shape
+    fx, fy = w / sw, h / sh
+    n = len(lists)
+    if n == 0:
+        z = np.zeros((0,))
+        return np.zeros((0, 2)), np.zeros((0, 2, 2)), z, z
+    lens = np.fromiter((len(r) for r in lists), dtype=np.int64, count=n)
+    pts = np.concatenate(lists).reshape(-1, 2)
+    xs, ys = pts[:, 0].astype(np.int64), pts[:, 1].astype(np.int64)
+    starts = np.concatenate([[0], np.cumsum(lens)[:-1]])
+    seg = np.repeat(np.arange(n), lens)
+    vals = small[ys, xs].astype(np.int64)
+    # The level (the least extreme grey inside) and the most extreme pixel of each region (lowest index on ties).
+    signed = np.where(bright[seg], -vals, vals)  # dark regions: pixels <= level; bright: >= level
+    level = np.abs(np.maximum.reduceat(signed, starts))
+    first = np.lexsort((np.arange(len(seg)), signed, seg))[starts]
+    # The seed: the most extreme full-size pixel of the reduced pixel's footprint.
+    bx0, by0 = (xs[first] * fx).astype(np.int64), (ys[first] * fy).astype(np.int64)
+    bx1 = np.minimum(w, np.ceil((xs[first] + 1) * fx).astype(np.int64))
+    by1 = np.minimum(h, np.ceil((ys[first] + 1) * fy).astype(np.int64))
+    # The window: the region's box in full-size pixels, widened by half its size on each side (at least 4 px).
+    x0s, x1s = np.minimum.reduceat(xs, starts), np.maximum.reduceat(xs, starts)
+    y0s, y1s = np.minimum.reduceat(ys, starts), np.maximum.reduceat(ys, starts)
+    pad_x = np.maximum(4, (0.5 * (x1s - x0s + 1) * fx).astype(np.int64))
+    pad_y = np.maximum(4, (0.5 * (y1s - y0s + 1) * fy).astype(np.int64))
+    X0 = np.maximum(0, (x0s * fx).astype(np.int64) - pad_x)
+    X1 = np.minimum(w, np.ceil((x1s + 1) * fx).astype(np.int64) + pad_x)
+    Y0 = np.maximum(0, (y0s * fy).astype(np.int64) - pad_y)
+    Y1 = np.minimum(h, np.ceil((y1s + 1) * fy).astype(np.int64) + pad_y)
+    coarse = lens * fx * fy
+    # The reduced image's own measurement, the fallback.
+    center, shape, area, mean_in = _moments_from_point_lists(lists, small)
+    center = center * np.array([fx, fy]) + 0.5 * (np.array([fx, fy]) - 1.0)
+    shape = shape * np.array([[fx * fx, fx * fy], [fx * fy, fy * fy]])
+    area = area * fx * fy
+    flags = 4 | cv2.FLOODFILL_FIXED_RANGE | cv2.FLOODFILL_MASK_ONLY | (1 << 8)
+    boxes = np.stack([bx0, by0, bx1, by1, X0, X1, Y0, Y1], axis=1).tolist()
+    rows = zip(bright.tolist(), level.tolist(), boxes, coarse.tolist(), strict=True)
+    for k, (br, lev, (sx0, sy0, sx1, sy1, x0, x1, y0, y1), n_coarse) in enumerate(rows):
+        block = grey[sy0:sy1, sx0:sx1]
+        jj = int(block.argmax() if br else block.argmin())
+        sx, sy = sx0 + jj % (sx1 - sx0), sy0 + jj // (sx1 - sx0)
+        seed = int(grey[sy, sx])
+        if (seed < lev) if br else (seed > lev):
+            continue
+        lo, up = (seed - lev, 255 - seed) if br else (seed, lev - seed)
+        roi = grey[y0:y1, x0:x1]
+        mask = np.zeros((y1 - y0 + 2, x1 - x0 + 2), np.uint8)
+        n_px, _, mask, (rx, ry, rw, rh) = cv2.floodFill(roi, mask, (sx - x0, sy - y0), 0, lo, up, flags)
+        if (
+            (rx == 0 and x0 > 0)
+            or (ry == 0 and y0 > 0)
+            or (rx + rw == x1 - x0 and x1 < w)
+            or (ry + rh == y1 - y0 and y1 < h)
+            or not 0.5 * n_coarse <= n_px <= 2.0 * n_coarse
+        ):
+            continue  # leaked out of the window, or not the same region
+        m = mask[1 + ry : 1 + ry + rh, 1 + rx : 1 + rx + rw]
+        mo = cv2.moments(m, binaryImage=True)
+        a = mo["m00"]
+        center[k] = (x0 + rx + mo["m10"] / a, y0 + ry + mo["m01"] / a)
+        cxx, cyy, cxy = mo["mu20"] / a + 1.0 / 12.0, mo["mu02"] / a + 1.0 / 12.0, mo["mu11"] / a
+        shape[k] = ((4.0 * cxx, 4.0 * cxy), (4.0 * cxy, 4.0 * cyy))
+        area[k] = a
+        mean_in[k] = cv2.mean(roi[ry : ry + rh, rx : rx + rw], mask=m)[0]
+    return center, shape, area, mean_in
 
 
 def _graph_candidates(
@@ -386,7 +488,8 @@ def detect_regions(
         cfg: detection parameters; defaults to ``RegionConfig()``.
         timings_ms: when given, the CPU time of the calling thread per step is added to it, ms: ``mser``
             (the detector itself; ``graph`` for the graph segmentation), ``moments`` (ellipses of the point
-            lists), ``filters`` (size, shape, border and ring contrast), ``suppress`` (nested suppression).
+            lists), ``filters`` (size, shape, border and ring contrast), ``suppress`` (nested suppression),
+            ``full_res`` (with ``full_res_regions``: the regions measured again at full size).
 
     Returns:
         The kept regions, sorted by decreasing |contrast|. A flat (e.g. black) image gives no regions.
@@ -400,8 +503,9 @@ def detect_regions(
     h, w = grey.shape
     if int(grey.max()) - int(grey.min()) < 2:
         return EllipseRegions.empty((w, h))
+    lists = None
     if cfg.detector == "mser":
-        center, shape, area, mean_in = _mser_candidates(grey, cfg, clock)
+        center, shape, area, mean_in, lists = _mser_candidates(grey, cfg, clock)
         clock.step("moments")
     else:
         center, shape, area, mean_in = _graph_candidates(grey, cfg)
@@ -409,13 +513,15 @@ def detect_regions(
     n_cand = center.shape[0]
     if n_cand == 0:
         return EllipseRegions.empty((w, h))
+    ids = np.arange(n_cand)
     keep = _shape_filter(center, shape, area, (w, h), cfg)
-    center, shape, area, mean_in = center[keep], shape[keep], area[keep], mean_in[keep]
+    center, shape, area, mean_in, ids = center[keep], shape[keep], area[keep], mean_in[keep], ids[keep]
     contrast = (
         mean_in - _ring_mean(grey, center, shape, cfg.ring_scale) if center.shape[0] else np.zeros((0,))
     )
     strong = np.abs(contrast) >= cfg.min_contrast
     center, shape, area, contrast = center[strong], shape[strong], area[strong], contrast[strong]
+    ids = ids[strong]
     clock.step("filters")
     pairs = None
     if cfg.nms_keep == "persistence" and center.shape[0]:
@@ -432,12 +538,21 @@ def detect_regions(
     idx = idx[np.argsort(-np.abs(contrast[idx]), kind="stable")][: cfg.max_regions]
     clock.step("suppress")
     logger.debug("regions: %d candidates, %d after filters, %d kept", n_cand, int(strong.sum()), idx.size)
+    center, shape, area, contrast = center[idx], shape[idx], area[idx], contrast[idx]
+    if cfg.full_res_regions and lists is not None and lists.image is not grey and cfg.mser_upsample < 1.0:
+        # The kept regions measured again in the full image, then filtered again by size, shape and contrast.
+        center, shape, area, mean_in = _remeasure_full_res(
+            grey, lists.image, [lists.regions[i] for i in ids[idx]], contrast >= 0.0
+        )
+        ok = _shape_filter(center, shape, area, (w, h), cfg)
+        center, shape, area, mean_in = center[ok], shape[ok], area[ok], mean_in[ok]
+        contrast = mean_in - _ring_mean(grey, center, shape, cfg.ring_scale) if ok.any() else np.zeros((0,))
+        order = np.flatnonzero(np.abs(contrast) >= cfg.min_contrast)
+        order = order[np.argsort(-np.abs(contrast[order]), kind="stable")]
+        center, shape, area, contrast = center[order], shape[order], area[order], contrast[order]
+        clock.step("full_res")
     return EllipseRegions(
-        center_px=center[idx],
-        shape_px2=shape[idx],
-        area_px=area[idx],
-        contrast=contrast[idx],
-        image_size=(w, h),
+        center_px=center, shape_px2=shape, area_px=area, contrast=contrast, image_size=(w, h)
     )
 
 
