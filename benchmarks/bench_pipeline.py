@@ -5,8 +5,10 @@
     python benchmarks/bench_pipeline.py --set run.prefetch_right=false   # a PipelineConfig override (repeatable)
 
 Prints the median and mean ms per frame of each stage (front end, map, area detection), the frames/s of
-the whole run (including image reading and rectification) and the load average before and after the run
-(wall times on a shared machine are only comparable at the same load; the CPU time per frame is steadier).
+the whole run (including image reading and rectification, the start and the outputs), the steady rate after
+the first tenth of the frames, the time until the first frame was done, and the load average before and
+after the run (wall times on a shared machine are only comparable at the same load; the CPU time per frame
+is steadier).
 ``--profile`` runs the pipeline instead in one thread (the right image detected in line: no worker process or
 second thread, no read-ahead) under :mod:`cProfile` and prints the CPU ms per frame of each sub-step (region
 detection of both images, descriptors, corner keypoints, contrast normalisation, stereo matching, range scan, odometry, EKF, covisibility graph,
@@ -199,8 +201,16 @@ def main() -> None:
         return
     load0 = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
+        done_at: list[float] = []  # when each frame was done (perf_counter)
         t0, c0, k0 = time.perf_counter(), time.process_time(), _children_cpu_s()
-        summary = run_sequence(seq, Path(tmp) / "run", cfg, max_frames=args.frames, plots=False)
+        summary = run_sequence(
+            seq,
+            Path(tmp) / "run",
+            cfg,
+            max_frames=args.frames,
+            plots=False,
+            progress=lambda *_: done_at.append(time.perf_counter()),
+        )
         # The front end's worker process has ended with the run: its CPU time is among the children's.
         wall = time.perf_counter() - t0
         cpu = time.process_time() - c0 + _children_cpu_s() - k0
@@ -211,6 +221,14 @@ def main() -> None:
         f"{seq}: {n} frames, {n / wall:.1f} frames/s wall ({1e3 * wall / n:.0f} ms/frame), "
         f"{1e3 * cpu / n:.0f} ms CPU/frame"
     )
+    if len(done_at) > 10:
+        # Without the run's start (imports, the worker's start, the rectification check) and end (outputs).
+        k = len(done_at) // 10
+        steady = (len(done_at) - 1 - k) / (done_at[-1] - done_at[k])
+        print(
+            f"steady state (frames {k + 1}-{len(done_at)}): {steady:.1f} frames/s "
+            f"({1e3 / steady:.0f} ms/frame); first frame done {done_at[0] - t0:.1f} s after the start"
+        )
     print(f"{'stage':<14}{'median ms':>10}{'mean ms':>10}{'p95 ms':>10}")
     for col in ("t_frontend_ms", "t_map_ms", "t_areas_ms", "t_total_ms"):
         v = np.array([float(r[col]) for r in rows])
