@@ -419,3 +419,22 @@ def test_unrectified_pairs_and_empty_runs_are_refused_before_writing(
     result = runner.invoke(app, ["run", str(short_sequence), "--out", str(out), "--detector", "foo"])
     assert result.exit_code == 1 and "frame_spectral" in result.output and "paper" in result.output
     assert not out.exists()
+
+
+def test_the_fast_regions_example_config_runs(small_ring_loop: Path, tmp_path: Path) -> None:
+    """``examples/fast_regions.yaml`` sets the half-size detection with full-size regions for both detection
+    settings, and a run with it (``run --config``) processes every frame with landmarks in each."""
+    from vision_submaps.core.config import load_config
+
+    path = Path(__file__).resolve().parents[2] / "examples" / "fast_regions.yaml"
+    cfg = load_config(PipelineConfig, path)
+    for rcfg in (cfg.frontend.regions, cfg.frontend.sparse_regions):
+        assert rcfg.mser_upsample == 0.5 and rcfg.full_res_regions
+    done = CliRunner().invoke(
+        app, ["run", str(small_ring_loop), "--out", str(tmp_path / "run"), "--config", str(path), "--set",
+              "frontend.experimental.parallel_detect=false"],
+    )  # fmt: skip
+    assert done.exit_code == 0, done.output
+    rows = read_csv(tmp_path / "run" / "frames.csv")
+    assert len(rows) == 6
+    assert min(int(r["n_stereo"]) for r in rows) >= 10
