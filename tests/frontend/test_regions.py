@@ -226,10 +226,14 @@ def test_half_size_regions_measured_again_at_full_size() -> None:
         assert err["remeasured"].mean() < 1.1 * err["full"].mean()
         assert err["remeasured"].mean() < 0.6 * err["half"].mean()
         assert np.all(np.abs(off["remeasured"].mean(axis=0)) < 0.03)
-    # Without the reduced image (mser_upsample 1) the option changes nothing.
-    img, _ = _drawn_ellipses(major=(8.0, 14.0), minor=(5.0, 8.0))
-    a, b = detect_regions(img, RegionConfig()), detect_regions(img, RegionConfig(full_res_regions=True))
-    np.testing.assert_array_equal(a.center_px, b.center_px)
+    # Without a reduced image the option would do nothing: a setting error instead.
+    for cfg in ({"full_res_regions": True}, {"full_res_regions": True, "mser_upsample": 2.0}):
+        with pytest.raises(
+            ConfigError, match="full_res_regions .* needs detector 'mser' and mser_upsample < 1"
+        ):
+            RegionConfig(**cfg)
+    with pytest.raises(ConfigError, match="full_res_regions"):
+        RegionConfig(full_res_regions=True, mser_upsample=0.5, detector="graph")
 
 
 def test_a_region_that_leaks_at_full_size_keeps_its_half_size_measurement() -> None:

@@ -112,6 +112,12 @@ class RegionConfig:
             raise ConfigError(f"RegionConfig.mser_delta must be >= 1, got {self.mser_delta}")
         if not (0.5 <= self.mser_upsample <= 4.0):
             raise ConfigError(f"RegionConfig.mser_upsample must be in [0.5, 4], got {self.mser_upsample}")
+        if self.full_res_regions and (self.detector != "mser" or self.mser_upsample >= 1.0):
+            raise ConfigError(
+                "RegionConfig.full_res_regions measures again at full size the regions MSER found on a reduced "
+                f"image: it needs detector 'mser' and mser_upsample < 1 (got {self.detector!r}, "
+                f"{self.mser_upsample})"
+            )
 
 
 @dataclass(frozen=True)
@@ -539,7 +545,7 @@ def detect_regions(
     clock.step("suppress")
     logger.debug("regions: %d candidates, %d after filters, %d kept", n_cand, int(strong.sum()), idx.size)
     center, shape, area, contrast = center[idx], shape[idx], area[idx], contrast[idx]
-    if cfg.full_res_regions and lists is not None and lists.image is not grey and cfg.mser_upsample < 1.0:
+    if cfg.full_res_regions and lists is not None:
         # The kept regions measured again in the full image, then filtered again by size, shape and contrast.
         center, shape, area, mean_in = _remeasure_full_res(
             grey, lists.image, [lists.regions[i] for i in ids[idx]], contrast >= 0.0
