@@ -10,8 +10,8 @@ stereo landmarks (``StereoFrontend``, the default settings on every pair) are gr
 frame t+1. A region of grey level L (the least extreme grey of its pixels: the maximum for a dark region, the
 minimum for a bright one) is grown from the most extreme pixel of t+1 inside its own pixel set, shifted by the
 predicted motion, to the pixels beyond L connected to it (``cv2.floodFill``, 4-neighbours, as MSER). It counts
-as found again when the grown set stays inside a window of its box widened by half its size and its area is
-within 0.7-1.4 of the region's. Three predictions of the motion:
+as found again when the grown set (``regions.grow_at_level``) stays inside a window of its box widened by
+half its size and its area is within 0.7-1.4 of the region's. Three predictions of the motion:
 
 * ``none``: the region where it was;
 * ``image shift``: one shift for the whole image (``cv2.phaseCorrelate`` of the two left images);
@@ -39,11 +39,15 @@ from vision_submaps.core.formats import read_tum
 from vision_submaps.datasets.sequence import open_sequence
 from vision_submaps.frontend.config import StereoConfig
 from vision_submaps.frontend.photometric import normalise_contrast
-from vision_submaps.frontend.regions import EllipseRegions, _mser_candidates, detect_regions
+from vision_submaps.frontend.regions import (
+    EllipseRegions,
+    _mser_candidates,
+    detect_regions,
+    grow_at_level,
+    region_levels,
+)
 from vision_submaps.frontend.stereo import StereoFrontend
 from vision_submaps.synthetic.generate import cached_sequence
-
-FLAGS = 4 | cv2.FLOODFILL_FIXED_RANGE | cv2.FLOODFILL_MASK_ONLY | (1 << 8)
 
 
 def point_lists(
@@ -68,33 +72,25 @@ def grow(
 ) -> tuple[float, float, float] | None:
     """The region of ``prev`` with pixels ``pts`` grown again in ``grey`` after ``shift``: (x, y, area) or None."""
     h, w = grey.shape
-    vals = prev[pts[:, 1], pts[:, 0]]
-    level = int(vals.min()) if bright else int(vals.max())
+    (level,), _, _ = region_levels(prev, [pts], np.array([bright]))
     q = pts + shift[None, :]
     q = q[(q[:, 0] >= 0) & (q[:, 0] < w) & (q[:, 1] >= 0) & (q[:, 1] < h)]
     if len(q) == 0:
         return None
     cur = grey[q[:, 1], q[:, 0]]
     j = int(cur.argmax() if bright else cur.argmin())
-    sx, sy, seed = int(q[j, 0]), int(q[j, 1]), int(cur[j])
-    if (seed < level) if bright else (seed > level):
-        return None
     (x0s, y0s), (x1s, y1s) = q.min(axis=0), q.max(axis=0)
     px, py = max(4, int(x1s - x0s + 1) // 2), max(4, int(y1s - y0s + 1) // 2)
-    x0, x1 = max(0, int(x0s) - px), min(w, int(x1s) + 1 + px)
-    y0, y1 = max(0, int(y0s) - py), min(h, int(y1s) + 1 + py)
-    mask = np.zeros((y1 - y0 + 2, x1 - x0 + 2), np.uint8)
-    lo, up = (seed - level, 255 - seed) if bright else (seed, level - seed)
-    n, _, mask, (rx, ry, rw, rh) = cv2.floodFill(
-        grey[y0:y1, x0:x1], mask, (sx - x0, sy - y0), 0, lo, up, FLAGS
+    window = (
+        max(0, int(x0s) - px),
+        max(0, int(y0s) - py),
+        min(w, int(x1s) + 1 + px),
+        min(h, int(y1s) + 1 + py),
     )
-    leak = (
-        (rx == 0 < x0) or (ry == 0 < y0) or (rx + rw == x1 - x0 and x1 < w) or (ry + rh == y1 - y0 and y1 < h)
-    )
-    if leak or not 0.7 * len(pts) <= n <= 1.4 * len(pts):
+    grown = grow_at_level(grey, (int(q[j, 0]), int(q[j, 1])), int(level), bright, window)
+    if grown is None or not 0.7 * len(pts) <= grown[0] <= 1.4 * len(pts):
         return None
-    mo = cv2.moments(mask[1 + ry : 1 + ry + rh, 1 + rx : 1 + rx + rw], binaryImage=True)
-    return x0 + rx + mo["m10"] / mo["m00"], y0 + ry + mo["m01"] / mo["m00"], mo["m00"]
+    return grown[1], grown[2], grown[0]
 
 
 def main() -> None:

@@ -438,3 +438,7 @@ def test_the_fast_regions_example_config_runs(small_ring_loop: Path, tmp_path: P
     rows = read_csv(tmp_path / "run" / "frames.csv")
     assert len(rows) == 6
     assert min(int(r["n_stereo"]) for r in rows) >= 10
+    used = json.loads((tmp_path / "run" / "run.json").read_text())["config"]["frontend"]
+    for section in ("regions", "sparse_regions"):  # the run recorded the settings it ran with
+        assert used[section]["experimental"]["mser_upsample"] == 0.5
+        assert used[section]["experimental"]["full_res_regions"] is True

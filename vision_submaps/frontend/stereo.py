@@ -205,10 +205,10 @@ class StereoFrontend:
         detects the right image on the otherwise idle core; when the pair gets corner keypoints
         (:attr:`keypoints_next`), the worker finds them too, which would otherwise be the main thread's work
         after the matching. :meth:`process` of that pair then takes these results, and the contrast-normalised
-        images made here, instead of computing them again. The settings are the ones that pair gets (:attr:`sparse_scene` and :attr:`keypoints_next` as the
-        last pair left them), so the landmarks and keypoints are identical with and without a prefetch; a
-        prefetch of other images, or with other settings, is discarded. Not to be called while :meth:`process`
-        runs.
+        images made here, instead of computing them again. The settings are the ones that pair gets
+        (:attr:`sparse_scene` and :attr:`keypoints_next` as the last pair left them), so the landmarks and
+        keypoints are identical with and without a prefetch; a prefetch of other images, or with other settings,
+        is discarded. Not to be called while :meth:`process` runs.
 
         Args:
             left: the next pair's rectified left image (only read when the pair gets keypoints).

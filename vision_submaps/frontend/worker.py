@@ -47,9 +47,10 @@ class ImageWorker:
 
     Usage per pair: :meth:`detect` (or :meth:`detect_ahead` for a pair read ahead, with its corner keypoints)
     sends the right image and returns at once, with :meth:`result` to wait for its regions; :meth:`describe`
-    sends the indices of the regions to describe (and the left image), its result is their descriptors; optionally :meth:`refine` for the NCC refinement of some matches. The child answers
-    its requests in order; a reply that was not taken before the next request is dropped then (and at
-    :meth:`close`), so every :meth:`result` is the reply to its own request.
+    sends the indices of the regions to describe (and the left image), its result is their descriptors;
+    optionally :meth:`refine` for the NCC refinement of some matches. The child answers its requests in order;
+    a reply that was not taken before the next request is dropped then (and at :meth:`close`), so every
+    :meth:`result` is the reply to its own request.
 
     Args:
         cfg: the front end's parameters (detection, description, refinement).
