@@ -10,7 +10,7 @@ stereo landmarks (``StereoFrontend``, the default settings on every pair) are gr
 frame t+1. A region of grey level L (the least extreme grey of its pixels: the maximum for a dark region, the
 minimum for a bright one) is grown from the most extreme pixel of t+1 inside its own pixel set, shifted by the
 predicted motion, to the pixels beyond L connected to it (``cv2.floodFill``, 4-neighbours, as MSER). It counts
-as found again when the grown set (``regions.grow_at_level``) stays inside a window of its box widened by
+as found again when the grown set (``extremal.grow_at_level``) stays inside a window of its box widened by
 half its size and its area is within 0.7-1.4 of the region's. Three predictions of the motion:
 
 * ``none``: the region where it was;
@@ -38,14 +38,9 @@ from vision_submaps.camera.stereo_camera import StereoCamera
 from vision_submaps.core.formats import read_tum
 from vision_submaps.datasets.sequence import open_sequence
 from vision_submaps.frontend.config import StereoConfig
+from vision_submaps.frontend.extremal import grow_at_level, region_levels
 from vision_submaps.frontend.photometric import normalise_contrast
-from vision_submaps.frontend.regions import (
-    EllipseRegions,
-    _mser_candidates,
-    detect_regions,
-    grow_at_level,
-    region_levels,
-)
+from vision_submaps.frontend.regions import EllipseRegions, _mser_candidates, detect_regions
 from vision_submaps.frontend.stereo import StereoFrontend
 from vision_submaps.synthetic.generate import cached_sequence
 
