@@ -7,7 +7,15 @@ import pytest
 import scipy.linalg
 import scipy.sparse as sp
 
-from vision_submaps.areas.spectral import SpectralConfig, bisect, brute_force_min_ncut, ncut_value
+from vision_submaps.areas.spectral import (
+    SpectralConfig,
+    _two_means_1d,
+    bisect,
+    brute_force_min_ncut,
+    ncut_value,
+)
+from vision_submaps.core.config import from_dict
+from vision_submaps.core.errors import ConfigError
 
 
 def two_blocks(n1: int, n2: int, w_in: float, w_link: float, n_links: int = 1) -> np.ndarray:
@@ -41,6 +49,42 @@ def test_single_block_does_not_separate() -> None:
     # A clique has no good cut: any bisection has Ncut ~ 1 and lambda2 = n / (n - 1).
     assert b.lambda2 == pytest.approx(12 / 11, rel=1e-9)
     assert b.ncut > 0.9
+
+
+def _inertia(f: np.ndarray, labels: np.ndarray) -> float:
+    return float(
+        sum(np.sum((f[labels == k] - f[labels == k].mean()) ** 2) for k in (0, 1) if np.any(labels == k))
+    )
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_two_means_is_the_least_inertia_of_all_two_way_partitions(seed: int) -> None:
+    """The 1-D k-means (k = 2) against every partition of up to 12 values (clumps, outliers, repeats)."""
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(3, 13))
+    f = np.concatenate([rng.normal(0.0, 1.0, n - n // 3), rng.normal(4.0, 0.3, n // 3)])
+    if seed % 2:
+        f[: n // 2] = np.round(f[: n // 2])  # repeated values: a threshold never splits equal values
+    codes = np.arange(1, 1 << (n - 1))
+    best = min(_inertia(f, ((c >> np.arange(n)) & 1).astype(np.int8)) for c in codes)
+    labels = _two_means_1d(f)
+    assert set(labels.tolist()) == {0, 1}
+    assert _inertia(f, labels) == pytest.approx(best, rel=1e-12, abs=1e-12)
+    assert f[labels == 0].max() < f[labels == 1].min()  # side 1 holds the larger values
+    assert np.array_equal(_two_means_1d(f), labels)  # no seed, the same answer
+
+
+def test_two_means_of_equal_values_keeps_one_side_and_finds_a_lone_outlier() -> None:
+    assert np.array_equal(_two_means_1d(np.full(7, 0.25)), np.zeros(7, dtype=np.int8))
+    f = np.array([0.0, 0.01, 0.02, 0.0, 0.01, 9.0])
+    assert np.array_equal(_two_means_1d(f), np.array([0, 0, 0, 0, 0, 1], dtype=np.int8))
+
+
+def test_the_removed_k_means_settings_say_why() -> None:
+    with pytest.raises(
+        ConfigError, match="kmeans_restarts' was removed: the two-way k-means is now solved exactly"
+    ):
+        from_dict(SpectralConfig, {"experimental": {"kmeans_restarts": 3}}, "areas.spectral")
 
 
 @pytest.mark.parametrize("seed", range(6))

@@ -2,7 +2,12 @@
 
 The partition follows the paper's three steps: solve the generalized eigenproblem ``L v = λ D v``
 (Eq. 2, ``L = D - W``) for its two smallest eigenpairs, stack the eigenvectors as the columns of an
-``(N, 2)`` matrix and cluster its rows with k-means (k = 2). The quality of the result is the normalized cut
+``(N, 2)`` matrix and cluster its rows with k-means (k = 2). The eigenproblem is only ever solved on one
+connected graph (see below), whose first eigenvector ``v1`` is constant (``λ1 = 0``); the rows then differ
+only in ``v2``, so the k-means is one-dimensional, and it is solved exactly: the two clusters of least
+inertia are the values of ``v2`` below and above the best of its ``N - 1`` thresholds, found from cumulative
+sums after a sort (no seeds, no restarts, no local optimum; Lloyd's iterations from six seeds, used before,
+missed that optimum in about 4 % of the bisections of a run). The quality of the result is the normalized cut
 
     cut(A, B)   = sum_{i in A, j in B} w_ij                                   (Eq. 4)
     Ncut(A, B)  = cut(A, B) / assoc(A, V) + cut(A, B) / assoc(B, V)           (Eq. 5)
@@ -58,9 +63,7 @@ class SpectralConfig:
     dense_max_nodes: int = 200  # graphs with at most this many (non-isolated) nodes use dense eigh
     sparse_method: str = "lanczos"  # larger graphs: "lanczos" (deflated, warm-started) or "shift_invert"
     min_cluster_size: int = 3  # nodes; smaller sides or components are not accepted as a cluster
-    kmeans_restarts: int = 6  # k-means++ restarts; the run of least inertia wins
-    kmeans_max_iter: int = 50  # Lloyd iterations per restart
-    seed: int = 0  # seed of the k-means initialisation (results are deterministic)
+    seed: int = 0  # seed of the sparse Lanczos solver's random start (results are deterministic)
     sparse_sigma: float = -1e-3  # shift of the shift-invert Lanczos solver (just below 0)
     sparse_tol: float = 1e-7  # relative accuracy of the sparse eigenpairs
 
@@ -70,21 +73,24 @@ class SpectralConfig:
             "dense_max_nodes",
             "sparse_method",
             "min_cluster_size",
-            "kmeans_restarts",
-            "kmeans_max_iter",
             "seed",
             "sparse_sigma",
             "sparse_tol",
         }
     )
 
+    #: Settings that went, and why (a configuration that still names one fails with this reason).
+    REMOVED_KEYS: ClassVar[dict[str, str]] = {
+        key: "the two-way k-means is now solved exactly (one-dimensional: the first eigenvector is constant), "
+        "without seeds, restarts or iterations"
+        for key in ("kmeans_restarts", "kmeans_max_iter")
+    }
+
     def __post_init__(self) -> None:
         if self.dense_max_nodes < 2:
             raise ConfigError(f"dense_max_nodes must be >= 2, got {self.dense_max_nodes}")
         if self.min_cluster_size < 1:
             raise ConfigError(f"min_cluster_size must be >= 1, got {self.min_cluster_size}")
-        if self.kmeans_restarts < 1 or self.kmeans_max_iter < 1:
-            raise ConfigError("kmeans_restarts and kmeans_max_iter must be >= 1")
         if self.sparse_method not in ("lanczos", "shift_invert"):
             raise ConfigError(
                 f"sparse_method must be 'lanczos' or 'shift_invert', got {self.sparse_method!r}"
@@ -176,59 +182,31 @@ def _ncut(M: sp.csr_matrix, lab: NDArray[np.integer]) -> tuple[float, float, flo
     return cut / assoc_a + cut / assoc_b, cut, assoc_a, assoc_b
 
 
-def _kmeans2(Y: NDArray[np.float64], restarts: int, max_iter: int, seed: int) -> NDArray[np.int8]:
-    """Deterministic k-means (k = 2) with k-means++ seeding and several restarts; labels (n,) in {0, 1}.
+def _two_means_1d(f: NDArray[np.float64]) -> NDArray[np.int8]:
+    """Exact k-means (k = 2) of the values ``f`` (n,): labels in {0, 1}, 1 for the larger values.
 
-    The first restart is seeded with the two rows farthest apart along the dominant axis, the others with
-    k-means++ from a seeded generator; the run of least inertia wins (the first of equal ones). The restarts'
-    Lloyd iterations run side by side, each stopping when its labels no longer change or one side is empty.
+    In one dimension the two clusters of least inertia are the values below and above a threshold, so the
+    optimum is the best of the n - 1 splits of the sorted values; each split's inertia (the within-cluster sum
+    of squares) comes from cumulative sums. Of equal inertias the first split in sorted order wins, so the
+    result does not depend on a seed. All values equal: every node on side 0.
     """
-    rng = np.random.default_rng(seed)
-    n = Y.shape[0]
-    spread = Y - Y.mean(axis=0)
-    axis = int(np.argmax(np.sum(spread**2, axis=0)))
-    seeds: list[tuple[int, int]] = []
-    for r in range(restarts):
-        if r == 0:
-            i0, i1 = int(np.argmin(Y[:, axis])), int(np.argmax(Y[:, axis]))
-        else:
-            i0 = int(rng.integers(n))
-            d2 = np.sum((Y - Y[i0]) ** 2, axis=1)
-            total = float(d2.sum())
-            if total <= 0.0:
-                break
-            i1 = int(rng.choice(n, p=d2 / total))
-        if np.array_equal(Y[i0], Y[i1]):
-            break  # all rows identical: no split in the embedding
-        seeds.append((i0, i1))
-    if not seeds:
-        return np.zeros(n, dtype=np.int8)
-    pairs = np.array(seeds)
-    c0, c1 = Y[pairs[:, 0]], Y[pairs[:, 1]]  # (R, d) centres of each restart
-    labels = np.zeros((n, len(seeds)), dtype=bool)  # column r: the rows of restart r nearer c1
-    active = np.ones(len(seeds), dtype=bool)
-    for it in range(max_iter):
-        # Two centres: a row goes to c1 iff it lies beyond the bisecting hyperplane of c0 and c1.
-        new = Y @ (c1 - c0).T > 0.5 * (np.sum(c1 * c1, axis=1) - np.sum(c0 * c0, axis=1))
-        if it > 0:
-            active &= np.any(new != labels, axis=0)
-        if not active.any():
-            break
-        labels[:, active] = new[:, active]
-        n1 = labels.sum(axis=0)
-        active &= (n1 > 0) & (n1 < n)
-        if active.any():
-            side = labels[:, active].T.astype(np.float64)  # (A, n)
-            c1[active] = (side @ Y) / n1[active, None]
-            c0[active] = ((1.0 - side) @ Y) / (n - n1[active])[:, None]
-    d1 = np.sum((Y[:, None, :] - c1[None]) ** 2, axis=2)
-    d0 = np.sum((Y[:, None, :] - c0[None]) ** 2, axis=2)
-    inertia = np.sum(np.where(labels, d1, d0), axis=0)
-    best = 0
-    for r in range(1, len(seeds)):
-        if inertia[r] < inertia[best] - 1e-15:
-            best = r
-    return labels[:, best].astype(np.int8)
+    n = f.shape[0]
+    labels = np.zeros(n, dtype=np.int8)
+    if n < 2:
+        return labels
+    order = np.argsort(f, kind="stable")
+    x = f[order] - f[order].mean()  # centred: the sums of squares keep their precision
+    s1, s2 = np.cumsum(x), np.cumsum(x * x)
+    k = np.arange(1, n, dtype=np.float64)  # size of the lower cluster
+    low1, low2 = s1[:-1], s2[:-1]
+    up1, up2 = s1[-1] - low1, s2[-1] - low2
+    inertia = (low2 - low1 * low1 / k) + (up2 - up1 * up1 / (n - k))
+    valid = x[1:] > x[:-1]  # a threshold lies between two different values
+    if not valid.any():
+        return labels
+    best = int(np.argmin(np.where(valid, inertia, np.inf))) + 1
+    labels[order[best:]] = 1
+    return labels
 
 
 def _sweep(M: sp.csr_matrix, f: NDArray[np.float64], min_size: int) -> NDArray[np.int8] | None:
@@ -388,9 +366,8 @@ def bisect(
         if v0_all.shape[0] == N:
             v0c = v0_all[core]
     lam, V, method = _eig_two_smallest(Mc, dc, cfg, v0c)
-    # Rows of V in a scale-free embedding: v1 is constant up to solver noise, v2 carries the split.
-    Y = V / np.maximum(np.linalg.norm(V, axis=0), 1e-300)
-    core_labels = _kmeans2(Y, cfg.kmeans_restarts, cfg.kmeans_max_iter, cfg.seed)
+    # k-means of the rows of [v1 v2]: v1 is constant on a connected graph, so it is k-means of v2 alone.
+    core_labels = _two_means_1d(V[:, 1])
     swept = False
     sizes01 = np.bincount(core_labels, minlength=2)
     if sizes01.min() < cfg.min_cluster_size:
