@@ -18,8 +18,9 @@ SEQUENCES: list[Any] = [
     {"world": "two_rooms", "trajectory": "through", "frames": 10, "stride": 20, "camera": SMALL_CAMERA},
 ]
 #: Both images in the run's own process, as the example plans run them: a run of a few frames then starts
-#: no second interpreter for the right image (≈ 2 s a run); the results are the same.
-FAST = ["frontend.experimental.parallel_detect=false"]
+#: no second interpreter for the right image (≈ 2 s a run); the results are the same. No plots (≈ 1.2 s of a
+#: run of a few frames; they are drawn by the same code as in ``run``, tested in tests/run).
+FAST = ["frontend.experimental.parallel_detect=false", "run.plots=false"]
 #: What may differ between two runs of the same task: the timings.
 TIMING_KEYS = {"fps", "wall_time_s"}
 

@@ -184,14 +184,29 @@ def test_cli_run_and_evaluate(short_sequence: Path, tmp_path: Path) -> None:
     assert result.exit_code == 1 and "frames.csv not found" in result.output
 
 
-def test_evaluate_leaves_a_run_without_plots_alone(short_sequence: Path, tmp_path: Path) -> None:
+def test_a_run_without_plots_and_its_evaluation(short_sequence: Path, tmp_path: Path) -> None:
+    """``run.plots=false`` (e.g. for a sweep of many runs): every output but the plots, and ``evaluate`` draws
+    none either; ``run_sequence(..., plots=False)`` the same whatever the configuration says."""
     out = tmp_path / "noplots"
-    run_sequence(
-        short_sequence, out, PipelineConfig(run=RunConfig(checkpoint_every=0)), max_frames=6, plots=False
-    )
+    sets = ["--set", "run.plots=false", "--set", "run.checkpoint_every=0", "--max-frames", "6"]
+    result = runner.invoke(app, ["run", str(short_sequence), "--out", str(out), *sets])
+    assert result.exit_code == 0, result.output
+    assert {"frames.csv", "trajectory.tum", "landmarks.ply", "local_maps.json", "run.json"} <= {
+        p.name for p in out.iterdir()
+    }
+    assert not list(out.rglob("*.png"))
+    assert json.loads((out / "run.json").read_text())["config"]["run"]["plots"] is False
     result = runner.invoke(app, ["evaluate", str(out), "--truth", str(short_sequence)])
     assert result.exit_code == 0, result.output
-    assert (out / "evaluation.json").is_file() and not (out / "plots" / "ncut_lambda2.png").exists()
+    assert (out / "evaluation.json").is_file() and not list(out.rglob("*.png"))
+    run_sequence(
+        short_sequence,
+        tmp_path / "b",
+        PipelineConfig(run=RunConfig(checkpoint_every=0)),
+        max_frames=6,
+        plots=False,
+    )
+    assert read_csv(tmp_path / "b" / "frames.csv") and not list((tmp_path / "b").rglob("*.png"))
 
 
 def test_a_short_run_starts_no_worker_process(

@@ -75,7 +75,8 @@ def run_sequence(
         resume: continue an interrupted run from its last checkpoint.
         max_frames: process at most this many frames.
         progress: called after every frame with (done, total, frames per second).
-        plots: write the plots at the end.
+        plots: write the plots at the end (also when ``run.plots`` of the configuration is False: ``plots``
+            False writes none whatever the configuration says).
         frontend_cache: a folder of per-frame front-end results (``NNNNNN.npz``) to reuse and extend; only
             valid for one sequence and one ``stereo`` configuration (used by ``compare``, which runs several
             methods on the same frames).
@@ -118,7 +119,7 @@ def run_sequence(
         state = "interrupted"
         raise
     finally:
-        summary = _finish(recorder, checkpoints, viewer, clock, state, plots)
+        summary = _finish(recorder, checkpoints, viewer, clock, state, plots and pipe.cfg.run.plots)
     return summary
 
 
