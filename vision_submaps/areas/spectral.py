@@ -6,8 +6,8 @@ The partition follows the paper's three steps: solve the generalized eigenproble
 connected graph (see below), whose first eigenvector ``v1`` is constant (``λ1 = 0``); the rows then differ
 only in ``v2``, so the k-means is one-dimensional, and it is solved exactly: the two clusters of least
 inertia are the values of ``v2`` below and above the best of its ``N - 1`` thresholds, found from cumulative
-sums after a sort (no seeds, no restarts, no local optimum; Lloyd's iterations from six seeds, used before,
-missed that optimum in about 4 % of the bisections of a run). The quality of the result is the normalized cut
+sums after a sort (no seeds, no restarts, no local optimum, which Lloyd's iterations from a few seeds can
+stop in). The quality of the result is the normalized cut
 
     cut(A, B)   = sum_{i in A, j in B} w_ij                                   (Eq. 4)
     Ncut(A, B)  = cut(A, B) / assoc(A, V) + cut(A, B) / assoc(B, V)           (Eq. 5)

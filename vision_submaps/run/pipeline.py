@@ -57,7 +57,7 @@ class RunConfig:
 
     checkpoint_every: int = 100  # frames between two checkpoints of the state (for --resume); 0 disables
     prefetch_right: bool = True  # detect the next right image (and keypoints) while the map stage runs
-    plots: bool = True  # write plots/ at the end (false: the tables and maps only, e.g. for sweeps of many runs)
+    plots: bool = True  # write plots/ at the end (false: tables and maps only, e.g. for sweeps)
 
     def __post_init__(self) -> None:
         if self.checkpoint_every < 0:
