@@ -43,6 +43,12 @@ Array = NDArray[np.float64]
 #: χ²(3 dof) at 99 %, the inlier gate of stereo reprojection residuals.
 CHI2_3_99 = 11.344866730144373
 
+#: The Gauss-Newton refinement stops when its step (rad and m together) is shorter than this: a micro-radian
+#: and a micrometre, three orders of magnitude below the frame-to-frame pose's own standard deviation. Its
+#: steps shrink by a factor of about 50 each (the weights follow the pose), so a smaller bound only adds
+#: iterations that change the pose by less.
+GN_STEP_TOL = 1e-6
+
 
 @dataclass(frozen=True)
 class OdometryConfig:
@@ -479,6 +485,6 @@ def _refine(
         dR = dR @ so3_exp(delta[:3])
         dt = dt + delta[3:]
         info, g, chi2 = normal(dR, dt)
-        if np.linalg.norm(delta) < 1e-10:
+        if np.linalg.norm(delta) < GN_STEP_TOL:
             break
     return dR, dt, info, chi2
