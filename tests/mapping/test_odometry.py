@@ -94,6 +94,29 @@ def test_relative_pose_is_accurate_with_outliers() -> None:
     assert len(res.prev_index) == len(res.cur_index) == res.n_inliers
 
 
+def test_refinement_stopped_at_its_step_bound_is_the_converged_pose(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Stopping the Gauss-Newton refinement at a step of ``GN_STEP_TOL`` gives the pose of a refinement run to
+    the end (no step bound, 30 steps) to far below the pose's own standard deviation."""
+    from vision_submaps.mapping import odometry
+
+    rng = np.random.default_rng(5)
+    T = se3(so3_exp([0.03, 0.04, -0.02]), [0.1, 0.02, -0.15])
+    prev, cur = _pair(rng, T, outlier_share=0.1)
+    cfg = OdometryConfig(pixel_sigma_px=SIGMA_PX)
+    stopped = estimate_relative_pose(prev, cur, CAM, 0.05, cfg)
+    monkeypatch.setattr(odometry, "GN_STEP_TOL", 0.0)
+    converged = estimate_relative_pose(
+        prev, cur, CAM, 0.05, OdometryConfig(pixel_sigma_px=SIGMA_PX, gn_iterations=30)
+    )
+    assert stopped.ok and converged.ok
+    diff = _pose_error(stopped.T_prev_cur, converged.T_prev_cur)
+    assert np.linalg.norm(diff) < 1e-6
+    sigma = np.sqrt(np.diag(converged.cov))
+    assert np.all(np.abs(diff) < 1e-3 * sigma)
+    assert stopped.n_inliers == converged.n_inliers
+    assert np.linalg.norm(_pose_error(stopped.T_prev_cur, T)[3:]) < 0.01  # and the true pose
+
+
 def test_covariance_is_consistent_nees() -> None:
     """Without the EKF correlation (cov_inflation 1) the odometry NEES is close to its 6 degrees of freedom.
 
