@@ -390,8 +390,8 @@ class StereoEkf:
             return
         keep_lm = np.ones(self.n_landmarks, dtype=bool)
         keep_lm[slots] = False
-        keep = np.concatenate([np.ones(POSE_DIM, dtype=bool), np.repeat(keep_lm, 3)])
-        self.P = self.P[np.ix_(keep, keep)]
+        keep = np.flatnonzero(np.concatenate([np.ones(POSE_DIM, dtype=bool), np.repeat(keep_lm, 3)]))
+        self.P = self.P[keep][:, keep]  # rows, then columns: a few times faster than np.ix_ of two masks
         self.params, self.inverse_depth = self.params[keep_lm], self.inverse_depth[keep_lm]
         self.anchor_R, self.anchor_p = self.anchor_R[keep_lm], self.anchor_p[keep_lm]
 
