@@ -15,8 +15,8 @@ half its size and its area is within 0.7-1.4 of the region's. Three predictions 
 
 * ``none``: the region where it was;
 * ``image shift``: one shift for the whole image (``cv2.phaseCorrelate`` of the two left images);
-* ``true motion``: the landmark's stereo point moved by the ground-truth relative pose of the cameras and
-  projected, the best a map's prediction could do.
+* ``true motion``: the image motion of the landmark's stereo point under the ground-truth relative pose of the
+  cameras (``project_stereo`` before and after), the best a map's prediction could do.
 
 Printed per prediction, as means per frame: the landmarks of frame t, how many were found again, how many of
 those equal a region of frame t+1's own detection (same polarity, centre within 0.5 px, area within 10 %),
@@ -42,6 +42,7 @@ from vision_submaps.frontend.extremal import grow_at_level, region_levels
 from vision_submaps.frontend.photometric import normalise_contrast
 from vision_submaps.frontend.regions import EllipseRegions, _mser_candidates, detect_regions
 from vision_submaps.frontend.stereo import StereoFrontend
+from vision_submaps.mapping.observation import project_stereo
 from vision_submaps.synthetic.generate import cached_sequence
 
 
@@ -117,29 +118,20 @@ def main() -> None:
             regions = res.regions_left
             lists = point_lists(ga, regions, cfg)
             bright = regions.contrast >= 0.0
-            # The landmarks' points in camera a, moved into camera b by the true relative pose.
-            c = regions.center_px[lm]
-            d = res.matches.disparity_px
-            z = cam.focal_px * cam.baseline_m / d
-            X = np.stack(
-                [(c[:, 0] - cam.cx_px) * z / cam.focal_px, (c[:, 1] - cam.cy_px) * z / cam.focal_px, z], 1
-            )
+            # The landmarks' points in camera a, moved into camera b by the true relative pose: the image motion
+            # of each.
+            X = res.landmarks.point_cam_m
             T_ba = np.linalg.inv(T_wc[b.index]) @ T_wc[a.index]
-            Xb = X @ T_ba[:3, :3].T + T_ba[:3, 3]
-            pred = np.stack(
-                [
-                    cam.focal_px * Xb[:, 0] / Xb[:, 2] + cam.cx_px,
-                    cam.focal_px * Xb[:, 1] / Xb[:, 2] + cam.cy_px,
-                ],
-                1,
-            )
+            z_a, _ = project_stereo(cam, X)
+            z_b, _ = project_stereo(cam, X @ T_ba[:3, :3].T + T_ba[:3, 3])
+            motion = z_b[:, :2] - z_a[:, :2]
             for name in names:
                 t0 = time.process_time()
                 if name == "image shift":
                     (sx, sy), _ = cv2.phaseCorrelate(ga.astype(np.float32), gb.astype(np.float32))
                     shifts = np.tile(np.round([sx, sy]).astype(np.int64), (len(lm), 1))
                 elif name == "true motion":
-                    shifts = np.round(pred - c).astype(np.int64)
+                    shifts = np.round(motion).astype(np.int64)
                 else:
                     shifts = np.zeros((len(lm), 2), np.int64)
                 grown = [grow(gb, ga, lists[i], bool(bright[i]), s) for i, s in zip(lm, shifts, strict=True)]

@@ -186,7 +186,7 @@ def test_cli_run_and_evaluate(short_sequence: Path, tmp_path: Path) -> None:
 
 def test_a_run_without_plots_and_its_evaluation(short_sequence: Path, tmp_path: Path) -> None:
     """``run.plots=false`` (e.g. for a sweep of many runs): every output but the plots, and ``evaluate`` draws
-    none either; ``run_sequence(..., plots=False)`` the same whatever the configuration says."""
+    none either; ``run_sequence(..., plots=...)`` overrides the configuration either way."""
     out = tmp_path / "noplots"
     sets = ["--set", "run.plots=false", "--set", "run.checkpoint_every=0", "--max-frames", "6"]
     result = runner.invoke(app, ["run", str(short_sequence), "--out", str(out), *sets])
@@ -207,6 +207,9 @@ def test_a_run_without_plots_and_its_evaluation(short_sequence: Path, tmp_path: 
         plots=False,
     )
     assert read_csv(tmp_path / "b" / "frames.csv") and not list((tmp_path / "b").rglob("*.png"))
+    no_plots = PipelineConfig(run=RunConfig(checkpoint_every=0, plots=False))
+    run_sequence(short_sequence, tmp_path / "c", no_plots, max_frames=2, plots=True)
+    assert (tmp_path / "c" / "plots" / "ncut_lambda2.png").stat().st_size > 10_000
 
 
 def test_a_short_run_starts_no_worker_process(

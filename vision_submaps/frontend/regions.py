@@ -406,6 +406,25 @@ def _shape_filter(
     )
 
 
+def _filtered(
+    grey: NDArray[np.uint8],
+    center: NDArray[np.float64],
+    shape: NDArray[np.float64],
+    area: NDArray[np.float64],
+    mean_in: NDArray[np.float64],
+    cfg: RegionConfig,
+) -> tuple[NDArray[np.intp], NDArray[np.float64]]:
+    """The regions that pass the size, shape and border tests and the ring contrast test: their indices and
+    their contrasts (mean grey inside minus the mean of the ring just outside)."""
+    h, w = grey.shape
+    sel = np.flatnonzero(_shape_filter(center, shape, area, (w, h), cfg))
+    if sel.size == 0:
+        return sel, np.zeros((0,))
+    contrast = mean_in[sel] - _ring_mean(grey, center[sel], shape[sel], cfg.ring_scale)
+    strong = np.abs(contrast) >= cfg.min_contrast
+    return sel[strong], contrast[strong]
+
+
 def detect_regions(
     image: NDArray[np.generic], cfg: RegionConfig | None = None, *, timings_ms: dict[str, float] | None = None
 ) -> EllipseRegions:
@@ -442,15 +461,8 @@ def detect_regions(
     if n_cand == 0:
         return EllipseRegions.empty((w, h))
     candidates = (center, shape, area, mean_in)
-    ids = np.arange(n_cand)  # the candidate of each region left
-    keep = _shape_filter(center, shape, area, (w, h), cfg)
-    center, shape, area, mean_in, ids = center[keep], shape[keep], area[keep], mean_in[keep], ids[keep]
-    contrast = (
-        mean_in - _ring_mean(grey, center, shape, cfg.ring_scale) if center.shape[0] else np.zeros((0,))
-    )
-    strong = np.abs(contrast) >= cfg.min_contrast
-    center, shape, area, contrast = center[strong], shape[strong], area[strong], contrast[strong]
-    ids = ids[strong]
+    sel, contrast = _filtered(grey, center, shape, area, mean_in, cfg)  # sel: indices of the candidates
+    center, shape, area = center[sel], shape[sel], area[sel]
     clock.step("filters")
     pairs = None
     if cfg.nms_keep == "persistence" and center.shape[0]:
@@ -466,11 +478,11 @@ def detect_regions(
     # Cap the count by contrast, whatever decided within nests.
     idx = idx[np.argsort(-np.abs(contrast[idx]), kind="stable")][: cfg.max_regions]
     clock.step("suppress")
-    logger.debug("regions: %d candidates, %d after filters, %d kept", n_cand, int(strong.sum()), idx.size)
+    logger.debug("regions: %d candidates, %d after filters, %d kept", n_cand, sel.size, idx.size)
     center, shape, area, contrast = center[idx], shape[idx], area[idx], contrast[idx]
     if cfg.full_res_regions and lists is not None:
         # The kept regions measured again in the full image, then filtered again by size, shape and contrast.
-        kept = ids[idx]
+        kept = sel[idx]
         center, shape, area, mean_in = remeasure_full_res(
             grey,
             lists.image,
@@ -478,12 +490,10 @@ def detect_regions(
             contrast >= 0.0,
             (candidates[0][kept], candidates[1][kept], candidates[2][kept], candidates[3][kept]),
         )
-        ok = _shape_filter(center, shape, area, (w, h), cfg)
-        center, shape, area, mean_in = center[ok], shape[ok], area[ok], mean_in[ok]
-        contrast = mean_in - _ring_mean(grey, center, shape, cfg.ring_scale) if ok.any() else np.zeros((0,))
-        order = np.flatnonzero(np.abs(contrast) >= cfg.min_contrast)
-        order = order[np.argsort(-np.abs(contrast[order]), kind="stable")]
-        center, shape, area, contrast = center[order], shape[order], area[order], contrast[order]
+        ok, contrast = _filtered(grey, center, shape, area, mean_in, cfg)
+        order = np.argsort(-np.abs(contrast), kind="stable")
+        ok, contrast = ok[order], contrast[order]
+        center, shape, area = center[ok], shape[ok], area[ok]
         clock.step("full_res")
     return EllipseRegions(
         center_px=center, shape_px2=shape, area_px=area, contrast=contrast, image_size=(w, h)

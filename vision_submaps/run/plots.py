@@ -225,8 +225,8 @@ def plot_with_truth(results: str | Path, res: dict[str, Any], report: dict[str, 
         report: what :func:`vision_submaps.evaluation.evaluate.evaluate_results` returned for it.
 
     Returns:
-        The plot, or None when the run wrote no plots (``run_sequence(..., plots=False)``: no
-        ``plots/ncut_lambda2.png``) or ``frames.csv`` has no ``ncut`` column.
+        The plot, or None when the run wrote no plots (``run.plots`` false, or ``run_sequence(...,
+        plots=False)``: no ``plots/ncut_lambda2.png``) or ``frames.csv`` has no ``ncut`` column.
     """
     out = Path(results)
     rows = res["rows"]

@@ -60,7 +60,7 @@ def run_sequence(
     resume: bool = False,
     max_frames: int | None = None,
     progress: ProgressFn | None = None,
-    plots: bool = True,
+    plots: bool | None = None,
     rerun_path: str | Path | None = None,
     skip_unreadable: bool = False,
     frontend_cache: str | Path | None = None,
@@ -75,8 +75,8 @@ def run_sequence(
         resume: continue an interrupted run from its last checkpoint.
         max_frames: process at most this many frames.
         progress: called after every frame with (done, total, frames per second).
-        plots: write the plots at the end (also when ``run.plots`` of the configuration is False: ``plots``
-            False writes none whatever the configuration says).
+        plots: write the plots at the end; None follows the configuration's ``run.plots``, True or False
+            overrides it.
         frontend_cache: a folder of per-frame front-end results (``NNNNNN.npz``) to reuse and extend; only
             valid for one sequence and one ``stereo`` configuration (used by ``compare``, which runs several
             methods on the same frames).
@@ -119,7 +119,9 @@ def run_sequence(
         state = "interrupted"
         raise
     finally:
-        summary = _finish(recorder, checkpoints, viewer, clock, state, plots and pipe.cfg.run.plots)
+        summary = _finish(
+            recorder, checkpoints, viewer, clock, state, pipe.cfg.run.plots if plots is None else plots
+        )
     return summary
 
 
